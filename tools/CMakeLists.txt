@@ -1,0 +1,14 @@
+add_library(speechmesh_cli STATIC
+  cli/config_paths.cc
+  cli/csv.cc
+  cli/features_command.cc
+  cli/demo_command.cc
+)
+target_include_directories(speechmesh_cli PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(speechmesh_cli PRIVATE SPEECHMESH_SOURCE_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}")
+target_link_libraries(speechmesh_cli PUBLIC speechmesh_core CLI11::CLI11)
+
+add_executable(speechmesh speechmesh_main.cc)
+target_link_libraries(speechmesh PRIVATE speechmesh_cli)
+# The programs land at the top of the build tree: build/speechmesh.
+set_target_properties(speechmesh PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

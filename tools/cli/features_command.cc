@@ -1,0 +1,128 @@
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "core/audio.h"
+#include "core/error.h"
+#include "core/feature_config.h"
+#include "core/features.h"
+#include "core/labels.h"
+#include "core/mfcc.h"
+#include "tools/cli/commands.h"
+#include "tools/cli/config_paths.h"
+#include "tools/cli/csv.h"
+
+namespace speechmesh::cli {
+namespace {
+
+struct FeaturesOptions {
+  std::string audio;
+  std::string labels;
+  std::string what = "x";
+  std::string config;
+  std::string out;
+  std::string inventory;
+  std::string label_format = "auto";
+  std::string tier;
+  std::string symbol_set;
+  bool lenient = false;
+  int raw_rate = 0;
+  std::vector<std::string> settings;
+  bool print_config = false;
+};
+
+std::string ReadConfigFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error("config '" + path + "': cannot be opened");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+void RunFeatures(const FeaturesOptions& o) {
+  FeatureConfig config;
+  if (!o.config.empty()) ApplyFeatureToml(ReadConfigFile(o.config), o.config, &config);
+  for (const auto& s : o.settings) ApplyFeatureSetting(s, &config);
+  if (o.what != "mfcc") config.set = ParseFeatureSet(o.what);
+  config.Validate();
+  if (o.print_config) {
+    std::cout << FeatureConfigToToml(config);
+    return;
+  }
+  if (o.audio.empty()) throw Error("features: --audio is required");
+  if (o.out.empty()) throw Error("features: --out is required");
+  const bool labels_needed = o.what != "mfcc" && NeedsLabels(config.set);
+  if (labels_needed && o.labels.empty()) {
+    throw Error("features: --what " + o.what + " needs phoneme labels (--labels FILE)");
+  }
+
+  AudioReadOptions ao;
+  ao.target_rate = config.mfcc.sample_rate;
+  ao.raw_rate = o.raw_rate;
+  ao.min_samples = static_cast<std::size_t>(config.mfcc.window_samples());
+  const Audio audio = ReadAudioFile(o.audio, ao);
+
+  if (o.what == "mfcc") {
+    const FeatureMatrix m = ComputeMfcc(audio.samples, config.mfcc);
+    std::vector<std::string> names;
+    for (int i = 0; i < config.mfcc.num_ceps; ++i) names.push_back("c" + std::to_string(i));
+    WriteFeatureCsv(o.out, names, m, config.mfcc.hop_ms / 1000.0);
+    std::cout << "features: wrote " << m.rows() << " MFCC frames x " << m.cols() << " coefficients of '" << o.audio
+              << "' to " << o.out << "\n";
+    return;
+  }
+
+  const std::string inventory_path = o.inventory.empty() ? DefaultInventoryPath() : o.inventory;
+  const PhonemeInventory inventory = PhonemeInventory::Load(inventory_path, SymbolMapDir(inventory_path));
+  LabelSequence labels;
+  if (labels_needed) {
+    LabelReadOptions lo;
+    lo.format = ParseLabelFormat(o.label_format);
+    lo.tier = o.tier;
+    lo.symbol_set = o.symbol_set;
+    lo.lenient = o.lenient;
+    labels = ReadLabelFile(o.labels, inventory, lo);
+    for (const auto& w : labels.warnings) std::cerr << "warning: " << w << "\n";
+  }
+  const FeatureMatrix m = ComputeFeatures(audio.samples, labels_needed ? &labels : nullptr, config, inventory);
+  WriteFeatureCsv(o.out, FeatureNames(config, inventory), m, config.mfcc.hop_ms / 1000.0);
+  const Lookahead la = FeatureLookahead(config);
+  std::cout << "features: wrote " << m.rows() << " frames x " << m.cols() << " values (" << o.what << ") of '"
+            << o.audio << "'" << (labels_needed ? " with labels '" + o.labels + "' (" +
+                                                      std::string(LabelFormatName(labels.format)) + ", " +
+                                                      labels.symbol_set + ")"
+                                                : std::string())
+            << " to " << o.out << "; look-ahead: audio " << la.audio_us / 1000 << " ms, labels "
+            << la.labels_us / 1000 << " ms\n";
+}
+
+}  // namespace
+
+Runner AddFeaturesCommand(CLI::App& app) {
+  auto o = std::make_shared<FeaturesOptions>();
+  CLI::App* cmd = app.add_subcommand("features", "Compute speech features of a recording and write them as CSV");
+  cmd->add_option("--audio", o->audio, "Audio file: WAV, FLAC, OGG, or headerless s16le PCM (.raw/.pcm)");
+  cmd->add_option("--labels", o->labels, "Phoneme labels: HTK .lab, plain 'start end phone', TextGrid, JSON");
+  cmd->add_option("--what", o->what,
+                  "mfcc: one row per MFCC frame (t,c0..c12); c: MFCC context C; spv: smoothed phoneme vector S; "
+                  "p: one-hot phoneme context P; x: [C, S]")
+      ->check(CLI::IsMember({"mfcc", "c", "spv", "s", "p", "x"}))
+      ->capture_default_str();
+  cmd->add_option("--config", o->config, "TOML feature configuration (see config/features.toml)");
+  cmd->add_option("--set", o->settings, "Override one configuration key, e.g. --set context.future_ms=0");
+  cmd->add_option("--out", o->out, "Output CSV file (written atomically)");
+  cmd->add_option("--inventory", o->inventory, "Phoneme inventory TOML (default: config/phonemes.toml)");
+  cmd->add_option("--label-format", o->label_format, "auto, htk, plain, textgrid or json")->capture_default_str();
+  cmd->add_option("--tier", o->tier, "TextGrid tier (default: the first interval tier named like 'phon')");
+  cmd->add_option("--symbol-set", o->symbol_set,
+                  "Symbol set of the labels: arpabet, timit, mrpa, ipa, sampa, espeak (default: detected)");
+  cmd->add_flag("--lenient", o->lenient, "Map unknown phoneme symbols to silence, with a warning");
+  cmd->add_option("--raw-rate", o->raw_rate, "Sample rate of headerless s16le PCM input");
+  cmd->add_flag("--print-config", o->print_config, "Print the effective feature configuration as TOML and exit");
+  return [cmd, o] {
+    if (cmd->parsed()) RunFeatures(*o);
+  };
+}
+
+}  // namespace speechmesh::cli

@@ -1,0 +1,31 @@
+// speechmesh: the command-line tool. Thin: the subcommands live in tools/cli, the algorithms in core/.
+#include <CLI/CLI.hpp>
+#include <iostream>
+
+#include "core/error.h"
+#include "tools/cli/commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"speechmesh: visual speech synthesis from speech features (Kuhnke & Ostermann, ICME 2017)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "speechmesh 0.1.0");
+  std::vector<speechmesh::cli::Runner> runners = {
+      speechmesh::cli::AddFeaturesCommand(app),
+      speechmesh::cli::AddDemoCommand(app),
+  };
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    for (auto& run : runners) run();
+  } catch (const speechmesh::Error& e) {
+    std::cerr << "speechmesh: error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "speechmesh: internal error: " << e.what() << "\n";
+    return 2;
+  }
+  return 0;
+}
