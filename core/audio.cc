@@ -179,7 +179,9 @@ Resampler::~Resampler() {
 Resampler::Result Resampler::Process(std::span<const float> input, std::span<float> output,
                                      bool end_of_input) {
   SRC_DATA data{};
-  data.data_in = input.data();
+  // libsamplerate does not flush its tail when handed a null input pointer, even with zero frames.
+  static const float kNoInput = 0.0f;
+  data.data_in = input.empty() ? &kNoInput : input.data();
   data.input_frames = static_cast<long>(input.size());
   data.data_out = output.data();
   data.output_frames = static_cast<long>(output.size());

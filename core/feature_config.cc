@@ -115,7 +115,10 @@ const std::vector<ConfigKey>& FeatureConfigKeys() {
   return kKeys;
 }
 
-void ApplyFeatureToml(std::string_view text, const std::string& source, FeatureConfig* config) {
+void ApplyFeatureToml(std::string_view text, const std::string& source, FeatureConfig* out) {
+  // All or nothing: the caller's configuration changes only when the whole document is valid.
+  FeatureConfig staged = *out;
+  FeatureConfig* config = &staged;
   toml::table t;
   try {
     t = toml::parse(text, source);
@@ -150,9 +153,12 @@ void ApplyFeatureToml(std::string_view text, const std::string& source, FeatureC
   } catch (const Error& e) {
     throw Error(where + e.what());
   }
+  *out = staged;
 }
 
-void ApplyFeatureSetting(std::string_view assignment, FeatureConfig* config) {
+void ApplyFeatureSetting(std::string_view assignment, FeatureConfig* out) {
+  FeatureConfig staged = *out;
+  FeatureConfig* config = &staged;
   const std::size_t eq = assignment.find('=');
   if (eq == std::string_view::npos) {
     throw Error("--set '" + std::string(assignment) + "': expected key=value");
@@ -173,10 +179,12 @@ void ApplyFeatureSetting(std::string_view assignment, FeatureConfig* config) {
     SetNumber(*b, v, where, config);
   }
   config->Validate();
+  *out = staged;
 }
 
 std::string FeatureConfigToToml(const FeatureConfig& config) {
   std::ostringstream out;
+  out.precision(10);
   std::string section;
   for (const auto& b : Bindings()) {
     const std::string sec = b.spec.key.substr(0, b.spec.key.find('.'));

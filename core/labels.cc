@@ -380,11 +380,40 @@ std::vector<RawInterval> ParseJson(std::string_view text, const std::string& sou
   return out;
 }
 
+[[noreturn]] void FailAt(const std::string& source, const RawInterval& r, const std::string& what) {
+  std::string msg = "labels '" + source + "'";
+  if (r.line > 0) msg += ", line " + std::to_string(r.line);
+  if (!r.where.empty()) msg += " (" + r.where + ")";
+  throw Error(msg + ": " + what);
+}
+
 std::string Location(const RawInterval& r) {
   std::string s;
   if (r.line > 0) s += ", line " + std::to_string(r.line);
   if (!r.where.empty()) s += " (" + r.where + ")";
   return s;
+}
+
+// Splits a symbol that is a concatenation of known symbols ("PT" in a real TextGrid) into them, longest
+// match first. Empty if it is not one.
+std::vector<PhoneId> SplitCompound(std::string_view symbol, const PhonemeInventory& inventory, const SymbolSet* set) {
+  std::vector<PhoneId> parts;
+  std::size_t at = 0;
+  while (at < symbol.size()) {
+    std::size_t len = symbol.size() - at;
+    for (; len > 0; --len) {
+      const std::string_view piece = symbol.substr(at, len);
+      if (piece.find_first_not_of(" \t") == std::string_view::npos) break;
+      const auto id = inventory.Map(piece, set);
+      if (id && *id != inventory.silence()) {
+        parts.push_back(*id);
+        break;
+      }
+    }
+    if (len == 0) return {};
+    at += len;
+  }
+  return parts.size() >= 2 ? parts : std::vector<PhoneId>{};
 }
 
 }  // namespace
@@ -484,34 +513,48 @@ LabelSequence ParseLabels(std::string_view text, const std::string& source, cons
   Micros prev_end = 0;
   for (std::size_t i = 0; i < raw.size(); ++i) {
     const RawInterval& r = raw[i];
-    if (r.start < 0.0) Fail(source, 0, "negative start time " + std::to_string(r.start) + " s" + Location(r));
+    if (r.start < 0.0) FailAt(source, r, "negative start time " + std::to_string(r.start) + " s");
     const Micros start = SecondsToMicros(r.start);
     const Micros end = SecondsToMicros(r.end);
     if (end < start) {
-      Fail(source, 0, "negative duration: '" + r.symbol + "' ends at " + std::to_string(r.end) +
-                          " s before it starts at " + std::to_string(r.start) + " s" + Location(r));
+      FailAt(source, r, "negative duration: '" + r.symbol + "' ends at " + std::to_string(r.end) +
+                            " s before it starts at " + std::to_string(r.start) + " s");
     }
     if (i > 0 && start < raw[i - 1].start * 1e6 - 0.5) {
-      Fail(source, 0, "labels are not sorted: '" + r.symbol + "' starts at " + std::to_string(r.start) +
-                          " s, before the previous label" + Location(r));
+      FailAt(source, r, "labels are not sorted: '" + r.symbol + "' starts at " + std::to_string(r.start) +
+                            " s, before the previous label");
     }
     if (start < prev_end) {
-      Fail(source, 0, "overlapping labels: '" + r.symbol + "' starts at " + std::to_string(r.start) +
-                          " s, before the previous label ends at " + std::to_string(MicrosToSeconds(prev_end)) +
-                          " s" + Location(r));
-    }
-    auto id = inventory.Map(r.symbol, set);
-    if (!id) {
-      const std::string what = "unknown phoneme symbol '" + r.symbol + "' (symbol set " + seq.symbol_set + ")";
-      if (!options.lenient) Fail(source, 0, what + Location(r));
-      seq.warnings.push_back("labels '" + source + "'" + Location(r) + ": " + what + ", mapped to silence");
-      id = inventory.silence();
+      FailAt(source, r, "overlapping labels: '" + r.symbol + "' starts at " + std::to_string(r.start) +
+                            " s, before the previous label ends at " + std::to_string(MicrosToSeconds(prev_end)) +
+                            " s");
     }
     if (start > prev_end) {
       seq.labels.push_back({prev_end, start, inventory.silence(), "", 0});  // fill the gap with silence
     }
-    seq.labels.push_back({start, end, *id, r.symbol, r.line});
     prev_end = end;
+    if (const auto id = inventory.Map(r.symbol, set)) {
+      seq.labels.push_back({start, end, *id, r.symbol, r.line});
+      continue;
+    }
+    if (const auto parts = SplitCompound(r.symbol, inventory, set); !parts.empty()) {
+      // Equal shares of the interval, the last one ending exactly at its end.
+      std::string names;
+      const auto n = static_cast<Micros>(parts.size());
+      for (Micros p = 0; p < n; ++p) {
+        const Micros a = start + (end - start) * p / n;
+        const Micros b = p + 1 == n ? end : start + (end - start) * (p + 1) / n;
+        seq.labels.push_back({a, b, parts[static_cast<std::size_t>(p)], r.symbol, r.line});
+        names += (p ? " " : "") + inventory.Name(parts[static_cast<std::size_t>(p)]);
+      }
+      seq.warnings.push_back("labels '" + source + "'" + Location(r) + ": symbol '" + r.symbol +
+                             "' read as the sequence " + names + ", splitting its interval evenly");
+      continue;
+    }
+    const std::string what = "unknown phoneme symbol '" + r.symbol + "' (symbol set " + seq.symbol_set + ")";
+    if (!options.lenient) FailAt(source, r, what);
+    seq.warnings.push_back("labels '" + source + "'" + Location(r) + ": " + what + ", mapped to silence");
+    seq.labels.push_back({start, end, inventory.silence(), r.symbol, r.line});
   }
   return seq;
 }

@@ -1,0 +1,27 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Real data beside the checkout (../shared/data); tests that need it skip with a message when it is absent.
+get_filename_component(SPEECHMESH_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
+
+function(speechmesh_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE speechmesh_core GTest::gtest GTest::gtest_main
+                        PkgConfig::SNDFILE)
+  target_compile_definitions(${name} PRIVATE
+    SPEECHMESH_SHARED_DATA="${SPEECHMESH_SHARED_DATA}"
+    SPEECHMESH_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}"
+    SPEECHMESH_BINARY="$<TARGET_FILE:speechmesh>")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+speechmesh_test(audio_test audio_test.cc)
+speechmesh_test(mfcc_test mfcc_test.cc)
+speechmesh_test(phonemes_test phonemes_test.cc)
+speechmesh_test(labels_test labels_test.cc)
+speechmesh_test(spv_test spv_test.cc)
+speechmesh_test(features_test features_test.cc)
+speechmesh_test(config_test config_test.cc)
+speechmesh_test(cli_test cli_test.cc)
+# Counts heap allocations with a replaced operator new: its own binary so no other test is affected.
+speechmesh_test(realtime_alloc_test realtime_alloc_test.cc)

@@ -1,0 +1,146 @@
+// Runs the real `speechmesh` binary as a user would and checks what it writes.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <sstream>
+
+#include "core/audio.h"
+#include "core/mfcc.h"
+#include "tests/test_util.h"
+
+namespace speechmesh {
+namespace {
+
+struct CmdResult {
+  int status = -1;
+  std::string out;  // stdout and stderr together
+};
+
+CmdResult Speechmesh(const std::string& args) {
+  const std::string cmd = std::string(SPEECHMESH_BINARY) + " " + args + " 2>&1";
+  CmdResult r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (p == nullptr) return r;
+  std::array<char, 4096> buf;
+  while (std::fgets(buf.data(), buf.size(), p) != nullptr) r.out += buf.data();
+  const int st = pclose(p);
+  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+std::vector<std::vector<std::string>> ReadCsv(const std::string& path) {
+  std::vector<std::vector<std::string>> rows;
+  std::istringstream in(test::ReadText(path));
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> cells;
+    std::stringstream ls(line);
+    std::string cell;
+    while (std::getline(ls, cell, ',')) cells.push_back(cell);
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+TEST(Cli, HelpOnEverySubcommand) {
+  CmdResult r = Speechmesh("--help");
+  EXPECT_EQ(r.status, 0);
+  EXPECT_NE(r.out.find("features"), std::string::npos);
+  EXPECT_NE(r.out.find("demo"), std::string::npos);
+  r = Speechmesh("features --help");
+  EXPECT_EQ(r.status, 0);
+  for (const char* opt : {"--audio", "--labels", "--what", "--config", "--out", "--lenient"}) {
+    EXPECT_NE(r.out.find(opt), std::string::npos) << opt;
+  }
+  r = Speechmesh("demo --help");
+  EXPECT_EQ(r.status, 0);
+  EXPECT_NE(r.out.find("--out"), std::string::npos);
+}
+
+TEST(Cli, MfccCsvOfRealSpeechMatchesTheLibrary) {
+  const std::string wav = test::SharedData("cmu-arctic/arctic_a0009.wav");
+  SPEECHMESH_REQUIRE_DATA(wav);
+  test::TempDir dir;
+  const CmdResult r = Speechmesh("features --audio " + wav + " --what mfcc --out " + (dir / "m.csv"));
+  ASSERT_EQ(r.status, 0) << r.out;
+  const auto rows = ReadCsv(dir / "m.csv");
+  const Audio a = ReadAudioFile(wav);
+  const auto m = ComputeMfcc(a.samples, {});
+  ASSERT_EQ(rows.size(), static_cast<std::size_t>(m.rows()) + 1);
+  EXPECT_EQ(rows[0].size(), 14u);
+  EXPECT_EQ(rows[0][0], "t");
+  EXPECT_EQ(rows[0][1], "c0");
+  EXPECT_EQ(rows[0][13], "c12");
+  EXPECT_EQ(rows[51][0], "1.000");  // frame 50 is centred at 1 s
+  for (std::size_t j = 0; j < static_cast<std::size_t>(m.rows()); j += 13) {
+    for (int c = 0; c < 13; ++c) {
+      EXPECT_NEAR(std::stod(rows[j + 1][static_cast<std::size_t>(c) + 1]), m(static_cast<Eigen::Index>(j), c),
+                  1e-5 * std::max(1.0f, std::abs(m(static_cast<Eigen::Index>(j), c))));
+    }
+  }
+}
+
+TEST(Cli, XAndSpvWithTextGridLabels) {
+  const std::string wav = test::SharedData("praat-textgrids/bobby.wav");
+  const std::string tg = test::SharedData("praat-textgrids/bobby_phones.TextGrid");
+  SPEECHMESH_REQUIRE_DATA(wav);
+  test::TempDir dir;
+  CmdResult r = Speechmesh("features --audio " + wav + " --labels " + tg + " --what spv --out " + (dir / "s.csv"));
+  ASSERT_EQ(r.status, 0) << r.out;
+  auto rows = ReadCsv(dir / "s.csv");
+  ASSERT_EQ(rows[0].size(), 41u);
+  EXPECT_EQ(rows[0][1], "sil");
+  EXPECT_EQ(rows[0][2], "aa");
+  // 1.195 s at 48 kHz, resampled to 16 kHz: 19120 samples, 60 frames.
+  EXPECT_EQ(rows.size(), 1u + 60u);
+  r = Speechmesh("features --audio " + wav + " --labels " + tg + " --out " + (dir / "x.csv"));
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("look-ahead: audio 160 ms, labels 140 ms"), std::string::npos) << r.out;
+  rows = ReadCsv(dir / "x.csv");
+  EXPECT_EQ(rows[0].size(), 1u + 195u + 40u);
+  r = Speechmesh("features --audio " + wav + " --labels " + tg + " --what p --set context.future_ms=0 --out " +
+                 (dir / "p.csv"));
+  ASSERT_EQ(r.status, 0) << r.out;
+  rows = ReadCsv(dir / "p.csv");
+  // Past 160 ms and no future: the offsets of C, -140 .. -20 ms, seven of them.
+  EXPECT_EQ(rows[0].size(), 1u + 7u * 40u);
+  EXPECT_EQ(rows[0][1], "sil@-140");
+  EXPECT_EQ(rows[0].back(), "zh@-20");
+}
+
+TEST(Cli, ErrorsGoToStderrWithNonZeroStatus) {
+  test::TempDir dir;
+  CmdResult r = Speechmesh("features --audio /nonexistent/a.wav --what mfcc --out " + (dir / "m.csv"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.out.find("audio file '/nonexistent/a.wav': no such file"), std::string::npos) << r.out;
+  r = Speechmesh("demo --out " + dir.path().string());
+  ASSERT_EQ(r.status, 0) << r.out;
+  r = Speechmesh("features --audio " + (dir / "demo.wav") + " --what x --out " + (dir / "x.csv"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.out.find("needs phoneme labels"), std::string::npos) << r.out;
+  r = Speechmesh("features --audio " + (dir / "demo.wav") + " --what q --out " + (dir / "x.csv"));
+  EXPECT_NE(r.status, 0);
+  r = Speechmesh("features --audio " + (dir / "demo.wav") + " --what mfcc --set mfcc.num_ceps=99 --out " + (dir / "x.csv"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.out.find("mfcc.num_ceps"), std::string::npos) << r.out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "x.csv"));
+}
+
+TEST(Cli, DemoThenFeaturesOnTheBuiltInUtterance) {
+  test::TempDir dir;
+  CmdResult r = Speechmesh("demo --out " + dir.path().string());
+  ASSERT_EQ(r.status, 0) << r.out;
+  r = Speechmesh("features --audio " + (dir / "demo.wav") + " --labels " + (dir / "demo.lab") + " --out " + (dir / "x.csv"));
+  ASSERT_EQ(r.status, 0) << r.out;
+  const auto rows = ReadCsv(dir / "x.csv");
+  const Audio a = ReadAudioFile(dir / "demo.wav");
+  EXPECT_EQ(rows.size(), 1 + 1 + a.samples.size() / 320);
+  r = Speechmesh("features --print-config");
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("hop_ms = 20.0"), std::string::npos) << r.out;
+}
+
+}  // namespace
+}  // namespace speechmesh

@@ -1,0 +1,74 @@
+// The real-time path must not allocate: this binary replaces the global operator new with a counting one
+// and checks the per-chunk and per-frame steps after warm-up.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+#include <random>
+
+#include "core/features.h"
+#include "core/mfcc.h"
+#include "tests/test_util.h"
+
+namespace {
+std::atomic<long> g_allocations{0};
+}
+
+void* operator new(std::size_t n) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) { return operator new(n); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+namespace speechmesh {
+namespace {
+
+TEST(RealtimeAllocation, CountingWorks) {
+  const long before = g_allocations.load();
+  auto* v = new std::vector<int>(100);
+  delete v;
+  EXPECT_GE(g_allocations.load() - before, 2);
+}
+
+TEST(RealtimeAllocation, MfccStreamAllocatesNothingPerChunk) {
+  std::vector<float> x(16000 * 2);
+  std::mt19937 rng(1);
+  for (auto& v : x) v = std::uniform_real_distribution<float>(-0.5f, 0.5f)(rng);
+  MfccStream s({});
+  s.AcceptWaveform(std::span<const float>(x).first(4000));  // warm-up
+  const long before = g_allocations.load();
+  for (std::size_t at = 4000; at + 160 <= x.size(); at += 160) s.AcceptWaveform(std::span<const float>(x).subspan(at, 160));
+  s.AcceptWaveform(std::span<const float>(x).first(1));
+  s.InputFinished(7);
+  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_GT(s.end_frame(), 90);
+}
+
+TEST(RealtimeAllocation, FeatureFramesAllocateNothing) {
+  const auto& inv = test::DefaultInventory();
+  FeatureConfig c;  // X = [C, S]
+  FeatureStream fs(c, inv.size(), inv.silence());
+  std::vector<float> chunk(320, 0.01f);
+  std::vector<float> row(static_cast<std::size_t>(fs.dim()));
+  for (int i = 0; i < 20; ++i) fs.AcceptWaveform(chunk);  // warm-up
+  const long before = g_allocations.load();
+  std::int64_t next = 0;
+  for (int i = 0; i < 500; ++i) {
+    fs.AcceptWaveform(chunk);
+    const Micros t = (20 + i) * 20000;
+    if (i % 5 == 0) fs.PushLabel({t, kUnknownEnd, static_cast<PhoneId>(1 + i % 30)});
+    fs.SetLabelWatermark(t);
+    for (; next < fs.end_frame(); ++next) ASSERT_EQ(fs.ComputeFrame(next, row), FeatureStream::FrameStatus::kOk);
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_GT(next, 400);
+}
+
+}  // namespace
+}  // namespace speechmesh

@@ -1,0 +1,64 @@
+// Helpers shared by the tests: paths of the real data in ../shared/data, the default configuration,
+// temporary directories.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+
+#include "core/phonemes.h"
+
+namespace speechmesh::test {
+
+inline std::string SharedData(const std::string& relative) {
+  return (std::filesystem::path(SPEECHMESH_SHARED_DATA) / relative).string();
+}
+
+// Skips the current test when ../shared/data (or the file) is absent.
+#define SPEECHMESH_REQUIRE_DATA(path)                                                        \
+  do {                                                                                       \
+    if (!std::filesystem::exists(path)) GTEST_SKIP() << "shared data not found: " << (path); \
+  } while (0)
+
+inline const PhonemeInventory& DefaultInventory() {
+  static const PhonemeInventory inv = PhonemeInventory::Load(
+      std::string(SPEECHMESH_CONFIG_DIR) + "/phonemes.toml", std::string(SPEECHMESH_CONFIG_DIR) + "/phone-maps");
+  return inv;
+}
+
+inline PhoneId Ph(const char* name) { return *DefaultInventory().Find(name); }
+
+class TempDir {
+ public:
+  TempDir() {
+    std::random_device rd;
+    path_ = std::filesystem::temp_directory_path() / ("speechmesh-test-" + std::to_string(rd()));
+    std::filesystem::create_directories(path_);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
+  std::string operator/(const std::string& name) const { return (path_ / name).string(); }
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+inline void WriteText(const std::string& path, const std::string& text) {
+  std::ofstream(path, std::ios::binary) << text;
+}
+
+inline std::string ReadText(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace speechmesh::test
