@@ -13,9 +13,7 @@
 namespace speechmesh {
 namespace {
 
-std::string TempNameFor(const std::string& path) {
-  return path + ".tmp." + std::to_string(::getpid());
-}
+std::string TempNameFor(const std::string& path) { return path + ".tmp." + std::to_string(::getpid()); }
 
 void FsyncPath(const std::string& path) {
   int fd = ::open(path.c_str(), O_RDONLY);

@@ -31,15 +31,15 @@ struct Segment {
 
 // "sil m aa s iy p uw sh ae n d sil b ow f ih m sil"
 constexpr Segment kScript[] = {
-    {"sil", Kind::kSilence, 300, 0, 0},  {"m", Kind::kNasal, 80, 250, 1200},
-    {"aa", Kind::kVowel, 180, 730, 1090}, {"s", Kind::kFricative, 120, 5500, 0},
-    {"iy", Kind::kVowel, 160, 270, 2290}, {"p", Kind::kStop, 90, 0, 0},
-    {"uw", Kind::kVowel, 170, 300, 870},  {"sh", Kind::kFricative, 130, 3000, 0},
-    {"ae", Kind::kVowel, 170, 660, 1720}, {"n", Kind::kNasal, 70, 250, 1700},
-    {"d", Kind::kStop, 60, 0, 0},         {"sil", Kind::kSilence, 250, 0, 0},
-    {"b", Kind::kStop, 70, 0, 0},         {"ow", Kind::kVowel, 200, 570, 840},
+    {"sil", Kind::kSilence, 300, 0, 0},    {"m", Kind::kNasal, 80, 250, 1200},
+    {"aa", Kind::kVowel, 180, 730, 1090},  {"s", Kind::kFricative, 120, 5500, 0},
+    {"iy", Kind::kVowel, 160, 270, 2290},  {"p", Kind::kStop, 90, 0, 0},
+    {"uw", Kind::kVowel, 170, 300, 870},   {"sh", Kind::kFricative, 130, 3000, 0},
+    {"ae", Kind::kVowel, 170, 660, 1720},  {"n", Kind::kNasal, 70, 250, 1700},
+    {"d", Kind::kStop, 60, 0, 0},          {"sil", Kind::kSilence, 250, 0, 0},
+    {"b", Kind::kStop, 70, 0, 0},          {"ow", Kind::kVowel, 200, 570, 840},
     {"f", Kind::kFricative, 110, 7000, 0}, {"ih", Kind::kVowel, 140, 390, 1990},
-    {"m", Kind::kNasal, 110, 250, 1300},  {"sil", Kind::kSilence, 300, 0, 0},
+    {"m", Kind::kNasal, 110, 250, 1300},   {"sil", Kind::kSilence, 300, 0, 0},
 };
 
 double Resonance(double f, double centre, double bandwidth) {

@@ -1,10 +1,11 @@
 #include "core/feature_config.h"
 
+#include <toml++/toml.h>
+
 #include <charconv>
 #include <cmath>
 #include <functional>
 #include <sstream>
-#include <toml++/toml.h>
 
 #include "core/error.h"
 
@@ -25,7 +26,9 @@ Binding Number(std::string key, std::string doc, double min, double max, T Featu
   using V = std::remove_reference_t<decltype(std::declval<T>().*field)>;
   Binding b;
   b.spec = {std::move(key), std::is_integral_v<V> ? "int" : "float", std::move(doc), min, max, {}};
-  b.get_number = [section, field](const FeatureConfig& c) { return static_cast<double>((c.*section).*field); };
+  b.get_number = [section, field](const FeatureConfig& c) {
+    return static_cast<double>((c.*section).*field);
+  };
   b.set_number = [section, field](FeatureConfig& c, double v) { (c.*section).*field = static_cast<V>(v); };
   return b;
 }
@@ -35,36 +38,42 @@ const std::vector<Binding>& Bindings() {
     std::vector<Binding> b;
     b.push_back(Number("mfcc.sample_rate", "model sample rate in Hz; audio is resampled to it", 1000, 384000,
                        &FeatureConfig::mfcc, &MfccConfig::sample_rate));
-    b.push_back(Number("mfcc.preemphasis", "pre-emphasis y[n] = x[n] - a x[n-1] over the whole signal", 0.0, 0.999,
-                       &FeatureConfig::mfcc, &MfccConfig::preemphasis));
+    b.push_back(Number("mfcc.preemphasis", "pre-emphasis y[n] = x[n] - a x[n-1] over the whole signal", 0.0,
+                       0.999, &FeatureConfig::mfcc, &MfccConfig::preemphasis));
     b.push_back(Number("mfcc.window_ms", "analysis window length (symmetric Hamming)", 1.0, 1000.0,
                        &FeatureConfig::mfcc, &MfccConfig::window_ms));
-    b.push_back(Number("mfcc.hop_ms", "hop between MFCC frames, also the visual frame period (20 ms = 50 fps)",
-                       1.0, 1000.0, &FeatureConfig::mfcc, &MfccConfig::hop_ms));
+    b.push_back(Number("mfcc.hop_ms",
+                       "hop between MFCC frames, also the visual frame period (20 ms = 50 fps)", 1.0, 1000.0,
+                       &FeatureConfig::mfcc, &MfccConfig::hop_ms));
     b.push_back(Number("mfcc.fft_size", "FFT length; the window is zero-padded to it (even, >= window)", 16,
                        1 << 20, &FeatureConfig::mfcc, &MfccConfig::fft_size));
     b.push_back(Number("mfcc.num_filters", "triangular filters evenly spaced on the HTK mel scale", 1, 512,
                        &FeatureConfig::mfcc, &MfccConfig::num_filters));
     b.push_back(Number("mfcc.low_hz", "lowest filter edge in Hz", 0.0, 192000.0, &FeatureConfig::mfcc,
                        &MfccConfig::low_hz));
-    b.push_back(Number("mfcc.high_hz", "highest filter edge in Hz; 0 means the Nyquist frequency", 0.0, 192000.0,
-                       &FeatureConfig::mfcc, &MfccConfig::high_hz));
-    b.push_back(Number("mfcc.log_floor", "floor applied to filter energies before the natural log", 1e-30, 1.0,
-                       &FeatureConfig::mfcc, &MfccConfig::log_floor));
-    b.push_back(Number("mfcc.num_ceps", "cepstral coefficients kept (c0 included), after an orthonormal DCT-II",
-                       1, 512, &FeatureConfig::mfcc, &MfccConfig::num_ceps));
+    b.push_back(Number("mfcc.high_hz", "highest filter edge in Hz; 0 means the Nyquist frequency", 0.0,
+                       192000.0, &FeatureConfig::mfcc, &MfccConfig::high_hz));
+    b.push_back(Number("mfcc.log_floor", "floor applied to filter energies before the natural log", 1e-30,
+                       1.0, &FeatureConfig::mfcc, &MfccConfig::log_floor));
+    b.push_back(Number("mfcc.num_ceps",
+                       "cepstral coefficients kept (c0 included), after an orthonormal DCT-II", 1, 512,
+                       &FeatureConfig::mfcc, &MfccConfig::num_ceps));
     b.push_back(Number("context.past_ms", "context window extent before the frame time", 0.0, 5000.0,
                        &FeatureConfig::context, &ContextConfig::past_ms));
     b.push_back(Number("context.future_ms",
-                       "context window extent after the frame time; the audio look-ahead follows from it", 0.0,
-                       5000.0, &FeatureConfig::context, &ContextConfig::future_ms));
+                       "context window extent after the frame time; the audio look-ahead follows from it",
+                       0.0, 5000.0, &FeatureConfig::context, &ContextConfig::future_ms));
     b.push_back(Number("spv.extra_ms", "J: added to each phoneme's duration to form its SPV window", 0.0,
                        10000.0, &FeatureConfig::spv, &SpvConfig::extra_ms));
-    b.push_back(Number("spv.sigma", "Gaussian width of the SPV window, relative to its half length", 0.01, 10.0,
-                       &FeatureConfig::spv, &SpvConfig::sigma));
+    b.push_back(Number("spv.sigma", "Gaussian width of the SPV window, relative to its half length", 0.01,
+                       10.0, &FeatureConfig::spv, &SpvConfig::sigma));
     Binding set;
-    set.spec = {"features.set", "string", "feature set: x = [C, S], c = MFCC context C, p = one-hot labels P, s = S",
-                0, 0, {"x", "c", "p", "s"}};
+    set.spec = {"features.set",
+                "string",
+                "feature set: x = [C, S], c = MFCC context C, p = one-hot labels P, s = S",
+                0,
+                0,
+                {"x", "c", "p", "s"}};
     set.get_string = [](const FeatureConfig& c) { return std::string(FeatureSetName(c.set)); };
     set.set_string = [](FeatureConfig& c, const std::string& v) { c.set = ParseFeatureSet(v); };
     b.push_back(std::move(set));
@@ -83,8 +92,8 @@ const Binding* FindBinding(std::string_view key) {
 void SetNumber(const Binding& b, double v, const std::string& where, FeatureConfig* config) {
   if (!std::isfinite(v) || v < b.spec.min || v > b.spec.max) {
     std::ostringstream msg;
-    msg << where << "'" << b.spec.key << "' = " << v << " is out of range [" << b.spec.min << ", " << b.spec.max
-        << "]";
+    msg << where << "'" << b.spec.key << "' = " << v << " is out of range [" << b.spec.min << ", "
+        << b.spec.max << "]";
     throw Error(msg.str());
   }
   if (b.spec.type == "int" && v != std::floor(v)) {

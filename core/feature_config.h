@@ -14,7 +14,7 @@
 namespace speechmesh {
 
 struct ConfigKey {
-  std::string key;  // "mfcc.hop_ms"
+  std::string key;   // "mfcc.hop_ms"
   std::string type;  // "int", "float", "string"
   std::string doc;
   double min = 0.0;

@@ -144,8 +144,8 @@ FeatureStream::FeatureStream(const FeatureConfig& config, int num_phones, PhoneI
   config_.Validate();
   const Micros hop_samples_us = static_cast<Micros>(config.mfcc.hop_samples()) * kMicrosPerSecond;
   if (hop_samples_us != hop_us_ * config.mfcc.sample_rate) {
-    throw Error("mfcc.hop_ms: " + std::to_string(config.mfcc.hop_ms) + " ms is not a whole number of samples at " +
-                std::to_string(config.mfcc.sample_rate) + " Hz");
+    throw Error("mfcc.hop_ms: " + std::to_string(config.mfcc.hop_ms) +
+                " ms is not a whole number of samples at " + std::to_string(config.mfcc.sample_rate) + " Hz");
   }
 }
 
@@ -215,7 +215,8 @@ FeatureStream::FrameStatus FeatureStream::ComputeFrame(std::int64_t k, std::span
 FeatureMatrix ComputeFeatures(std::span<const float> audio, const LabelSequence* labels,
                               const FeatureConfig& config, const PhonemeInventory& inventory) {
   if (NeedsLabels(config.set) && labels == nullptr) {
-    throw Error("features: feature set '" + std::string(FeatureSetName(config.set)) + "' needs phoneme labels");
+    throw Error("features: feature set '" + std::string(FeatureSetName(config.set)) +
+                "' needs phoneme labels");
   }
   FeatureStream fs(config, inventory.size(), inventory.silence());
   const std::int64_t total = 1 + static_cast<std::int64_t>(audio.size()) / config.mfcc.hop_samples();
@@ -263,7 +264,8 @@ FeatureMatrix ComputeFeatures(std::span<const float> audio, const LabelSequence*
     push_labels();
     drain();
     if (next_frame == frames_before && next_label == labels_before) {
-      throw Error("features: stalled at frame " + std::to_string(next_frame) + " of " + std::to_string(total));
+      throw Error("features: stalled at frame " + std::to_string(next_frame) + " of " +
+                  std::to_string(total));
     }
   }
   return out;

@@ -110,11 +110,13 @@ std::vector<RawInterval> ParseTimedLines(std::string_view text, const std::strin
     double start = 0.0;
     double end = 0.0;
     if (htk && (!IsInteger(f[0]) || !IsInteger(f[1]))) {
-      Fail(source, line_no, "HTK label times must be integers in 100 ns units, got '" + std::string(f[0]) + " " +
-                                std::string(f[1]) + "'");
+      Fail(source, line_no,
+           "HTK label times must be integers in 100 ns units, got '" + std::string(f[0]) + " " +
+               std::string(f[1]) + "'");
     }
     if (!ParseDouble(f[0], &start) || !ParseDouble(f[1], &end)) {
-      Fail(source, line_no, "times '" + std::string(f[0]) + "' and '" + std::string(f[1]) + "' are not numbers");
+      Fail(source, line_no,
+           "times '" + std::string(f[0]) + "' and '" + std::string(f[1]) + "' are not numbers");
     }
     if (htk) {
       start *= 1e-7;
@@ -223,7 +225,8 @@ std::vector<Token> LexTextGrid(std::string_view text, const std::string& source)
         continue;
       }
       double v = 0.0;
-      if ((std::isdigit(static_cast<unsigned char>(word.front())) || word.front() == '-' || word.front() == '.') &&
+      if ((std::isdigit(static_cast<unsigned char>(word.front())) || word.front() == '-' ||
+           word.front() == '.') &&
           ParseDouble(word, &v)) {
         tokens.push_back({Token::kNumber, std::string(word), v, line});
       }
@@ -241,8 +244,9 @@ class TokenReader {
       Fail(source_, t_.empty() ? 0 : t_.back().line, std::string("TextGrid ends early, expected ") + what);
     }
     const Token& tok = t_[at_++];
-    if (tok.kind != kind) Fail(source_, tok.line, std::string("malformed TextGrid: expected ") + what + ", got '" +
-                                                      tok.text + "'");
+    if (tok.kind != kind)
+      Fail(source_, tok.line,
+           std::string("malformed TextGrid: expected ") + what + ", got '" + tok.text + "'");
     return tok;
   }
   double Number(const char* what) { return Next(Token::kNumber, what).number; }
@@ -264,9 +268,11 @@ class TokenReader {
   std::size_t at_ = 0;
 };
 
-std::vector<RawInterval> ParseTextGrid(std::string_view text, const std::string& source, const std::string& tier) {
+std::vector<RawInterval> ParseTextGrid(std::string_view text, const std::string& source,
+                                       const std::string& tier) {
   std::string converted;
-  if (text.size() >= 2 && static_cast<unsigned char>(text[0]) == 0xFF && static_cast<unsigned char>(text[1]) == 0xFE) {
+  if (text.size() >= 2 && static_cast<unsigned char>(text[0]) == 0xFF &&
+      static_cast<unsigned char>(text[1]) == 0xFE) {
     converted = Utf16ToUtf8(text, false);
     text = converted;
   } else if (text.size() >= 2 && static_cast<unsigned char>(text[0]) == 0xFE &&
@@ -317,8 +323,8 @@ std::vector<RawInterval> ParseTextGrid(std::string_view text, const std::string&
           const double b = r.Number("interval xmax");
           std::string s = r.String("interval text");
           if (chosen) {
-            out.push_back({a, b, std::move(s), line,
-                           "tier '" + name + "', interval " + std::to_string(k + 1)});
+            out.push_back(
+                {a, b, std::move(s), line, "tier '" + name + "', interval " + std::to_string(k + 1)});
           }
         } else {
           r.Number("point time");
@@ -331,8 +337,9 @@ std::vector<RawInterval> ParseTextGrid(std::string_view text, const std::string&
   std::string list;
   for (const auto& n : names) list += (list.empty() ? "" : ", ") + ("'" + n + "'");
   if (tier.empty()) {
-    Fail(source, 0, "no interval tier whose name contains 'phon' (tiers: " + (list.empty() ? "none" : list) +
-                        "); choose one by name");
+    Fail(source, 0,
+         "no interval tier whose name contains 'phon' (tiers: " + (list.empty() ? "none" : list) +
+             "); choose one by name");
   }
   Fail(source, 0, "no interval tier named '" + tier + "' (tiers: " + (list.empty() ? "none" : list) + ")");
 }
@@ -396,7 +403,8 @@ std::string Location(const RawInterval& r) {
 
 // Splits a symbol that is a concatenation of known symbols ("PT" in a real TextGrid) into them, longest
 // match first. Empty if it is not one.
-std::vector<PhoneId> SplitCompound(std::string_view symbol, const PhonemeInventory& inventory, const SymbolSet* set) {
+std::vector<PhoneId> SplitCompound(std::string_view symbol, const PhonemeInventory& inventory,
+                                   const SymbolSet* set) {
   std::vector<PhoneId> parts;
   std::size_t at = 0;
   while (at < symbol.size()) {
@@ -425,7 +433,8 @@ LabelFormat ParseLabelFormat(std::string_view name) {
   if (n == "plain" || n == "txt") return LabelFormat::kPlain;
   if (n == "textgrid" || n == "praat") return LabelFormat::kTextGrid;
   if (n == "json") return LabelFormat::kJson;
-  throw Error("unknown label format '" + std::string(name) + "' (expected auto, htk, plain, textgrid or json)");
+  throw Error("unknown label format '" + std::string(name) +
+              "' (expected auto, htk, plain, textgrid or json)");
 }
 
 std::string_view LabelFormatName(LabelFormat format) {
@@ -445,7 +454,8 @@ std::string_view LabelFormatName(LabelFormat format) {
 }
 
 LabelFormat DetectLabelFormat(std::string_view text) {
-  if (text.size() >= 2 && (static_cast<unsigned char>(text[0]) == 0xFF || static_cast<unsigned char>(text[0]) == 0xFE)) {
+  if (text.size() >= 2 &&
+      (static_cast<unsigned char>(text[0]) == 0xFF || static_cast<unsigned char>(text[0]) == 0xFE)) {
     return LabelFormat::kTextGrid;  // UTF-16 with a byte order mark: only Praat writes that
   }
   if (text.substr(0, std::min<std::size_t>(text.size(), 256)).find("ooTextFile") != std::string_view::npos) {
@@ -502,7 +512,8 @@ LabelSequence ParseLabels(std::string_view text, const std::string& source, cons
   const SymbolSet* set = nullptr;
   if (!options.symbol_set.empty()) {
     set = inventory.FindSet(options.symbol_set);
-    if (set == nullptr) throw Error("labels '" + source + "': unknown symbol set '" + options.symbol_set + "'");
+    if (set == nullptr)
+      throw Error("labels '" + source + "': unknown symbol set '" + options.symbol_set + "'");
   } else {
     std::vector<std::string> symbols;
     for (const auto& r : raw) symbols.push_back(r.symbol);
@@ -517,17 +528,19 @@ LabelSequence ParseLabels(std::string_view text, const std::string& source, cons
     const Micros start = SecondsToMicros(r.start);
     const Micros end = SecondsToMicros(r.end);
     if (end < start) {
-      FailAt(source, r, "negative duration: '" + r.symbol + "' ends at " + std::to_string(r.end) +
-                            " s before it starts at " + std::to_string(r.start) + " s");
+      FailAt(source, r,
+             "negative duration: '" + r.symbol + "' ends at " + std::to_string(r.end) +
+                 " s before it starts at " + std::to_string(r.start) + " s");
     }
     if (i > 0 && start < raw[i - 1].start * 1e6 - 0.5) {
-      FailAt(source, r, "labels are not sorted: '" + r.symbol + "' starts at " + std::to_string(r.start) +
-                            " s, before the previous label");
+      FailAt(source, r,
+             "labels are not sorted: '" + r.symbol + "' starts at " + std::to_string(r.start) +
+                 " s, before the previous label");
     }
     if (start < prev_end) {
-      FailAt(source, r, "overlapping labels: '" + r.symbol + "' starts at " + std::to_string(r.start) +
-                            " s, before the previous label ends at " + std::to_string(MicrosToSeconds(prev_end)) +
-                            " s");
+      FailAt(source, r,
+             "overlapping labels: '" + r.symbol + "' starts at " + std::to_string(r.start) +
+                 " s, before the previous label ends at " + std::to_string(MicrosToSeconds(prev_end)) + " s");
     }
     if (start > prev_end) {
       seq.labels.push_back({prev_end, start, inventory.silence(), "", 0});  // fill the gap with silence
@@ -574,7 +587,8 @@ std::string FormatPlainLabels(const LabelSequence& labels, const PhonemeInventor
   out.setf(std::ios::fixed);
   out.precision(6);
   for (const auto& l : labels.labels) {
-    out << MicrosToSeconds(l.start) << ' ' << MicrosToSeconds(l.end) << ' ' << inventory.Name(l.phone) << '\n';
+    out << MicrosToSeconds(l.start) << ' ' << MicrosToSeconds(l.end) << ' ' << inventory.Name(l.phone)
+        << '\n';
   }
   return out.str();
 }

@@ -44,7 +44,7 @@ struct PhoneLabel {
 
 struct LabelSequence {
   std::vector<PhoneLabel> labels;
-  std::string source;      // file name
+  std::string source;  // file name
   LabelFormat format = LabelFormat::kAuto;
   std::string symbol_set;  // the set the symbols were mapped through
   std::vector<std::string> warnings;

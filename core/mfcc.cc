@@ -76,7 +76,8 @@ MfccComputer::MfccComputer(const MfccConfig& config) : config_(config), fft_(std
   const double mel_lo = HzToMel(config_.low_hz);
   const double mel_hi = HzToMel(config_.upper_hz());
   std::vector<double> edges(static_cast<std::size_t>(nf + 2));
-  for (int i = 0; i < nf + 2; ++i) edges[static_cast<std::size_t>(i)] = mel_lo + (mel_hi - mel_lo) * i / (nf + 1);
+  for (int i = 0; i < nf + 2; ++i)
+    edges[static_cast<std::size_t>(i)] = mel_lo + (mel_hi - mel_lo) * i / (nf + 1);
   filter_first_.resize(static_cast<std::size_t>(nf));
   filter_len_.resize(static_cast<std::size_t>(nf));
   filter_offset_.resize(static_cast<std::size_t>(nf));
@@ -272,8 +273,8 @@ std::int64_t MfccStream::oldest_retained_frame() const {
 std::span<const float> MfccStream::Frame(std::int64_t j) const {
   if (j < oldest_retained_frame() || j >= end_frame()) {
     throw std::out_of_range("mfcc stream: frame " + std::to_string(j) + " is not retained (have " +
-                            std::to_string(oldest_retained_frame()) + " .. " + std::to_string(end_frame() - 1) +
-                            ")");
+                            std::to_string(oldest_retained_frame()) + " .. " +
+                            std::to_string(end_frame() - 1) + ")");
   }
   const auto slot = static_cast<std::size_t>((j - first_frame_) % static_cast<std::int64_t>(retain_));
   const auto dim = static_cast<std::size_t>(config_.num_ceps);

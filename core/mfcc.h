@@ -88,7 +88,8 @@ class MfccComputer {
 // construction.
 class MfccStream {
  public:
-  explicit MfccStream(const MfccConfig& config, std::int64_t first_frame = 0, std::size_t retain_frames = 512);
+  explicit MfccStream(const MfccConfig& config, std::int64_t first_frame = 0,
+                      std::size_t retain_frames = 512);
 
   void AcceptWaveform(std::span<const float> samples);
   // Pads with zeros so that the last frame, index floor(samples / hop), and `extra_frames` beyond it (on
@@ -119,10 +120,10 @@ class MfccStream {
   std::int64_t first_frame_;
   std::size_t retain_;
   int window_, hop_;
-  std::vector<float> ring_;       // last `window_` samples of the padded, pre-emphasised signal
-  std::vector<float> frame_buf_;  // one window, unrolled from the ring
-  std::vector<float> emph_buf_;   // pre-emphasis scratch
-  std::vector<float> frames_;     // retain_ x num_ceps
+  std::vector<float> ring_;        // last `window_` samples of the padded, pre-emphasised signal
+  std::vector<float> frame_buf_;   // one window, unrolled from the ring
+  std::vector<float> emph_buf_;    // pre-emphasis scratch
+  std::vector<float> frames_;      // retain_ x num_ceps
   std::int64_t padded_total_ = 0;  // samples of the padded signal written so far
   std::int64_t frames_done_ = 0;
   std::int64_t samples_accepted_ = 0;

@@ -1,10 +1,11 @@
 #include "core/phonemes.h"
 
+#include <toml++/toml.h>
+
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
-#include <toml++/toml.h>
 
 #include "core/error.h"
 
@@ -40,7 +41,8 @@ std::string StripIpaMarks(std::string_view s) {
   std::string out(s);
   for (const char* m : kMarks) {
     const std::string mark(m);
-    for (std::size_t at = out.find(mark); at != std::string::npos; at = out.find(mark)) out.erase(at, mark.size());
+    for (std::size_t at = out.find(mark); at != std::string::npos; at = out.find(mark))
+      out.erase(at, mark.size());
   }
   return out;
 }
@@ -55,7 +57,8 @@ std::string NormaliseKey(std::string_view symbol, const SymbolSet& set) {
 
 std::vector<std::string> StringArray(const toml::table& t, std::string_view key, const std::string& path) {
   const toml::array* arr = t[key].as_array();
-  if (arr == nullptr) throw Error("phoneme inventory '" + path + "': '" + std::string(key) + "' must be an array");
+  if (arr == nullptr)
+    throw Error("phoneme inventory '" + path + "': '" + std::string(key) + "' must be an array");
   std::vector<std::string> out;
   for (const auto& v : *arr) {
     auto s = v.value<std::string>();
@@ -76,8 +79,8 @@ std::string AsciiLower(std::string_view s) {
 }
 
 PhonemeInventory::PhonemeInventory(std::string name, std::vector<std::string> names, std::string silence,
-                                   std::vector<std::string> silence_symbols, std::vector<std::string> bilabials,
-                                   std::vector<SymbolSet> sets)
+                                   std::vector<std::string> silence_symbols,
+                                   std::vector<std::string> bilabials, std::vector<SymbolSet> sets)
     : name_(std::move(name)), names_(std::move(names)), sets_(std::move(sets)) {
   if (names_.empty()) throw Error("phoneme inventory '" + name_ + "': no phonemes");
   for (std::size_t i = 0; i < names_.size(); ++i) {
@@ -88,7 +91,8 @@ PhonemeInventory::PhonemeInventory(std::string name, std::vector<std::string> na
     }
   }
   auto sil = Find(silence);
-  if (!sil) throw Error("phoneme inventory '" + name_ + "': silence '" + silence + "' is not a phoneme of it");
+  if (!sil)
+    throw Error("phoneme inventory '" + name_ + "': silence '" + silence + "' is not a phoneme of it");
   silence_ = *sil;
   for (const auto& s : silence_symbols) silence_symbols_.push_back(AsciiLower(s));
   bilabial_.assign(names_.size(), false);
@@ -178,8 +182,8 @@ PhonemeInventory PhonemeInventory::Load(const std::string& inventory_toml, const
     }
   }
   try {
-    return PhonemeInventory(name, std::move(names), *silence, std::move(silence_symbols), std::move(bilabials),
-                            std::move(sets));
+    return PhonemeInventory(name, std::move(names), *silence, std::move(silence_symbols),
+                            std::move(bilabials), std::move(sets));
   } catch (const Error& e) {
     throw Error("'" + inventory_toml + "': " + e.what());
   }

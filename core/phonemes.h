@@ -23,8 +23,8 @@ using PhoneId = int;
 struct SymbolSet {
   std::string name;
   bool case_sensitive = true;
-  bool strip_stress_digits = false;  // ARPAbet: AA1 -> AA
-  bool strip_ipa_marks = false;      // IPA: drop ˈ ˌ ː ˑ and tie bars before lookup
+  bool strip_stress_digits = false;                 // ARPAbet: AA1 -> AA
+  bool strip_ipa_marks = false;                     // IPA: drop ˈ ˌ ː ˑ and tie bars before lookup
   std::map<std::string, std::string> to_inventory;  // symbol -> inventory phoneme name
 };
 

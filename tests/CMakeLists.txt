@@ -25,3 +25,14 @@ speechmesh_test(config_test config_test.cc)
 speechmesh_test(cli_test cli_test.cc)
 # Counts heap allocations with a replaced operator new: its own binary so no other test is affected.
 speechmesh_test(realtime_alloc_test realtime_alloc_test.cc)
+
+# The code is formatted with the repository's .clang-format.
+find_program(CLANG_FORMAT clang-format)
+if(CLANG_FORMAT)
+  file(GLOB_RECURSE SPEECHMESH_SOURCES CONFIGURE_DEPENDS
+       ${PROJECT_SOURCE_DIR}/core/*.h ${PROJECT_SOURCE_DIR}/core/*.cc
+       ${PROJECT_SOURCE_DIR}/tools/*.h ${PROJECT_SOURCE_DIR}/tools/*.cc
+       ${PROJECT_SOURCE_DIR}/tests/*.h ${PROJECT_SOURCE_DIR}/tests/*.cc
+       ${PROJECT_SOURCE_DIR}/bench/*.cc)
+  add_test(NAME clang_format COMMAND ${CLANG_FORMAT} --dry-run --Werror ${SPEECHMESH_SOURCES})
+endif()

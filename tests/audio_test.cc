@@ -71,7 +71,8 @@ TEST(Audio, WavStereoIsMixedDownToTheMeanOfItsChannels) {
   EXPECT_EQ(a.sample_rate, 16000);
   EXPECT_EQ(a.source_channels, 2);
   ASSERT_EQ(a.samples.size(), 8000u);
-  for (std::size_t i = 0; i < 8000; i += 97) EXPECT_NEAR(a.samples[i], 0.5f * (x[2 * i] + x[2 * i + 1]), 1e-6f);
+  for (std::size_t i = 0; i < 8000; i += 97)
+    EXPECT_NEAR(a.samples[i], 0.5f * (x[2 * i] + x[2 * i + 1]), 1e-6f);
 }
 
 TEST(Audio, FlacAndOggReadLikeTheWav) {
@@ -84,7 +85,8 @@ TEST(Audio, FlacAndOggReadLikeTheWav) {
   const Audio flac = ReadAudioFile(dir / "a.flac");
   const Audio ogg = ReadAudioFile(dir / "a.ogg");
   ASSERT_EQ(wav.samples.size(), flac.samples.size());
-  for (std::size_t i = 0; i < wav.samples.size(); ++i) ASSERT_EQ(wav.samples[i], flac.samples[i]) << i;  // lossless
+  for (std::size_t i = 0; i < wav.samples.size(); ++i)
+    ASSERT_EQ(wav.samples[i], flac.samples[i]) << i;  // lossless
   EXPECT_NE(flac.source_format.find("FLAC"), std::string::npos) << flac.source_format;
   EXPECT_NE(ogg.source_format.find("OGG"), std::string::npos) << ogg.source_format;
   // Vorbis is lossy: the same tones, not the same samples.
@@ -100,7 +102,8 @@ TEST(Audio, FlacAndOggReadLikeTheWav) {
 TEST(Audio, ResamplesTo16kKeepingFrequencyAndDuration) {
   test::TempDir dir;
   std::vector<float> x(44100);
-  for (std::size_t i = 0; i < x.size(); ++i) x[i] = static_cast<float>(0.5 * std::sin(2 * std::numbers::pi * 1000.0 * i / 44100.0));
+  for (std::size_t i = 0; i < x.size(); ++i)
+    x[i] = static_cast<float>(0.5 * std::sin(2 * std::numbers::pi * 1000.0 * i / 44100.0));
   WriteWithSndfile(dir / "t.wav", x, 1, 44100, SF_FORMAT_WAV | SF_FORMAT_PCM_16);
   const Audio a = ReadAudioFile(dir / "t.wav");
   EXPECT_EQ(a.source_rate, 44100);
@@ -172,7 +175,8 @@ TEST(Audio, ErrorsNameTheFileAndTheProblem) {
   ExpectErrorMentions([&] { ReadAudioFile(dir / "notes.wav"); }, {"notes.wav", "unsupported"});
   WriteWithSndfile(dir / "empty.wav", {}, 1, 16000, SF_FORMAT_WAV | SF_FORMAT_PCM_16);
   ExpectErrorMentions([&] { ReadAudioFile(dir / "empty.wav"); }, {"empty.wav", "no audio samples"});
-  WriteWithSndfile(dir / "short.wav", std::vector<float>(100, 0.1f), 1, 16000, SF_FORMAT_WAV | SF_FORMAT_PCM_16);
+  WriteWithSndfile(dir / "short.wav", std::vector<float>(100, 0.1f), 1, 16000,
+                   SF_FORMAT_WAV | SF_FORMAT_PCM_16);
   AudioReadOptions o;
   o.min_samples = 640;
   ExpectErrorMentions([&] { ReadAudioFile(dir / "short.wav", o); }, {"short.wav", "too short", "640"});
@@ -183,7 +187,8 @@ TEST(Audio, ErrorsNameTheFileAndTheProblem) {
   test::WriteText(dir / "odd.raw", "abc");
   ExpectErrorMentions([&] { ReadAudioFile(dir / "odd.raw", o); }, {"odd.raw", "whole number"});
   if (::geteuid() != 0) {  // root reads everything
-    WriteWithSndfile(dir / "locked.wav", std::vector<float>(1000, 0.1f), 1, 16000, SF_FORMAT_WAV | SF_FORMAT_PCM_16);
+    WriteWithSndfile(dir / "locked.wav", std::vector<float>(1000, 0.1f), 1, 16000,
+                     SF_FORMAT_WAV | SF_FORMAT_PCM_16);
     ::chmod((dir / "locked.wav").c_str(), 0);
     ExpectErrorMentions([&] { ReadAudioFile(dir / "locked.wav"); }, {"locked.wav", "cannot be read"});
   }

@@ -87,7 +87,8 @@ TEST(Cli, XAndSpvWithTextGridLabels) {
   const std::string tg = test::SharedData("praat-textgrids/bobby_phones.TextGrid");
   SPEECHMESH_REQUIRE_DATA(wav);
   test::TempDir dir;
-  CmdResult r = Speechmesh("features --audio " + wav + " --labels " + tg + " --what spv --out " + (dir / "s.csv"));
+  CmdResult r =
+      Speechmesh("features --audio " + wav + " --labels " + tg + " --what spv --out " + (dir / "s.csv"));
   ASSERT_EQ(r.status, 0) << r.out;
   auto rows = ReadCsv(dir / "s.csv");
   ASSERT_EQ(rows[0].size(), 41u);
@@ -100,8 +101,8 @@ TEST(Cli, XAndSpvWithTextGridLabels) {
   EXPECT_NE(r.out.find("look-ahead: audio 160 ms, labels 140 ms"), std::string::npos) << r.out;
   rows = ReadCsv(dir / "x.csv");
   EXPECT_EQ(rows[0].size(), 1u + 195u + 40u);
-  r = Speechmesh("features --audio " + wav + " --labels " + tg + " --what p --set context.future_ms=0 --out " +
-                 (dir / "p.csv"));
+  r = Speechmesh("features --audio " + wav + " --labels " + tg +
+                 " --what p --set context.future_ms=0 --out " + (dir / "p.csv"));
   ASSERT_EQ(r.status, 0) << r.out;
   rows = ReadCsv(dir / "p.csv");
   // Past 160 ms and no future: the offsets of C, -140 .. -20 ms, seven of them.
@@ -122,7 +123,8 @@ TEST(Cli, ErrorsGoToStderrWithNonZeroStatus) {
   EXPECT_NE(r.out.find("needs phoneme labels"), std::string::npos) << r.out;
   r = Speechmesh("features --audio " + (dir / "demo.wav") + " --what q --out " + (dir / "x.csv"));
   EXPECT_NE(r.status, 0);
-  r = Speechmesh("features --audio " + (dir / "demo.wav") + " --what mfcc --set mfcc.num_ceps=99 --out " + (dir / "x.csv"));
+  r = Speechmesh("features --audio " + (dir / "demo.wav") + " --what mfcc --set mfcc.num_ceps=99 --out " +
+                 (dir / "x.csv"));
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.out.find("mfcc.num_ceps"), std::string::npos) << r.out;
   EXPECT_FALSE(std::filesystem::exists(dir / "x.csv"));
@@ -132,7 +134,8 @@ TEST(Cli, DemoThenFeaturesOnTheBuiltInUtterance) {
   test::TempDir dir;
   CmdResult r = Speechmesh("demo --out " + dir.path().string());
   ASSERT_EQ(r.status, 0) << r.out;
-  r = Speechmesh("features --audio " + (dir / "demo.wav") + " --labels " + (dir / "demo.lab") + " --out " + (dir / "x.csv"));
+  r = Speechmesh("features --audio " + (dir / "demo.wav") + " --labels " + (dir / "demo.lab") + " --out " +
+                 (dir / "x.csv"));
   ASSERT_EQ(r.status, 0) << r.out;
   const auto rows = ReadCsv(dir / "x.csv");
   const Audio a = ReadAudioFile(dir / "demo.wav");

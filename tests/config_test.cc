@@ -1,8 +1,7 @@
-#include "core/feature_config.h"
-
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "core/feature_config.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {
@@ -50,10 +49,13 @@ TEST(FeatureConfig, PrintedConfigRoundTrips) {
 
 TEST(FeatureConfig, ErrorsNameTheKey) {
   FeatureConfig c;
-  EXPECT_NE(ErrorOf([&] { ApplyFeatureToml("[mfcc]\nhop_sm = 10\n", "a.toml", &c); }).find("unknown key 'mfcc.hop_sm'"),
+  EXPECT_NE(ErrorOf([&] {
+              ApplyFeatureToml("[mfcc]\nhop_sm = 10\n", "a.toml", &c);
+            }).find("unknown key 'mfcc.hop_sm'"),
             std::string::npos);
   std::string err = ErrorOf([&] { ApplyFeatureToml("[mfcc]\n\nnum_filters = 0\n", "a.toml", &c); });
-  EXPECT_NE(err.find("a.toml', line 3: 'mfcc.num_filters' = 0 is out of range [1, 512]"), std::string::npos) << err;
+  EXPECT_NE(err.find("a.toml', line 3: 'mfcc.num_filters' = 0 is out of range [1, 512]"), std::string::npos)
+      << err;
   err = ErrorOf([&] { ApplyFeatureToml("[spv]\nsigma = \"wide\"\n", "a.toml", &c); });
   EXPECT_NE(err.find("'spv.sigma' must be a number"), std::string::npos) << err;
   err = ErrorOf([&] { ApplyFeatureToml("[mfcc\n", "a.toml", &c); });
@@ -75,9 +77,12 @@ TEST(FeatureConfig, SetOverridesOneKey) {
   EXPECT_EQ(c.context.future_ms, 0.0);
   ApplyFeatureSetting("features.set=c", &c);
   EXPECT_EQ(c.set, FeatureSet::kC);
-  EXPECT_NE(ErrorOf([&] { ApplyFeatureSetting("context.future_ms", &c); }).find("expected key=value"), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { ApplyFeatureSetting("mfcc.hop_ms=fast", &c); }).find("is not a number"), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { ApplyFeatureSetting("nope.x=1", &c); }).find("unknown key 'nope.x'"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { ApplyFeatureSetting("context.future_ms", &c); }).find("expected key=value"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { ApplyFeatureSetting("mfcc.hop_ms=fast", &c); }).find("is not a number"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { ApplyFeatureSetting("nope.x=1", &c); }).find("unknown key 'nope.x'"),
+            std::string::npos);
 }
 
 }  // namespace

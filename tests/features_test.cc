@@ -75,7 +75,8 @@ TEST(Features, ContextMatrixHoldsTheNeighbouringMfccFramesOnZeroPadding) {
     for (int i = -7; i <= 7; ++i) {
       const auto ref = test::NaiveMfccAt(y, (k + i) * 320, {});
       for (int cc = 0; cc < 13; ++cc) {
-        EXPECT_NEAR(m(k, (i + 7) * 13 + cc), ref[static_cast<std::size_t>(cc)], 2e-3) << k << " " << i << " " << cc;
+        EXPECT_NEAR(m(k, (i + 7) * 13 + cc), ref[static_cast<std::size_t>(cc)], 2e-3)
+            << k << " " << i << " " << cc;
       }
     }
   }
@@ -120,7 +121,8 @@ TEST(FeatureStream, LiveAudioAndLaggingLabelsGiveTheOfflineFrames) {
       for (; next < fs.end_frame(); ++next) {
         ASSERT_EQ(fs.ComputeFrame(next, row), FeatureStream::FrameStatus::kOk);
         for (Eigen::Index j = 0; j < offline.cols(); ++j) {
-          ASSERT_EQ(row[static_cast<std::size_t>(j)], offline(next, j)) << "set " << FeatureSetName(set) << " frame " << next;
+          ASSERT_EQ(row[static_cast<std::size_t>(j)], offline(next, j))
+              << "set " << FeatureSetName(set) << " frame " << next;
         }
       }
     };

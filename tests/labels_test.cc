@@ -77,8 +77,8 @@ TEST(Labels, HtsStateLabelsMergeIntoTheirPhones) {
     EXPECT_EQ(s.labels[i].start, p.labels[i].start) << i;
     EXPECT_EQ(s.labels[i].end, p.labels[i].end) << i;
   }
-  const auto noaudio = ReadLabelFile(test::SharedData("cmu-arctic/arctic_a0001_phone_align_noaudio.lab"),
-                                     DefaultInventory());
+  const auto noaudio =
+      ReadLabelFile(test::SharedData("cmu-arctic/arctic_a0001_phone_align_noaudio.lab"), DefaultInventory());
   EXPECT_EQ(noaudio.labels.size(), 37u);
   EXPECT_EQ(noaudio.labels[1].phone, Ph("ao"));  // "sil^sil-ao+th=er"
 }
@@ -117,8 +117,10 @@ TEST(Labels, PraatShortTextFormatIpaWithCrlf) {
   const auto s = ReadLabelFile(path, DefaultInventory());
   EXPECT_EQ(s.symbol_set, "ipa");
   ASSERT_EQ(s.labels.size(), 16u);
-  const char* expected[] = {"sil", "m", "ah", "r", "iy", "r", "ow", "l", "d", "th", "ah", "b", "er", "r", "l", "sil"};
-  for (std::size_t i = 0; i < 16; ++i) EXPECT_EQ(DefaultInventory().Name(s.labels[i].phone), expected[i]) << i;
+  const char* expected[] = {"sil", "m",  "ah", "r", "iy", "r", "ow", "l",
+                            "d",   "th", "ah", "b", "er", "r", "l",  "sil"};
+  for (std::size_t i = 0; i < 16; ++i)
+    EXPECT_EQ(DefaultInventory().Name(s.labels[i].phone), expected[i]) << i;
   EXPECT_EQ(s.labels[1].start, 315420);
   EXPECT_EQ(s.end_time(), 1869687);
 }
@@ -130,7 +132,7 @@ TEST(Labels, PraatShortTextFormatSampaTierPhons) {
   EXPECT_EQ(s.symbol_set, "sampa");
   ASSERT_EQ(s.labels.size(), 18u);
   EXPECT_EQ(s.labels[1].phone, Ph("d"));
-  EXPECT_EQ(s.labels[2].phone, Ph("ey"));  // eI
+  EXPECT_EQ(s.labels[2].phone, Ph("ey"));   // eI
   EXPECT_EQ(s.labels[10].phone, Ph("dh"));  // D of "the"
   EXPECT_EQ(s.labels[11].phone, Ph("ah"));  // V
   // Another tier by name: the words are not phonemes.
@@ -153,12 +155,14 @@ TEST(Labels, TextGridWithoutAPhoneTierListsItsTiers) {
   EXPECT_NE(err.find("'word', 'phrase'"), std::string::npos) << err;
   LabelReadOptions o;
   o.tier = "nope";
-  EXPECT_NE(ErrorOf([&] { ReadLabelFile(path, DefaultInventory(), o); }).find("no interval tier named 'nope'"),
-            std::string::npos);
+  EXPECT_NE(
+      ErrorOf([&] { ReadLabelFile(path, DefaultInventory(), o); }).find("no interval tier named 'nope'"),
+      std::string::npos);
 }
 
 TEST(Labels, PocketsphinxJsonPhoneAlignments) {
-  const std::string path = test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0880.phone.json");
+  const std::string path =
+      test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0880.phone.json");
   SPEECHMESH_REQUIRE_DATA(path);
   const auto s = ReadLabelFile(path, DefaultInventory());
   EXPECT_EQ(s.format, LabelFormat::kJson);
@@ -172,7 +176,8 @@ TEST(Labels, PocketsphinxJsonPhoneAlignments) {
   EXPECT_EQ(s.end_time(), 2980000);
   for (const char* id : {"0870", "0890", "0920", "0930"}) {
     const auto other = ReadLabelFile(
-        test::SharedData(std::string("librivox-alignments/sense_and_sensibility_01_austen_64kb-") + id + ".phone.json"),
+        test::SharedData(std::string("librivox-alignments/sense_and_sensibility_01_austen_64kb-") + id +
+                         ".phone.json"),
         DefaultInventory());
     ExpectWellFormed(other);
     EXPECT_GT(other.labels.size(), 30u) << id;
@@ -180,8 +185,10 @@ TEST(Labels, PocketsphinxJsonPhoneAlignments) {
 }
 
 TEST(Labels, WordLevelJsonAndVadLabelsAreRejectedClearly) {
-  const std::string words = test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0880.json");
-  const std::string vad = test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0880.lab");
+  const std::string words =
+      test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0880.json");
+  const std::string vad =
+      test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0880.lab");
   SPEECHMESH_REQUIRE_DATA(words);
   std::string err = ErrorOf([&] { ReadLabelFile(words, DefaultInventory()); });
   EXPECT_NE(err.find("no phone alignment"), std::string::npos) << err;
@@ -199,7 +206,7 @@ TEST(Labels, PlainSecondsWithGapsFilledBySilence) {
   EXPECT_EQ(s.labels[3].phone, Ph("sil"));  // the gap 0.40-0.50
   EXPECT_EQ(s.labels[4].phone, Ph("p"));
   EXPECT_EQ(s.PhoneAt(300000, Ph("sil")), Ph("aa"));
-  EXPECT_EQ(s.PhoneAt(250000, Ph("sil")), Ph("aa"));  // start inclusive
+  EXPECT_EQ(s.PhoneAt(250000, Ph("sil")), Ph("aa"));   // start inclusive
   EXPECT_EQ(s.PhoneAt(600000, Ph("sil")), Ph("sil"));  // end exclusive
 }
 
@@ -237,7 +244,11 @@ TEST(Labels, ErrorsNameFileLineAndSymbol) {
   EXPECT_NE(err.find("no labels"), std::string::npos) << err;
   err = ErrorOf([] { ReadLabelFile("/nonexistent/x.lab", DefaultInventory()); });
   EXPECT_NE(err.find("/nonexistent/x.lab"), std::string::npos) << err;
-  err = ErrorOf([] { Parse("File type = \"ooTextFile\"\nObject class = \"TextGrid\"\n0 1 <exists> 1 \"IntervalTier\" \"phone\" 0 1 2 0 0.5 \"a\"\n"); });
+  err = ErrorOf([] {
+    Parse(
+        "File type = \"ooTextFile\"\nObject class = \"TextGrid\"\n0 1 <exists> 1 \"IntervalTier\" \"phone\" "
+        "0 1 2 0 0.5 \"a\"\n");
+  });
   EXPECT_NE(err.find("TextGrid ends early"), std::string::npos) << err;
   err = ErrorOf([] { Parse("{\"w\": [{\"t\": \"x\", \"w\": [{\"b\": 0.1, \"t\": \"AA\"}]}]}"); });
   EXPECT_NE(err.find("word 1 'x', phone 1: missing number 'd'"), std::string::npos) << err;
@@ -257,7 +268,8 @@ TEST(Labels, LenientModeMapsUnknownSymbolsToSilenceWithAWarning) {
 TEST(Labels, TextGridInUtf16IsRead) {
   // Praat writes UTF-16 when a label needs it: build one from a UTF-8 short-format grid.
   const std::string utf8 =
-      "File type = \"ooTextFile\"\nObject class = \"TextGrid\"\n\n0\n1\n<exists>\n1\n\"IntervalTier\"\n\"phone\"\n0\n1\n2\n"
+      "File type = \"ooTextFile\"\nObject class = "
+      "\"TextGrid\"\n\n0\n1\n<exists>\n1\n\"IntervalTier\"\n\"phone\"\n0\n1\n2\n"
       "0\n0.5\n\"m\"\n0.5\n1\n\"a\"\n";
   std::string utf16 = "\xFF\xFE";
   for (char c : utf8) {

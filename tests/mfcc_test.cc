@@ -28,7 +28,8 @@ std::vector<float> Noise(std::size_t n, unsigned seed, float amp = 0.3f) {
 
 std::vector<float> Tone(std::size_t n, double hz, double rate = 16000.0, double amp = 0.5) {
   std::vector<float> x(n);
-  for (std::size_t i = 0; i < n; ++i) x[i] = static_cast<float>(amp * std::sin(2.0 * std::numbers::pi * hz * i / rate));
+  for (std::size_t i = 0; i < n; ++i)
+    x[i] = static_cast<float>(amp * std::sin(2.0 * std::numbers::pi * hz * i / rate));
   return x;
 }
 
@@ -49,7 +50,8 @@ TEST(Mfcc, MatchesNaiveReferenceOnNoise) {
   double worst = 0.0;
   for (Eigen::Index j = 0; j < m.rows(); ++j) {
     const auto ref = NaiveMfccAt(y, j * 320, {});
-    for (int c = 0; c < 13; ++c) worst = std::max(worst, std::abs(ref[static_cast<std::size_t>(c)] - m(j, c)));
+    for (int c = 0; c < 13; ++c)
+      worst = std::max(worst, std::abs(ref[static_cast<std::size_t>(c)] - m(j, c)));
   }
   // float FFT and float accumulation against a double direct DFT.
   EXPECT_LT(worst, 2e-3);
@@ -69,7 +71,8 @@ TEST(Mfcc, MatchesNaiveReferenceOnRealSpeech) {
   for (Eigen::Index j : frames) {
     const auto ref = NaiveMfccAt(y, j * 320, {});
     for (int c = 0; c < 13; ++c) {
-      EXPECT_NEAR(m(j, c), ref[static_cast<std::size_t>(c)], 2e-3 * std::max(1.0, std::abs(ref[static_cast<std::size_t>(c)])))
+      EXPECT_NEAR(m(j, c), ref[static_cast<std::size_t>(c)],
+                  2e-3 * std::max(1.0, std::abs(ref[static_cast<std::size_t>(c)])))
           << "frame " << j << " coefficient " << c;
     }
   }
@@ -92,7 +95,8 @@ TEST(Mfcc, NonDefaultSettingsMatchNaiveReference) {
   const auto y = NaivePreemphasis(x, 0.9);
   for (Eigen::Index j = 0; j < m.rows(); j += 3) {
     const auto ref = NaiveMfccAt(y, j * 160, p);
-    for (int c = 0; c < 20; ++c) EXPECT_NEAR(m(j, c), ref[static_cast<std::size_t>(c)], 2e-3) << j << "," << c;
+    for (int c = 0; c < 20; ++c)
+      EXPECT_NEAR(m(j, c), ref[static_cast<std::size_t>(c)], 2e-3) << j << "," << c;
   }
 }
 
@@ -154,7 +158,8 @@ TEST(MfccStream, AnyChunkingYieldsTheOfflineFrames) {
     float worst = 0.0f;
     for (Eigen::Index j = 0; j < offline.rows(); ++j) {
       const auto f = s.Frame(j);
-      for (int c = 0; c < 13; ++c) worst = std::max(worst, std::abs(f[static_cast<std::size_t>(c)] - offline(j, c)));
+      for (int c = 0; c < 13; ++c)
+        worst = std::max(worst, std::abs(f[static_cast<std::size_t>(c)] - offline(j, c)));
     }
     EXPECT_LE(worst, 1e-5f) << "chunk " << chunk;
   }
@@ -182,7 +187,8 @@ TEST(MfccStream, NegativeFirstFrameYieldsFramesOnLeadingZeros) {
   for (std::int64_t j : {-7, -2, -1, 0, 3, 9, 12, 16}) {
     const auto ref = NaiveMfccAt(y, j * 320, {});
     const auto f = s.Frame(j);
-    for (int c = 0; c < 13; ++c) EXPECT_NEAR(f[static_cast<std::size_t>(c)], ref[static_cast<std::size_t>(c)], 2e-3) << j;
+    for (int c = 0; c < 13; ++c)
+      EXPECT_NEAR(f[static_cast<std::size_t>(c)], ref[static_cast<std::size_t>(c)], 2e-3) << j;
   }
 }
 

@@ -33,13 +33,14 @@ inline std::vector<double> NaivePreemphasis(const std::vector<float>& x, double 
 
 // The frame centred at sample `centre` of the pre-emphasised signal y (zero outside [0, y.size())).
 // Returns the log mel energies in `log_mel` if given.
-inline std::vector<double> NaiveMfccAt(const std::vector<double>& y, std::int64_t centre, const NaiveMfccParams& p,
-                                       std::vector<double>* log_mel = nullptr) {
+inline std::vector<double> NaiveMfccAt(const std::vector<double>& y, std::int64_t centre,
+                                       const NaiveMfccParams& p, std::vector<double>* log_mel = nullptr) {
   const double pi = std::numbers::pi;
   std::vector<double> frame(static_cast<std::size_t>(p.nfft), 0.0);
   for (int i = 0; i < p.window; ++i) {
     const std::int64_t n = centre - p.window / 2 + i;
-    const double v = (n >= 0 && n < static_cast<std::int64_t>(y.size())) ? y[static_cast<std::size_t>(n)] : 0.0;
+    const double v =
+        (n >= 0 && n < static_cast<std::int64_t>(y.size())) ? y[static_cast<std::size_t>(n)] : 0.0;
     frame[static_cast<std::size_t>(i)] = v * (0.54 - 0.46 * std::cos(2.0 * pi * i / (p.window - 1)));
   }
   const int bins = p.nfft / 2 + 1;
@@ -71,7 +72,8 @@ inline std::vector<double> NaiveMfccAt(const std::vector<double>& y, std::int64_
   std::vector<double> out(static_cast<std::size_t>(p.ceps));
   for (int i = 0; i < p.ceps; ++i) {
     double s = 0.0;
-    for (int j = 0; j < p.filters; ++j) s += lm[static_cast<std::size_t>(j)] * std::cos(pi * i * (j + 0.5) / p.filters);
+    for (int j = 0; j < p.filters; ++j)
+      s += lm[static_cast<std::size_t>(j)] * std::cos(pi * i * (j + 0.5) / p.filters);
     out[static_cast<std::size_t>(i)] = s * std::sqrt((i == 0 ? 1.0 : 2.0) / p.filters);
   }
   if (log_mel) *log_mel = lm;

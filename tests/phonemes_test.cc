@@ -21,9 +21,9 @@ TEST(Inventory, DefaultIsThe39ArpabetPhonemesPlusSilence) {
   const auto& inv = DefaultInventory();
   EXPECT_EQ(inv.size(), 40);
   EXPECT_EQ(inv.Name(inv.silence()), "sil");
-  const char* cmudict[] = {"aa", "ae", "ah", "ao", "aw", "ay", "b",  "ch", "d",  "dh", "eh", "er", "ey",
-                           "f",  "g",  "hh", "ih", "iy", "jh", "k",  "l",  "m",  "n",  "ng", "ow", "oy",
-                           "p",  "r",  "s",  "sh", "t",  "th", "uh", "uw", "v",  "w",  "y",  "z",  "zh"};
+  const char* cmudict[] = {"aa", "ae", "ah", "ao", "aw", "ay", "b",  "ch", "d", "dh", "eh", "er", "ey",
+                           "f",  "g",  "hh", "ih", "iy", "jh", "k",  "l",  "m", "n",  "ng", "ow", "oy",
+                           "p",  "r",  "s",  "sh", "t",  "th", "uh", "uw", "v", "w",  "y",  "z",  "zh"};
   for (const char* p : cmudict) EXPECT_TRUE(inv.Find(p).has_value()) << p;
   for (int id = 0; id < inv.size(); ++id) {
     const std::string& n = inv.Name(id);

@@ -43,7 +43,8 @@ TEST(RealtimeAllocation, MfccStreamAllocatesNothingPerChunk) {
   MfccStream s({});
   s.AcceptWaveform(std::span<const float>(x).first(4000));  // warm-up
   const long before = g_allocations.load();
-  for (std::size_t at = 4000; at + 160 <= x.size(); at += 160) s.AcceptWaveform(std::span<const float>(x).subspan(at, 160));
+  for (std::size_t at = 4000; at + 160 <= x.size(); at += 160)
+    s.AcceptWaveform(std::span<const float>(x).subspan(at, 160));
   s.AcceptWaveform(std::span<const float>(x).first(1));
   s.InputFinished(7);
   EXPECT_EQ(g_allocations.load() - before, 0);
@@ -64,7 +65,8 @@ TEST(RealtimeAllocation, FeatureFramesAllocateNothing) {
     const Micros t = (20 + i) * 20000;
     if (i % 5 == 0) fs.PushLabel({t, kUnknownEnd, static_cast<PhoneId>(1 + i % 30)});
     fs.SetLabelWatermark(t);
-    for (; next < fs.end_frame(); ++next) ASSERT_EQ(fs.ComputeFrame(next, row), FeatureStream::FrameStatus::kOk);
+    for (; next < fs.end_frame(); ++next)
+      ASSERT_EQ(fs.ComputeFrame(next, row), FeatureStream::FrameStatus::kOk);
   }
   EXPECT_EQ(g_allocations.load() - before, 0);
   EXPECT_GT(next, 400);

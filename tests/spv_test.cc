@@ -16,7 +16,8 @@ using test::Ph;
 // The SPV from its definition, in seconds and doubles, looping over every label for every frame.
 std::vector<std::vector<double>> NaiveSpv(const LabelSequence& s, int frames, int phones, double J = 0.28,
                                           double sigma = 0.4) {
-  std::vector<std::vector<double>> out(static_cast<std::size_t>(frames), std::vector<double>(static_cast<std::size_t>(phones), 0.0));
+  std::vector<std::vector<double>> out(static_cast<std::size_t>(frames),
+                                       std::vector<double>(static_cast<std::size_t>(phones), 0.0));
   for (int k = 0; k < frames; ++k) {
     const double t = 0.02 * k;
     for (const auto& l : s.labels) {
@@ -60,10 +61,10 @@ TEST(Spv, HandComputedWindowOfOnePhoneme) {
   s.labels = {{0, 100000, Ph("sil"), "", 0}, {100000, 200000, Ph("aa"), "", 0}};
   const auto m = ComputeSpv(s, 20, SpvConfigOnly(), DefaultInventory());
   const auto aa = static_cast<Eigen::Index>(Ph("aa"));
-  EXPECT_NEAR(m(0, aa), std::exp(-0.5 * std::pow(150.0 / 76.0, 2)), 1e-6);  // t = 0: 150 ms < h from c
-  EXPECT_NEAR(m(7, aa), std::exp(-0.5 * std::pow(10.0 / 76.0, 2)), 1e-6);  // t = 140 ms
+  EXPECT_NEAR(m(0, aa), std::exp(-0.5 * std::pow(150.0 / 76.0, 2)), 1e-6);   // t = 0: 150 ms < h from c
+  EXPECT_NEAR(m(7, aa), std::exp(-0.5 * std::pow(10.0 / 76.0, 2)), 1e-6);    // t = 140 ms
   EXPECT_NEAR(m(17, aa), std::exp(-0.5 * std::pow(190.0 / 76.0, 2)), 1e-6);  // t = 340 ms: the window's edge
-  EXPECT_EQ(m(18, aa), 0.0f);                                             // t = 360 ms: outside
+  EXPECT_EQ(m(18, aa), 0.0f);                                                // t = 360 ms: outside
   // The silence window: [0, 100 ms] -> c = 50, h = 190 ms.
   EXPECT_NEAR(m(0, Ph("sil")), std::exp(-0.5 * std::pow(50.0 / 76.0, 2)), 1e-6);
   for (int p = 0; p < DefaultInventory().size(); ++p) {
@@ -75,14 +76,16 @@ TEST(Spv, HandComputedWindowOfOnePhoneme) {
 
 TEST(Spv, OverlappingWindowsOfOnePhonemeTakeTheMaximum) {
   LabelSequence s;
-  s.labels = {{0, 100000, Ph("m"), "", 0}, {100000, 160000, Ph("aa"), "", 0}, {160000, 260000, Ph("m"), "", 0}};
+  s.labels = {
+      {0, 100000, Ph("m"), "", 0}, {100000, 160000, Ph("aa"), "", 0}, {160000, 260000, Ph("m"), "", 0}};
   const auto m = ComputeSpv(s, 25, SpvConfigOnly(), DefaultInventory());
   const auto ref = NaiveSpv(s, 25, DefaultInventory().size());
   for (int k = 0; k < 25; ++k) {
     const double w1 = SpvWeight(0, 100000, k * 20000, 280000, 0.4);
     const double w2 = SpvWeight(160000, 260000, k * 20000, 280000, 0.4);
     EXPECT_NEAR(m(k, Ph("m")), std::max(w1, w2), 1e-7) << k;
-    EXPECT_NEAR(m(k, Ph("m")), ref[static_cast<std::size_t>(k)][static_cast<std::size_t>(Ph("m"))], 1e-6) << k;
+    EXPECT_NEAR(m(k, Ph("m")), ref[static_cast<std::size_t>(k)][static_cast<std::size_t>(Ph("m"))], 1e-6)
+        << k;
   }
 }
 
@@ -95,7 +98,8 @@ TEST(Spv, MatchesNaiveDefinitionOnRealLabels) {
   const auto ref = NaiveSpv(s, frames, DefaultInventory().size());
   for (int k = 0; k < frames; ++k) {
     for (int p = 0; p < DefaultInventory().size(); ++p) {
-      ASSERT_NEAR(m(k, p), ref[static_cast<std::size_t>(k)][static_cast<std::size_t>(p)], 1e-6) << k << "," << p;
+      ASSERT_NEAR(m(k, p), ref[static_cast<std::size_t>(k)][static_cast<std::size_t>(p)], 1e-6)
+          << k << "," << p;
     }
   }
 }
@@ -113,7 +117,8 @@ TEST(LabelStream, IncrementalEqualsOfflineExactly) {
       for (; next < frames && ls.SpvReady(next * 20000); ++next) {
         ls.Spv(next * 20000, row);
         for (int p = 0; p < DefaultInventory().size(); ++p) {
-          ASSERT_EQ(row[static_cast<std::size_t>(p)], offline(next, p)) << "trial " << trial << " frame " << next;
+          ASSERT_EQ(row[static_cast<std::size_t>(p)], offline(next, p))
+              << "trial " << trial << " frame " << next;
         }
         ls.Prune(next * 20000 - 140001);
       }
@@ -181,7 +186,8 @@ TEST(LabelStream, RejectsBadEventsWithAStatus) {
 TEST(PFeature, OneHotPhonemesAtTheContextTimes) {
   LabelSequence s;
   s.source = "hand";
-  s.labels = {{0, 100000, Ph("sil"), "", 0}, {100000, 300000, Ph("aa"), "", 0}, {300000, 400000, Ph("m"), "", 0}};
+  s.labels = {
+      {0, 100000, Ph("sil"), "", 0}, {100000, 300000, Ph("aa"), "", 0}, {300000, 400000, Ph("m"), "", 0}};
   FeatureConfig c;
   c.set = FeatureSet::kP;
   const std::vector<float> audio(16000 / 2, 0.0f);  // 0.5 s: 26 frames
@@ -193,7 +199,8 @@ TEST(PFeature, OneHotPhonemesAtTheContextTimes) {
   for (int i = 0; i < 15; ++i) {
     const int t_ms = 200 + 20 * (i - 7);
     const PhoneId expected = t_ms < 100 ? Ph("sil") : t_ms < 300 ? Ph("aa") : Ph("m");
-    for (int p = 0; p < np; ++p) EXPECT_EQ(m(10, i * np + p), p == expected ? 1.0f : 0.0f) << t_ms << " " << p;
+    for (int p = 0; p < np; ++p)
+      EXPECT_EQ(m(10, i * np + p), p == expected ? 1.0f : 0.0f) << t_ms << " " << p;
   }
   // Before the labels start and after they end: silence.
   EXPECT_EQ(m(0, 0 * np + Ph("sil")), 1.0f);

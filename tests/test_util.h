@@ -25,8 +25,9 @@ inline std::string SharedData(const std::string& relative) {
   } while (0)
 
 inline const PhonemeInventory& DefaultInventory() {
-  static const PhonemeInventory inv = PhonemeInventory::Load(
-      std::string(SPEECHMESH_CONFIG_DIR) + "/phonemes.toml", std::string(SPEECHMESH_CONFIG_DIR) + "/phone-maps");
+  static const PhonemeInventory inv =
+      PhonemeInventory::Load(std::string(SPEECHMESH_CONFIG_DIR) + "/phonemes.toml",
+                             std::string(SPEECHMESH_CONFIG_DIR) + "/phone-maps");
   return inv;
 }
 

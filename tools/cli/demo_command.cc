@@ -29,8 +29,8 @@ void RunDemo(const DemoOptions& o) {
   WriteWavFile(wav, u.samples, u.sample_rate);
   WriteFileAtomically(lab, FormatPlainLabels(u.labels, inventory));
   std::cout << "demo: wrote " << wav << " (" << u.samples.size() << " samples, "
-            << static_cast<double>(u.samples.size()) / u.sample_rate << " s at " << u.sample_rate << " Hz) and "
-            << lab << " (" << u.labels.labels.size() << " phoneme labels)\n";
+            << static_cast<double>(u.samples.size()) / u.sample_rate << " s at " << u.sample_rate
+            << " Hz) and " << lab << " (" << u.labels.labels.size() << " phoneme labels)\n";
 }
 
 }  // namespace

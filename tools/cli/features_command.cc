@@ -68,8 +68,8 @@ void RunFeatures(const FeaturesOptions& o) {
     std::vector<std::string> names;
     for (int i = 0; i < config.mfcc.num_ceps; ++i) names.push_back("c" + std::to_string(i));
     WriteFeatureCsv(o.out, names, m, config.mfcc.hop_ms / 1000.0);
-    std::cout << "features: wrote " << m.rows() << " MFCC frames x " << m.cols() << " coefficients of '" << o.audio
-              << "' to " << o.out << "\n";
+    std::cout << "features: wrote " << m.rows() << " MFCC frames x " << m.cols() << " coefficients of '"
+              << o.audio << "' to " << o.out << "\n";
     return;
   }
 
@@ -85,14 +85,16 @@ void RunFeatures(const FeaturesOptions& o) {
     labels = ReadLabelFile(o.labels, inventory, lo);
     for (const auto& w : labels.warnings) std::cerr << "warning: " << w << "\n";
   }
-  const FeatureMatrix m = ComputeFeatures(audio.samples, labels_needed ? &labels : nullptr, config, inventory);
+  const FeatureMatrix m =
+      ComputeFeatures(audio.samples, labels_needed ? &labels : nullptr, config, inventory);
   WriteFeatureCsv(o.out, FeatureNames(config, inventory), m, config.mfcc.hop_ms / 1000.0);
   const Lookahead la = FeatureLookahead(config);
   std::cout << "features: wrote " << m.rows() << " frames x " << m.cols() << " values (" << o.what << ") of '"
-            << o.audio << "'" << (labels_needed ? " with labels '" + o.labels + "' (" +
-                                                      std::string(LabelFormatName(labels.format)) + ", " +
-                                                      labels.symbol_set + ")"
-                                                : std::string())
+            << o.audio << "'"
+            << (labels_needed
+                    ? " with labels '" + o.labels + "' (" + std::string(LabelFormatName(labels.format)) +
+                          ", " + labels.symbol_set + ")"
+                    : std::string())
             << " to " << o.out << "; look-ahead: audio " << la.audio_us / 1000 << " ms, labels "
             << la.labels_us / 1000 << " ms\n";
 }
@@ -101,25 +103,29 @@ void RunFeatures(const FeaturesOptions& o) {
 
 Runner AddFeaturesCommand(CLI::App& app) {
   auto o = std::make_shared<FeaturesOptions>();
-  CLI::App* cmd = app.add_subcommand("features", "Compute speech features of a recording and write them as CSV");
+  CLI::App* cmd =
+      app.add_subcommand("features", "Compute speech features of a recording and write them as CSV");
   cmd->add_option("--audio", o->audio, "Audio file: WAV, FLAC, OGG, or headerless s16le PCM (.raw/.pcm)");
   cmd->add_option("--labels", o->labels, "Phoneme labels: HTK .lab, plain 'start end phone', TextGrid, JSON");
-  cmd->add_option("--what", o->what,
-                  "mfcc: one row per MFCC frame (t,c0..c12); c: MFCC context C; spv: smoothed phoneme vector S; "
-                  "p: one-hot phoneme context P; x: [C, S]")
+  cmd->add_option(
+         "--what", o->what,
+         "mfcc: one row per MFCC frame (t,c0..c12); c: MFCC context C; spv: smoothed phoneme vector S; "
+         "p: one-hot phoneme context P; x: [C, S]")
       ->check(CLI::IsMember({"mfcc", "c", "spv", "s", "p", "x"}))
       ->capture_default_str();
   cmd->add_option("--config", o->config, "TOML feature configuration (see config/features.toml)");
   cmd->add_option("--set", o->settings, "Override one configuration key, e.g. --set context.future_ms=0");
   cmd->add_option("--out", o->out, "Output CSV file (written atomically)");
   cmd->add_option("--inventory", o->inventory, "Phoneme inventory TOML (default: config/phonemes.toml)");
-  cmd->add_option("--label-format", o->label_format, "auto, htk, plain, textgrid or json")->capture_default_str();
+  cmd->add_option("--label-format", o->label_format, "auto, htk, plain, textgrid or json")
+      ->capture_default_str();
   cmd->add_option("--tier", o->tier, "TextGrid tier (default: the first interval tier named like 'phon')");
   cmd->add_option("--symbol-set", o->symbol_set,
                   "Symbol set of the labels: arpabet, timit, mrpa, ipa, sampa, espeak (default: detected)");
   cmd->add_flag("--lenient", o->lenient, "Map unknown phoneme symbols to silence, with a warning");
   cmd->add_option("--raw-rate", o->raw_rate, "Sample rate of headerless s16le PCM input");
-  cmd->add_flag("--print-config", o->print_config, "Print the effective feature configuration as TOML and exit");
+  cmd->add_flag("--print-config", o->print_config,
+                "Print the effective feature configuration as TOML and exit");
   return [cmd, o] {
     if (cmd->parsed()) RunFeatures(*o);
   };
