@@ -7,15 +7,7 @@
 namespace speechmesh {
 namespace {
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "<no error>";
-}
-
+using test::ErrorOf;
 TEST(FeatureConfig, ShippedDefaultsFileIsTheSchemaWithItsDefaults) {
   const std::string path = std::string(SPEECHMESH_CONFIG_DIR) + "/features.toml";
   const std::string text = test::ReadText(path);

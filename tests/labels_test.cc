@@ -11,16 +11,8 @@ namespace speechmesh {
 namespace {
 
 using test::DefaultInventory;
+using test::ErrorOf;
 using test::Ph;
-
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "<no error>";
-}
 
 LabelSequence Parse(const std::string& text, LabelReadOptions o = {}) {
   return ParseLabels(text, "test.lab", DefaultInventory(), o);

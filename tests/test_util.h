@@ -6,13 +6,25 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <random>
 #include <sstream>
 #include <string>
 
+#include "core/error.h"
 #include "core/phonemes.h"
 
 namespace speechmesh::test {
+
+// The message of the speechmesh::Error that `f` throws, or "<no error>".
+inline std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "<no error>";
+}
 
 inline std::string SharedData(const std::string& relative) {
   return (std::filesystem::path(SPEECHMESH_SHARED_DATA) / relative).string();
