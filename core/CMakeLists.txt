@@ -1,11 +1,14 @@
 add_library(speechmesh_core STATIC
   atomic_file.cc
+  corpus.cc
   demo_signal.cc
+  face_rig.cc
   audio.cc
   feature_config.cc
   features.cc
   label_stream.cc
   labels.cc
+  mesh.cc
   mfcc.cc
   phonemes.cc
 )

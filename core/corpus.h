@@ -1,0 +1,165 @@
+// speechmesh's corpus format (docs/corpus-format.md): a directory with a TOML manifest (corpus.toml) and one
+// folder per sentence holding its audio, its phoneme labels and its mesh frames (one .npy array, or a folder
+// of OBJ / PLY / .vl frames), plus optional true articulator tracks.
+//
+// Reading allocates and blocks on file I/O; every error names the sentence and the file. CorpusWriter writes
+// each file atomically and rewrites the manifest atomically after each sentence, so an interrupted build
+// leaves a valid corpus of the sentences completed. Not thread-safe.
+#pragma once
+
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/audio.h"
+#include "core/labels.h"
+#include "core/mesh.h"
+#include "core/phonemes.h"
+
+namespace speechmesh {
+
+// Vertex indices of the face's landmarks. The five named ones are required; `extra` may hold more
+// (nose_tip, forehead, left_eye, right_eye, ...).
+struct Landmarks {
+  int upper_lip = -1;    // upper lip centre (inner contour where there is one)
+  int lower_lip = -1;    // lower lip centre
+  int mouth_left = -1;   // mouth corner at smaller x
+  int mouth_right = -1;  // mouth corner at larger x
+  int chin = -1;
+  std::map<std::string, int> extra;
+
+  // Parses "[landmarks]"-style TOML (a table, or the whole document); `source` names it in errors.
+  static Landmarks ParseToml(std::string_view text, const std::string& source);
+  std::string ToToml() const;  // key = value lines
+  // Throws speechmesh::Error naming the landmark when one is missing or outside [0, num_vertices).
+  void Validate(int num_vertices, const std::string& where) const;
+  std::optional<int> Find(const std::string& name) const;
+};
+
+struct SentenceEntry {
+  std::string name;
+  std::string audio;   // paths relative to the corpus directory
+  std::string labels;
+  std::string frames;  // a .npy file or a folder of frames
+  std::string tracks;  // optional CSV of true articulator tracks
+  std::string text;    // optional transcript
+};
+
+struct CorpusManifest {
+  std::string name = "corpus";
+  double mesh_fps = 25.0;
+  int audio_rate = 16000;
+  std::string topology = "topology.obj";  // faces and the reference (neutral) vertices
+  std::string units = "cm";
+  LabelFormat label_format = LabelFormat::kPlain;
+  std::string inventory = "arpabet39";  // name of the inventory the labels map into
+  std::string symbol_set;                // empty: detected per file
+  std::string mouth_region;              // optional file of 0-based vertex indices (lip vertex error)
+  std::string neutral_frame;             // optional: a mesh file of the neutral face
+  Landmarks landmarks;
+  std::map<std::string, std::string> info;  // free-form provenance (generator, seed, source)
+  std::vector<SentenceEntry> sentences;
+
+  static CorpusManifest Parse(std::string_view text, const std::string& source);
+  std::string ToToml() const;
+};
+
+inline constexpr const char* kManifestName = "corpus.toml";
+
+struct CorpusProblem {
+  std::string sentence;  // empty for corpus-wide problems
+  std::string file;
+  std::string message;
+  std::string ToString() const;
+};
+
+struct SentenceSummary {
+  std::string name;
+  int frames = 0;
+  double audio_seconds = 0.0;
+  int labels = 0;
+};
+
+struct CorpusReport {
+  std::string name;
+  int vertices = 0;
+  int faces = 0;
+  double mesh_fps = 0.0;
+  std::vector<SentenceSummary> sentences;
+  std::vector<CorpusProblem> problems;
+  int total_frames() const;
+  double total_seconds() const;
+};
+
+// A sentence loaded for training or evaluation.
+struct CorpusSentence {
+  std::string name;
+  Audio audio;
+  LabelSequence labels;
+  MeshSequence mesh;
+};
+
+class Corpus {
+ public:
+  // Reads the manifest and the topology. Throws speechmesh::Error naming the file.
+  static Corpus Open(const std::string& dir);
+
+  const std::string& dir() const { return dir_; }
+  const CorpusManifest& manifest() const { return manifest_; }
+  const Mesh& topology() const { return topology_; }
+  int num_vertices() const { return topology_.num_vertices(); }
+  std::size_t size() const { return manifest_.sentences.size(); }
+  // Index of the sentence called `name`; throws if absent.
+  std::size_t IndexOf(const std::string& name) const;
+  std::string PathOf(const std::string& relative) const;
+
+  // Loads a sentence; throws speechmesh::Error naming the sentence and the file at the first problem.
+  CorpusSentence Load(std::size_t i, const PhonemeInventory& inventory, int audio_rate = 0) const;
+  MeshSequence LoadFrames(std::size_t i) const;
+  std::vector<int> MouthRegion() const;  // empty when none is recorded
+
+  // Checks every sentence and collects every problem instead of stopping at the first.
+  CorpusReport Check(const PhonemeInventory& inventory) const;
+
+ private:
+  std::string dir_;
+  CorpusManifest manifest_;
+  Mesh topology_;
+};
+
+// Builds a corpus directory. The manifest is rewritten after every sentence.
+class CorpusWriter {
+ public:
+  // Creates `dir` (which must not hold a corpus yet unless `append`), writes the topology.
+  CorpusWriter(const std::string& dir, CorpusManifest manifest, const Mesh& topology);
+  // Opens an existing corpus to add sentences.
+  static CorpusWriter Append(const std::string& dir);
+
+  // Writes sentences/<name>/{audio.wav, labels.lab, frames.npy[, tracks.csv]} and records it.
+  void AddSentence(const std::string& name, std::span<const float> audio, int audio_rate,
+                   const LabelSequence& labels, const PhonemeInventory& inventory, const MeshSequence& mesh,
+                   const std::string& tracks_csv = "", const std::string& text = "");
+  void SetMouthRegion(const std::vector<int>& indices);
+  void SetInfo(const std::string& key, const std::string& value);
+  const CorpusManifest& manifest() const { return manifest_; }
+
+ private:
+  CorpusWriter() = default;
+  void WriteManifest() const;
+  std::string dir_;
+  CorpusManifest manifest_;
+  int num_vertices_ = 0;
+};
+
+// Reads a mesh sequence from a .npy file or a folder (or glob pattern "dir/*.obj") of OBJ/PLY/.vl frames,
+// sorted in natural order (frame2 before frame10). Every frame must have `expected_vertices` (if > 0).
+MeshSequence ReadMeshFrames(const std::string& path_or_glob, int expected_vertices, const std::string& sentence);
+// The files a folder or glob names, in natural order.
+std::vector<std::string> ListFrameFiles(const std::string& path_or_glob);
+// Reads "a, b, c" or whitespace-separated 0-based vertex indices.
+std::vector<int> ParseIndexList(std::string_view text, const std::string& source);
+// Natural order: digit runs compare as numbers.
+bool NaturalLess(const std::string& a, const std::string& b);
+
+}  // namespace speechmesh
