@@ -1,4 +1,5 @@
 add_library(speechmesh_core STATIC
+  articulation.cc
   atomic_file.cc
   corpus.cc
   demo_signal.cc

@@ -1,13 +1,13 @@
 #include "core/corpus.h"
 
 #include <fnmatch.h>
+#include <toml++/toml.h>
 
 #include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <sstream>
-#include <toml++/toml.h>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
@@ -61,8 +61,9 @@ bool IsMeshFile(const fs::path& p) {
 void CheckFinite(const float* v, int n, const std::string& sentence, const std::string& file, int frame) {
   for (int i = 0; i < 3 * n; ++i) {
     if (!std::isfinite(v[i])) {
-      throw Error("sentence '" + sentence + "', frames '" + file + "': frame " + std::to_string(frame) + ", vertex " +
-                  std::to_string(i / 3) + ": " + (std::isnan(v[i]) ? "NaN" : "infinite") + " coordinate");
+      throw Error("sentence '" + sentence + "', frames '" + file + "': frame " + std::to_string(frame) +
+                  ", vertex " + std::to_string(i / 3) + ": " + (std::isnan(v[i]) ? "NaN" : "infinite") +
+                  " coordinate");
     }
   }
 }
@@ -118,22 +119,30 @@ Landmarks Landmarks::ParseToml(std::string_view text, const std::string& source)
   for (const auto& [k, v] : *t) {
     const std::string key(k.str());
     const auto iv = v.value<std::int64_t>();
-    if (!v.is_integer() || !iv) throw Error("landmarks '" + source + "': '" + key + "' must be a vertex index");
+    if (!v.is_integer() || !iv)
+      throw Error("landmarks '" + source + "': '" + key + "' must be a vertex index");
     const int idx = static_cast<int>(*iv);
-    if (key == "upper_lip") l.upper_lip = idx;
-    else if (key == "lower_lip") l.lower_lip = idx;
-    else if (key == "mouth_left") l.mouth_left = idx;
-    else if (key == "mouth_right") l.mouth_right = idx;
-    else if (key == "chin") l.chin = idx;
-    else l.extra[key] = idx;
+    if (key == "upper_lip")
+      l.upper_lip = idx;
+    else if (key == "lower_lip")
+      l.lower_lip = idx;
+    else if (key == "mouth_left")
+      l.mouth_left = idx;
+    else if (key == "mouth_right")
+      l.mouth_right = idx;
+    else if (key == "chin")
+      l.chin = idx;
+    else
+      l.extra[key] = idx;
   }
   return l;
 }
 
 std::string Landmarks::ToToml() const {
-  std::string out = "upper_lip = " + std::to_string(upper_lip) + "\nlower_lip = " + std::to_string(lower_lip) +
-                    "\nmouth_left = " + std::to_string(mouth_left) + "\nmouth_right = " +
-                    std::to_string(mouth_right) + "\nchin = " + std::to_string(chin) + "\n";
+  std::string out =
+      "upper_lip = " + std::to_string(upper_lip) + "\nlower_lip = " + std::to_string(lower_lip) +
+      "\nmouth_left = " + std::to_string(mouth_left) + "\nmouth_right = " + std::to_string(mouth_right) +
+      "\nchin = " + std::to_string(chin) + "\n";
   for (const auto& [k, v] : extra) out += k + " = " + std::to_string(v) + "\n";
   return out;
 }
@@ -153,11 +162,12 @@ void Landmarks::Validate(int num_vertices, const std::string& where) const {
   }
   for (const auto& [name, v] : extra) {
     if (v < 0 || v >= num_vertices) {
-      throw Error(where + ": landmark '" + name + "' = " + std::to_string(v) + " is out of range for a mesh of " +
-                  std::to_string(num_vertices) + " vertices");
+      throw Error(where + ": landmark '" + name + "' = " + std::to_string(v) +
+                  " is out of range for a mesh of " + std::to_string(num_vertices) + " vertices");
     }
   }
-  if (upper_lip == lower_lip) throw Error(where + ": landmarks 'upper_lip' and 'lower_lip' are the same vertex");
+  if (upper_lip == lower_lip)
+    throw Error(where + ": landmarks 'upper_lip' and 'lower_lip' are the same vertex");
 }
 
 CorpusManifest CorpusManifest::Parse(std::string_view text, const std::string& source) {
@@ -167,13 +177,15 @@ CorpusManifest CorpusManifest::Parse(std::string_view text, const std::string& s
     throw Error(where + ": not a speechmesh corpus (format must be \"speechmesh-corpus\")");
   }
   const auto version = t["version"].value_or(std::int64_t{0});
-  if (version != 1) throw Error(where + ": unsupported version " + std::to_string(version) + " (this build reads 1)");
+  if (version != 1)
+    throw Error(where + ": unsupported version " + std::to_string(version) + " (this build reads 1)");
   CorpusManifest m;
   m.name = t["name"].value_or(m.name);
   m.mesh_fps = t["mesh_fps"].value_or(m.mesh_fps);
   if (!(m.mesh_fps > 0.0 && m.mesh_fps <= 1000.0)) throw Error(where + ": 'mesh_fps' must be in (0, 1000]");
   m.audio_rate = static_cast<int>(t["audio_rate"].value_or(std::int64_t{m.audio_rate}));
-  if (m.audio_rate < 1000 || m.audio_rate > 384000) throw Error(where + ": 'audio_rate' must be in [1000, 384000]");
+  if (m.audio_rate < 1000 || m.audio_rate > 384000)
+    throw Error(where + ": 'audio_rate' must be in [1000, 384000]");
   m.topology = t["topology"].value_or(m.topology);
   m.units = t["units"].value_or(m.units);
   try {
@@ -233,8 +245,8 @@ std::string CorpusManifest::ToToml() const {
     for (const auto& [k, v] : info) o += k + " = " + Quote(v) + "\n";
   }
   for (const auto& s : sentences) {
-    o += "\n[[sentence]]\nname = " + Quote(s.name) + "\naudio = " + Quote(s.audio) + "\nlabels = " + Quote(s.labels) +
-         "\nframes = " + Quote(s.frames) + "\n";
+    o += "\n[[sentence]]\nname = " + Quote(s.name) + "\naudio = " + Quote(s.audio) +
+         "\nlabels = " + Quote(s.labels) + "\nframes = " + Quote(s.frames) + "\n";
     if (!s.tracks.empty()) o += "tracks = " + Quote(s.tracks) + "\n";
     if (!s.text.empty()) o += "text = " + Quote(s.text) + "\n";
   }
@@ -310,12 +322,14 @@ MeshSequence ReadMeshFrames(const std::string& path, int expected, const std::st
       throw Error("sentence '" + sentence + "', frames '" + path + "': " + std::to_string(seq.num_vertices) +
                   " vertices per frame, the topology has " + std::to_string(expected) + " (not registered)");
     }
-    for (int f = 0; f < seq.num_frames(); ++f) CheckFinite(seq.frames.row(f).data(), seq.num_vertices, sentence, path, f);
+    for (int f = 0; f < seq.num_frames(); ++f)
+      CheckFinite(seq.frames.row(f).data(), seq.num_vertices, sentence, path, f);
     if (seq.num_frames() == 0) throw Error("sentence '" + sentence + "', frames '" + path + "': no frames");
     return seq;
   }
   const auto files = ListFrameFiles(path);
-  if (files.empty()) throw Error("sentence '" + sentence + "', frames '" + path + "': no OBJ, PLY or .vl frames");
+  if (files.empty())
+    throw Error("sentence '" + sentence + "', frames '" + path + "': no OBJ, PLY or .vl frames");
   for (std::size_t f = 0; f < files.size(); ++f) {
     Mesh m;
     try {
@@ -326,13 +340,15 @@ MeshSequence ReadMeshFrames(const std::string& path, int expected, const std::st
     if (f == 0) {
       seq.num_vertices = m.num_vertices();
       if (expected > 0 && seq.num_vertices != expected) {
-        throw Error("sentence '" + sentence + "', frame '" + files[f] + "': " + std::to_string(seq.num_vertices) +
-                    " vertices, the topology has " + std::to_string(expected) + " (not registered)");
+        throw Error("sentence '" + sentence + "', frame '" + files[f] +
+                    "': " + std::to_string(seq.num_vertices) + " vertices, the topology has " +
+                    std::to_string(expected) + " (not registered)");
       }
       seq.frames.resize(static_cast<Eigen::Index>(files.size()), 3 * seq.num_vertices);
     } else if (m.num_vertices() != seq.num_vertices) {
-      throw Error("sentence '" + sentence + "', frame '" + files[f] + "': " + std::to_string(m.num_vertices()) +
-                  " vertices, frame 0 has " + std::to_string(seq.num_vertices) + " (not registered)");
+      throw Error("sentence '" + sentence + "', frame '" + files[f] +
+                  "': " + std::to_string(m.num_vertices()) + " vertices, frame 0 has " +
+                  std::to_string(seq.num_vertices) + " (not registered)");
     }
     CheckFinite(m.vertices.data(), m.num_vertices(), sentence, files[f], static_cast<int>(f));
     std::memcpy(seq.frames.row(static_cast<Eigen::Index>(f)).data(), m.vertices.data(),
@@ -346,7 +362,8 @@ Corpus Corpus::Open(const std::string& dir) {
   c.dir_ = dir;
   const std::string mpath = (fs::path(dir) / kManifestName).string();
   std::error_code ec;
-  if (!fs::exists(mpath, ec)) throw Error("corpus '" + dir + "': no " + kManifestName + " (not a speechmesh corpus)");
+  if (!fs::exists(mpath, ec))
+    throw Error("corpus '" + dir + "': no " + kManifestName + " (not a speechmesh corpus)");
   c.manifest_ = CorpusManifest::Parse(ReadFileBytes(mpath, "corpus manifest"), mpath);
   const std::string topo = c.PathOf(c.manifest_.topology);
   c.topology_ = ReadMesh(topo);
@@ -490,17 +507,20 @@ void CorpusWriter::SetInfo(const std::string& key, const std::string& value) {
 
 void CorpusWriter::AddSentence(const std::string& name, std::span<const float> audio, int audio_rate,
                                const LabelSequence& labels, const PhonemeInventory& inventory,
-                               const MeshSequence& mesh, const std::string& tracks_csv, const std::string& text) {
+                               const MeshSequence& mesh, const std::string& tracks_csv,
+                               const std::string& text) {
   ValidateName(name);
   for (const auto& s : manifest_.sentences) {
     if (s.name == name) throw Error("corpus '" + dir_ + "': sentence '" + name + "' exists already");
   }
   if (mesh.num_vertices != num_vertices_) {
-    throw Error("sentence '" + name + "': " + std::to_string(mesh.num_vertices) + " vertices per frame, the topology has " +
-                std::to_string(num_vertices_) + " (not registered)");
+    throw Error("sentence '" + name + "': " + std::to_string(mesh.num_vertices) +
+                " vertices per frame, the topology has " + std::to_string(num_vertices_) +
+                " (not registered)");
   }
   if (mesh.num_frames() == 0) throw Error("sentence '" + name + "': no mesh frames");
-  for (int f = 0; f < mesh.num_frames(); ++f) CheckFinite(mesh.frames.row(f).data(), mesh.num_vertices, name, "input", f);
+  for (int f = 0; f < mesh.num_frames(); ++f)
+    CheckFinite(mesh.frames.row(f).data(), mesh.num_vertices, name, "input", f);
   const std::vector<float> resampled = Resample(audio, audio_rate, manifest_.audio_rate);
   const double audio_s = static_cast<double>(resampled.size()) / manifest_.audio_rate;
   const double mesh_s = mesh.num_frames() / manifest_.mesh_fps;
@@ -508,7 +528,8 @@ void CorpusWriter::AddSentence(const std::string& name, std::span<const float> a
     std::ostringstream msg;
     msg.precision(4);
     msg << "sentence '" << name << "': " << mesh.num_frames() << " mesh frames at " << manifest_.mesh_fps
-        << " fps last " << mesh_s << " s but the audio lasts " << audio_s << " s: they disagree by more than one frame";
+        << " fps last " << mesh_s << " s but the audio lasts " << audio_s
+        << " s: they disagree by more than one frame";
     throw Error(msg.str());
   }
   const fs::path rel = fs::path("sentences") / name;

@@ -39,7 +39,7 @@ struct Landmarks {
 
 struct SentenceEntry {
   std::string name;
-  std::string audio;   // paths relative to the corpus directory
+  std::string audio;  // paths relative to the corpus directory
   std::string labels;
   std::string frames;  // a .npy file or a folder of frames
   std::string tracks;  // optional CSV of true articulator tracks
@@ -54,9 +54,9 @@ struct CorpusManifest {
   std::string units = "cm";
   LabelFormat label_format = LabelFormat::kPlain;
   std::string inventory = "arpabet39";  // name of the inventory the labels map into
-  std::string symbol_set;                // empty: detected per file
-  std::string mouth_region;              // optional file of 0-based vertex indices (lip vertex error)
-  std::string neutral_frame;             // optional: a mesh file of the neutral face
+  std::string symbol_set;               // empty: detected per file
+  std::string mouth_region;             // optional file of 0-based vertex indices (lip vertex error)
+  std::string neutral_frame;            // optional: a mesh file of the neutral face
   Landmarks landmarks;
   std::map<std::string, std::string> info;  // free-form provenance (generator, seed, source)
   std::vector<SentenceEntry> sentences;
@@ -154,7 +154,8 @@ class CorpusWriter {
 
 // Reads a mesh sequence from a .npy file or a folder (or glob pattern "dir/*.obj") of OBJ/PLY/.vl frames,
 // sorted in natural order (frame2 before frame10). Every frame must have `expected_vertices` (if > 0).
-MeshSequence ReadMeshFrames(const std::string& path_or_glob, int expected_vertices, const std::string& sentence);
+MeshSequence ReadMeshFrames(const std::string& path_or_glob, int expected_vertices,
+                            const std::string& sentence);
 // The files a folder or glob names, in natural order.
 std::vector<std::string> ListFrameFiles(const std::string& path_or_glob);
 // Reads "a, b, c" or whitespace-separated 0-based vertex indices.

@@ -35,23 +35,23 @@ Eigen::Vector3f Surface(double phi, double y) {
   const double ax = std::abs(x);
   // Features, as displacements towards the viewer.
   z += 2.6 * std::exp(-(x * x) / (0.55 + 0.35 * Smoothstep(4.5, -0.5, y))) * Smoothstep(5.5, -0.3, y) *
-       Smoothstep(-2.2, -0.6, y);                                            // nose, widening to the tip
-  z += 0.9 * Gauss2(ax - 1.0, 0.6, y + 1.1, 0.5) ;                           // nostrils
-  z -= 1.1 * Gauss2(ax - 3.1, 1.7, y - 3.3, 0.95);                           // eye sockets
-  z += 0.55 * Gauss2(ax - 3.0, 3.2, y - 5.1, 0.55);                          // brow ridge
-  z += 0.55 * Gauss2(ax - 3.9, 1.9, y + 1.2, 1.9);                           // cheeks
-  z += 0.75 * Gauss2(x, 2.6, y - kMouthY, 1.1);                              // lips
-  z -= 0.25 * Gauss2(x, 0.35, y + 2.9, 0.5);                                 // philtrum
-  z += 0.8 * Gauss2(x, 2.1, y + 9.6, 1.3);                                   // chin
-  z -= 0.35 * Gauss2(x, 2.0, y + 7.4, 0.6);                                  // chin groove
+       Smoothstep(-2.2, -0.6, y);                    // nose, widening to the tip
+  z += 0.9 * Gauss2(ax - 1.0, 0.6, y + 1.1, 0.5);    // nostrils
+  z -= 1.1 * Gauss2(ax - 3.1, 1.7, y - 3.3, 0.95);   // eye sockets
+  z += 0.55 * Gauss2(ax - 3.0, 3.2, y - 5.1, 0.55);  // brow ridge
+  z += 0.55 * Gauss2(ax - 3.9, 1.9, y + 1.2, 1.9);   // cheeks
+  z += 0.75 * Gauss2(x, 2.6, y - kMouthY, 1.1);      // lips
+  z -= 0.25 * Gauss2(x, 0.35, y + 2.9, 0.5);         // philtrum
+  z += 0.8 * Gauss2(x, 2.1, y + 9.6, 1.3);           // chin
+  z -= 0.35 * Gauss2(x, 2.0, y + 7.4, 0.6);          // chin groove
   return {static_cast<float>(x), static_cast<float>(y), static_cast<float>(z)};
 }
 
 }  // namespace
 
 const std::array<const char*, Articulation::kCount>& Articulation::Names() {
-  static const std::array<const char*, kCount> kNames = {"jaw",    "close", "press", "round", "spread",
-                                                         "raise",  "tuck",  "blink", "brow"};
+  static const std::array<const char*, kCount> kNames = {"jaw",   "close", "press", "round", "spread",
+                                                         "raise", "tuck",  "blink", "brow"};
   return kNames;
 }
 
@@ -91,7 +91,8 @@ ProceduralFace MakeProceduralFace() {
   ProceduralFace f;
   std::vector<Eigen::Vector3f> verts;
   const int rows = static_cast<int>(ys.size());
-  std::vector<std::vector<int>> index(static_cast<std::size_t>(rows), std::vector<int>(static_cast<std::size_t>(cols)));
+  std::vector<std::vector<int>> index(static_cast<std::size_t>(rows),
+                                      std::vector<int>(static_cast<std::size_t>(cols)));
   std::vector<int> lower_copy(static_cast<std::size_t>(cols));
   const double half = Surface(phis[static_cast<std::size_t>(right)], kMouthY).x();
   for (int r = 0; r < rows; ++r) {
@@ -111,7 +112,9 @@ ProceduralFace MakeProceduralFace() {
         verts.push_back(low);
       } else {
         index[static_cast<std::size_t>(r)][static_cast<std::size_t>(c)] = static_cast<int>(verts.size());
-        if (r == mouth_row) lower_copy[static_cast<std::size_t>(c)] = index[static_cast<std::size_t>(r)][static_cast<std::size_t>(c)];
+        if (r == mouth_row)
+          lower_copy[static_cast<std::size_t>(c)] =
+              index[static_cast<std::size_t>(r)][static_cast<std::size_t>(c)];
         verts.push_back(p);
       }
     }
@@ -135,7 +138,8 @@ ProceduralFace MakeProceduralFace() {
     }
   }
   f.mesh.vertices.resize(static_cast<Eigen::Index>(verts.size()), 3);
-  for (std::size_t i = 0; i < verts.size(); ++i) f.mesh.vertices.row(static_cast<Eigen::Index>(i)) = verts[i].transpose();
+  for (std::size_t i = 0; i < verts.size(); ++i)
+    f.mesh.vertices.row(static_cast<Eigen::Index>(i)) = verts[i].transpose();
 
   auto nearest = [&](const Eigen::Vector3f& p) {
     int best = 0;
@@ -158,13 +162,6 @@ ProceduralFace MakeProceduralFace() {
   f.landmarks.extra["forehead"] = nearest(Surface(0.0, 8.5));
   f.landmarks.extra["left_eye"] = nearest(Surface(std::asin(-3.1 / 7.0), 3.6));
   f.landmarks.extra["right_eye"] = nearest(Surface(std::asin(3.1 / 7.0), 3.6));
-  const Eigen::Vector3f mouth = f.mesh.vertices.row(f.landmarks.upper_lip).transpose();
-  for (Eigen::Index i = 0; i < f.mesh.vertices.rows(); ++i) {
-    const Eigen::Vector3f p = f.mesh.vertices.row(i).transpose();
-    if (std::abs(p.x() - mouth.x()) < 3.4f && std::abs(p.y() - mouth.y()) < 1.6f && p.z() > mouth.z() - 2.5f) {
-      f.mouth_region.push_back(static_cast<int>(i));
-    }
-  }
   return f;
 }
 
@@ -196,7 +193,8 @@ FaceRig::FaceRig(const Mesh& mesh, const Landmarks& landmarks) : mesh_(mesh), la
     const double dx = (p.x() - lip.x()) / (0.62 * W);
     const double lateral = std::exp(-dx * dx * dx * dx);
     const double vertical = std::exp(-std::pow((p.y() - lip.y()) / (0.32 * W), 2));
-    const double depth = std::exp(-std::pow(std::max(0.0, static_cast<double>(lip.z() - p.z())) / (0.35 * W), 2));
+    const double depth =
+        std::exp(-std::pow(std::max(0.0, static_cast<double>(lip.z() - p.z())) / (0.35 * W), 2));
     return side * lateral * vertical * depth;
   };
   const double up0 = closure_field(U, U, true), low0 = closure_field(D, D, false);
@@ -211,20 +209,23 @@ FaceRig::FaceRig(const Mesh& mesh, const Landmarks& landmarks) : mesh_(mesh), la
     jaw_w_[static_cast<std::size_t>(i)] =
         static_cast<float>(Smoothstep(-0.5 * lip_band, lip_band, below) * lateral *
                            Smoothstep(-2.4 * W, -1.2 * W, p.z() - centre_.z()));
-    const double depth = std::exp(-std::pow(std::max(0.0, static_cast<double>(centre_.z() - p.z())) / (0.4 * W), 2));
+    const double depth =
+        std::exp(-std::pow(std::max(0.0, static_cast<double>(centre_.z() - p.z())) / (0.4 * W), 2));
     lip_w_[static_cast<std::size_t>(i)] =
         static_cast<float>(Gauss2(dx, 0.68 * W, p.y() - line_y, 0.36 * W) * depth);
-    close_up_w_[static_cast<std::size_t>(i)] = static_cast<float>(std::min(1.0, closure_field(p, U, true) / up0));
-    close_low_w_[static_cast<std::size_t>(i)] = static_cast<float>(std::min(1.0, closure_field(p, D, false) / low0));
+    close_up_w_[static_cast<std::size_t>(i)] =
+        static_cast<float>(std::min(1.0, closure_field(p, U, true) / up0));
+    close_low_w_[static_cast<std::size_t>(i)] =
+        static_cast<float>(std::min(1.0, closure_field(p, D, false) / low0));
     for (const char* eye : {"left_eye", "right_eye"}) {
       if (const auto e = landmarks_.Find(eye)) {
         const Eigen::Vector3f q = V.row(*e).transpose();
-        eye_w_[static_cast<std::size_t>(i)] = std::max(
-            eye_w_[static_cast<std::size_t>(i)],
-            static_cast<float>(Gauss2(p.x() - q.x(), 0.32 * W, p.y() - q.y() - 0.05 * W, 0.14 * W)));
-        brow_w_[static_cast<std::size_t>(i)] = std::max(
-            brow_w_[static_cast<std::size_t>(i)],
-            static_cast<float>(Gauss2(p.x() - q.x(), 0.5 * W, p.y() - q.y() - 0.35 * W, 0.25 * W)));
+        eye_w_[static_cast<std::size_t>(i)] =
+            std::max(eye_w_[static_cast<std::size_t>(i)],
+                     static_cast<float>(Gauss2(p.x() - q.x(), 0.32 * W, p.y() - q.y() - 0.05 * W, 0.14 * W)));
+        brow_w_[static_cast<std::size_t>(i)] =
+            std::max(brow_w_[static_cast<std::size_t>(i)],
+                     static_cast<float>(Gauss2(p.x() - q.x(), 0.5 * W, p.y() - q.y() - 0.35 * W, 0.25 * W)));
       }
     }
   }
@@ -284,6 +285,15 @@ Vertices FaceRig::Pose(const Articulation& a) const {
     }
   }
   return P;
+}
+
+std::vector<int> FaceRig::MouthRegion() const {
+  std::vector<int> out;
+  for (std::size_t i = 0; i < lip_w_.size(); ++i) {
+    if (lip_w_[i] > 0.2f || close_up_w_[i] > 0.2f || close_low_w_[i] > 0.2f)
+      out.push_back(static_cast<int>(i));
+  }
+  return out;
 }
 
 double FaceRig::LipDistance(const Vertices& v) const {

@@ -24,7 +24,6 @@ namespace speechmesh {
 struct ProceduralFace {
   Mesh mesh;
   Landmarks landmarks;  // the five required plus nose_tip, forehead, left_eye, right_eye
-  std::vector<int> mouth_region;  // vertices around the lips, for lip vertex error
 };
 ProceduralFace MakeProceduralFace();
 
@@ -55,6 +54,8 @@ class FaceRig {
   // Distance between the upper- and lower-lip centre landmarks of `v`.
   double LipDistance(const Vertices& v) const;
   double mouth_width() const { return width_; }
+  // The vertices around the lips that the rig moves (for lip vertex error).
+  std::vector<int> MouthRegion() const;
   const Mesh& mesh() const { return mesh_; }
   const Landmarks& landmarks() const { return landmarks_; }
 

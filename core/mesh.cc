@@ -14,7 +14,8 @@
 namespace speechmesh {
 namespace {
 
-[[noreturn]] void Fail(const std::string& what, const std::string& name, const std::string& why, int line = 0) {
+[[noreturn]] void Fail(const std::string& what, const std::string& name, const std::string& why,
+                       int line = 0) {
   std::string msg = what + " '" + name + "'";
   if (line > 0) msg += ", line " + std::to_string(line);
   throw Error(msg + ": " + why);
@@ -64,8 +65,9 @@ void CheckFaces(const Mesh& m, const std::string& what, const std::string& name)
   for (std::size_t i = 0; i < m.faces.size(); ++i) {
     for (int v : m.faces[i]) {
       if (v < 0 || v >= n) {
-        Fail(what, name, "face " + std::to_string(i + 1) + " refers to vertex " + std::to_string(v) + " of " +
-                             std::to_string(n));
+        Fail(what, name,
+             "face " + std::to_string(i + 1) + " refers to vertex " + std::to_string(v) + " of " +
+                 std::to_string(n));
       }
     }
   }
@@ -120,7 +122,8 @@ Mesh ParseObj(std::string_view text, const std::string& name) {
         long v = 0;
         if (!ToLong(tok, &v) || v == 0) Fail("OBJ", name, "bad face index '" + std::string(f[i]) + "'", n);
         const long zero_based = v > 0 ? v - 1 : count + v;  // negative indices count back
-        if (zero_based < 0) Fail("OBJ", name, "face index " + std::to_string(v) + " before the first vertex", n);
+        if (zero_based < 0)
+          Fail("OBJ", name, "face index " + std::to_string(v) + " before the first vertex", n);
         idx.push_back(static_cast<int>(zero_based));
       }
       for (std::size_t i = 1; i + 1 < idx.size(); ++i) m.faces.push_back({idx[0], idx[i], idx[i + 1]});
@@ -188,7 +191,8 @@ Mesh ParsePly(std::string_view bytes, const std::string& name) {
   auto type_size = [&](const std::string& t) -> int {
     if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
     if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
-    if (t == "int" || t == "uint" || t == "int32" || t == "uint32" || t == "float" || t == "float32") return 4;
+    if (t == "int" || t == "uint" || t == "int32" || t == "uint32" || t == "float" || t == "float32")
+      return 4;
     if (t == "double" || t == "float64") return 8;
     Fail("PLY", name, "unknown property type '" + t + "'");
   };
@@ -222,7 +226,8 @@ Mesh ParsePly(std::string_view bytes, const std::string& name) {
     if (j == at) Fail("PLY", name, "data ends early", static_cast<int>(body_line));
     float v = 0.0f;
     const std::string_view tok = bytes.substr(at, j - at);
-    if (!ToFloat(tok, &v)) Fail("PLY", name, "bad number '" + std::string(tok) + "'", static_cast<int>(body_line));
+    if (!ToFloat(tok, &v))
+      Fail("PLY", name, "bad number '" + std::string(tok) + "'", static_cast<int>(body_line));
     at = j;
     return v;
   };
@@ -302,8 +307,10 @@ Vertices ParseVl(std::string_view bytes, const std::string& name) {
     std::uint32_t c4 = 0;
     if (bytes.size() >= 4) std::memcpy(&c4, bytes.data(), 4);
     Fail(".vl frame", name,
-         std::to_string(bytes.size()) + " bytes fit neither a 4- nor an 8-byte vertex count followed by float32 "
-         "triples (the 4-byte count reads " + std::to_string(c4) + "): truncated or not a .vl file");
+         std::to_string(bytes.size()) +
+             " bytes fit neither a 4- nor an 8-byte vertex count followed by float32 "
+             "triples (the 4-byte count reads " +
+             std::to_string(c4) + "): truncated or not a .vl file");
   }
   if (n == 0) Fail(".vl frame", name, "holds no vertices");
   Vertices v(n, 3);
@@ -377,7 +384,8 @@ NpyArray ParseNpy(std::string_view bytes, const std::string& name) {
   std::size_t header_len = 0;
   std::size_t at = 0;
   if (major == 1) {
-    header_len = static_cast<unsigned char>(bytes[8]) | (static_cast<std::size_t>(static_cast<unsigned char>(bytes[9])) << 8);
+    header_len = static_cast<unsigned char>(bytes[8]) |
+                 (static_cast<std::size_t>(static_cast<unsigned char>(bytes[9])) << 8);
     at = 10;
   } else if (major == 2 || major == 3) {
     if (bytes.size() < 12) Fail("NumPy array", name, "truncated header");
@@ -429,8 +437,9 @@ NpyArray ParseNpy(std::string_view bytes, const std::string& name) {
   }
   const std::size_t elem = f4 ? 4 : 8;
   if (bytes.size() - at != static_cast<std::size_t>(total) * elem) {
-    Fail("NumPy array", name, "holds " + std::to_string(bytes.size() - at) + " data bytes, the shape needs " +
-                                  std::to_string(static_cast<std::size_t>(total) * elem) + " (truncated?)");
+    Fail("NumPy array", name,
+         "holds " + std::to_string(bytes.size() - at) + " data bytes, the shape needs " +
+             std::to_string(static_cast<std::size_t>(total) * elem) + " (truncated?)");
   }
   a.data.resize(static_cast<std::size_t>(total));
   if (f4) {
@@ -449,7 +458,8 @@ NpyArray ReadNpy(const std::string& path) { return ParseNpy(ReadFileBytes(path, 
 
 std::string FormatNpy(std::span<const std::int64_t> shape, std::span<const float> data) {
   std::string dict = "{'descr': '<f4', 'fortran_order': False, 'shape': (";
-  for (std::size_t i = 0; i < shape.size(); ++i) dict += std::to_string(shape[i]) + (shape.size() == 1 || i + 1 < shape.size() ? "," : "");
+  for (std::size_t i = 0; i < shape.size(); ++i)
+    dict += std::to_string(shape[i]) + (shape.size() == 1 || i + 1 < shape.size() ? "," : "");
   dict += "), }";
   // Pad so that the data starts on a 64-byte boundary; the header ends with '\n'.
   std::size_t total = 10 + dict.size() + 1;
@@ -482,7 +492,8 @@ MeshSequence ReadSequenceNpy(const std::string& path) {
 
 void WriteSequenceNpy(const std::string& path, const MeshSequence& seq) {
   const std::int64_t shape[] = {seq.frames.rows(), seq.num_vertices, 3};
-  WriteNpy(path, shape, std::span<const float>(seq.frames.data(), static_cast<std::size_t>(seq.frames.size())));
+  WriteNpy(path, shape,
+           std::span<const float>(seq.frames.data(), static_cast<std::size_t>(seq.frames.size())));
 }
 
 }  // namespace speechmesh

@@ -23,6 +23,12 @@ speechmesh_test(spv_test spv_test.cc)
 speechmesh_test(features_test features_test.cc)
 speechmesh_test(config_test config_test.cc)
 speechmesh_test(cli_test cli_test.cc)
+speechmesh_test(mesh_test mesh_test.cc)
+speechmesh_test(corpus_test corpus_test.cc)
+speechmesh_test(biwi_test biwi_test.cc)
+target_link_libraries(biwi_test PRIVATE speechmesh_cli PkgConfig::LIBARCHIVE)
+speechmesh_test(demo_corpus_test demo_corpus_test.cc)
+target_link_libraries(demo_corpus_test PRIVATE speechmesh_cli)
 # Counts heap allocations with a replaced operator new: its own binary so no other test is affected.
 speechmesh_test(realtime_alloc_test realtime_alloc_test.cc)
 

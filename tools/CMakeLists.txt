@@ -1,4 +1,3 @@
-pkg_check_modules(ESPEAK REQUIRED IMPORTED_TARGET espeak-ng)
 add_library(speechmesh_tts STATIC tts/espeak_tts.cc)
 target_include_directories(speechmesh_tts PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(speechmesh_tts PUBLIC speechmesh_core PRIVATE PkgConfig::ESPEAK)
@@ -8,10 +7,13 @@ add_library(speechmesh_cli STATIC
   cli/csv.cc
   cli/features_command.cc
   cli/demo_command.cc
+  cli/corpus_synth.cc
+  cli/corpus_command.cc
+  cli/biwi_import.cc
 )
 target_include_directories(speechmesh_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(speechmesh_cli PRIVATE SPEECHMESH_SOURCE_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}")
-target_link_libraries(speechmesh_cli PUBLIC speechmesh_core speechmesh_tts CLI11::CLI11)
+target_link_libraries(speechmesh_cli PUBLIC speechmesh_core speechmesh_tts CLI11::CLI11 PRIVATE PkgConfig::LIBARCHIVE)
 
 add_executable(speechmesh speechmesh_main.cc)
 target_link_libraries(speechmesh PRIVATE speechmesh_cli)

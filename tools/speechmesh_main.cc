@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   std::vector<speechmesh::cli::Runner> runners = {
       speechmesh::cli::AddFeaturesCommand(app),
       speechmesh::cli::AddDemoCommand(app),
+      speechmesh::cli::AddCorpusCommand(app),
   };
   try {
     app.parse(argc, argv);

@@ -11,5 +11,6 @@ using Runner = std::function<void()>;
 
 Runner AddFeaturesCommand(CLI::App& app);
 Runner AddDemoCommand(CLI::App& app);
+Runner AddCorpusCommand(CLI::App& app);
 
 }  // namespace speechmesh::cli

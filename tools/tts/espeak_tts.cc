@@ -22,7 +22,8 @@ int SynthCallback(short* wav, int numsamples, espeak_EVENT* events) {
   if (events == nullptr) return 0;
   auto* out = static_cast<TtsResult*>(events->user_data);
   if (out == nullptr) return 0;
-  for (int i = 0; i < numsamples && wav != nullptr; ++i) out->samples.push_back(static_cast<float>(wav[i]) / 32768.0f);
+  for (int i = 0; i < numsamples && wav != nullptr; ++i)
+    out->samples.push_back(static_cast<float>(wav[i]) / 32768.0f);
   for (espeak_EVENT* e = events; e->type != espeakEVENT_LIST_TERMINATED; ++e) {
     if (e->type == espeakEVENT_PHONEME) {
       // id.string holds up to 8 bytes, not always terminated.
@@ -42,7 +43,8 @@ EspeakTts::EspeakTts(const std::string& voice) {
   if (g_engine_rate == 0) {
     const int rate = espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 200, nullptr,
                                        espeakINITIALIZE_PHONEME_EVENTS | espeakINITIALIZE_DONT_EXIT);
-    if (rate <= 0) throw Error("text-to-speech: espeak-ng could not be initialised (espeak-ng-data missing?)");
+    if (rate <= 0)
+      throw Error("text-to-speech: espeak-ng could not be initialised (espeak-ng-data missing?)");
     espeak_SetSynthCallback(SynthCallback);
     g_engine_rate = rate;
   }
@@ -63,16 +65,16 @@ TtsResult EspeakTts::Synthesize(const std::string& text, const TtsVoice& voice) 
   espeak_SetParameter(espeakVOLUME, std::clamp(voice.volume, 0, 200), 0);
   TtsResult r;
   r.sample_rate = sample_rate_;
-  const espeak_ERROR err = espeak_Synth(text.c_str(), text.size() + 1, 0, POS_CHARACTER, 0, espeakCHARS_UTF8,
-                                        nullptr, &r);
+  const espeak_ERROR err =
+      espeak_Synth(text.c_str(), text.size() + 1, 0, POS_CHARACTER, 0, espeakCHARS_UTF8, nullptr, &r);
   if (err != EE_OK) throw Error("text-to-speech: espeak-ng failed on \"" + text + "\"");
   espeak_Synchronize();
   if (r.samples.empty()) throw Error("text-to-speech: espeak-ng produced no audio for \"" + text + "\"");
   return r;
 }
 
-LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& inventory, const TtsLabelOptions& options,
-                            const std::string& source) {
+LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& inventory,
+                            const TtsLabelOptions& options, const std::string& source) {
   const SymbolSet* set = inventory.FindSet("espeak");
   if (set == nullptr) throw Error("text-to-speech: the phoneme inventory has no 'espeak' symbol set");
   const long n = static_cast<long>(tts.samples.size());
@@ -87,7 +89,8 @@ LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& invent
     if (e.mnemonic == "_") continue;  // zero-length end marker
     const auto id = inventory.Map(e.mnemonic, set);
     if (!id) {
-      if (std::find(unknown.begin(), unknown.end(), e.mnemonic) == unknown.end()) unknown.push_back(e.mnemonic);
+      if (std::find(unknown.begin(), unknown.end(), e.mnemonic) == unknown.end())
+        unknown.push_back(e.mnemonic);
       continue;
     }
     evs.push_back({std::clamp(e.sample, 0L, n), *id, e.mnemonic});
@@ -95,7 +98,8 @@ LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& invent
   if (!unknown.empty()) {
     std::string list;
     for (const auto& u : unknown) list += (list.empty() ? "'" : ", '") + u + "'";
-    throw Error("labels '" + source + "': espeak-ng phonemes without a mapping in config/phone-maps/espeak.tsv: " + list);
+    throw Error("labels '" + source +
+                "': espeak-ng phonemes without a mapping in config/phone-maps/espeak.tsv: " + list);
   }
   std::stable_sort(evs.begin(), evs.end(), [](const Ev& a, const Ev& b) { return a.start < b.start; });
 
@@ -107,7 +111,8 @@ LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& invent
     double s = 0.0;
     long c = 0;
     for (long i = static_cast<long>(f) * hop; i < std::min(n, (static_cast<long>(f) + 1) * hop); ++i, ++c) {
-      s += static_cast<double>(tts.samples[static_cast<std::size_t>(i)]) * tts.samples[static_cast<std::size_t>(i)];
+      s += static_cast<double>(tts.samples[static_cast<std::size_t>(i)]) *
+           tts.samples[static_cast<std::size_t>(i)];
     }
     rms[f] = c ? static_cast<float>(std::sqrt(s / c)) : 0.0f;
     peak = std::max(peak, rms[f]);

@@ -2,6 +2,9 @@
 //
 // espeak-ng keeps process-wide state: every EspeakTts shares one engine, guarded by a mutex, so calls from
 // several threads are serialised. Synthesize() allocates and blocks until the utterance is synthesised.
+// The engine carries state from one utterance into the next (the same text can come out a few samples
+// different after other utterances), so output is reproducible for the same sequence of calls in a fresh
+// process, not for one call in isolation.
 #pragma once
 
 #include <string>
@@ -53,7 +56,7 @@ struct TtsLabelOptions {
 // Turns phoneme events into a label sequence over [0, samples): each event lasts until the next; "_"
 // markers and zero-length events are dropped; mnemonics map through the inventory's "espeak" symbol set.
 // Unknown mnemonics are an error naming them.
-LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& inventory, const TtsLabelOptions& options,
-                            const std::string& source);
+LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& inventory,
+                            const TtsLabelOptions& options, const std::string& source);
 
 }  // namespace speechmesh

@@ -1,0 +1,195 @@
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+
+#include "core/corpus.h"
+#include "core/error.h"
+#include "tools/cli/biwi_import.h"
+#include "tools/cli/commands.h"
+#include "tools/cli/config_paths.h"
+#include "tools/cli/corpus_synth.h"
+
+namespace speechmesh::cli {
+namespace {
+
+PhonemeInventory LoadInventory() {
+  const std::string path = DefaultInventoryPath();
+  return PhonemeInventory::Load(path, SymbolMapDir(path));
+}
+
+struct InfoOptions {
+  std::string dir;
+};
+
+void RunInfo(const InfoOptions& o) {
+  const Corpus c = Corpus::Open(o.dir);
+  const CorpusReport r = c.Check(LoadInventory());
+  const auto& m = c.manifest();
+  std::printf("corpus '%s' (%s)\n", m.name.c_str(), o.dir.c_str());
+  std::printf("  sentences: %zu, frames: %d at %.4g fps, audio: %.2f s at %d Hz\n", r.sentences.size(),
+              r.total_frames(), m.mesh_fps, r.total_seconds(), m.audio_rate);
+  std::printf("  mesh: %d vertices, %d triangles (%s), units %s\n", r.vertices, r.faces, m.topology.c_str(),
+              m.units.c_str());
+  std::printf("  landmarks: upper_lip %d, lower_lip %d, mouth_left %d, mouth_right %d, chin %d",
+              m.landmarks.upper_lip, m.landmarks.lower_lip, m.landmarks.mouth_left, m.landmarks.mouth_right,
+              m.landmarks.chin);
+  for (const auto& [k, v] : m.landmarks.extra) std::printf(", %s %d", k.c_str(), v);
+  std::printf("\n");
+  std::printf("  mouth region: %s\n", m.mouth_region.empty() ? "none" : m.mouth_region.c_str());
+  for (const auto& s : r.sentences) {
+    std::printf("  %-16s %5d frames %7.2f s %4d labels\n", s.name.c_str(), s.frames, s.audio_seconds,
+                s.labels);
+  }
+  if (r.problems.empty()) {
+    std::printf("problems: none\n");
+    return;
+  }
+  std::printf("problems: %zu\n", r.problems.size());
+  for (const auto& p : r.problems) std::printf("  %s\n", p.ToString().c_str());
+  throw Error("corpus '" + o.dir + "': " + std::to_string(r.problems.size()) + " problem(s) found");
+}
+
+struct ImportOptions {
+  std::string corpus, name, frames, audio, labels, topology, landmarks, label_format = "auto", symbol_set;
+  double fps = 25.0;
+  int audio_rate = 16000;
+  bool lenient = false;
+};
+
+void RunImport(const ImportOptions& o) {
+  const PhonemeInventory inventory = LoadInventory();
+  std::error_code ec;
+  const bool exists = std::filesystem::exists(std::filesystem::path(o.corpus) / kManifestName, ec);
+  std::string first_frame;
+  if (!exists) {
+    // A new corpus: its topology is the given mesh, or the first frame.
+    const auto files = std::filesystem::path(o.frames).extension() == ".npy" ? std::vector<std::string>{}
+                                                                             : ListFrameFiles(o.frames);
+    if (o.topology.empty() && files.empty()) throw Error("corpus import: a new corpus needs --topology");
+    if (o.landmarks.empty()) throw Error("corpus import: a new corpus needs --landmarks FILE (TOML)");
+    const std::string topo = o.topology.empty() ? files.front() : o.topology;
+    Mesh t = ReadMesh(topo);
+    if (t.faces.empty() && !o.topology.empty())
+      throw Error("corpus import: topology '" + topo + "' has no faces");
+    CorpusManifest m;
+    m.name = std::filesystem::path(o.corpus).filename().string();
+    m.mesh_fps = o.fps;
+    m.audio_rate = o.audio_rate;
+    m.inventory = inventory.name();
+    m.landmarks = Landmarks::ParseToml(ReadFileBytes(o.landmarks, "landmarks"), o.landmarks);
+    m.info["source"] = "speechmesh corpus import";
+    CorpusWriter w(o.corpus, m, t);
+  }
+  CorpusWriter w = CorpusWriter::Append(o.corpus);
+  const int n = Corpus::Open(o.corpus).num_vertices();
+  const std::string name = o.name.empty() ? std::filesystem::path(o.audio).stem().string() : o.name;
+  const MeshSequence mesh = ReadMeshFrames(o.frames, n, name);
+  AudioReadOptions ao;
+  ao.target_rate = 0;
+  const Audio audio = ReadAudioFile(o.audio, ao);
+  LabelReadOptions lo;
+  lo.format = ParseLabelFormat(o.label_format);
+  lo.symbol_set = o.symbol_set;
+  lo.lenient = o.lenient;
+  const LabelSequence labels = ReadLabelFile(o.labels, inventory, lo);
+  for (const auto& warn : labels.warnings) std::cerr << "warning: " << warn << "\n";
+  w.AddSentence(name, audio.samples, audio.sample_rate, labels, inventory, mesh);
+  std::printf("corpus import: added '%s' to %s: %d frames of %d vertices, %.2f s of audio, %zu labels\n",
+              name.c_str(), o.corpus.c_str(), mesh.num_frames(), mesh.num_vertices,
+              static_cast<double>(audio.samples.size()) / audio.sample_rate, labels.labels.size());
+}
+
+}  // namespace
+
+Runner AddCorpusCommand(CLI::App& app) {
+  CLI::App* corpus =
+      app.add_subcommand("corpus", "Build and inspect corpora (mesh sequences with audio and labels)");
+  corpus->require_subcommand(1);
+
+  auto info = std::make_shared<InfoOptions>();
+  CLI::App* ci =
+      corpus->add_subcommand("info", "Summarise a corpus and list every problem found (exit 1 if any)");
+  ci->add_option("dir", info->dir, "Corpus directory")->required();
+
+  auto imp = std::make_shared<ImportOptions>();
+  CLI::App* cm = corpus->add_subcommand(
+      "import", "Add a sentence from OBJ/PLY/.vl frames (or a .npy), audio and labels");
+  cm->add_option("--corpus", imp->corpus, "Corpus directory (created if it does not exist)")->required();
+  cm->add_option("--frames", imp->frames,
+                 "Folder or glob of frames (e.g. 'cap/*.obj'), or a (frames, N, 3) .npy")
+      ->required();
+  cm->add_option("--audio", imp->audio, "The sentence's audio (WAV, FLAC, OGG)")->required();
+  cm->add_option("--labels", imp->labels, "The sentence's phoneme labels (any supported format)")->required();
+  cm->add_option("--name", imp->name, "Sentence name (default: the audio file's stem)");
+  cm->add_option("--fps", imp->fps, "Mesh frame rate of a new corpus")->capture_default_str();
+  cm->add_option("--audio-rate", imp->audio_rate, "Audio sample rate of a new corpus")->capture_default_str();
+  cm->add_option("--topology", imp->topology,
+                 "Mesh with the faces, for a new corpus (default: the first frame)");
+  cm->add_option("--landmarks", imp->landmarks,
+                 "TOML landmarks (upper_lip, lower_lip, mouth_left, mouth_right, chin)");
+  cm->add_option("--label-format", imp->label_format, "auto, htk, plain, textgrid or json")
+      ->capture_default_str();
+  cm->add_option("--symbol-set", imp->symbol_set, "Symbol set of the labels (default: detected)");
+  cm->add_flag("--lenient", imp->lenient, "Map unknown phoneme symbols to silence, with a warning");
+
+  auto biwi = std::make_shared<BiwiImportOptions>();
+  auto emotional_flag = std::make_shared<bool>(false);
+  auto neutral_flag = std::make_shared<bool>(false);
+  CLI::App* cb =
+      corpus->add_subcommand("import-biwi", "Convert one subject of the Biwi 3D Audiovisual Corpus");
+  cb->add_option("--root", biwi->root, "Biwi root (faces/, rigid_scans/, audio/)")->required();
+  cb->add_option("--subject", biwi->subject, "Subject, F1..F8 or M1..M6")->required();
+  cb->add_option("--out", biwi->out, "Output corpus directory")->required();
+  cb->add_flag("--neutral", *neutral_flag, "Neutral sequences 01..40 (the default)");
+  cb->add_flag("--emotional", *emotional_flag, "Emotional sequences e01..e40");
+  cb->add_option("--labels", biwi->labels_dir,
+                 "Folder of <subject>_<seq>.<lab|TextGrid|txt|json> (default ROOT/phonemes)");
+  cb->add_option("--landmarks", biwi->landmarks, "TOML landmarks (default: estimated from the mouth region)");
+  cb->add_option("--mouth-region", biwi->mouth_region,
+                 "Mouth-region vertex list, recorded for lip vertex error");
+  cb->add_option("--sequences", biwi->sequences, "Only these sequences (e.g. 01 02 e05)");
+  cb->add_option("--audio-rate", biwi->audio_rate, "Audio sample rate of the corpus")->capture_default_str();
+
+  auto syn = std::make_shared<DemoCorpusOptions>();
+  CLI::App* cs =
+      corpus->add_subcommand("synth", "Generate the demo corpus: TTS speech, a face, a rig and a capture");
+  cs->add_option("--out", syn->out, "Output corpus directory")->required();
+  cs->add_option("--sentences", syn->sentences, "Number of sentences")->capture_default_str();
+  cs->add_option("--seed", syn->seed, "Seed (the same seed gives the same bytes)")->capture_default_str();
+  cs->add_option("--voice", syn->voice, "espeak-ng voice")->capture_default_str();
+  cs->add_option("--mesh", syn->mesh, "An OBJ face to animate instead of the procedural head");
+  cs->add_option("--landmarks", syn->landmarks, "TOML landmarks of --mesh");
+  cs->add_option("--text", syn->text_file, "Sentences, one per line (default: config/harvard-sentences.txt)");
+  cs->add_option("--noise", syn->noise, "Per-vertex capture noise, share of the mouth width")
+      ->capture_default_str();
+  cs->add_option("--smoothing-ms", syn->smoothing_ms, "Capture's temporal smoothing (sigma, ms)")
+      ->capture_default_str();
+
+  return [=] {
+    if (ci->parsed()) RunInfo(*info);
+    if (cm->parsed()) RunImport(*imp);
+    if (cb->parsed()) {
+      BiwiImportOptions o = *biwi;
+      o.emotional = *emotional_flag;
+      o.neutral = *neutral_flag || !*emotional_flag;
+      const BiwiImportResult r =
+          ImportBiwi(o, [](const std::string& line) { std::printf("%s\n", line.c_str()); });
+      for (const auto& w : r.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+      for (const auto& e : r.errors) std::fprintf(stderr, "error: %s\n", e.c_str());
+      std::printf("corpus import-biwi: %d sequence(s) imported into %s\n", r.imported, o.out.c_str());
+      if (!r.errors.empty())
+        throw Error("corpus import-biwi: " + std::to_string(r.errors.size()) + " sequence(s) failed");
+    }
+    if (cs->parsed()) {
+      const DemoCorpusSummary s = SynthesizeDemoCorpus(*syn, [](const std::string& line) {
+        std::printf("%s\n", line.c_str());
+        std::fflush(stdout);
+      });
+      std::printf("corpus synth: wrote %d sentences (%.1f s, %d frames of %d vertices) to %s\n", s.sentences,
+                  s.seconds, s.frames, s.vertices, syn->out.c_str());
+    }
+  };
+}
+
+}  // namespace speechmesh::cli

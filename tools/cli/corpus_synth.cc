@@ -1,0 +1,159 @@
+#include "tools/cli/corpus_synth.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+
+#include "core/articulation.h"
+#include "core/corpus.h"
+#include "core/error.h"
+#include "core/face_rig.h"
+#include "core/random.h"
+#include "tools/cli/config_paths.h"
+#include "tools/tts/espeak_tts.h"
+
+namespace speechmesh::cli {
+namespace {
+
+std::vector<std::string> ReadSentences(const std::string& path) {
+  std::vector<std::string> out;
+  std::istringstream in(ReadFileBytes(path, "sentence list"));
+  std::string line;
+  while (std::getline(in, line)) {
+    while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
+    if (line.empty() || line.front() == '#') continue;
+    out.push_back(line);
+  }
+  if (out.empty()) throw Error("sentence list '" + path + "': no sentences");
+  return out;
+}
+
+std::string TracksCsv(const std::vector<Articulation>& track, const std::vector<double>& lip, double fps) {
+  std::string out = "t";
+  for (const char* n : Articulation::Names()) out += std::string(",") + n;
+  out += ",lip_distance\n";
+  char buf[64];
+  for (std::size_t k = 0; k < track.size(); ++k) {
+    std::snprintf(buf, sizeof(buf), "%.3f", static_cast<double>(k) / fps);
+    out += buf;
+    for (double v : track[k].ToArray()) {
+      std::snprintf(buf, sizeof(buf), ",%.5f", v);
+      out += buf;
+    }
+    std::snprintf(buf, sizeof(buf), ",%.5f\n", lip[k]);
+    out += buf;
+  }
+  return out;
+}
+
+}  // namespace
+
+DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& o,
+                                       const std::function<void(const std::string&)>& progress) {
+  if (o.sentences < 1) throw Error("corpus synth: --sentences must be at least 1");
+  if (o.mesh.empty() != o.landmarks.empty()) throw Error("corpus synth: --mesh and --landmarks go together");
+  const std::string inventory_path = DefaultInventoryPath();
+  const PhonemeInventory inventory = PhonemeInventory::Load(inventory_path, SymbolMapDir(inventory_path));
+  const auto texts = ReadSentences(
+      o.text_file.empty() ? (std::filesystem::path(ConfigDir()) / "harvard-sentences.txt").string()
+                          : o.text_file);
+  Mesh face;
+  Landmarks landmarks;
+  if (o.mesh.empty()) {
+    ProceduralFace pf = MakeProceduralFace();
+    face = std::move(pf.mesh);
+    landmarks = std::move(pf.landmarks);
+  } else {
+    face = ReadMesh(o.mesh);
+    landmarks = Landmarks::ParseToml(ReadFileBytes(o.landmarks, "landmarks"), o.landmarks);
+  }
+  const FaceRig rig(face, landmarks);
+  const double W = rig.mouth_width();
+
+  CorpusManifest m;
+  m.name = "speechmesh-demo";
+  m.mesh_fps = o.mesh_fps;
+  m.audio_rate = o.audio_rate;
+  m.units = "cm";
+  m.inventory = inventory.name();
+  m.landmarks = landmarks;
+  m.info["generator"] = "speechmesh corpus synth";
+  m.info["seed"] = std::to_string(o.seed);
+  m.info["voice"] = o.voice;
+  m.info["face"] = o.mesh.empty() ? "procedural" : o.mesh;
+  CorpusWriter writer(o.out, m, face);
+  writer.SetMouthRegion(rig.MouthRegion());
+
+  EspeakTts tts(o.voice);
+  DemoCorpusSummary sum;
+  sum.vertices = face.num_vertices();
+  const double track_fps = 200.0;  // the "true" motion, finer than any capture
+  for (int i = 0; i < o.sentences; ++i) {
+    Rng rng(o.seed * 1000003ULL + static_cast<std::uint64_t>(i));
+    const std::string& text = texts[static_cast<std::size_t>(i) % texts.size()];
+    TtsVoice voice;
+    voice.name = o.voice;
+    voice.rate_wpm = static_cast<int>(rng.Uniform(140.0, 205.0));
+    voice.pitch = static_cast<int>(rng.Uniform(30.0, 70.0));
+    voice.range = static_cast<int>(rng.Uniform(35.0, 75.0));
+    voice.volume = static_cast<int>(rng.Uniform(60.0, 140.0));
+    TtsResult r = tts.Synthesize(text, voice);
+    // Pad with silence: espeak-ng's audio starts and ends with the speech.
+    const long lead = std::lround(o.lead_silence_s * r.sample_rate);
+    const long trail = std::lround(o.trail_silence_s * r.sample_rate);
+    r.samples.insert(r.samples.begin(), static_cast<std::size_t>(lead), 0.0f);
+    r.samples.insert(r.samples.end(), static_cast<std::size_t>(trail), 0.0f);
+    for (auto& e : r.phonemes) e.sample += lead;
+    char name[32];
+    std::snprintf(name, sizeof(name), "s%03d", i + 1);
+    const LabelSequence labels = LabelsFromTts(r, inventory, {}, std::string(name));
+
+    const double duration = static_cast<double>(r.samples.size()) / r.sample_rate;
+    MotionConfig mc;
+    mc.seed = rng.Next();
+    const ArticulationModel model(inventory, mc);
+    const int fine_frames = static_cast<int>(std::floor(duration * track_fps)) + 1;
+    const auto truth = model.Track(labels, r.samples, r.sample_rate, track_fps, fine_frames);
+
+    // The stored true tracks at the 50 fps visual rate, with the true lip distance.
+    const int visual_frames = static_cast<int>(std::floor(duration * 50.0)) + 1;
+    std::vector<Articulation> truth50(static_cast<std::size_t>(visual_frames));
+    std::vector<double> lip50(static_cast<std::size_t>(visual_frames));
+    for (int k = 0; k < visual_frames; ++k) {
+      truth50[static_cast<std::size_t>(k)] = SampleTrack(truth, track_fps, k / 50.0);
+      lip50[static_cast<std::size_t>(k)] = rig.LipDistance(rig.Pose(truth50[static_cast<std::size_t>(k)]));
+    }
+
+    // The capture: temporal smoothing, 25 fps sampling with timing jitter, per-vertex noise, face jitter.
+    const auto captured = SmoothTrack(truth, track_fps, o.smoothing_ms / 1000.0);
+    const int frames = static_cast<int>(std::lround(duration * o.mesh_fps));
+    MeshSequence seq;
+    seq.num_vertices = face.num_vertices();
+    seq.frames.resize(frames, 3 * seq.num_vertices);
+    for (int f = 0; f < frames; ++f) {
+      const double t = f / o.mesh_fps + rng.Uniform(-0.003, 0.003);
+      Vertices v = rig.Pose(SampleTrack(captured, track_fps, t));
+      const Eigen::RowVector3f shake(static_cast<float>(o.jitter * W * rng.Normal()),
+                                     static_cast<float>(o.jitter * W * rng.Normal()),
+                                     static_cast<float>(o.jitter * W * rng.Normal()));
+      for (Eigen::Index j = 0; j < v.rows(); ++j) {
+        for (int c = 0; c < 3; ++c) v(j, c) += static_cast<float>(o.noise * W * rng.Normal()) + shake(c);
+      }
+      std::memcpy(seq.frames.row(f).data(), v.data(), sizeof(float) * static_cast<std::size_t>(v.size()));
+    }
+    writer.AddSentence(name, r.samples, r.sample_rate, labels, inventory, seq,
+                       TracksCsv(truth50, lip50, 50.0), text);
+    ++sum.sentences;
+    sum.frames += frames;
+    sum.seconds += duration;
+    char line[256];
+    std::snprintf(line, sizeof(line),
+                  "corpus synth: sentence %d/%d %s: %.2f s, %zu labels, %d frames: \"%s\"", i + 1,
+                  o.sentences, name, duration, labels.labels.size(), frames, text.c_str());
+    if (progress) progress(line);
+  }
+  return sum;
+}
+
+}  // namespace speechmesh::cli

@@ -1,0 +1,40 @@
+// The demo corpus: a synthetic performance capture built to behave like the paper's data (speech from
+// espeak-ng, a face, an articulatory rig driven by coarticulated phoneme targets and loudness, captured at
+// 25 fps with noise, temporal smoothing and jitter), deterministic for a seed.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+
+namespace speechmesh::cli {
+
+struct DemoCorpusOptions {
+  std::string out;
+  int sentences = 40;
+  std::uint64_t seed = 1;
+  std::string voice = "en-us";
+  std::string mesh;       // an OBJ face; empty builds the procedural head
+  std::string landmarks;  // TOML landmarks of `mesh`
+  std::string text_file;  // one sentence per line; empty: config/harvard-sentences.txt
+  double mesh_fps = 25.0;
+  int audio_rate = 16000;
+  double noise = 0.01;            // per-vertex capture noise, as a share of the mouth width
+  double smoothing_ms = 40.0;     // sigma of the capture's temporal smoothing (loses short closures)
+  double jitter = 0.003;          // per-frame whole-face jitter, as a share of the mouth width
+  double lead_silence_s = 0.30;   // silence added before the speech
+  double trail_silence_s = 0.35;  // and after it (espeak-ng's audio ends at the last phoneme)
+};
+
+struct DemoCorpusSummary {
+  int sentences = 0;
+  int frames = 0;
+  double seconds = 0.0;
+  int vertices = 0;
+};
+
+// Builds the corpus in options.out (which must not hold one). `progress` gets one line per sentence.
+DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& options,
+                                       const std::function<void(const std::string&)>& progress);
+
+}  // namespace speechmesh::cli
