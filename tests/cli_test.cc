@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "core/audio.h"
+#include "core/corpus.h"
 #include "core/mfcc.h"
 #include "tests/test_util.h"
 
@@ -143,6 +144,58 @@ TEST(Cli, DemoThenFeaturesOnTheBuiltInUtterance) {
   r = Speechmesh("features --print-config");
   ASSERT_EQ(r.status, 0) << r.out;
   EXPECT_NE(r.out.find("hop_ms = 20.0"), std::string::npos) << r.out;
+}
+
+TEST(Cli, CorpusImportFromObjFramesThenInfo) {
+  const std::string obj = test::SharedData("mediapipe-face-geometry/canonical_face_model.obj");
+  const std::string wav = test::SharedData("cmu-arctic/arctic_a0009.wav");
+  SPEECHMESH_REQUIRE_DATA(obj);
+  test::TempDir dir;
+  // A registered "capture": the MediaPipe face, its jaw lowered a little more in every frame, as OBJ files.
+  const Mesh face = ReadMesh(obj);
+  const Audio a = ReadAudioFile(wav);
+  const int frames = static_cast<int>(std::lround(static_cast<double>(a.samples.size()) / 16000.0 * 25.0));
+  std::filesystem::create_directories(dir / "cap");
+  for (int f = 0; f < frames; ++f) {
+    Mesh m = face;
+    for (Eigen::Index i = 0; i < m.vertices.rows(); ++i) {
+      if (m.vertices(i, 1) < face.vertices(14, 1)) m.vertices(i, 1) -= 0.01f * static_cast<float>(f % 10);
+    }
+    WriteObj(dir / ("cap/frame_" + std::to_string(f) + ".obj"), m);
+  }
+  const std::string landmarks = std::string(SPEECHMESH_CONFIG_DIR) + "/landmarks/mediapipe-canonical.toml";
+  CmdResult r =
+      Speechmesh("corpus import --corpus " + (dir / "corpus") + " --frames '" + (dir / "cap/*.obj") +
+                 "' --audio " + wav + " --labels " + test::SharedData("cmu-arctic/arctic_a0009_phone.lab") +
+                 " --landmarks " + landmarks + " --name a0009");
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("added 'a0009'"), std::string::npos) << r.out;
+  r = Speechmesh("corpus info " + (dir / "corpus"));
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("468 vertices, 898 triangles"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("problems: none"), std::string::npos) << r.out;
+  const Corpus c = Corpus::Open(dir / "corpus");
+  const CorpusSentence s = c.Load(0, test::DefaultInventory());
+  ASSERT_EQ(s.mesh.num_frames(), frames);
+  // frame_12 (natural order, not frame_1 frame_10 frame_11 frame_12) is lowered by 0.02.
+  EXPECT_NEAR(s.mesh.frames(12, 3 * 152 + 1), face.vertices(152, 1) - 0.02f, 1e-5);
+  // A second sentence whose frames do not match the corpus's topology: an error naming the frame.
+  Mesh small = face;
+  small.vertices.conservativeResize(400, 3);
+  small.faces.clear();
+  std::filesystem::create_directories(dir / "bad");
+  WriteObj(dir / "bad/f0.obj", small);
+  r = Speechmesh("corpus import --corpus " + (dir / "corpus") + " --frames " + (dir / "bad") + " --audio " +
+                 wav + " --labels " + test::SharedData("cmu-arctic/arctic_a0009_phone.lab") + " --name bad");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.out.find("f0.obj': 400 vertices, the topology has 468 (not registered)"), std::string::npos)
+      << r.out;
+  // Break a file: info lists the problem and exits 1.
+  std::filesystem::remove(c.PathOf(c.manifest().sentences[0].labels));
+  r = Speechmesh("corpus info " + (dir / "corpus"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.out.find("problems: 1"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("sentence 'a0009'"), std::string::npos) << r.out;
 }
 
 }  // namespace
