@@ -29,6 +29,8 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(TinyGLTF REQUIRED)
 
 # Where the installed default configuration (phoneme inventory, symbol maps) lives; programs also look
 # next to the source tree so that a build directory works without installing.

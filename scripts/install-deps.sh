@@ -11,6 +11,7 @@ packages=(
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libespeak-ng-dev espeak-ng-data libarchive-dev
+  libmsgpack-cxx-dev libtinygltf-dev libssl-dev
   clang-format
 )
 

@@ -10,10 +10,12 @@ add_library(speechmesh_cli STATIC
   cli/corpus_synth.cc
   cli/corpus_command.cc
   cli/biwi_import.cc
+  cli/model_command.cc
+  cli/gltf_export.cc
 )
 target_include_directories(speechmesh_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(speechmesh_cli PRIVATE SPEECHMESH_SOURCE_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}")
-target_link_libraries(speechmesh_cli PUBLIC speechmesh_core speechmesh_tts CLI11::CLI11 PRIVATE PkgConfig::LIBARCHIVE)
+target_link_libraries(speechmesh_cli PUBLIC speechmesh_core speechmesh_tts CLI11::CLI11 PRIVATE PkgConfig::LIBARCHIVE TinyGLTF::TinyGLTF)
 
 add_executable(speechmesh speechmesh_main.cc)
 target_link_libraries(speechmesh PRIVATE speechmesh_cli)

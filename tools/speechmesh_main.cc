@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
       speechmesh::cli::AddFeaturesCommand(app),
       speechmesh::cli::AddDemoCommand(app),
       speechmesh::cli::AddCorpusCommand(app),
+      speechmesh::cli::AddModelCommands(app),
   };
   try {
     app.parse(argc, argv);

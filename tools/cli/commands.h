@@ -12,5 +12,6 @@ using Runner = std::function<void()>;
 Runner AddFeaturesCommand(CLI::App& app);
 Runner AddDemoCommand(CLI::App& app);
 Runner AddCorpusCommand(CLI::App& app);
+Runner AddModelCommands(CLI::App& app);
 
 }  // namespace speechmesh::cli

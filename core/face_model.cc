@@ -1,0 +1,176 @@
+#include "core/face_model.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "core/error.h"
+#include "core/sha256.h"
+
+namespace speechmesh {
+
+void CheckInventory(const FaceModel& model, const PhonemeInventory& inventory) {
+  bool same = static_cast<int>(model.inventory.size()) == inventory.size();
+  for (int i = 0; same && i < inventory.size(); ++i)
+    same = model.inventory[static_cast<std::size_t>(i)] == inventory.Name(i);
+  if (!same) {
+    throw Error("model: it was trained with the phoneme inventory '" + model.inventory_name + "' (" +
+                std::to_string(model.inventory.size()) + " phonemes), not '" + inventory.name() + "' (" +
+                std::to_string(inventory.size()) + ")");
+  }
+}
+
+FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory, const TrainOptions& o,
+                         const TrainProgress& progress, const RandomForest::ParallelFor& parallel) {
+  const auto t0 = std::chrono::steady_clock::now();
+  o.features.Validate();
+  if (o.regressor != "forest" && o.regressor != "ridge") {
+    throw Error("train: unknown regressor '" + o.regressor + "' (forest or ridge)");
+  }
+  if (std::abs(o.visual_fps * o.features.mfcc.hop_ms / 1000.0 - 1.0) > 1e-9) {
+    throw Error("train: the visual frame rate (" + std::to_string(o.visual_fps) +
+                " fps) must match the MFCC hop (" + std::to_string(o.features.mfcc.hop_ms) + " ms)");
+  }
+  for (const auto& ex : o.exclude) corpus.IndexOf(ex);  // unknown names are errors
+  std::vector<std::size_t> use;
+  for (std::size_t i = 0; i < corpus.size(); ++i) {
+    const std::string& n = corpus.manifest().sentences[i].name;
+    if (std::find(o.exclude.begin(), o.exclude.end(), n) == o.exclude.end()) use.push_back(i);
+  }
+  if (use.empty()) throw Error("train: no sentences left to train on");
+  const double mesh_fps = corpus.manifest().mesh_fps;
+
+  // Load, and PCA on every training frame.
+  std::vector<CorpusSentence> sents;
+  Sha256 hash;
+  hash.Update(corpus.manifest().ToToml());
+  Eigen::Index total_frames = 0;
+  for (std::size_t k = 0; k < use.size(); ++k) {
+    sents.push_back(corpus.Load(use[k], inventory, o.features.mfcc.sample_rate));
+    const auto& e = corpus.manifest().sentences[use[k]];
+    hash.Update(e.name);
+    hash.Update(std::string_view(reinterpret_cast<const char*>(sents.back().mesh.frames.data()),
+                                 static_cast<std::size_t>(sents.back().mesh.frames.size()) * sizeof(float)));
+    hash.Update(std::string_view(reinterpret_cast<const char*>(sents.back().audio.samples.data()),
+                                 sents.back().audio.samples.size() * sizeof(float)));
+    hash.Update(FormatPlainLabels(sents.back().labels, inventory));
+    total_frames += sents.back().mesh.num_frames();
+    if (progress) progress("load", static_cast<int>(k + 1), static_cast<int>(use.size()));
+  }
+  FeatureMatrix all(total_frames, 3 * corpus.num_vertices());
+  Eigen::Index at = 0;
+  for (const auto& s : sents) {
+    all.middleRows(at, s.mesh.num_frames()) = s.mesh.frames;
+    at += s.mesh.num_frames();
+  }
+  FaceModel m;
+  m.pca = PcaModel::Fit(all, o.pca);
+  all.resize(0, 0);
+  if (progress) progress("pca", 1, 1);
+  m.feature_set = std::string(FeatureSetName(o.features.set));
+  m.features = o.features;
+  for (int i = 0; i < inventory.size(); ++i) m.inventory.push_back(inventory.Name(i));
+  m.inventory_name = inventory.name();
+  m.landmarks = corpus.manifest().landmarks;
+  m.faces = corpus.topology().faces;
+  m.visual_fps = o.visual_fps;
+  m.bilabial = o.bilabial;
+
+  // Parameter tracks at 50 fps, one row per feature frame.
+  const int hop = o.features.mfcc.hop_samples();
+  std::vector<Tracks> tracks;
+  for (const auto& s : sents) {
+    const int k = 1 + static_cast<int>(s.audio.samples.size()) / hop;
+    tracks.push_back(UpsampleCubic(m.pca.Project(s.mesh.frames), mesh_fps, o.visual_fps, k));
+  }
+  m.closed_lip = ClosedLipDistance(m.pca, tracks, m.lips());
+  // The neutral face: the mean of the frames inside long silences (the mean face if there are none).
+  m.neutral = Eigen::VectorXf::Zero(m.pca.dim());
+  long silent = 0;
+  for (std::size_t i = 0; i < sents.size(); ++i) {
+    const auto mask = LongSilenceFrames(sents[i].labels, inventory, o.visual_fps,
+                                        static_cast<int>(tracks[i].rows()), o.silence);
+    for (Eigen::Index r = 0; r < tracks[i].rows(); ++r) {
+      if (mask[static_cast<std::size_t>(r)]) {
+        m.neutral += tracks[i].row(r).transpose();
+        ++silent;
+      }
+    }
+  }
+  if (silent > 0) m.neutral /= static_cast<float>(silent);
+  m.rest_lip = LipDistance(m.pca, {m.neutral.data(), static_cast<std::size_t>(m.neutral.size())}, m.lips());
+  for (std::size_t i = 0; i < sents.size(); ++i) {
+    if (o.bilabial_prep) {
+      const auto r = ApplyBilabialConstraint(&tracks[i], sents[i].labels, inventory, m.pca, m.lips(),
+                                             m.closed_lip, m.rest_lip, o.visual_fps, o.bilabial);
+      m.summary.prep_bilabial.bilabials += r.bilabials;
+      m.summary.prep_bilabial.already_closed += r.already_closed;
+      m.summary.prep_bilabial.closed += r.closed;
+      m.summary.prep_bilabial.not_reached += r.not_reached;
+    }
+    ReplaceSilence(&tracks[i], sents[i].labels, inventory, m.neutral, o.visual_fps, o.silence);
+  }
+
+  // Features and the regression.
+  std::vector<FeatureMatrix> xs;
+  Eigen::Index rows = 0;
+  for (std::size_t i = 0; i < sents.size(); ++i) {
+    xs.push_back(ComputeFeatures(sents[i].audio.samples, &sents[i].labels, o.features, inventory));
+    rows += xs.back().rows();
+    if (progress) progress("features", static_cast<int>(i + 1), static_cast<int>(sents.size()));
+  }
+  FeatureMatrix x(rows, xs.front().cols());
+  FeatureMatrix y(rows, m.pca.dim());
+  at = 0;
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    x.middleRows(at, xs[i].rows()) = xs[i];
+    y.middleRows(at, xs[i].rows()) = tracks[i];
+    at += xs[i].rows();
+  }
+  xs.clear();
+  if (o.regressor == "forest") {
+    m.regressor = std::make_unique<RandomForest>(RandomForest::Train(
+        x, y, o.forest,
+        [&](int d, int t) {
+          if (progress) progress("trees", d, t);
+        },
+        parallel));
+  } else {
+    m.regressor = std::make_unique<RidgeRegression>(RidgeRegression::Train(x, y, o.ridge));
+  }
+  m.lowpass = LowPassBank::Learn(tracks, o.visual_fps, o.lowpass_share);
+
+  const FeatureMatrix pred = m.regressor->PredictBatch(x);
+  m.summary.corpus_name = corpus.manifest().name;
+  m.summary.corpus_hash = hash.HexDigest();
+  m.summary.sentences = static_cast<int>(sents.size());
+  m.summary.frames = static_cast<int>(rows);
+  m.summary.features = static_cast<int>(x.cols());
+  m.summary.train_mse = (pred - y).rowwise().squaredNorm().mean();
+  m.summary.explained = m.pca.ExplainedRatio();
+  m.summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return m;
+}
+
+Tracks Synthesize(const FaceModel& model, std::span<const float> audio, const LabelSequence* labels,
+                  const PhonemeInventory& inventory, const SynthOptions& o) {
+  CheckInventory(model, inventory);
+  if (model.needs_labels() && labels == nullptr) {
+    throw Error("synth: this is an '" + model.feature_set +
+                "' model: it needs phoneme labels (--labels FILE)");
+  }
+  const FeatureMatrix x =
+      ComputeFeatures(audio, model.needs_labels() ? labels : nullptr, model.features, inventory);
+  Tracks y = model.regressor->PredictBatch(x);
+  if (o.post) {
+    y = o.causal ? model.lowpass.CausalFilter(y) : model.lowpass.ZeroPhase(y);
+    // After the filter, which otherwise reopens the lips.
+    if (labels != nullptr) {
+      ApplyBilabialConstraint(&y, *labels, inventory, model.pca, model.lips(), model.closed_lip,
+                              model.rest_lip, model.visual_fps, model.bilabial);
+    }
+  }
+  return y;
+}
+
+}  // namespace speechmesh

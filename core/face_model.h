@@ -1,0 +1,101 @@
+// A trained speechmesh model and the two things done with it: training from a corpus, and synthesis of
+// face parameters from a recording (paper §3.2-§3.6).
+//
+// Training: PCA of the corpus meshes (D = 17); each sentence's parameter tracks upsampled from the capture
+// rate to 50 fps by cubic splines, the bilabial constraint, long silences replaced by the neutral face;
+// speech features X (or P, or C) per 50 fps frame; a multi-output random forest (or ridge) X -> Y; the
+// low-pass cut-offs learned from the prepared tracks.
+// Synthesis: features of the input, the regressor per frame, then the post-processing: the low-pass
+// (zero phase offline, causal on request) and after it the bilabial constraint driven by the labels.
+//
+// Pure functions over what they are handed (the corpus is read through core/corpus.h); training takes a
+// ParallelFor for the forest, so core starts no threads.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/corpus.h"
+#include "core/features.h"
+#include "core/pca.h"
+#include "core/regressor.h"
+#include "core/visual.h"
+
+namespace speechmesh {
+
+struct TrainOptions {
+  FeatureConfig features;  // features.set chooses x, p or c
+  PcaOptions pca;
+  std::string regressor = "forest";  // forest | ridge
+  ForestOptions forest;
+  RidgeOptions ridge;
+  double visual_fps = 50.0;
+  bool bilabial_prep = true;  // the constraint on the training tracks
+  BilabialOptions bilabial;
+  SilenceOptions silence;
+  double lowpass_share = 0.95;
+  std::vector<std::string> exclude;  // sentences left out (held-out tests)
+};
+
+struct TrainingSummary {
+  std::string corpus_name;
+  std::string corpus_hash;  // SHA-256 over the manifest and every sentence's files as used
+  int sentences = 0;
+  int frames = 0;  // 50 fps training frames
+  int features = 0;
+  double train_mse = 0.0;  // the paper's loss (2) per frame on the training data
+  double seconds = 0.0;
+  std::vector<double> explained;  // per component
+  BilabialReport prep_bilabial;
+};
+
+struct FaceModel {
+  std::string feature_set;  // x, p, c
+  FeatureConfig features;
+  std::vector<std::string> inventory;  // phoneme names in S / P order
+  std::string inventory_name;
+  PcaModel pca;
+  std::unique_ptr<Regressor> regressor;
+  LowPassBank lowpass;
+  Landmarks landmarks;
+  std::vector<std::array<int, 3>> faces;
+  Eigen::VectorXf neutral;  // D
+  double closed_lip = 0.0;
+  double rest_lip = 0.0;
+  double visual_fps = 50.0;
+  BilabialOptions bilabial;
+  TrainingSummary summary;
+  bool needs_labels() const { return feature_set != "c"; }
+  LipVertices lips() const { return {landmarks.upper_lip, landmarks.lower_lip}; }
+};
+
+using TrainProgress = std::function<void(const std::string& stage, int done, int total)>;
+
+// The prepared 50 fps parameter tracks of one corpus sentence, and its features.
+struct PreparedSentence {
+  std::string name;
+  Tracks y;
+  FeatureMatrix x;
+  LabelSequence labels;
+};
+
+FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory, const TrainOptions& options,
+                         const TrainProgress& progress = {},
+                         const RandomForest::ParallelFor& parallel = RandomForest::SequentialFor);
+
+struct SynthOptions {
+  bool post = true;     // low-pass and bilabial constraint
+  bool causal = false;  // the causal low-pass (the streaming form) instead of zero phase
+};
+
+// Face parameters (frames x D, 50 fps) for an utterance. `labels` may be null for a "c" model; an "x" or
+// "p" model without labels is an error that says so.
+Tracks Synthesize(const FaceModel& model, std::span<const float> audio_16k, const LabelSequence* labels,
+                  const PhonemeInventory& inventory, const SynthOptions& options = {});
+
+// The inventory of a model: the one it was trained with must match by names.
+void CheckInventory(const FaceModel& model, const PhonemeInventory& inventory);
+
+}  // namespace speechmesh

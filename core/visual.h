@@ -1,0 +1,108 @@
+// Visual data preparation (paper §3.3) and post-processing (§3.6) of face-parameter tracks Y (frames x D):
+// cubic-spline upsampling from the capture rate to 50 fps, the bilabial constraint that restores lip
+// closure at p/b/m, replacement of long silences by the neutral face, and a per-parameter low-pass
+// filter whose cut-offs are learned from the training tracks (zero-phase offline, causal for streaming,
+// with its group delay reported).
+//
+// Functions are pure and allocate; LowPassBank::Causal::Process() does not allocate.
+#pragma once
+
+#include <Eigen/Core>
+#include <span>
+#include <vector>
+
+#include "core/labels.h"
+#include "core/pca.h"
+#include "core/phonemes.h"
+
+namespace speechmesh {
+
+using Tracks = Eigen::MatrixXf;  // frames x D
+
+// Natural cubic spline through the rows of `y` (sampled at from_fps), evaluated at k / to_fps for
+// k = 0 .. out_frames - 1; beyond the last sample the last value is held.
+Tracks UpsampleCubic(const Tracks& y, double from_fps, double to_fps, int out_frames);
+
+struct LipVertices {
+  int upper = 0;
+  int lower = 0;
+};
+double LipDistance(const PcaModel& pca, std::span<const float> y, LipVertices lips);
+// The closed-lip distance of a set of tracks: the mean of the most closed 1 % of frames.
+double ClosedLipDistance(const PcaModel& pca, const std::vector<Tracks>& tracks, LipVertices lips);
+
+struct BilabialOptions {
+  int search_frames = 1;    // t_m is searched within the label +- this many frames
+  int spread_frames = 3;    // alpha G is spread over t_m +- this many frames (Hann window)
+  double tolerance = 0.05;  // closed when within closed + tolerance * (rest - closed)
+  double max_alpha = 8.0;
+};
+struct BilabialReport {
+  int bilabials = 0;
+  int already_closed = 0;
+  int closed = 0;       // closed by the constraint
+  int not_reached = 0;  // the best weight did not reach closure
+};
+// Applies the constraint at every p/b/m label: t_m the frame of maximal closure near the label,
+// G = Y[t_m] - (Y[t_m - 1] + Y[t_m + 1]) / 2, alpha found by 1-D search so that Y[t_m] + alpha G reaches the
+// closed-lip distance, alpha G spread smoothly over the neighbouring frames. `rest` is the lip distance of
+// the neutral face. Frames whose lips are closed already are left alone.
+BilabialReport ApplyBilabialConstraint(Tracks* y, const LabelSequence& labels,
+                                       const PhonemeInventory& inventory, const PcaModel& pca,
+                                       LipVertices lips, double closed, double rest, double fps,
+                                       const BilabialOptions& options = {});
+
+struct SilenceOptions {
+  double min_ms = 300.0;     // silences at least this long (not counting the margins) are replaced
+  double margin_ms = 100.0;  // kept next to speech on both sides
+  double fade_ms = 60.0;     // cross-fade inside the replaced stretch
+};
+// Frames inside long silences (labels mapped to the inventory's silence).
+std::vector<bool> LongSilenceFrames(const LabelSequence& labels, const PhonemeInventory& inventory,
+                                    double fps, int frames, const SilenceOptions& options);
+void ReplaceSilence(Tracks* y, const LabelSequence& labels, const PhonemeInventory& inventory,
+                    const Eigen::VectorXf& neutral, double fps, const SilenceOptions& options = {});
+
+// A second-order Butterworth low-pass per parameter.
+class LowPassBank {
+ public:
+  struct Biquad {
+    double b0 = 1, b1 = 0, b2 = 0, a1 = 0, a2 = 0;
+  };
+  LowPassBank() = default;
+  LowPassBank(std::vector<double> cutoff_hz, double fps);
+  // For each parameter, the frequency below which `share` of its spectral energy (mean removed) lies,
+  // over all the training tracks; clamped to [min_hz, 0.45 fps].
+  static LowPassBank Learn(const std::vector<Tracks>& tracks, double fps, double share = 0.95,
+                           double min_hz = 1.0);
+
+  const std::vector<double>& cutoff_hz() const { return cutoff_hz_; }
+  double fps() const { return fps_; }
+  int dim() const { return static_cast<int>(cutoff_hz_.size()); }
+  // Forward and backward (zero phase), with reflected padding at both ends.
+  Tracks ZeroPhase(const Tracks& y) const;
+  // Group delay at low frequencies of the causal filter of parameter d, in frames.
+  double GroupDelayFrames(int d) const;
+  double MaxGroupDelayMs() const;
+
+  // Streaming form: one frame at a time, in place.
+  class Causal {
+   public:
+    explicit Causal(const LowPassBank& bank);
+    void Reset(std::span<const float> first);  // state as if `first` had been held forever
+    void Process(std::span<float> y);
+
+   private:
+    const LowPassBank* bank_;
+    std::vector<double> z1_, z2_;
+    bool primed_ = false;
+  };
+  Tracks CausalFilter(const Tracks& y) const;
+
+ private:
+  std::vector<double> cutoff_hz_;
+  double fps_ = 50.0;
+  std::vector<Biquad> filters_;
+};
+
+}  // namespace speechmesh

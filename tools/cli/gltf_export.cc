@@ -1,0 +1,142 @@
+#include "tools/cli/gltf_export.h"
+
+#include <tiny_gltf.h>
+
+#include <cstring>
+
+#include "core/atomic_file.h"
+#include "core/error.h"
+
+namespace speechmesh::cli {
+namespace {
+
+int AddView(tinygltf::Model& g, const void* data, std::size_t bytes, int target) {
+  auto& buf = g.buffers[0].data;
+  while (buf.size() % 4 != 0) buf.push_back(0);
+  const std::size_t offset = buf.size();
+  buf.resize(offset + bytes);
+  std::memcpy(buf.data() + offset, data, bytes);
+  tinygltf::BufferView v;
+  v.buffer = 0;
+  v.byteOffset = offset;
+  v.byteLength = bytes;
+  if (target != 0) v.target = target;
+  g.bufferViews.push_back(v);
+  return static_cast<int>(g.bufferViews.size() - 1);
+}
+
+int AddAccessor(tinygltf::Model& g, int view, int component, int type, std::size_t count,
+                const std::vector<double>& min = {}, const std::vector<double>& max = {}) {
+  tinygltf::Accessor a;
+  a.bufferView = view;
+  a.componentType = component;
+  a.type = type;
+  a.count = count;
+  a.minValues = min;
+  a.maxValues = max;
+  g.accessors.push_back(a);
+  return static_cast<int>(g.accessors.size() - 1);
+}
+
+}  // namespace
+
+void WriteGlb(const std::string& path, const FaceModel& model, const Tracks& params, double fps) {
+  const PcaModel& pca = model.pca;
+  const int n = pca.size() / 3;
+  const int d = pca.dim();
+  tinygltf::Model g;
+  g.asset.version = "2.0";
+  g.asset.generator = "speechmesh";
+  g.buffers.resize(1);
+
+  std::vector<float> pos(pca.mean().data(), pca.mean().data() + pca.size());
+  std::vector<double> lo(3, 1e30), hi(3, -1e30);
+  for (int i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) {
+      lo[static_cast<std::size_t>(c)] =
+          std::min<double>(lo[static_cast<std::size_t>(c)], pos[static_cast<std::size_t>(3 * i + c)]);
+      hi[static_cast<std::size_t>(c)] =
+          std::max<double>(hi[static_cast<std::size_t>(c)], pos[static_cast<std::size_t>(3 * i + c)]);
+    }
+  }
+  tinygltf::Primitive prim;
+  prim.mode = TINYGLTF_MODE_TRIANGLES;
+  prim.attributes["POSITION"] =
+      AddAccessor(g, AddView(g, pos.data(), pos.size() * 4, TINYGLTF_TARGET_ARRAY_BUFFER),
+                  TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, static_cast<std::size_t>(n), lo, hi);
+  if (!model.faces.empty()) {
+    std::vector<std::uint32_t> idx;
+    for (const auto& f : model.faces)
+      idx.insert(idx.end(), {static_cast<std::uint32_t>(f[0]), static_cast<std::uint32_t>(f[1]),
+                             static_cast<std::uint32_t>(f[2])});
+    prim.indices =
+        AddAccessor(g, AddView(g, idx.data(), idx.size() * 4, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
+                    TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, idx.size());
+  }
+  // One morph target per component: its basis vector as vertex displacements.
+  for (int k = 0; k < d; ++k) {
+    std::vector<float> disp(static_cast<std::size_t>(3 * n));
+    std::vector<double> dlo(3, 1e30), dhi(3, -1e30);
+    for (int i = 0; i < 3 * n; ++i) {
+      disp[static_cast<std::size_t>(i)] = pca.basis()(i, k);
+      dlo[static_cast<std::size_t>(i % 3)] =
+          std::min<double>(dlo[static_cast<std::size_t>(i % 3)], disp[static_cast<std::size_t>(i)]);
+      dhi[static_cast<std::size_t>(i % 3)] =
+          std::max<double>(dhi[static_cast<std::size_t>(i % 3)], disp[static_cast<std::size_t>(i)]);
+    }
+    const int acc =
+        AddAccessor(g, AddView(g, disp.data(), disp.size() * 4, TINYGLTF_TARGET_ARRAY_BUFFER),
+                    TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, static_cast<std::size_t>(n), dlo, dhi);
+    prim.targets.push_back({{"POSITION", acc}});
+  }
+  tinygltf::Mesh mesh;
+  mesh.name = "face";
+  mesh.primitives.push_back(prim);
+  mesh.weights.assign(static_cast<std::size_t>(d), 0.0);
+  g.meshes.push_back(mesh);
+  tinygltf::Node node;
+  node.mesh = 0;
+  node.name = "face";
+  g.nodes.push_back(node);
+  tinygltf::Scene scene;
+  scene.nodes.push_back(0);
+  g.scenes.push_back(scene);
+  g.defaultScene = 0;
+
+  // The animation: morph weights = PCA parameters, one keyframe per frame.
+  const auto frames = static_cast<std::size_t>(params.rows());
+  std::vector<float> times(frames), weights(frames * static_cast<std::size_t>(d));
+  for (std::size_t f = 0; f < frames; ++f) {
+    times[f] = static_cast<float>(static_cast<double>(f) / fps);
+    for (int k = 0; k < d; ++k)
+      weights[f * static_cast<std::size_t>(d) + static_cast<std::size_t>(k)] =
+          params(static_cast<Eigen::Index>(f), k);
+  }
+  const int in = AddAccessor(g, AddView(g, times.data(), times.size() * 4, 0), TINYGLTF_COMPONENT_TYPE_FLOAT,
+                             TINYGLTF_TYPE_SCALAR, frames, {0.0}, {frames ? times.back() : 0.0});
+  const int out = AddAccessor(g, AddView(g, weights.data(), weights.size() * 4, 0),
+                              TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, weights.size());
+  tinygltf::Animation anim;
+  anim.name = "speech";
+  tinygltf::AnimationSampler sampler;
+  sampler.input = in;
+  sampler.output = out;
+  sampler.interpolation = "LINEAR";
+  anim.samplers.push_back(sampler);
+  tinygltf::AnimationChannel ch;
+  ch.sampler = 0;
+  ch.target_node = 0;
+  ch.target_path = "weights";
+  anim.channels.push_back(ch);
+  g.animations.push_back(anim);
+  g.buffers[0].uri.clear();
+
+  ReplaceFileAtomically(path, [&](const std::string& tmp) {
+    tinygltf::TinyGLTF writer;
+    if (!writer.WriteGltfSceneToFile(&g, tmp, true, true, false, true)) {
+      throw Error("cannot write glTF '" + path + "'");
+    }
+  });
+}
+
+}  // namespace speechmesh::cli

@@ -1,0 +1,229 @@
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "core/audio.h"
+#include "core/error.h"
+#include "core/feature_config.h"
+#include "core/model_io.h"
+#include "tools/cli/commands.h"
+#include "tools/cli/config_paths.h"
+#include "tools/cli/csv.h"
+#include "tools/cli/gltf_export.h"
+#include "tools/parallel.h"
+
+namespace speechmesh::cli {
+namespace {
+
+PhonemeInventory LoadInventory() {
+  const std::string path = DefaultInventoryPath();
+  return PhonemeInventory::Load(path, SymbolMapDir(path));
+}
+
+// A progress bar on a terminal, a plain line every 10 % otherwise (stderr).
+class ProgressPrinter {
+ public:
+  ProgressPrinter() : tty_(::isatty(2) != 0), start_(std::chrono::steady_clock::now()) {}
+  void operator()(const std::string& stage, int done, int total) {
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    if (stage != "trees") {
+      if (done == total)
+        std::fprintf(stderr, "train: %s done (%d) at %.1f s\n", stage.c_str(), total, elapsed);
+      return;
+    }
+    const double remaining = done > 0 ? elapsed / done * (total - done) : 0.0;
+    if (tty_) {
+      const int width = 30, fill = total ? width * done / total : width;
+      std::fprintf(stderr, "\rtrees %4d/%d [%s%s] %.1f s elapsed, %.1f s remaining ", done, total,
+                   std::string(static_cast<std::size_t>(fill), '=').c_str(),
+                   std::string(static_cast<std::size_t>(width - fill), ' ').c_str(), elapsed, remaining);
+      if (done == total) std::fprintf(stderr, "\n");
+    } else if (done == total || done % std::max(1, total / 10) == 0) {
+      std::fprintf(stderr, "train: trees %d/%d, %.1f s elapsed, %.1f s remaining\n", done, total, elapsed,
+                   remaining);
+    }
+  }
+
+ private:
+  bool tty_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+struct TrainCliOptions {
+  std::string corpus, out, features = "x", config, regressor = "forest";
+  int trees = 100, threads = 0, min_leaf = 1, max_depth = 0;
+  double max_features = 1.0 / 3.0;
+  std::uint64_t seed = 1;
+  std::vector<std::string> exclude, settings;
+};
+
+void RunTrain(const TrainCliOptions& c) {
+  TrainOptions o;
+  if (!c.config.empty()) {
+    ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.features);
+  }
+  for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.features);
+  o.features.set = ParseFeatureSet(c.features);
+  o.regressor = c.regressor;
+  o.forest.n_trees = c.trees;
+  o.forest.seed = c.seed;
+  o.forest.min_samples_leaf = c.min_leaf;
+  o.forest.max_depth = c.max_depth;
+  o.forest.max_features = c.max_features;
+  o.exclude = c.exclude;
+  const Corpus corpus = Corpus::Open(c.corpus);
+  const PhonemeInventory inv = LoadInventory();
+  ProgressPrinter progress;
+  FaceModel m = TrainFaceModel(corpus, inv, o, std::ref(progress), ThreadPoolFor(c.threads));
+  SaveModel(c.out, m);
+  std::printf(
+      "train: wrote %s: %s model on '%s', %d sentences, %d frames x %d features -> %d parameters; training "
+      "MSE %.4g; %.1f s\n",
+      c.out.c_str(), c.features.c_str(), corpus.manifest().name.c_str(), m.summary.sentences,
+      m.summary.frames, m.summary.features, m.pca.dim(), m.summary.train_mse, m.summary.seconds);
+}
+
+struct SynthCliOptions {
+  std::string model, audio, labels, out;
+  bool no_post = false, causal = false;
+};
+
+void RunSynth(const SynthCliOptions& c) {
+  const FaceModel m = LoadModel(c.model);
+  const PhonemeInventory inv = LoadInventory();
+  AudioReadOptions ao;
+  ao.target_rate = m.features.mfcc.sample_rate;
+  ao.min_samples = static_cast<std::size_t>(m.features.mfcc.window_samples());
+  const Audio audio = ReadAudioFile(c.audio, ao);
+  LabelSequence labels;
+  if (!c.labels.empty()) labels = ReadLabelFile(c.labels, inv);
+  SynthOptions so;
+  so.post = !c.no_post;
+  so.causal = c.causal;
+  const Tracks y = Synthesize(m, audio.samples, c.labels.empty() ? nullptr : &labels, inv, so);
+  namespace fs = std::filesystem;
+  const std::string ext = fs::path(c.out).extension().string();
+  if (ext == ".csv") {
+    std::vector<std::string> names;
+    for (int k = 0; k < m.pca.dim(); ++k) names.push_back("y" + std::to_string(k + 1));
+    const FeatureMatrix fm = y;
+    WriteFeatureCsv(c.out, names, fm, 1.0 / m.visual_fps);
+  } else if (ext == ".npy") {
+    const FeatureMatrix fm = y;
+    const std::int64_t shape[] = {fm.rows(), fm.cols()};
+    WriteNpy(c.out, shape, {fm.data(), static_cast<std::size_t>(fm.size())});
+  } else if (ext == ".glb") {
+    WriteGlb(c.out, m, y, m.visual_fps);
+  } else if (ext.empty()) {
+    std::error_code ec;
+    fs::create_directories(c.out, ec);
+    if (ec) throw Error("synth: cannot create '" + c.out + "': " + ec.message());
+    const FeatureMatrix verts = m.pca.Reconstruct(y);
+    Mesh mesh;
+    mesh.faces = m.faces;
+    for (Eigen::Index f = 0; f < verts.rows(); ++f) {
+      mesh.vertices = Eigen::Map<const Vertices>(verts.row(f).data(), verts.cols() / 3, 3);
+      char name[32];
+      std::snprintf(name, sizeof(name), "frame_%05d.obj", static_cast<int>(f));
+      WriteObj((fs::path(c.out) / name).string(), mesh);
+    }
+  } else {
+    throw Error("synth: output '" + c.out + "': use .csv, .npy, .glb or a directory (no extension)");
+  }
+  std::printf("synth: wrote %s: %d frames at %.0f fps (%s%s)\n", c.out.c_str(), static_cast<int>(y.rows()),
+              m.visual_fps,
+              so.post ? (so.causal ? "causal low-pass" : "zero-phase low-pass") : "no post-processing",
+              so.post && !c.labels.empty() ? ", bilabial constraint" : "");
+}
+
+void RunInfo(const std::string& path) {
+  const FaceModel m = LoadModel(path);
+  const auto& s = m.summary;
+  std::printf("model %s\n", path.c_str());
+  std::printf("  checksum sha256 %s\n", ModelChecksum(path).c_str());
+  std::printf("  features: %s, %d values per frame at %.0f fps; context past %.0f ms, future %.0f ms\n",
+              m.feature_set.c_str(), m.regressor->input_dim(), m.visual_fps, m.features.context.past_ms,
+              m.features.context.future_ms);
+  const Lookahead la = FeatureLookahead(m.features);
+  std::printf("  look-ahead: audio %lld ms, labels %lld ms; causal low-pass group delay up to %.1f ms\n",
+              static_cast<long long>(la.audio_us / 1000), static_cast<long long>(la.labels_us / 1000),
+              m.lowpass.MaxGroupDelayMs());
+  std::printf("  inventory: %s (%zu phonemes)\n", m.inventory_name.c_str(), m.inventory.size());
+  std::printf("  PCA: %d components of %d vertices, explaining", m.pca.dim(), m.pca.size() / 3);
+  double acc = 0;
+  for (double e : s.explained) acc += e;
+  std::printf(" %.1f %% of the variance\n", 100.0 * acc);
+  if (const auto* f = dynamic_cast<const RandomForest*>(m.regressor.get())) {
+    std::printf("  regressor: forest of %d trees, %zu nodes, depth up to %d\n", f->n_trees(),
+                f->nodes().size(), f->max_depth_reached());
+  } else {
+    std::printf("  regressor: %s\n", m.regressor->kind().c_str());
+  }
+  std::printf("  low-pass cut-offs (Hz):");
+  for (double c : m.lowpass.cutoff_hz()) std::printf(" %.1f", c);
+  std::printf("\n  lips: closed %.4g, rest %.4g\n", m.closed_lip, m.rest_lip);
+  std::printf("  trained on '%s' (sha256 %s): %d sentences, %d frames, training MSE %.4g, %.1f s\n",
+              s.corpus_name.c_str(), s.corpus_hash.substr(0, 16).c_str(), s.sentences, s.frames, s.train_mse,
+              s.seconds);
+  std::printf(
+      "  bilabial constraint on the training tracks: %d p/b/m, %d closed already, %d closed, %d not "
+      "reached\n",
+      s.prep_bilabial.bilabials, s.prep_bilabial.already_closed, s.prep_bilabial.closed,
+      s.prep_bilabial.not_reached);
+}
+
+}  // namespace
+
+Runner AddModelCommands(CLI::App& app) {
+  auto t = std::make_shared<TrainCliOptions>();
+  CLI::App* train = app.add_subcommand("train", "Train a model (PCA face model + regressor) on a corpus");
+  train->add_option("--corpus", t->corpus, "Corpus directory")->required();
+  train->add_option("--out", t->out, "Model file to write (atomically)")->required();
+  train->add_option("--features", t->features, "x = [C, S] (the paper's), p (one-hot labels), c (MFCC only)")
+      ->check(CLI::IsMember({"x", "p", "c"}))
+      ->capture_default_str();
+  train->add_option("--regressor", t->regressor, "forest or ridge")
+      ->check(CLI::IsMember({"forest", "ridge"}))
+      ->capture_default_str();
+  train->add_option("--trees", t->trees, "Trees in the forest")->capture_default_str();
+  train->add_option("--max-features", t->max_features, "Features tried per split: a share (<= 1) or a count")
+      ->capture_default_str();
+  train->add_option("--min-leaf", t->min_leaf, "Minimum samples per leaf")->capture_default_str();
+  train->add_option("--max-depth", t->max_depth, "Maximum tree depth (0: unlimited)")->capture_default_str();
+  train->add_option("--seed", t->seed, "Seed of the forest")->capture_default_str();
+  train->add_option("--threads", t->threads, "Training threads (0: all cores)")->capture_default_str();
+  train->add_option("--exclude", t->exclude, "Sentences to leave out (held-out tests)")->delimiter(',');
+  train->add_option("--config", t->config, "TOML feature configuration");
+  train->add_option("--set", t->settings, "Override one feature configuration key");
+
+  auto s = std::make_shared<SynthCliOptions>();
+  CLI::App* synth = app.add_subcommand("synth", "Synthesise face parameters (or meshes) from a recording");
+  synth->add_option("--model", s->model, "Model file")->required();
+  synth->add_option("--audio", s->audio, "Audio file")->required();
+  synth->add_option("--labels", s->labels, "Phoneme labels (required for x and p models)");
+  synth->add_flag("--no-post", s->no_post, "Skip the low-pass and the bilabial constraint");
+  synth->add_flag("--causal", s->causal, "Use the causal low-pass of the streaming path");
+  synth
+      ->add_option("--out", s->out,
+                   ".csv (t,y1..yD), .npy, .glb (glTF with morph targets), or a directory of OBJ")
+      ->required();
+
+  auto path = std::make_shared<std::string>();
+  CLI::App* model = app.add_subcommand("model", "Inspect model files");
+  model->require_subcommand(1);
+  CLI::App* info = model->add_subcommand("info", "Settings, sizes, training summary and checksum of a model");
+  info->add_option("model", *path, "Model file")->required();
+  return [=] {
+    if (train->parsed()) RunTrain(*t);
+    if (synth->parsed()) RunSynth(*s);
+    if (info->parsed()) RunInfo(*path);
+  };
+}
+
+}  // namespace speechmesh::cli
