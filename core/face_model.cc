@@ -106,6 +106,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
       m.summary.prep_bilabial.bilabials += r.bilabials;
       m.summary.prep_bilabial.already_closed += r.already_closed;
       m.summary.prep_bilabial.closed += r.closed;
+      m.summary.prep_bilabial.closed_by_gradient += r.closed_by_gradient;
       m.summary.prep_bilabial.not_reached += r.not_reached;
     }
     ReplaceSilence(&tracks[i], sents[i].labels, inventory, m.neutral, o.visual_fps, o.silence);

@@ -187,7 +187,7 @@ std::string PackPayload(const FaceModel& m) {
   p.pack(s.explained);
   Key(p, "prep_bilabial");
   p.pack(std::vector<int>{s.prep_bilabial.bilabials, s.prep_bilabial.already_closed, s.prep_bilabial.closed,
-                          s.prep_bilabial.not_reached});
+                          s.prep_bilabial.closed_by_gradient, s.prep_bilabial.not_reached});
   return std::string(buf.data(), buf.size());
 }
 
@@ -300,7 +300,8 @@ FaceModel UnpackPayload(std::string_view payload, const std::string& name) {
   m.summary.seconds = s.Num("seconds");
   m.summary.explained = s.Convert<std::vector<double>>("explained");
   const auto pb = s.Convert<std::vector<int>>("prep_bilabial");
-  if (pb.size() == 4) m.summary.prep_bilabial = {pb[0], pb[1], pb[2], pb[3]};
+  if (pb.size() != 5) s.Fail("'prep_bilabial' must hold five counts");
+  m.summary.prep_bilabial = {pb[0], pb[1], pb[2], pb[3], pb[4]};
   return m;
 }
 

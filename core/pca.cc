@@ -78,7 +78,7 @@ PcaModel PcaModel::Fit(const FeatureMatrix& frames, const PcaOptions& o) {
         const double s = std::sqrt(std::max(values(j), 1e-300));
         basis.col(j) = (xc.transpose().cast<double>() * vec.col(j)) / s;
       }
-      values = values.head(d) / static_cast<double>(m - 1);
+      values = (values.head(d) / static_cast<double>(m - 1)).eval();
     } else {
       Eigen::MatrixXd c = Eigen::MatrixXd::Zero(p, p);
       c.selfadjointView<Eigen::Lower>().rankUpdate(xc.transpose().cast<double>());

@@ -1,5 +1,6 @@
 #include "core/visual.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <complex>
@@ -138,15 +139,39 @@ BilabialReport ApplyBilabialConstraint(Tracks* y, const LabelSequence& labels,
     }
     const double alpha = 0.5 * (lo + hi);
     if (cost(alpha) < c_best) a_best = alpha;
-    // Spread alpha G with a Hann window centred on t_m (weight 1 there).
+    Eigen::VectorXf delta = static_cast<float>(a_best) * g;
+    bool by_gradient = false;
+    if (dist_of(base + delta) > target) {
+      // The lip-centre offset u - w is affine in the parameters (J = B_upper - B_lower): the smallest change
+      // that makes it `closed` long (in its current direction) solves J delta = r in the least-norm sense.
+      const auto& B = pca.basis();
+      const Eigen::Vector3f u = pca.Vertex({base.data(), static_cast<std::size_t>(base.size())}, lips.upper);
+      const Eigen::Vector3f w = pca.Vertex({base.data(), static_cast<std::size_t>(base.size())}, lips.lower);
+      const Eigen::Vector3f off = u - w;
+      const Eigen::Vector3f dir =
+          off.norm() > 0.0f ? Eigen::Vector3f(off / off.norm()) : Eigen::Vector3f(0, 1, 0);
+      const Eigen::Vector3d r = (static_cast<float>(closed) * dir - off).cast<double>();
+      const Eigen::MatrixXd J =
+          (B.middleRows<3>(3 * lips.upper) - B.middleRows<3>(3 * lips.lower)).cast<double>();
+      Eigen::Matrix3d jj = J * J.transpose();
+      jj.diagonal().array() += 1e-9 * std::max(1.0, jj.trace());
+      const Eigen::VectorXf v = base + (J.transpose() * jj.ldlt().solve(r)).cast<float>();
+      if (dist_of(v) < dist_of(base + delta)) {
+        delta = v - base;
+        by_gradient = true;
+      }
+    }
+    // Spread the change with a Hann window centred on t_m (weight 1 there).
     for (int t = std::max(0, tm - o.spread_frames); t <= std::min(n - 1, tm + o.spread_frames); ++t) {
       const double w = 0.5 + 0.5 * std::cos(std::numbers::pi * (t - tm) / (o.spread_frames + 1));
-      Y.row(t) += static_cast<float>(w * a_best) * g.transpose();
+      Y.row(t) += static_cast<float>(w) * delta.transpose();
     }
-    if (dist_of(Y.row(tm).transpose()) <= target) {
-      ++rep.closed;
-    } else {
+    if (dist_of(Y.row(tm).transpose()) > target) {
       ++rep.not_reached;
+    } else if (by_gradient) {
+      ++rep.closed_by_gradient;
+    } else {
+      ++rep.closed;
     }
   }
   return rep;
@@ -161,11 +186,14 @@ std::vector<bool> LongSilenceFrames(const LabelSequence& labels, const PhonemeIn
     // Merge runs of consecutive silence labels.
     std::size_t j = i;
     while (j + 1 < L.size() && L[j + 1].phone == inventory.silence()) ++j;
-    const double b = MicrosToSeconds(L[i].start) + (i > 0 ? o.margin_ms / 1000.0 : 0.0);
-    const double e = MicrosToSeconds(L[j].end) - (j + 1 < L.size() ? o.margin_ms / 1000.0 : 0.0);
-    if (e - b >= o.min_ms / 1000.0) {
-      for (int k = std::max(0, static_cast<int>(std::ceil(b * fps))); k < frames && k / fps <= e; ++k) {
-        out[static_cast<std::size_t>(k)] = true;
+    // In integer microseconds, so that frame times on the edges compare exactly.
+    const Micros margin = MillisToMicros(o.margin_ms);
+    const Micros b = L[i].start + (i > 0 ? margin : 0);
+    const Micros e = L[j].end - (j + 1 < L.size() ? margin : 0);
+    if (e - b >= MillisToMicros(o.min_ms)) {
+      for (int k = 0; k < frames; ++k) {
+        const Micros t = static_cast<Micros>(std::llround(k * 1e6 / fps));
+        if (t >= b && t <= e) out[static_cast<std::size_t>(k)] = true;
       }
     }
     i = j;
@@ -190,7 +218,7 @@ void ReplaceSilence(Tracks* y, const LabelSequence& labels, const PhonemeInvento
         break;
       }
     }
-    const float w = static_cast<float>(0.5 - 0.5 * std::cos(std::numbers::pi * dist / (fade + 1)));
+    const float w = static_cast<float>(0.5 - 0.5 * std::cos(std::numbers::pi * std::min(dist, fade) / fade));
     Y.row(k) = (1.0f - w) * Y.row(k) + w * neutral.transpose();
   }
 }

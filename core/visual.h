@@ -40,13 +40,17 @@ struct BilabialOptions {
 struct BilabialReport {
   int bilabials = 0;
   int already_closed = 0;
-  int closed = 0;       // closed by the constraint
-  int not_reached = 0;  // the best weight did not reach closure
+  int closed = 0;  // closed along G
+  int closed_by_gradient =
+      0;                // G could not close them (a smooth track): closed along the lip-distance gradient
+  int not_reached = 0;  // still open
 };
 // Applies the constraint at every p/b/m label: t_m the frame of maximal closure near the label,
 // G = Y[t_m] - (Y[t_m - 1] + Y[t_m + 1]) / 2, alpha found by 1-D search so that Y[t_m] + alpha G reaches the
 // closed-lip distance, alpha G spread smoothly over the neighbouring frames. `rest` is the lip distance of
-// the neutral face. Frames whose lips are closed already are left alone.
+// the neutral face. Frames whose lips are closed already are left alone. Where the track is smooth (after a
+// low-pass, say) G is too small to close the lips; then the smallest parameter change that closes them (the
+// least-norm solution of the linear lip-offset equation) is spread instead.
 BilabialReport ApplyBilabialConstraint(Tracks* y, const LabelSequence& labels,
                                        const PhonemeInventory& inventory, const PcaModel& pca,
                                        LipVertices lips, double closed, double rest, double fps,

@@ -29,6 +29,11 @@ speechmesh_test(biwi_test biwi_test.cc)
 target_link_libraries(biwi_test PRIVATE speechmesh_cli PkgConfig::LIBARCHIVE)
 speechmesh_test(demo_corpus_test demo_corpus_test.cc)
 target_link_libraries(demo_corpus_test PRIVATE speechmesh_cli)
+speechmesh_test(pca_test pca_test.cc)
+speechmesh_test(forest_test forest_test.cc)
+speechmesh_test(visual_test visual_test.cc)
+speechmesh_test(model_test model_test.cc)
+target_link_libraries(model_test PRIVATE speechmesh_cli TinyGLTF::TinyGLTF)
 # Counts heap allocations with a replaced operator new: its own binary so no other test is affected.
 speechmesh_test(realtime_alloc_test realtime_alloc_test.cc)
 

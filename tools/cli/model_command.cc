@@ -172,10 +172,11 @@ void RunInfo(const std::string& path) {
               s.corpus_name.c_str(), s.corpus_hash.substr(0, 16).c_str(), s.sentences, s.frames, s.train_mse,
               s.seconds);
   std::printf(
-      "  bilabial constraint on the training tracks: %d p/b/m, %d closed already, %d closed, %d not "
-      "reached\n",
+      "  bilabial constraint on the training tracks: %d p/b/m, %d closed already, %d closed along G, %d "
+      "along the "
+      "gradient, %d not reached\n",
       s.prep_bilabial.bilabials, s.prep_bilabial.already_closed, s.prep_bilabial.closed,
-      s.prep_bilabial.not_reached);
+      s.prep_bilabial.closed_by_gradient, s.prep_bilabial.not_reached);
 }
 
 }  // namespace

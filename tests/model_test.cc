@@ -1,0 +1,190 @@
+// Training on a small demo corpus, synthesis of a held-out sentence, the model file and its failure modes,
+// and the synth command's outputs.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <tiny_gltf.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+
+#include "core/error.h"
+#include "core/model_io.h"
+#include "tests/test_util.h"
+#include "tools/cli/corpus_synth.h"
+#include "tools/parallel.h"
+
+namespace speechmesh {
+namespace {
+
+namespace fs = std::filesystem;
+using test::DefaultInventory;
+
+struct Trained {
+  test::TempDir dir;
+  std::string corpus;
+  FaceModel model;
+  std::string model_path;
+  Trained() {
+    cli::DemoCorpusOptions o;
+    o.out = dir / "corpus";
+    o.sentences = 8;
+    cli::SynthesizeDemoCorpus(o, {});
+    corpus = o.out;
+    TrainOptions t;
+    t.forest.n_trees = 20;
+    t.exclude = {"s008"};
+    model = TrainFaceModel(Corpus::Open(corpus), DefaultInventory(), t, {}, ThreadPoolFor(2));
+    model_path = dir / "model.smm";
+    SaveModel(model_path, model);
+  }
+};
+
+Trained& Shared() {
+  static Trained t;
+  return t;
+}
+
+int Speechmesh(const std::string& args) {
+  const int st = std::system((std::string(SPEECHMESH_BINARY) + " " + args + " > /dev/null 2>&1").c_str());
+  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+TEST(Model, TrainsAndPredictsAHeldOutSentenceBetterThanTheMean) {
+  Trained& t = Shared();
+  const FaceModel& m = t.model;
+  EXPECT_EQ(m.pca.dim(), 17);
+  EXPECT_EQ(m.summary.sentences, 7);
+  EXPECT_EQ(m.regressor->input_dim(), 235);
+  const Corpus c = Corpus::Open(t.corpus);
+  const CorpusSentence s = c.Load(c.IndexOf("s008"), DefaultInventory(), 16000);
+  const Tracks y = Synthesize(m, s.audio.samples, &s.labels, DefaultInventory());
+  const Tracks truth = UpsampleCubic(m.pca.Project(s.mesh.frames), 25.0, 50.0, static_cast<int>(y.rows()));
+  ASSERT_EQ(y.rows(), 1 + static_cast<Eigen::Index>(s.audio.samples.size()) / 320);
+  const double mse = (y - truth).rowwise().squaredNorm().mean();
+  const double mean_mse = (truth.rowwise() - truth.colwise().mean()).rowwise().squaredNorm().mean();
+  std::printf("held-out sentence: param MSE %.3f vs %.3f predicting its mean\n", mse, mean_mse);
+  EXPECT_LT(mse, 0.6 * mean_mse);
+  // Every p/b/m of the held-out sentence is closed after post-processing.
+  int bilabials = 0, closed = 0;
+  for (const auto& l : s.labels.labels) {
+    if (!DefaultInventory().IsBilabial(l.phone)) continue;
+    ++bilabials;
+    double best = 1e9;
+    // Within the label +- one frame, as the constraint searches.
+    const int first = static_cast<int>(std::floor(l.start / 20000.0)) - 1;
+    const int last = static_cast<int>(std::ceil(l.end / 20000.0)) + 1;
+    for (int k = first; k <= last; ++k) {
+      if (k < 0 || k >= y.rows()) continue;
+      const Eigen::VectorXf row = y.row(k).transpose();
+      best = std::min(best, LipDistance(m.pca, {row.data(), 17}, m.lips()));
+    }
+    const bool ok = best <= m.closed_lip + 0.05 * (m.rest_lip - m.closed_lip) + 1e-6;
+    if (!ok)
+      std::printf("open at %s %.3f s: lip distance %.4f (closed %.4f, rest %.4f)\n", l.symbol.c_str(),
+                  l.start / 1e6, best, m.closed_lip, m.rest_lip);
+    closed += ok ? 1 : 0;
+  }
+  EXPECT_GT(bilabials, 0);
+  EXPECT_EQ(closed, bilabials);
+  // An x model without labels is an error that says so.
+  EXPECT_NE(test::ErrorOf([&] {
+              Synthesize(m, s.audio.samples, nullptr, DefaultInventory());
+            }).find("needs phoneme labels"),
+            std::string::npos);
+}
+
+TEST(Model, FileRoundTripsExactly) {
+  Trained& t = Shared();
+  const FaceModel back = LoadModel(t.model_path);
+  const Corpus c = Corpus::Open(t.corpus);
+  const CorpusSentence s = c.Load(0, DefaultInventory(), 16000);
+  EXPECT_EQ(Synthesize(t.model, s.audio.samples, &s.labels, DefaultInventory()),
+            Synthesize(back, s.audio.samples, &s.labels, DefaultInventory()));
+  EXPECT_EQ(back.summary.corpus_hash, t.model.summary.corpus_hash);
+  EXPECT_EQ(back.lowpass.cutoff_hz(), t.model.lowpass.cutoff_hz());
+  EXPECT_EQ(back.faces.size(), t.model.faces.size());
+  EXPECT_EQ(SerializeModel(back), SerializeModel(t.model));
+}
+
+TEST(Model, BadFilesAreClearErrorsNeverCrashes) {
+  Trained& t = Shared();
+  const std::string bytes = test::ReadText(t.model_path);
+  auto err = [&](const std::string& data) { return test::ErrorOf([&] { DeserializeModel(data, "m.smm"); }); };
+  for (std::size_t cut : {std::size_t{0}, std::size_t{5}, bytes.size() / 2, bytes.size() - 1}) {
+    EXPECT_NE(err(bytes.substr(0, cut)).find("model 'm.smm'"), std::string::npos) << cut;
+  }
+  std::string flipped = bytes;
+  flipped[bytes.size() - 100] ^= 0x5A;
+  EXPECT_NE(err(flipped).find("checksum mismatch"), std::string::npos);
+  std::string version = bytes;
+  const std::size_t at = version.find("version");
+  ASSERT_NE(at, std::string::npos);
+  version[at + 7] = 0x07;  // the msgpack integer after the key
+  EXPECT_NE(err(version).find("version 7"), std::string::npos) << err(version);
+  std::string kind = bytes;
+  const std::size_t f = kind.find("speechmesh-model");
+  kind.replace(f, 16, "speechmesh-other");
+  EXPECT_NE(err(kind).find("not a speechmesh model"), std::string::npos);
+  EXPECT_NE(err("definitely not msgpack").find("model 'm.smm'"), std::string::npos);
+  EXPECT_NE(test::ErrorOf([] { LoadModel("/nonexistent.smm"); }).find("no such file"), std::string::npos);
+}
+
+TEST(Model, SynthCommandWritesCsvNpyObjAndGlb) {
+  Trained& t = Shared();
+  const std::string s = t.corpus + "/sentences/s008/";
+  const std::string base =
+      "synth --model " + t.model_path + " --audio " + s + "audio.wav --labels " + s + "labels.lab --out ";
+  ASSERT_EQ(Speechmesh(base + (t.dir / "y.csv")), 0);
+  ASSERT_EQ(Speechmesh(base + (t.dir / "y.npy") + " --causal"), 0);
+  ASSERT_EQ(Speechmesh(base + (t.dir / "frames")), 0);
+  ASSERT_EQ(Speechmesh(base + (t.dir / "y.glb")), 0);
+  const std::string csv = test::ReadText(t.dir / "y.csv");
+  EXPECT_EQ(csv.substr(0, 12), "t,y1,y2,y3,y");
+  const long rows = std::count(csv.begin(), csv.end(), '\n') - 1;
+  const NpyArray npy = ReadNpy(t.dir / "y.npy");
+  ASSERT_EQ(npy.shape.size(), 2u);
+  EXPECT_EQ(npy.shape[0], rows);
+  EXPECT_EQ(npy.shape[1], 17);
+  long objs = 0;
+  for (const auto& e : fs::directory_iterator(t.dir / "frames")) objs += e.path().extension() == ".obj";
+  EXPECT_EQ(objs, rows);
+  EXPECT_EQ(ReadMesh(t.dir / "frames/frame_00000.obj").num_vertices(), t.model.pca.size() / 3);
+  // The .glb: the mean face, 17 morph targets, an animation of the weights at 50 fps.
+  tinygltf::Model g;
+  tinygltf::TinyGLTF loader;
+  std::string gerr, gwarn;
+  ASSERT_TRUE(loader.LoadBinaryFromFile(&g, &gerr, &gwarn, t.dir / "y.glb")) << gerr;
+  ASSERT_EQ(g.meshes.size(), 1u);
+  EXPECT_EQ(g.meshes[0].primitives[0].targets.size(), 17u);
+  ASSERT_EQ(g.animations.size(), 1u);
+  EXPECT_EQ(g.animations[0].channels[0].target_path, "weights");
+  const auto& times = g.accessors[static_cast<std::size_t>(g.animations[0].samplers[0].input)];
+  EXPECT_EQ(static_cast<long>(times.count), rows);
+  EXPECT_NEAR(times.maxValues[0], (rows - 1) / 50.0, 1e-4);
+  // Errors: a c model needs no labels; an x model without labels fails with a message.
+  EXPECT_EQ(
+      Speechmesh("synth --model " + t.model_path + " --audio " + s + "audio.wav --out " + (t.dir / "n.csv")),
+      1);
+  EXPECT_EQ(Speechmesh("model info " + t.model_path), 0);
+  EXPECT_EQ(Speechmesh("model info " + (t.dir / "y.csv")), 1);
+}
+
+TEST(Model, CModelNeedsNoLabelsAndRidgeWorks) {
+  Trained& t = Shared();
+  TrainOptions o;
+  o.features.set = FeatureSet::kC;
+  o.regressor = "ridge";
+  const FaceModel m = TrainFaceModel(Corpus::Open(t.corpus), DefaultInventory(), o);
+  EXPECT_FALSE(m.needs_labels());
+  EXPECT_EQ(m.regressor->kind(), "ridge");
+  const Corpus c = Corpus::Open(t.corpus);
+  const CorpusSentence s = c.Load(7, DefaultInventory(), 16000);
+  const Tracks y = Synthesize(m, s.audio.samples, nullptr, DefaultInventory());
+  EXPECT_TRUE(y.allFinite());
+  const FaceModel back = DeserializeModel(SerializeModel(m), "ridge");
+  EXPECT_EQ(Synthesize(back, s.audio.samples, nullptr, DefaultInventory()), y);
+}
+
+}  // namespace
+}  // namespace speechmesh
