@@ -32,62 +32,103 @@ void ForestOptions::Validate() const {
 
 namespace {
 
-struct SortItem {
-  float value;
-  int row;
+// Dense ranks of each feature's values over all rows (ties share a rank), feature-major.
+struct Ranks {
+  std::vector<std::uint32_t> r;
+  int bits = 1;  // bits needed for the largest rank
+  Eigen::Index rows = 0;
+  std::uint32_t At(int feature, int row) const {
+    return r[static_cast<std::size_t>(feature) * static_cast<std::size_t>(rows) +
+             static_cast<std::size_t>(row)];
+  }
 };
 
-// Split search with reusable scratch space (one per training thread).
+Ranks ComputeRanks(const FeatureMatrix& x) {
+  Ranks k;
+  k.rows = x.rows();
+  k.r.resize(static_cast<std::size_t>(x.rows() * x.cols()));
+  std::vector<int> order(static_cast<std::size_t>(x.rows()));
+  std::uint32_t max_rank = 0;
+  for (Eigen::Index f = 0; f < x.cols(); ++f) {
+    std::iota(order.begin(), order.end(), 0);
+    std::sort(order.begin(), order.end(), [&](int a, int b) { return x(a, f) < x(b, f); });
+    std::uint32_t rank = 0;
+    for (std::size_t i = 0; i < order.size(); ++i) {
+      if (i > 0 && x(order[i - 1], f) < x(order[i], f)) ++rank;
+      k.r[static_cast<std::size_t>(f) * static_cast<std::size_t>(x.rows()) +
+          static_cast<std::size_t>(order[i])] = rank;
+    }
+    max_rank = std::max(max_rank, rank);
+  }
+  while (k.bits < 32 && (max_rank >> k.bits) != 0) ++k.bits;
+  return k;
+}
+
+// Split search with reusable scratch space (one per tree). Each candidate feature's samples are ordered by
+// their precomputed rank (a radix sort of integer keys), so no float sorting happens per node.
 class Splitter {
  public:
-  Splitter(const FeatureMatrix& x, const FeatureMatrix& y) : x_(x), y_(y), d_(static_cast<int>(y.cols())) {
+  Splitter(const FeatureMatrix& x, const FeatureMatrix& y, const Ranks& ranks)
+      : x_(x), y_(y), ranks_(ranks), d_(static_cast<int>(y.cols())) {
     left_.resize(static_cast<std::size_t>(d_));
     total_.resize(static_cast<std::size_t>(d_));
+    buckets_.resize(1u << kDigit);
   }
 
   Split Best(std::span<const int> rows, std::span<const int> features, int min_leaf) {
     Split best;
     const std::size_t n = rows.size();
     if (n < 2 * static_cast<std::size_t>(min_leaf)) return best;
+    const auto d = static_cast<std::size_t>(d_);
+    // The node's targets, contiguous in node order, and per sample y.y and S_T.y (S_T: the node's sum).
+    ynode_.resize(n * d);
     std::fill(total_.begin(), total_.end(), 0.0);
-    for (int r : rows) {
-      const float* yr = y_.row(r).data();
-      for (int k = 0; k < d_; ++k) total_[static_cast<std::size_t>(k)] += yr[k];
-    }
-    items_.resize(n);
-    best.score = -1.0;
-    for (int f : features) {
-      for (std::size_t i = 0; i < n; ++i) items_[i] = {x_(rows[i], f), rows[i]};
-      std::sort(items_.begin(), items_.end(), [](const SortItem& a, const SortItem& b) {
-        return a.value < b.value || (a.value == b.value && a.row < b.row);
-      });
-      if (!(items_.front().value < items_.back().value)) continue;  // constant feature here
-      std::fill(left_.begin(), left_.end(), 0.0);
-      for (std::size_t i = 0; i + 1 < n; ++i) {
-        const float* yr = y_.row(items_[i].row).data();
-        for (int k = 0; k < d_; ++k) left_[static_cast<std::size_t>(k)] += yr[k];
-        const std::size_t nl = i + 1, nr = n - nl;
-        if (nl < static_cast<std::size_t>(min_leaf)) continue;
-        if (nr < static_cast<std::size_t>(min_leaf)) break;
-        if (!(items_[i].value < items_[i + 1].value)) continue;
-        double sl = 0.0, sr = 0.0;
-        for (int k = 0; k < d_; ++k) {
-          const double l = left_[static_cast<std::size_t>(k)];
-          const double r = total_[static_cast<std::size_t>(k)] - l;
-          sl += l * l;
-          sr += r * r;
-        }
-        const double score = sl / static_cast<double>(nl) + sr / static_cast<double>(nr);
-        if (score > best.score) {
-          best.score = score;
-          best.feature = f;
-          float t = 0.5f * (items_[i].value + items_[i + 1].value);
-          if (!(t < items_[i + 1].value)) t = items_[i].value;  // rounding: keep the split strict
-          best.threshold = t;
-        }
+    for (std::size_t i = 0; i < n; ++i) {
+      const float* yr = y_.row(rows[i]).data();
+      for (std::size_t k = 0; k < d; ++k) {
+        ynode_[i * d + k] = yr[k];
+        total_[k] += yr[k];
       }
     }
-    if (best.feature < 0) best.score = 0.0;
+    yy_.resize(n);
+    ty_.resize(n);
+    double tt = 0.0;
+    for (std::size_t k = 0; k < d; ++k) tt += total_[k] * total_[k];
+    for (std::size_t i = 0; i < n; ++i) {
+      double a = 0.0, b = 0.0;
+      for (std::size_t k = 0; k < d; ++k) {
+        const double v = ynode_[i * d + k];
+        a += v * v;
+        b += v * total_[k];
+      }
+      yy_[i] = a;
+      ty_[i] = b;
+    }
+    keys_.resize(n);
+    tmp_.resize(n);
+    best.score = -1.0;
+    std::size_t best_a = 0, best_b = 0;
+    for (int f : features) {
+      for (std::size_t i = 0; i < n; ++i) {
+        keys_[i] = (static_cast<std::uint64_t>(ranks_.At(f, rows[i])) << 32) | static_cast<std::uint64_t>(i);
+      }
+      SortKeys();
+      if ((keys_.front() >> 32) == (keys_.back() >> 32)) continue;  // constant feature here
+      const std::size_t pos = Sweep(n, min_leaf, tt, &best.score);
+      if (pos != kNone) {
+        best.feature = f;
+        best_a = keys_[pos] & 0xFFFFFFFFu;
+        best_b = keys_[pos + 1] & 0xFFFFFFFFu;
+      }
+    }
+    if (best.feature < 0) {
+      best.score = 0.0;
+      return best;
+    }
+    const float va = x_(rows[best_a], best.feature), vb = x_(rows[best_b], best.feature);
+    float t = 0.5f * (va + vb);
+    if (!(t < vb)) t = va;  // rounding: keep the split strict
+    best.threshold = t;
     return best;
   }
 
@@ -96,20 +137,80 @@ class Splitter {
     for (double v : total_) s += v * v;
     return rows.empty() ? 0.0 : s / static_cast<double>(rows.size());
   }
-  const std::vector<double>& total() const { return total_; }
 
  private:
+  static constexpr int kDigit = 11;
+  static constexpr std::size_t kNone = static_cast<std::size_t>(-1);
+
+  // One pass over the samples in key order: ||S_L||^2 and S_T.S_L are kept up to date incrementally
+  // (||S_L + y||^2 = ||S_L||^2 + 2 S_L.y + y.y), so each step costs two length-D loops. Returns the position
+  // i of the best split between keys_[i] and keys_[i + 1] if it beats *best, else kNone.
+  // Built for AVX2 too, chosen at run time: the length-D loops are the forest's hot spot.
+  __attribute__((target_clones("avx2", "default"))) std::size_t Sweep(std::size_t n, int min_leaf, double tt,
+                                                                      double* best) {
+    const auto d = static_cast<std::size_t>(d_);
+    double* left = left_.data();
+    std::fill(left, left + d, 0.0);
+    double sl = 0.0, tl = 0.0;
+    std::size_t found = kNone;
+    for (std::size_t i = 0; i + 1 < n; ++i) {
+      const std::size_t j = keys_[i] & 0xFFFFFFFFu;
+      const float* yr = ynode_.data() + j * d;
+      double dot = 0.0;
+      for (std::size_t k = 0; k < d; ++k) {
+        dot += left[k] * yr[k];
+        left[k] += yr[k];
+      }
+      sl += 2.0 * dot + yy_[j];
+      tl += ty_[j];
+      const std::size_t nl = i + 1, nr = n - nl;
+      if (nl < static_cast<std::size_t>(min_leaf)) continue;
+      if (nr < static_cast<std::size_t>(min_leaf)) break;
+      if ((keys_[i] >> 32) == (keys_[i + 1] >> 32)) continue;  // equal values: no threshold between them
+      const double sr = tt - 2.0 * tl + sl;                    // ||S_T - S_L||^2
+      const double score = sl / static_cast<double>(nl) + sr / static_cast<double>(nr);
+      if (score > *best) {
+        *best = score;
+        found = i;
+      }
+    }
+    return found;
+  }
+
+  // Sorts keys_ by their upper 32 bits (the rank), keeping the order of equal ranks (the lower bits).
+  void SortKeys() {
+    const std::size_t n = keys_.size();
+    if (n < 512) {
+      std::sort(keys_.begin(), keys_.end());
+      return;
+    }
+    for (int shift = 32; shift < 32 + ranks_.bits; shift += kDigit) {
+      std::fill(buckets_.begin(), buckets_.end(), 0u);
+      const std::uint64_t mask = (1u << kDigit) - 1;
+      for (std::uint64_t k : keys_) ++buckets_[(k >> shift) & mask];
+      std::uint32_t sum = 0;
+      for (auto& b : buckets_) {
+        const std::uint32_t c = b;
+        b = sum;
+        sum += c;
+      }
+      for (std::uint64_t k : keys_) tmp_[buckets_[(k >> shift) & mask]++] = k;
+      keys_.swap(tmp_);
+    }
+  }
+
   const FeatureMatrix& x_;
   const FeatureMatrix& y_;
+  const Ranks& ranks_;
   int d_;
-  std::vector<SortItem> items_;
-  std::vector<double> left_, total_;
+  std::vector<std::uint64_t> keys_, tmp_;
+  std::vector<std::uint32_t> buckets_;
+  std::vector<double> left_, total_, yy_, ty_;
+  std::vector<float> ynode_;
 };
 
-}  // namespace
-
-RandomForest::Tree RandomForest::GrowTree(const FeatureMatrix& x, const FeatureMatrix& y,
-                                          const ForestOptions& o, int tree_index) {
+RandomForest::Tree GrowTreeRanked(const FeatureMatrix& x, const FeatureMatrix& y, const Ranks& ranks,
+                                  const ForestOptions& o, int tree_index) {
   Rng rng(o.seed * 0x9E3779B97F4A7C15ULL + static_cast<std::uint64_t>(tree_index) + 1);
   const int n = static_cast<int>(x.rows());
   const int nf = static_cast<int>(x.cols());
@@ -125,8 +226,8 @@ RandomForest::Tree RandomForest::GrowTree(const FeatureMatrix& x, const FeatureM
                               1, nf);
   std::vector<int> all_features(static_cast<std::size_t>(nf));
   std::iota(all_features.begin(), all_features.end(), 0);
-  Splitter splitter(x, y);
-  Tree t;
+  Splitter splitter(x, y, ranks);
+  RandomForest::Tree t;
   struct Work {
     int node, begin, end, depth;
   };
@@ -134,6 +235,8 @@ RandomForest::Tree RandomForest::GrowTree(const FeatureMatrix& x, const FeatureM
   t.nodes.push_back({-1, 0.0f, 0, 0});
   stack.push_back({0, 0, n, 0});
   std::vector<int> features(static_cast<std::size_t>(mtry));
+  std::vector<int> scratch;
+  scratch.reserve(rows.size());
   while (!stack.empty()) {
     const Work w = stack.back();
     stack.pop_back();
@@ -160,9 +263,18 @@ RandomForest::Tree RandomForest::GrowTree(const FeatureMatrix& x, const FeatureM
         t.leaves.push_back(static_cast<float>(sum[static_cast<std::size_t>(k)] / node_rows.size()));
       continue;
     }
-    const auto mid = std::stable_partition(node_rows.begin(), node_rows.end(),
-                                           [&](int r) { return x(r, s.feature) <= s.threshold; });
-    const int split_at = w.begin + static_cast<int>(mid - node_rows.begin());
+    // Stable partition through a scratch buffer (std::stable_partition would allocate per node).
+    scratch.clear();
+    int kept = 0;
+    for (int r : node_rows) {
+      if (x(r, s.feature) <= s.threshold) {
+        node_rows[static_cast<std::size_t>(kept++)] = r;
+      } else {
+        scratch.push_back(r);
+      }
+    }
+    std::copy(scratch.begin(), scratch.end(), node_rows.begin() + kept);
+    const int split_at = w.begin + kept;
     const int left = static_cast<int>(t.nodes.size());
     t.nodes.push_back({-1, 0.0f, 0, 0});
     t.nodes.push_back({-1, 0.0f, 0, 0});
@@ -173,9 +285,17 @@ RandomForest::Tree RandomForest::GrowTree(const FeatureMatrix& x, const FeatureM
   return t;
 }
 
+}  // namespace
+
+RandomForest::Tree RandomForest::GrowTree(const FeatureMatrix& x, const FeatureMatrix& y,
+                                          const ForestOptions& o, int tree_index) {
+  return GrowTreeRanked(x, y, ComputeRanks(x), o, tree_index);
+}
+
 Split FindBestSplit(const FeatureMatrix& x, const FeatureMatrix& y, std::span<const int> rows,
                     std::span<const int> features, int min_leaf) {
-  Splitter s(x, y);
+  const Ranks ranks = ComputeRanks(x);
+  Splitter s(x, y, ranks);
   return s.Best(rows, features, min_leaf);
 }
 
@@ -223,9 +343,10 @@ RandomForest RandomForest::Train(const FeatureMatrix& x, const FeatureMatrix& y,
   }
   if (!x.allFinite() || !y.allFinite()) throw Error("forest: the training data holds NaN or infinite values");
   std::vector<Tree> trees(static_cast<std::size_t>(o.n_trees));
+  const Ranks ranks = ComputeRanks(x);  // once, shared read-only by every tree
   int done = 0;
   parallel(
-      o.n_trees, [&](int t) { trees[static_cast<std::size_t>(t)] = GrowTree(x, y, o, t); },
+      o.n_trees, [&](int t) { trees[static_cast<std::size_t>(t)] = GrowTreeRanked(x, y, ranks, o, t); },
       [&](int) {
         ++done;
         if (progress) progress(done, o.n_trees);

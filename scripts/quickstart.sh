@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Quick start on a fresh Debian 12 machine: installs the dependencies, builds, and runs the current main
 # job on built-in data, writing to ./demo-out:
-#   - the demo corpus (40 sentences of espeak-ng speech driving the procedural face, captured at 25 fps),
-#     built once and kept (delete demo-out/corpus to rebuild it), then checked with `corpus info`;
-#   - the speech features X = [C, S] and the MFCCs of its first sentence.
+#   1. the demo corpus (40 sentences of espeak-ng speech driving the procedural face, captured at 25 fps),
+#      built once and kept (delete demo-out/corpus to rebuild it), checked with `corpus info`;
+#   2. a model trained on 39 of its sentences (PCA face model + 100-tree forest on X = [C, S]);
+#   3. an animation of the held-out sentence s040, synthesised from its audio and labels, as glTF
+#      (demo-out/s040.glb: the mean face, 17 morph targets, the weights animated at 50 fps) and as CSV.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
@@ -13,8 +15,10 @@ if [ ! -f demo-out/corpus/corpus.toml ]; then
   rm -rf demo-out/corpus
   ./build/speechmesh corpus synth --out demo-out/corpus
 fi
-./build/speechmesh corpus info demo-out/corpus | tail -n 3
-s=demo-out/corpus/sentences/s001
-./build/speechmesh features --audio $s/audio.wav --what mfcc --out demo-out/s001-mfcc.csv
-./build/speechmesh features --audio $s/audio.wav --labels $s/labels.lab --what x --out demo-out/s001-x.csv
-echo "quickstart: done; the demo corpus is in demo-out/corpus, the features of its first sentence in demo-out/"
+./build/speechmesh corpus info demo-out/corpus | tail -n 1
+./build/speechmesh train --corpus demo-out/corpus --exclude s040 --out demo-out/model.smm
+s=demo-out/corpus/sentences/s040
+./build/speechmesh synth --model demo-out/model.smm --audio $s/audio.wav --labels $s/labels.lab --out demo-out/s040.glb
+./build/speechmesh synth --model demo-out/model.smm --audio $s/audio.wav --labels $s/labels.lab --out demo-out/s040.csv
+echo "quickstart: done: the held-out sentence s040 animated in demo-out/s040.glb (open it in Blender or any glTF viewer);"
+echo "            the model is demo-out/model.smm ('build/speechmesh model info demo-out/model.smm'), the corpus demo-out/corpus"

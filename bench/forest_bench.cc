@@ -1,0 +1,119 @@
+// The forest against scikit-learn on the same features: builds X (235 = 15 x 13 MFCC context + 40 SPV) and
+// Y (17 PCA parameters) at 50 fps from a corpus, holds out the last sentences, trains our forest (100 trees,
+// max_features 1/3, 2 threads), and measures training time, held-out MSE, single-frame prediction latency
+// (median, p99) and batch throughput. With --export DIR it also writes the matrices as .npy for
+// bench/sklearn_forest.py; bench/forest_vs_sklearn.sh runs both and prints the ratios.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/corpus.h"
+#include "core/features.h"
+#include "core/mesh.h"
+#include "core/pca.h"
+#include "core/regressor.h"
+#include "core/visual.h"
+#include "tools/parallel.h"
+
+using namespace speechmesh;
+
+namespace {
+
+void Append(FeatureMatrix* m, const FeatureMatrix& rows) {
+  const Eigen::Index at = m->rows();
+  m->conservativeResize(at + rows.rows(), rows.cols());
+  m->bottomRows(rows.rows()) = rows;
+}
+
+void Save(const std::string& path, const FeatureMatrix& m) {
+  const std::int64_t shape[] = {m.rows(), m.cols()};
+  WriteNpy(path, shape, {m.data(), static_cast<std::size_t>(m.size())});
+}
+
+double Seconds(std::chrono::steady_clock::time_point a) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string corpus_dir = "demo-out/corpus", export_dir;
+  int test_sentences = 4, repeats = 3, trees = 100;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string a = argv[i];
+    if (a == "--corpus") corpus_dir = argv[i + 1];
+    if (a == "--export") export_dir = argv[i + 1];
+    if (a == "--test") test_sentences = std::stoi(argv[i + 1]);
+    if (a == "--repeats") repeats = std::stoi(argv[i + 1]);
+    if (a == "--trees") trees = std::stoi(argv[i + 1]);
+  }
+  const std::string cfg = SPEECHMESH_CONFIG_DIR;
+  const PhonemeInventory inv = PhonemeInventory::Load(cfg + "/phonemes.toml", cfg + "/phone-maps");
+  const Corpus corpus = Corpus::Open(corpus_dir);
+  std::vector<CorpusSentence> sents;
+  for (std::size_t i = 0; i < corpus.size(); ++i) sents.push_back(corpus.Load(i, inv, 16000));
+  FeatureMatrix all_frames(0, 3 * corpus.num_vertices());
+  for (const auto& s : sents) Append(&all_frames, s.mesh.frames);
+  const PcaModel pca = PcaModel::Fit(all_frames, {});
+  FeatureConfig fc;
+  FeatureMatrix xtr(0, FeatureDim(fc, inv.size())), ytr(0, 17), xte(0, xtr.cols()), yte(0, 17);
+  for (std::size_t i = 0; i < sents.size(); ++i) {
+    const FeatureMatrix x = ComputeFeatures(sents[i].audio.samples, &sents[i].labels, fc, inv);
+    const FeatureMatrix y = UpsampleCubic(pca.Project(sents[i].mesh.frames), corpus.manifest().mesh_fps, 50.0,
+                                          static_cast<int>(x.rows()));
+    const bool test = i + static_cast<std::size_t>(test_sentences) >= sents.size();
+    Append(test ? &xte : &xtr, x);
+    Append(test ? &yte : &ytr, y);
+  }
+  std::printf("data: %ld training frames, %ld held-out frames, %ld features, %ld outputs\n",
+              static_cast<long>(xtr.rows()), static_cast<long>(xte.rows()), static_cast<long>(xtr.cols()),
+              static_cast<long>(ytr.cols()));
+  if (!export_dir.empty()) {
+    std::filesystem::create_directories(export_dir);
+    Save(export_dir + "/x_train.npy", xtr);
+    Save(export_dir + "/y_train.npy", ytr);
+    Save(export_dir + "/x_test.npy", xte);
+    Save(export_dir + "/y_test.npy", yte);
+  }
+  ForestOptions o;
+  o.n_trees = trees;
+  std::vector<double> times;
+  RandomForest forest = RandomForest::Train(xtr.topRows(10), ytr.topRows(10), ForestOptions{.n_trees = 1});
+  for (int r = 0; r < repeats; ++r) {
+    const auto t0 = std::chrono::steady_clock::now();
+    forest = RandomForest::Train(xtr, ytr, o, {}, ThreadPoolFor(2));
+    times.push_back(Seconds(t0));
+  }
+  std::sort(times.begin(), times.end());
+  const double mse = (forest.PredictBatch(xte) - yte).rowwise().squaredNorm().mean();
+  // Single-frame latency over every held-out frame, repeated.
+  std::vector<double> lat;
+  std::vector<float> out(17);
+  for (int rep = 0; rep < 5; ++rep) {
+    for (Eigen::Index i = 0; i < xte.rows(); ++i) {
+      const auto t0 = std::chrono::steady_clock::now();
+      forest.Predict({xte.row(i).data(), static_cast<std::size_t>(xte.cols())}, out);
+      lat.push_back(Seconds(t0) * 1e6);
+    }
+  }
+  std::sort(lat.begin(), lat.end());
+  const auto t0 = std::chrono::steady_clock::now();
+  FeatureMatrix batch;
+  for (int rep = 0; rep < 5; ++rep) batch = forest.PredictBatch(xte);
+  const double per_frame_batch = Seconds(t0) / (5.0 * static_cast<double>(xte.rows())) * 1e6;
+  std::printf(
+      "speechmesh forest: %d trees, %zu nodes, training %.2f s (median of %d, 2 threads), held-out MSE "
+      "%.4f\n",
+      trees, forest.nodes().size(), times[times.size() / 2], repeats, mse);
+  std::printf(
+      "speechmesh predict: one frame median %.2f us, p99 %.2f us; batch %.2f us/frame (%.0f frames/s)\n",
+      lat[lat.size() / 2], lat[lat.size() * 99 / 100], per_frame_batch, 1e6 / per_frame_batch);
+  std::printf(
+      "RESULT ours_train_s=%.4f ours_mse=%.6f ours_one_median_us=%.3f ours_one_p99_us=%.3f "
+      "ours_batch_us=%.3f\n",
+      times[times.size() / 2], mse, lat[lat.size() / 2], lat[lat.size() * 99 / 100], per_frame_batch);
+  return 0;
+}
