@@ -170,6 +170,20 @@ TEST(Model, SynthCommandWritesCsvNpyObjAndGlb) {
   EXPECT_EQ(Speechmesh("model info " + (t.dir / "y.csv")), 1);
 }
 
+TEST(Model, TrainCommandWritesALoadableModel) {
+  Trained& t = Shared();
+  const std::string out = t.dir / "cli.smm";
+  ASSERT_EQ(
+      Speechmesh("train --corpus " + t.corpus + " --trees 3 --exclude s007,s008 --features p --out " + out),
+      0);
+  const FaceModel m = LoadModel(out);
+  EXPECT_EQ(m.feature_set, "p");
+  EXPECT_EQ(m.summary.sentences, 6);
+  EXPECT_EQ(dynamic_cast<const RandomForest&>(*m.regressor).n_trees(), 3);
+  EXPECT_EQ(Speechmesh("train --corpus " + t.corpus + " --exclude nosuch --out " + (t.dir / "x.smm")), 1);
+  EXPECT_FALSE(fs::exists(t.dir / "x.smm"));
+}
+
 TEST(Model, CModelNeedsNoLabelsAndRidgeWorks) {
   Trained& t = Shared();
   TrainOptions o;
