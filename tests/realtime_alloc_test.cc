@@ -2,13 +2,17 @@
 // and checks the per-chunk and per-frame steps after warm-up.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <cstdlib>
 #include <new>
 #include <random>
 
 #include "core/features.h"
 #include "core/mfcc.h"
+#include "core/regressor.h"
+#include "core/visual.h"
 #include "tests/test_util.h"
 
 namespace {
@@ -70,6 +74,28 @@ TEST(RealtimeAllocation, FeatureFramesAllocateNothing) {
   }
   EXPECT_EQ(g_allocations.load() - before, 0);
   EXPECT_GT(next, 400);
+}
+
+TEST(RealtimeAllocation, ForestPredictionAndCausalFilterAllocateNothing) {
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  FeatureMatrix x(300, 20), y(300, 17);
+  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = u(rng);
+  for (Eigen::Index i = 0; i < y.size(); ++i) y.data()[i] = u(rng);
+  ForestOptions o;
+  o.n_trees = 10;
+  const RandomForest forest = RandomForest::Train(x, y, o);
+  const LowPassBank lp(std::vector<double>(17, 4.0), 50.0);
+  LowPassBank::Causal causal(lp);
+  std::vector<float> out(17);
+  causal.Process(out);  // primes the state
+  const long before = g_allocations.load();
+  for (Eigen::Index r = 0; r < x.rows(); ++r) {
+    forest.Predict({x.row(r).data(), 20}, out);
+    causal.Process(out);
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_TRUE(std::all_of(out.begin(), out.end(), [](float v) { return std::isfinite(v); }));
 }
 
 }  // namespace
