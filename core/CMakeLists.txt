@@ -3,6 +3,7 @@ add_library(speechmesh_core STATIC
   atomic_file.cc
   corpus.cc
   demo_signal.cc
+  evaluation.cc
   face_rig.cc
   audio.cc
   face_model.cc

@@ -42,6 +42,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
 
   // Load, and PCA on every training frame.
   std::vector<CorpusSentence> sents;
+  std::vector<std::string> m_names;
   Sha256 hash;
   hash.Update(corpus.manifest().ToToml());
   Eigen::Index total_frames = 0;
@@ -49,6 +50,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
     sents.push_back(corpus.Load(use[k], inventory, o.features.mfcc.sample_rate));
     const auto& e = corpus.manifest().sentences[use[k]];
     hash.Update(e.name);
+    m_names.push_back(e.name);
     hash.Update(std::string_view(reinterpret_cast<const char*>(sents.back().mesh.frames.data()),
                                  static_cast<std::size_t>(sents.back().mesh.frames.size()) * sizeof(float)));
     hash.Update(std::string_view(reinterpret_cast<const char*>(sents.back().audio.samples.data()),
@@ -143,6 +145,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
 
   const FeatureMatrix pred = m.regressor->PredictBatch(x);
   m.summary.corpus_name = corpus.manifest().name;
+  m.summary.sentence_names = m_names;
   m.summary.corpus_hash = hash.HexDigest();
   m.summary.sentences = static_cast<int>(sents.size());
   m.summary.frames = static_cast<int>(rows);

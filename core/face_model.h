@@ -49,6 +49,7 @@ struct TrainingSummary {
   double seconds = 0.0;
   std::vector<double> explained;  // per component
   BilabialReport prep_bilabial;
+  std::vector<std::string> sentence_names;  // the sentences trained on (not stored in the model file)
 };
 
 struct FaceModel {

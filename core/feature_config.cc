@@ -65,6 +65,10 @@ const std::vector<Binding>& Bindings() {
                        0.0, 5000.0, &FeatureConfig::context, &ContextConfig::future_ms));
     b.push_back(Number("spv.extra_ms", "J: added to each phoneme's duration to form its SPV window", 0.0,
                        10000.0, &FeatureConfig::spv, &SpvConfig::extra_ms));
+    b.push_back(Number(
+        "spv.future_ms",
+        "label look-ahead of S: < 0 uses whole occurrences (the paper); >= 0 only labels up to t + this",
+        -1.0, 10000.0, &FeatureConfig::spv, &SpvConfig::future_ms));
     b.push_back(Number("spv.sigma", "Gaussian width of the SPV window, relative to its half length", 0.01,
                        10.0, &FeatureConfig::spv, &SpvConfig::sigma));
     Binding set;

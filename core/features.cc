@@ -80,6 +80,8 @@ Lookahead FeatureLookahead(const FeatureConfig& config) {
   if (c) la.audio_us = l.audio_lookahead_us;
   if (config.set == FeatureSet::kX || config.set == FeatureSet::kS) {
     la.labels_us = (MillisToMicros(config.spv.extra_ms) + 1) / 2;
+    if (config.spv.future_ms >= 0.0)
+      la.labels_us = std::min(la.labels_us, MillisToMicros(config.spv.future_ms));
   } else if (config.set == FeatureSet::kP) {
     la.labels_us = std::max<Micros>(0, l.last_offset * MillisToMicros(config.mfcc.hop_ms));
   }

@@ -10,6 +10,7 @@ namespace speechmesh {
 void SpvConfig::Validate() const {
   if (!(extra_ms >= 0.0 && extra_ms <= 10000.0)) throw Error("spv.extra_ms: must be in [0, 10000] ms");
   if (!(sigma > 0.0 && sigma <= 10.0)) throw Error("spv.sigma: must be in (0, 10]");
+  if (!(future_ms <= 10000.0)) throw Error("spv.future_ms: must be at most 10000 ms (< 0: no cut)");
 }
 
 double SpvWeight(Micros start, Micros end, Micros t, Micros extra_us, double sigma) {
@@ -111,7 +112,13 @@ void LabelStream::Spv(Micros t, std::span<float> out) const {
     const Occurrence& o = At(i);
     if (static_cast<double>(o.start) - half > static_cast<double>(t)) break;  // sorted by start
     if (o.end == kUnknownEnd) break;
-    const auto w = static_cast<float>(SpvWeight(o.start, o.end, t, extra_us_, config_.sigma));
+    Micros end = o.end;
+    if (config_.future_ms >= 0.0) {
+      const Micros horizon = t + MillisToMicros(config_.future_ms);
+      if (o.start > horizon) break;
+      end = std::min(end, horizon);
+    }
+    const auto w = static_cast<float>(SpvWeight(o.start, end, t, extra_us_, config_.sigma));
     float& slot = out[static_cast<std::size_t>(o.phone)];
     slot = std::max(slot, w);
   }

@@ -28,7 +28,11 @@ namespace speechmesh {
 struct SpvConfig {
   double extra_ms = 280.0;  // J: added to each phoneme's duration to form its window
   double sigma = 0.4;       // Gaussian width relative to the half window
-  void Validate() const;    // throws speechmesh::Error naming the field
+  // Label look-ahead cut: < 0 (the default, the paper's S) uses every occurrence whole; >= 0 computes S(t)
+  // from the labels known up to t + future_ms only (occurrences starting later are ignored, one running
+  // past it is cut there), to match a context window whose future is cut to the same extent.
+  double future_ms = -1.0;
+  void Validate() const;  // throws speechmesh::Error naming the field
 };
 
 inline constexpr Micros kUnknownEnd = -1;

@@ -34,6 +34,8 @@ speechmesh_test(forest_test forest_test.cc)
 speechmesh_test(visual_test visual_test.cc)
 speechmesh_test(model_test model_test.cc)
 target_link_libraries(model_test PRIVATE speechmesh_cli TinyGLTF::TinyGLTF)
+speechmesh_test(evaluation_test evaluation_test.cc)
+target_link_libraries(evaluation_test PRIVATE speechmesh_cli nlohmann_json::nlohmann_json)
 # Counts heap allocations with a replaced operator new: its own binary so no other test is affected.
 speechmesh_test(realtime_alloc_test realtime_alloc_test.cc)
 

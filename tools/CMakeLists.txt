@@ -11,6 +11,7 @@ add_library(speechmesh_cli STATIC
   cli/corpus_command.cc
   cli/biwi_import.cc
   cli/model_command.cc
+  cli/eval_command.cc
   cli/gltf_export.cc
 )
 target_include_directories(speechmesh_cli PUBLIC ${PROJECT_SOURCE_DIR})

@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
       speechmesh::cli::AddDemoCommand(app),
       speechmesh::cli::AddCorpusCommand(app),
       speechmesh::cli::AddModelCommands(app),
+      speechmesh::cli::AddEvalCommand(app),
   };
   try {
     app.parse(argc, argv);

@@ -13,5 +13,6 @@ Runner AddFeaturesCommand(CLI::App& app);
 Runner AddDemoCommand(CLI::App& app);
 Runner AddCorpusCommand(CLI::App& app);
 Runner AddModelCommands(CLI::App& app);
+Runner AddEvalCommand(CLI::App& app);
 
 }  // namespace speechmesh::cli

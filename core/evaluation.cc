@@ -1,0 +1,440 @@
+#include "core/evaluation.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/error.h"
+
+namespace speechmesh {
+namespace {
+
+std::string Key(double v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
+}
+
+double Pearson(const std::vector<double>& a, const std::vector<double>& b) {
+  const std::size_t n = std::min(a.size(), b.size());
+  if (n < 2) return 0.0;
+  double ma = 0, mb = 0;
+  for (std::size_t i = 0; i < n; ++i) ma += a[i], mb += b[i];
+  ma /= static_cast<double>(n);
+  mb /= static_cast<double>(n);
+  double sab = 0, saa = 0, sbb = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    sab += (a[i] - ma) * (b[i] - mb);
+    saa += (a[i] - ma) * (a[i] - ma);
+    sbb += (b[i] - mb) * (b[i] - mb);
+  }
+  if (!(saa > 0.0 && sbb > 0.0)) return 0.0;
+  return sab / std::sqrt(saa * sbb);
+}
+
+Eigen::Vector3f CapturedVertex(const MeshSequence& m, int f, int v) {
+  const auto r = m.frames.row(f);
+  return {r[3 * v], r[3 * v + 1], r[3 * v + 2]};
+}
+
+MetricSummary Summarise(const std::vector<double>& v) {
+  MetricSummary s;
+  std::vector<double> ok;
+  for (double x : v) {
+    if (std::isfinite(x)) ok.push_back(x);
+  }
+  s.n = static_cast<int>(ok.size());
+  if (ok.empty()) {
+    s.mean = std::numeric_limits<double>::quiet_NaN();
+    return s;
+  }
+  for (double x : ok) s.mean += x;
+  s.mean /= static_cast<double>(ok.size());
+  for (double x : ok) s.sd += (x - s.mean) * (x - s.mean);
+  s.sd = ok.size() > 1 ? std::sqrt(s.sd / static_cast<double>(ok.size() - 1)) : 0.0;
+  return s;
+}
+
+constexpr const char* kMetrics[] = {"param_mse", "lve_mm", "closure_mm", "open_corr", "jitter"};
+
+MetricTable Table(const std::vector<SentenceMetrics>& m) {
+  std::vector<double> a, b, c, d, e;
+  for (const auto& x : m) {
+    a.push_back(x.param_mse);
+    b.push_back(x.lve);
+    c.push_back(x.closure);
+    d.push_back(x.open_corr);
+    e.push_back(x.jitter);
+  }
+  return {{"param_mse", Summarise(a)},
+          {"lve_mm", Summarise(b)},
+          {"closure_mm", Summarise(c)},
+          {"open_corr", Summarise(d)},
+          {"jitter", Summarise(e)}};
+}
+
+}  // namespace
+
+LabelSequence JitterLabels(const LabelSequence& labels, double sigma_ms, Rng& rng, double min_ms) {
+  LabelSequence out = labels;
+  auto& L = out.labels;
+  if (L.size() < 2 || sigma_ms <= 0.0) return out;
+  const Micros min_us = MillisToMicros(min_ms);
+  // Boundary i sits between label i - 1 and label i (i = 1 .. n - 1).
+  const std::size_t n = L.size();
+  std::vector<Micros> b(n + 1);
+  b[0] = L.front().start;
+  b[n] = L.back().end;
+  for (std::size_t i = 1; i < n; ++i) b[i] = L[i].start + MillisToMicros(sigma_ms * rng.Normal());
+  // Every label lasts at least min_ms (when the whole sequence is long enough for that; otherwise each keeps
+  // at least its own length): forward, then backward.
+  const bool fits = b[n] - b[0] >= static_cast<Micros>(n) * min_us;
+  auto need = [&](std::size_t i) {
+    return fits ? min_us : std::min(min_us, labels.labels[i].end - labels.labels[i].start);
+  };
+  for (std::size_t i = 1; i < n; ++i) b[i] = std::max(b[i], b[i - 1] + need(i - 1));
+  for (std::size_t i = n - 1; i >= 1; --i) b[i] = std::min(b[i], b[i + 1] - need(i));
+  for (std::size_t i = 0; i < n; ++i) {
+    L[i].start = b[i];
+    L[i].end = b[i + 1];
+  }
+  return out;
+}
+
+SentenceMetrics ComputeMetrics(const Tracks& pred, const Tracks& truth, const MeshSequence& cap,
+                               const LabelSequence& labels, const PhonemeInventory& inventory,
+                               const MetricInput& in) {
+  const PcaModel& pca = *in.pca;
+  SentenceMetrics m;
+  const Eigen::Index k = std::min(pred.rows(), truth.rows());
+  if (k == 0) throw Error("metrics: no frames");
+  m.param_mse = (pred.topRows(k) - truth.topRows(k)).rowwise().squaredNorm().mean();
+  std::vector<int> mouth = in.mouth;
+  if (mouth.empty()) {
+    for (int v = 0; v < pca.size() / 3; ++v) mouth.push_back(v);
+  }
+  auto row = [&](Eigen::Index i) {
+    const Eigen::VectorXf r = pred.row(i).transpose();
+    return r;
+  };
+  // Captured frame f sits at visual frame round(f * visual / mesh).
+  std::vector<double> opening_pred, opening_true;
+  double lve = 0.0;
+  int frames = 0;
+  for (int f = 0; f < cap.num_frames(); ++f) {
+    const auto i = static_cast<Eigen::Index>(std::llround(f * in.visual_fps / in.mesh_fps));
+    if (i >= pred.rows()) break;
+    const Eigen::VectorXf y = row(i);
+    const std::span<const float> ys(y.data(), static_cast<std::size_t>(y.size()));
+    double worst = 0.0;
+    for (int v : mouth)
+      worst = std::max(worst, static_cast<double>((pca.Vertex(ys, v) - CapturedVertex(cap, f, v)).norm()));
+    lve += worst;
+    ++frames;
+    opening_pred.push_back(LipDistance(pca, ys, in.lips));
+    opening_true.push_back(
+        (CapturedVertex(cap, f, in.lips.upper) - CapturedVertex(cap, f, in.lips.lower)).norm());
+  }
+  m.lve = frames ? lve / frames : 0.0;
+  m.open_corr = Pearson(opening_pred, opening_true);
+  double closure = 0.0;
+  int bilabials = 0;
+  for (const auto& l : labels.labels) {
+    if (!inventory.IsBilabial(l.phone)) continue;
+    const auto i =
+        static_cast<Eigen::Index>(std::llround(MicrosToSeconds((l.start + l.end) / 2) * in.visual_fps));
+    if (i < 0 || i >= pred.rows()) continue;
+    const Eigen::VectorXf y = row(i);
+    closure += LipDistance(pca, {y.data(), static_cast<std::size_t>(y.size())}, in.lips);
+    ++bilabials;
+  }
+  m.closure = bilabials ? closure / bilabials : std::numeric_limits<double>::quiet_NaN();
+  // Jitter: mean norm of the second difference of the mouth vertices.
+  double jitter = 0.0;
+  long count = 0;
+  if (pred.rows() >= 3) {
+    const Eigen::MatrixXf basis_rows = [&] {
+      Eigen::MatrixXf b(3 * static_cast<Eigen::Index>(mouth.size()), pca.dim());
+      for (std::size_t j = 0; j < mouth.size(); ++j)
+        b.middleRows(3 * static_cast<Eigen::Index>(j), 3) = pca.basis().middleRows(3 * mouth[j], 3);
+      return b;
+    }();
+    for (Eigen::Index i = 1; i + 1 < pred.rows(); ++i) {
+      const Eigen::VectorXf dd =
+          basis_rows * (pred.row(i + 1) - 2.0f * pred.row(i) + pred.row(i - 1)).transpose();
+      for (std::size_t j = 0; j < mouth.size(); ++j)
+        jitter += dd.segment<3>(3 * static_cast<Eigen::Index>(j)).norm();
+      count += static_cast<long>(mouth.size());
+    }
+  }
+  m.jitter = count ? jitter / static_cast<double>(count) : 0.0;
+  return m;
+}
+
+std::vector<std::size_t> ChooseTestSentences(std::size_t size, int n) {
+  if (n < 1) throw Error("eval: --test must be at least 1");
+  if (static_cast<std::size_t>(n) >= size) {
+    throw Error("eval: " + std::to_string(n) + " test sentences need a corpus of more than " +
+                std::to_string(n) + " sentences (it has " + std::to_string(size) + ")");
+  }
+  std::vector<std::size_t> out;
+  for (int k = 0; k < n; ++k)
+    out.push_back(static_cast<std::size_t>(k) * size / static_cast<std::size_t>(n) +
+                  size / (2 * static_cast<std::size_t>(n)));
+  return out;
+}
+
+EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, const EvalOptions& o,
+                    const EvalProgress& progress, const RandomForest::ParallelFor& parallel) {
+  const auto t0 = std::chrono::steady_clock::now();
+  static const std::vector<std::string> kKnown = {"gt", "xpost", "x", "ppost", "conly", "ridge"};
+  for (const auto& s : o.setups) {
+    if (std::find(kKnown.begin(), kKnown.end(), s) == kKnown.end()) {
+      throw Error("eval: unknown setup '" + s + "' (gt, xpost, x, ppost, conly, ridge)");
+    }
+  }
+  if (o.future_ms.empty() || o.jitter_ms.empty()) throw Error("eval: empty --future-ms or --label-jitter-ms");
+  auto wants = [&](const char* s) {
+    return std::find(o.setups.begin(), o.setups.end(), s) != o.setups.end();
+  };
+  const bool need_x = wants("xpost") || wants("x"), need_p = wants("ppost"), need_c = wants("conly");
+  const bool need_ridge = wants("ridge");
+  const int forests_per = (need_x ? 1 : 0) + (need_p ? 1 : 0) + (need_c ? 1 : 0);
+  EvalResult res;
+  const auto tests = ChooseTestSentences(corpus.size(), o.test_sentences);
+  for (auto i : tests) res.test_names.push_back(corpus.manifest().sentences[i].name);
+  const int total = static_cast<int>(o.future_ms.size() * tests.size()) * std::max(1, forests_per);
+  std::vector<int> mouth = corpus.MouthRegion();
+  const double default_future = TrainOptions{}.features.context.future_ms;
+
+  // setup -> condition -> per-sentence metrics
+  std::map<std::string, std::map<std::string, std::vector<SentenceMetrics>>> by_jitter, by_future;
+  for (std::size_t fi = 0; fi < o.future_ms.size(); ++fi) {
+    const double future = o.future_ms[fi];
+    for (std::size_t ti = 0; ti < tests.size(); ++ti) {
+      const std::size_t idx = tests[ti];
+      const std::string name = corpus.manifest().sentences[idx].name;
+      const CorpusSentence s = corpus.Load(idx, inventory, o.train.features.mfcc.sample_rate);
+      TrainOptions base = o.train;
+      base.exclude = {name};  // leave-one-out: never trained on the test sentence
+      base.features.context.future_ms = future;
+      base.features.spv.future_ms = future < default_future ? future : -1.0;
+      auto train = [&](FeatureSet set, const std::string& regressor) {
+        TrainOptions t = base;
+        t.features.set = set;
+        t.regressor = regressor;
+        FaceModel m = TrainFaceModel(corpus, inventory, t, {}, parallel);
+        if (regressor == "forest") {
+          ++res.forests_trained;
+          if (progress) progress(res.forests_trained, total);
+        }
+        return m;
+      };
+      std::map<std::string, FaceModel> models;
+      if (need_x) models.emplace("x", train(FeatureSet::kX, "forest"));
+      if (need_p) models.emplace("p", train(FeatureSet::kP, "forest"));
+      if (need_c) models.emplace("c", train(FeatureSet::kC, "forest"));
+      if (need_ridge) models.emplace("ridge", train(FeatureSet::kX, "ridge"));
+      if (!need_x && !need_p && !need_c && !need_ridge) models.emplace("x", train(FeatureSet::kX, "ridge"));
+      const FaceModel& any = models.begin()->second;
+      for (const auto& [k, m] : models) {
+        if (std::find(m.summary.sentence_names.begin(), m.summary.sentence_names.end(), name) !=
+            m.summary.sentence_names.end()) {
+          throw Error("eval: the model for test sentence '" + name + "' was trained on it");
+        }
+      }
+      res.trained_on[name] = any.summary.sentence_names;
+      // Every model of this sentence shares the PCA (same frames): the ground truth in its space.
+      const int frames = 1 + static_cast<int>(s.audio.samples.size()) / o.train.features.mfcc.hop_samples();
+      const Tracks truth =
+          UpsampleCubic(any.pca.Project(s.mesh.frames), corpus.manifest().mesh_fps, any.visual_fps, frames);
+      MetricInput in{&any.pca, any.lips(), mouth, any.visual_fps, corpus.manifest().mesh_fps};
+      const std::vector<double> jitters = fi == 0 ? o.jitter_ms : std::vector<double>{0.0};
+      for (double sigma : jitters) {
+        Rng rng(o.seed * 7919ULL + idx * 131ULL + static_cast<std::uint64_t>(sigma * 10.0));
+        const LabelSequence lab = sigma > 0.0 ? JitterLabels(s.labels, sigma, rng) : s.labels;
+        for (const auto& setup : o.setups) {
+          Tracks pred;
+          SynthOptions post{true, false}, raw{false, false};
+          if (setup == "gt") pred = truth;
+          if (setup == "xpost") pred = Synthesize(models.at("x"), s.audio.samples, &lab, inventory, post);
+          if (setup == "x") pred = Synthesize(models.at("x"), s.audio.samples, &lab, inventory, raw);
+          if (setup == "ppost") pred = Synthesize(models.at("p"), s.audio.samples, &lab, inventory, post);
+          if (setup == "conly") pred = Synthesize(models.at("c"), s.audio.samples, nullptr, inventory, raw);
+          if (setup == "ridge") pred = Synthesize(models.at("ridge"), s.audio.samples, &lab, inventory, post);
+          const SentenceMetrics m = ComputeMetrics(pred, truth, s.mesh, s.labels, inventory, in);
+          if (fi == 0) by_jitter[setup][Key(sigma)].push_back(m);
+          if (sigma == 0.0) by_future[setup][Key(future)].push_back(m);
+          if (fi == 0 && ti == 0 && sigma == 0.0) {
+            std::vector<double> lip;
+            for (Eigen::Index k = 0; k < pred.rows(); ++k) {
+              const Eigen::VectorXf r = pred.row(k).transpose();
+              lip.push_back(LipDistance(any.pca, {r.data(), static_cast<std::size_t>(r.size())}, any.lips()));
+            }
+            res.figure_closure[setup] = lip;
+            res.figure_labels = s.labels;
+            res.figure_sentence = name;
+          }
+        }
+      }
+    }
+  }
+  for (const auto& [setup, conds] : by_jitter) {
+    for (const auto& [c, v] : conds) res.by_jitter[setup][c] = Table(v);
+  }
+  for (const auto& [setup, conds] : by_future) {
+    for (const auto& [c, v] : conds) res.by_future[setup][c] = Table(v);
+  }
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+std::string EvalResultJson(const EvalResult& r, const Corpus& corpus, const EvalOptions& o) {
+  using nlohmann::json;
+  auto table = [](const MetricTable& t) {
+    json j;
+    for (const auto& [k, v] : t) {
+      j[k] = std::isfinite(v.mean) ? json(v.mean) : json(nullptr);
+      j[k + "_sd"] = std::isfinite(v.sd) ? json(v.sd) : json(nullptr);
+      j[k + "_n"] = v.n;
+    }
+    return j;
+  };
+  json root;
+  for (const auto& [setup, conds] : r.by_jitter) {
+    for (const auto& [c, t] : conds) root["setups"][setup]["jitter_ms"][c] = table(t);
+  }
+  for (const auto& [setup, conds] : r.by_future) {
+    for (const auto& [c, t] : conds) root["future_ms"][setup][c] = table(t);
+  }
+  root["corpus"] = {
+      {"name", corpus.manifest().name},   {"dir", corpus.dir()},
+      {"sentences", corpus.size()},       {"vertices", corpus.num_vertices()},
+      {"units", corpus.manifest().units}, {"mouth_region_vertices", corpus.MouthRegion().size()}};
+  root["settings"] = {{"test_sentences", r.test_names},       {"setups", o.setups},
+                      {"label_jitter_ms", o.jitter_ms},       {"future_ms", o.future_ms},
+                      {"trees", o.train.forest.n_trees},      {"seed", o.seed},
+                      {"forests_trained", r.forests_trained}, {"seconds", r.seconds}};
+  return root.dump(2) + "\n";
+}
+
+std::string EvalResultMarkdown(const EvalResult& r, const Corpus& corpus, const EvalOptions& o) {
+  std::ostringstream md;
+  md.setf(std::ios::fixed);
+  auto cell = [&](const MetricTable& t, const char* metric, int prec) {
+    const auto it = t.find(metric);
+    std::ostringstream c;
+    c.setf(std::ios::fixed);
+    c.precision(prec);
+    if (it == t.end() || !std::isfinite(it->second.mean)) return std::string("n/a");
+    c << it->second.mean << " ± " << it->second.sd;
+    return c.str();
+  };
+  md << "# Evaluation of '" << corpus.manifest().name << "'\n\n";
+  md << r.test_names.size() << " test sentences, each synthesised by models trained on all other sentences ("
+     << o.train.forest.n_trees << " trees; " << r.forests_trained << " forests, "
+     << static_cast<int>(r.seconds)
+     << " s). Mean ± standard deviation over the test sentences; lengths in the corpus's units ("
+     << corpus.manifest().units << ").\n\n";
+  for (const auto& sigma : o.jitter_ms) {
+    std::ostringstream k;
+    k << sigma;
+    md << "## Label jitter " << k.str() << " ms (future " << Key(o.future_ms.front()) << " ms)\n\n";
+    md << "| setup | param_mse | lve | closure | open_corr | jitter |\n|---|---|---|---|---|---|\n";
+    for (const auto& setup : o.setups) {
+      const auto it = r.by_jitter.find(setup);
+      if (it == r.by_jitter.end() || !it->second.count(k.str())) continue;
+      const MetricTable& t = it->second.at(k.str());
+      md << "| " << setup << " | " << cell(t, "param_mse", 3) << " | " << cell(t, "lve_mm", 4) << " | "
+         << cell(t, "closure_mm", 4) << " | " << cell(t, "open_corr", 3) << " | " << cell(t, "jitter", 5)
+         << " |\n";
+    }
+    md << "\n";
+  }
+  if (o.future_ms.size() > 1) {
+    md << "## Look-ahead (no label jitter): param_mse by future extent\n\n| setup |";
+    for (double f : o.future_ms) md << " " << Key(f) << " ms |";
+    md << "\n|---|";
+    for (std::size_t i = 0; i < o.future_ms.size(); ++i) md << "---|";
+    md << "\n";
+    for (const auto& setup : o.setups) {
+      const auto it = r.by_future.find(setup);
+      if (it == r.by_future.end()) continue;
+      md << "| " << setup << " |";
+      for (double f : o.future_ms) {
+        std::ostringstream k;
+        k << f;
+        md << " " << (it->second.count(k.str()) ? cell(it->second.at(k.str()), "param_mse", 3) : "n/a")
+           << " |";
+      }
+      md << "\n";
+    }
+    md << "\n";
+  }
+  return md.str();
+}
+
+std::string EvalFigureSvg(const EvalResult& r, const PhonemeInventory& inventory) {
+  const double w = 900, h = 360, left = 60, right = 20, top = 30, plot_h = 220;
+  std::size_t frames = 0;
+  double ymax = 0.0;
+  for (const auto& [k, v] : r.figure_closure) {
+    frames = std::max(frames, v.size());
+    for (double x : v) ymax = std::max(ymax, x);
+  }
+  if (frames < 2 || ymax <= 0.0) return "<svg xmlns=\"http://www.w3.org/2000/svg\"/>\n";
+  auto X = [&](double frame) { return left + (w - left - right) * frame / static_cast<double>(frames - 1); };
+  auto Y = [&](double v) { return top + plot_h * (1.0 - v / ymax); };
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(1);
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << w << "\" height=\"" << h
+    << "\" font-family=\"sans-serif\" font-size=\"11\">\n";
+  s << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
+  s << "<text x=\"" << left
+    << "\" y=\"18\" font-size=\"13\">Mouth opening (lip-centre distance) of test sentence "
+    << r.figure_sentence << ": GT, Xpost, Ppost; p/b/m shaded</text>\n";
+  // Bilabials shaded, labels under the plot.
+  for (const auto& l : r.figure_labels.labels) {
+    const double a = X(MicrosToSeconds(l.start) * 50.0), b = X(MicrosToSeconds(l.end) * 50.0);
+    if (inventory.IsBilabial(l.phone)) {
+      s << "<rect x=\"" << a << "\" y=\"" << top << "\" width=\"" << std::max(1.0, b - a) << "\" height=\""
+        << plot_h << "\" fill=\"#ffe0e0\"/>\n";
+    }
+    s << "<line x1=\"" << a << "\" y1=\"" << top + plot_h << "\" x2=\"" << a << "\" y2=\""
+      << top + plot_h + 30 << "\" stroke=\"#bbb\"/>\n";
+    if (l.phone != inventory.silence()) {
+      s << "<text x=\"" << 0.5 * (a + b) << "\" y=\"" << top + plot_h + 20 << "\" text-anchor=\"middle\""
+        << (inventory.IsBilabial(l.phone) ? " fill=\"#c00\" font-weight=\"bold\"" : "") << ">"
+        << inventory.Name(l.phone) << "</text>\n";
+    }
+  }
+  s << "<rect x=\"" << left << "\" y=\"" << top << "\" width=\"" << w - left - right << "\" height=\""
+    << plot_h << "\" fill=\"none\" stroke=\"black\"/>\n";
+  const std::pair<const char*, const char*> series[] = {
+      {"gt", "black"}, {"xpost", "#1f77b4"}, {"ppost", "#ff7f0e"}};
+  double ly = top + 15;
+  for (const auto& [name, colour] : series) {
+    const auto it = r.figure_closure.find(name);
+    if (it == r.figure_closure.end()) continue;
+    s << "<polyline fill=\"none\" stroke=\"" << colour << "\" stroke-width=\"1.5\" points=\"";
+    for (std::size_t k = 0; k < it->second.size(); ++k)
+      s << X(static_cast<double>(k)) << "," << Y(it->second[k]) << " ";
+    s << "\"/>\n";
+    s << "<text x=\"" << w - right - 60 << "\" y=\"" << ly << "\" fill=\"" << colour << "\">" << name
+      << "</text>\n";
+    ly += 14;
+  }
+  s << "<text x=\"" << left - 8 << "\" y=\"" << Y(ymax) + 4 << "\" text-anchor=\"end\">" << ymax
+    << "</text>\n";
+  s << "<text x=\"" << left - 8 << "\" y=\"" << Y(0) + 4 << "\" text-anchor=\"end\">0</text>\n";
+  s << "<text x=\"" << 0.5 * (left + w) << "\" y=\"" << h - 8
+    << "\" text-anchor=\"middle\">time (frames at 50 fps, " << frames << " frames)</text>\n";
+  s << "</svg>\n";
+  return s.str();
+}
+
+}  // namespace speechmesh

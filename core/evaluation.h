@@ -1,0 +1,97 @@
+// Evaluation of the paper's comparison (§4) with objective metrics: leave-one-out synthesis of test
+// sentences for several setups, under label errors and cut look-ahead.
+//
+// Setups: gt (the ground truth projected into the truncated PCA space), xpost (X with post-processing), x
+// (X without), ppost (P with post-processing), conly (C alone, no post-processing), ridge (X with the
+// linear model and post-processing). Metrics per sentence: param_mse (the paper's loss (2) per frame on
+// the PCA parameters against gt), lve (lip vertex error: per captured frame the largest vertex error over
+// the mouth region against the captured mesh, averaged), closure (lip distance at the centre of every
+// p/b/m, mean), open_corr (correlation of the predicted and the captured mouth opening over time), jitter
+// (mean absolute second difference of the mouth-region vertices at 50 fps).
+//
+// Pure computation over a corpus; training goes through the ParallelFor handed in.
+#pragma once
+
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "core/face_model.h"
+#include "core/random.h"
+
+namespace speechmesh {
+
+// Moves every internal boundary by N(0, sigma_ms) ms, keeping the order and every label at least min_ms
+// long (also those that were shorter; if the sequence is too short for that, each keeps at least its own
+// length); the first start and the last end stay. Deterministic for the Rng.
+LabelSequence JitterLabels(const LabelSequence& labels, double sigma_ms, Rng& rng, double min_ms = 10.0);
+
+struct SentenceMetrics {
+  double param_mse = 0.0;
+  double lve = 0.0;
+  double closure = 0.0;  // NaN when the sentence has no p/b/m
+  double open_corr = 0.0;
+  double jitter = 0.0;
+};
+
+struct MetricInput {
+  const PcaModel* pca = nullptr;
+  LipVertices lips;
+  std::vector<int> mouth;  // mouth-region vertices (all vertices when empty)
+  double visual_fps = 50.0;
+  double mesh_fps = 25.0;
+};
+// Metrics of predicted parameters (50 fps) against the ground-truth parameters (50 fps) and the captured
+// mesh frames (mesh_fps); `labels` for the p/b/m centres.
+SentenceMetrics ComputeMetrics(const Tracks& predicted, const Tracks& truth, const MeshSequence& captured,
+                               const LabelSequence& labels, const PhonemeInventory& inventory,
+                               const MetricInput& in);
+
+struct EvalOptions {
+  int test_sentences = 10;
+  std::vector<std::string> setups = {"gt", "xpost", "x", "ppost", "conly", "ridge"};
+  std::vector<double> jitter_ms = {0.0, 20.0, 40.0};
+  std::vector<double> future_ms = {160.0};
+  TrainOptions train;  // features.set is chosen per setup; exclude is set per test sentence
+  std::uint64_t seed = 1;
+};
+
+struct MetricSummary {
+  double mean = 0.0;
+  double sd = 0.0;
+  int n = 0;
+};
+using MetricTable = std::map<std::string, MetricSummary>;  // metric -> summary
+
+struct EvalResult {
+  std::vector<std::string> test_names;
+  // setup -> jitter (ms, as text) -> metrics, at the default (first) future extent
+  std::map<std::string, std::map<std::string, MetricTable>> by_jitter;
+  // setup -> future (ms, as text) -> metrics, at jitter 0
+  std::map<std::string, std::map<std::string, MetricTable>> by_future;
+  // For the figure: the first test sentence's lip distance over time (50 fps) per setup, and its labels.
+  std::map<std::string, std::vector<double>> figure_closure;
+  LabelSequence figure_labels;
+  std::string figure_sentence;
+  // Test sentence -> the sentences its models were trained on (the leave-one-out record).
+  std::map<std::string, std::vector<std::string>> trained_on;
+  int forests_trained = 0;
+  double seconds = 0.0;
+};
+
+// The test sentences: `n` indices spread evenly over the corpus.
+std::vector<std::size_t> ChooseTestSentences(std::size_t corpus_size, int n);
+
+using EvalProgress = std::function<void(int done, int total)>;
+EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, const EvalOptions& options,
+                    const EvalProgress& progress = {},
+                    const RandomForest::ParallelFor& parallel = RandomForest::SequentialFor);
+
+// results.json and results.md of an evaluation.
+std::string EvalResultJson(const EvalResult& r, const Corpus& corpus, const EvalOptions& options);
+std::string EvalResultMarkdown(const EvalResult& r, const Corpus& corpus, const EvalOptions& options);
+// The figure after the paper's Fig. 2: mouth closure over time for gt, xpost and ppost, labels under it.
+std::string EvalFigureSvg(const EvalResult& r, const PhonemeInventory& inventory);
+
+}  // namespace speechmesh
