@@ -174,8 +174,7 @@ BiwiImportResult ImportBiwi(const BiwiImportOptions& o,
       if (o.emotional) seqs.push_back(std::string("e") + buf);
     }
   }
-  const std::string inventory_path = DefaultInventoryPath();
-  const PhonemeInventory inventory = PhonemeInventory::Load(inventory_path, SymbolMapDir(inventory_path));
+  const PhonemeInventory inventory = LoadInventory();
 
   CorpusManifest m;
   m.name = "biwi-" + o.subject;

@@ -26,4 +26,9 @@ std::string SymbolMapDir(const std::string& inventory_path) {
   return (std::filesystem::path(inventory_path).parent_path() / "phone-maps").string();
 }
 
+PhonemeInventory LoadInventory(const std::string& path) {
+  const std::string p = path.empty() ? DefaultInventoryPath() : path;
+  return PhonemeInventory::Load(p, SymbolMapDir(p));
+}
+
 }  // namespace speechmesh::cli

@@ -3,6 +3,8 @@
 
 #include <string>
 
+#include "core/phonemes.h"
+
 namespace speechmesh::cli {
 
 // The configuration directory: $SPEECHMESH_CONFIG_DIR if set, else the source tree's config/ (a build
@@ -10,5 +12,7 @@ namespace speechmesh::cli {
 std::string ConfigDir();
 std::string DefaultInventoryPath();
 std::string SymbolMapDir(const std::string& inventory_path);
+// The default inventory with its symbol maps (or the one at `path`).
+PhonemeInventory LoadInventory(const std::string& path = "");
 
 }  // namespace speechmesh::cli

@@ -13,11 +13,6 @@
 namespace speechmesh::cli {
 namespace {
 
-PhonemeInventory LoadInventory() {
-  const std::string path = DefaultInventoryPath();
-  return PhonemeInventory::Load(path, SymbolMapDir(path));
-}
-
 struct InfoOptions {
   std::string dir;
 };

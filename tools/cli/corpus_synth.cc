@@ -53,8 +53,7 @@ DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& o,
                                        const std::function<void(const std::string&)>& progress) {
   if (o.sentences < 1) throw Error("corpus synth: --sentences must be at least 1");
   if (o.mesh.empty() != o.landmarks.empty()) throw Error("corpus synth: --mesh and --landmarks go together");
-  const std::string inventory_path = DefaultInventoryPath();
-  const PhonemeInventory inventory = PhonemeInventory::Load(inventory_path, SymbolMapDir(inventory_path));
+  const PhonemeInventory inventory = LoadInventory();
   const auto texts = ReadSentences(
       o.text_file.empty() ? (std::filesystem::path(ConfigDir()) / "harvard-sentences.txt").string()
                           : o.text_file);

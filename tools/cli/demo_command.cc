@@ -21,8 +21,7 @@ void RunDemo(const DemoOptions& o) {
   std::error_code ec;
   std::filesystem::create_directories(o.out, ec);
   if (ec) throw Error("demo: cannot create '" + o.out + "': " + ec.message());
-  const std::string inventory_path = DefaultInventoryPath();
-  const PhonemeInventory inventory = PhonemeInventory::Load(inventory_path, SymbolMapDir(inventory_path));
+  const PhonemeInventory inventory = LoadInventory();
   const DemoUtterance u = MakeDemoUtterance(inventory, o.seed);
   const std::string wav = (std::filesystem::path(o.out) / "demo.wav").string();
   const std::string lab = (std::filesystem::path(o.out) / "demo.lab").string();

@@ -1,6 +1,3 @@
-#include <unistd.h>
-
-#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -10,6 +7,7 @@
 #include "core/evaluation.h"
 #include "tools/cli/commands.h"
 #include "tools/cli/config_paths.h"
+#include "tools/cli/progress.h"
 #include "tools/parallel.h"
 
 namespace speechmesh::cli {
@@ -25,8 +23,7 @@ struct EvalCliOptions {
 };
 
 void RunEval(const EvalCliOptions& c) {
-  const std::string inv_path = DefaultInventoryPath();
-  const PhonemeInventory inv = PhonemeInventory::Load(inv_path, SymbolMapDir(inv_path));
+  const PhonemeInventory inv = LoadInventory();
   const Corpus corpus = Corpus::Open(c.corpus);
   EvalOptions o;
   o.test_sentences = c.test;
@@ -38,25 +35,9 @@ void RunEval(const EvalCliOptions& c) {
   std::error_code ec;
   std::filesystem::create_directories(c.out, ec);
   if (ec) throw Error("eval: cannot create '" + c.out + "': " + ec.message());
-  const bool tty = ::isatty(2) != 0;
-  const auto start = std::chrono::steady_clock::now();
+  const ProgressBar bar("forests");
   const EvalResult r = Evaluate(
-      corpus, inv, o,
-      [&](int done, int total) {
-        const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-        const double rem = done > 0 ? el / done * (total - done) : 0.0;
-        if (tty) {
-          const int width = 30, fill = total ? width * done / total : width;
-          std::fprintf(stderr, "\rforests %3d/%d [%s%s] %.0f s elapsed, %.0f s remaining ", done, total,
-                       std::string(static_cast<std::size_t>(fill), '=').c_str(),
-                       std::string(static_cast<std::size_t>(width - fill), ' ').c_str(), el, rem);
-          if (done == total) std::fprintf(stderr, "\n");
-        } else {
-          std::fprintf(stderr, "eval: forests %d/%d, %.0f s elapsed, %.0f s remaining\n", done, total, el,
-                       rem);
-        }
-      },
-      ThreadPoolFor(c.threads));
+      corpus, inv, o, [&](int done, int total) { bar.Update(done, total); }, ThreadPoolFor(c.threads));
   namespace fs = std::filesystem;
   WriteFileAtomically((fs::path(c.out) / "results.json").string(), EvalResultJson(r, corpus, o));
   const std::string md = EvalResultMarkdown(r, corpus, o);

@@ -73,8 +73,7 @@ void RunFeatures(const FeaturesOptions& o) {
     return;
   }
 
-  const std::string inventory_path = o.inventory.empty() ? DefaultInventoryPath() : o.inventory;
-  const PhonemeInventory inventory = PhonemeInventory::Load(inventory_path, SymbolMapDir(inventory_path));
+  const PhonemeInventory inventory = LoadInventory(o.inventory);
   LabelSequence labels;
   if (labels_needed) {
     LabelReadOptions lo;

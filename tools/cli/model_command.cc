@@ -1,6 +1,3 @@
-#include <unistd.h>
-
-#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -16,43 +13,25 @@
 #include "tools/cli/config_paths.h"
 #include "tools/cli/csv.h"
 #include "tools/cli/gltf_export.h"
+#include "tools/cli/progress.h"
 #include "tools/parallel.h"
 
 namespace speechmesh::cli {
 namespace {
 
-PhonemeInventory LoadInventory() {
-  const std::string path = DefaultInventoryPath();
-  return PhonemeInventory::Load(path, SymbolMapDir(path));
-}
-
-// A progress bar on a terminal, a plain line every 10 % otherwise (stderr).
-class ProgressPrinter {
+// Training stages as lines, the trees as a progress bar.
+class TrainProgressPrinter {
  public:
-  ProgressPrinter() : tty_(::isatty(2) != 0), start_(std::chrono::steady_clock::now()) {}
   void operator()(const std::string& stage, int done, int total) {
-    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-    if (stage != "trees") {
-      if (done == total)
-        std::fprintf(stderr, "train: %s done (%d) at %.1f s\n", stage.c_str(), total, elapsed);
-      return;
-    }
-    const double remaining = done > 0 ? elapsed / done * (total - done) : 0.0;
-    if (tty_) {
-      const int width = 30, fill = total ? width * done / total : width;
-      std::fprintf(stderr, "\rtrees %4d/%d [%s%s] %.1f s elapsed, %.1f s remaining ", done, total,
-                   std::string(static_cast<std::size_t>(fill), '=').c_str(),
-                   std::string(static_cast<std::size_t>(width - fill), ' ').c_str(), elapsed, remaining);
-      if (done == total) std::fprintf(stderr, "\n");
-    } else if (done == total || done % std::max(1, total / 10) == 0) {
-      std::fprintf(stderr, "train: trees %d/%d, %.1f s elapsed, %.1f s remaining\n", done, total, elapsed,
-                   remaining);
+    if (stage == "trees") {
+      bar_.Update(done, total);
+    } else if (done == total) {
+      std::fprintf(stderr, "train: %s done (%d) at %.1f s\n", stage.c_str(), total, bar_.elapsed());
     }
   }
 
  private:
-  bool tty_;
-  std::chrono::steady_clock::time_point start_;
+  ProgressBar bar_{"trees"};
 };
 
 struct TrainCliOptions {
@@ -79,7 +58,7 @@ void RunTrain(const TrainCliOptions& c) {
   o.exclude = c.exclude;
   const Corpus corpus = Corpus::Open(c.corpus);
   const PhonemeInventory inv = LoadInventory();
-  ProgressPrinter progress;
+  TrainProgressPrinter progress;
   FaceModel m = TrainFaceModel(corpus, inv, o, std::ref(progress), ThreadPoolFor(c.threads));
   SaveModel(c.out, m);
   std::printf(
