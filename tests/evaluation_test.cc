@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <nlohmann/json.hpp>
 
 #include "tests/test_util.h"
@@ -145,6 +146,19 @@ TEST(Evaluation, LeaveOneOutOnATinyCorpus) {
   EXPECT_NE(svg.find("<polyline"), std::string::npos);
   o.setups = {"nonsense"};
   EXPECT_THROW(Evaluate(c, DefaultInventory(), o), Error);
+  // The command writes the three files.
+  const std::string cmd = std::string(SPEECHMESH_BINARY) + " eval --corpus " + d.out + " --out " +
+                          (dir / "ev") +
+                          " --test 1 --trees 2 --setups gt,conly --label-jitter-ms 0 > /dev/null 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  const auto written = nlohmann::json::parse(test::ReadText(dir / "ev/results.json"));
+  EXPECT_TRUE(written["setups"]["conly"]["jitter_ms"]["0"].contains("open_corr"));
+  EXPECT_NE(test::ReadText(dir / "ev/results.md").find("| conly |"), std::string::npos);
+  EXPECT_NE(test::ReadText(dir / "ev/closure.svg").find("<svg"), std::string::npos);
+  EXPECT_NE(std::system((std::string(SPEECHMESH_BINARY) + " eval --corpus " + d.out + " --out " +
+                         (dir / "ev2") + " --test 9 > /dev/null 2>&1")
+                            .c_str()),
+            0);
 }
 
 }  // namespace
