@@ -68,6 +68,19 @@ void CheckFinite(const float* v, int n, const std::string& sentence, const std::
   }
 }
 
+// Mesh and audio durations may disagree by at most one frame.
+void CheckDurations(const std::string& sentence, const std::string& frames_what, int frames, double fps,
+                    const std::string& audio_what, double audio_s) {
+  const double mesh_s = frames / fps;
+  if (std::abs(audio_s - mesh_s) <= 1.0 / fps + 1e-9) return;
+  std::ostringstream msg;
+  msg.precision(4);
+  msg << "sentence '" << sentence << "': " << frames_what << " last " << mesh_s << " s (" << frames
+      << " frames at " << fps << " fps) but " << audio_what << " lasts " << audio_s
+      << " s: they disagree by more than one frame";
+  throw Error(msg.str());
+}
+
 void ValidateName(const std::string& name) {
   if (name.empty() || name.find('/') != std::string::npos || name == "." || name == ".." ||
       name.find('\\') != std::string::npos) {
@@ -417,16 +430,9 @@ CorpusSentence Corpus::Load(std::size_t i, const PhonemeInventory& inventory, in
     throw Error("sentence '" + e.name + "': " + err.what());
   }
   s.mesh = LoadFrames(i);
-  const double audio_s = static_cast<double>(s.audio.samples.size()) / s.audio.sample_rate;
-  const double mesh_s = s.mesh.num_frames() / manifest_.mesh_fps;
-  if (std::abs(audio_s - mesh_s) > 1.0 / manifest_.mesh_fps + 1e-9) {
-    std::ostringstream msg;
-    msg.precision(4);
-    msg << "sentence '" << e.name << "': the mesh frames '" << e.frames << "' last " << mesh_s << " s ("
-        << s.mesh.num_frames() << " frames at " << manifest_.mesh_fps << " fps) but the audio '" << e.audio
-        << "' lasts " << audio_s << " s: they disagree by more than one frame";
-    throw Error(msg.str());
-  }
+  CheckDurations(e.name, "the mesh frames '" + e.frames + "'", s.mesh.num_frames(), manifest_.mesh_fps,
+                 "the audio '" + e.audio + "'",
+                 static_cast<double>(s.audio.samples.size()) / s.audio.sample_rate);
   return s;
 }
 
@@ -522,16 +528,8 @@ void CorpusWriter::AddSentence(const std::string& name, std::span<const float> a
   for (int f = 0; f < mesh.num_frames(); ++f)
     CheckFinite(mesh.frames.row(f).data(), mesh.num_vertices, name, "input", f);
   const std::vector<float> resampled = Resample(audio, audio_rate, manifest_.audio_rate);
-  const double audio_s = static_cast<double>(resampled.size()) / manifest_.audio_rate;
-  const double mesh_s = mesh.num_frames() / manifest_.mesh_fps;
-  if (std::abs(audio_s - mesh_s) > 1.0 / manifest_.mesh_fps + 1e-9) {
-    std::ostringstream msg;
-    msg.precision(4);
-    msg << "sentence '" << name << "': " << mesh.num_frames() << " mesh frames at " << manifest_.mesh_fps
-        << " fps last " << mesh_s << " s but the audio lasts " << audio_s
-        << " s: they disagree by more than one frame";
-    throw Error(msg.str());
-  }
+  CheckDurations(name, "the mesh frames", mesh.num_frames(), manifest_.mesh_fps, "the audio",
+                 static_cast<double>(resampled.size()) / manifest_.audio_rate);
   const fs::path rel = fs::path("sentences") / name;
   std::error_code ec;
   fs::create_directories(fs::path(dir_) / rel, ec);
