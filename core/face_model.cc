@@ -100,6 +100,17 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
     }
   }
   if (silent > 0) m.neutral /= static_cast<float>(silent);
+  if (!corpus.manifest().neutral_frame.empty()) {
+    // A neutral face given by the corpus: its projection replaces the mean of the silent frames.
+    const std::string path = corpus.PathOf(corpus.manifest().neutral_frame);
+    const Mesh neutral = ReadMesh(path);
+    if (neutral.num_vertices() != corpus.num_vertices()) {
+      throw Error("train: neutral face '" + path + "' has " + std::to_string(neutral.num_vertices()) +
+                  " vertices, the corpus " + std::to_string(corpus.num_vertices()));
+    }
+    m.pca.ProjectFrame({neutral.vertices.data(), static_cast<std::size_t>(neutral.vertices.size())},
+                       {m.neutral.data(), static_cast<std::size_t>(m.neutral.size())});
+  }
   m.rest_lip = LipDistance(m.pca, {m.neutral.data(), static_cast<std::size_t>(m.neutral.size())}, m.lips());
   for (std::size_t i = 0; i < sents.size(); ++i) {
     if (o.bilabial_prep) {

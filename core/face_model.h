@@ -62,7 +62,7 @@ struct FaceModel {
   LowPassBank lowpass;
   Landmarks landmarks;
   std::vector<std::array<int, 3>> faces;
-  Eigen::VectorXf neutral;  // D
+  Eigen::VectorXf neutral;  // D: the mean of the frames in long silences, or the corpus's neutral_frame
   double closed_lip = 0.0;
   double rest_lip = 0.0;
   double visual_fps = 50.0;

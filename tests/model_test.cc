@@ -184,6 +184,29 @@ TEST(Model, TrainCommandWritesALoadableModel) {
   EXPECT_FALSE(fs::exists(t.dir / "x.smm"));
 }
 
+TEST(Model, ACorpusNeutralFrameIsTheNeutralFace) {
+  Trained& t = Shared();
+  // Copy the corpus and give it a neutral face: the first frame of s001, written as OBJ.
+  const std::string copy = t.dir / "with-neutral";
+  fs::copy(t.corpus, copy, fs::copy_options::recursive);
+  const Corpus c0 = Corpus::Open(copy);
+  const MeshSequence frames = c0.LoadFrames(0);
+  Mesh neutral = c0.topology();
+  neutral.vertices = frames.Frame(0);
+  WriteObj(copy + "/neutral.obj", neutral);
+  std::string manifest = test::ReadText(copy + "/corpus.toml");
+  manifest.replace(manifest.find("\n[landmarks]"), 0, "\nneutral_frame = \"neutral.obj\"");
+  test::WriteText(copy + "/corpus.toml", manifest);
+  TrainOptions o;
+  o.regressor = "ridge";
+  const FaceModel m = TrainFaceModel(Corpus::Open(copy), DefaultInventory(), o);
+  Eigen::VectorXf expected(m.pca.dim());
+  m.pca.ProjectFrame({frames.frames.row(0).data(), static_cast<std::size_t>(frames.frames.cols())},
+                     {expected.data(), static_cast<std::size_t>(expected.size())});
+  EXPECT_TRUE(m.neutral.isApprox(expected, 1e-4f));
+  EXPECT_FALSE(t.model.neutral.isApprox(expected, 1e-2f));  // the default is the silent frames' mean
+}
+
 TEST(Model, CModelNeedsNoLabelsAndRidgeWorks) {
   Trained& t = Shared();
   TrainOptions o;

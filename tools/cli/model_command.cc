@@ -137,7 +137,9 @@ void RunInfo(const std::string& path) {
   std::printf("  PCA: %d components of %d vertices, explaining", m.pca.dim(), m.pca.size() / 3);
   double acc = 0;
   for (double e : s.explained) acc += e;
-  std::printf(" %.1f %% of the variance\n", 100.0 * acc);
+  std::printf(" %.1f %% of the variance; per component (%%):", 100.0 * acc);
+  for (double e : s.explained) std::printf(" %.1f", 100.0 * e);
+  std::printf("\n");
   if (const auto* f = dynamic_cast<const RandomForest*>(m.regressor.get())) {
     std::printf("  regressor: forest of %d trees, %zu nodes, depth up to %d\n", f->n_trees(),
                 f->nodes().size(), f->max_depth_reached());
