@@ -15,6 +15,7 @@ add_library(speechmesh_core STATIC
   mfcc.cc
   model_io.cc
   pca.cc
+  text.cc
   phonemes.cc
   regressor.cc
   sha256.cc

@@ -9,10 +9,10 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/text.h"
 
 namespace speechmesh {
 namespace {
@@ -34,8 +34,7 @@ int SrcConverter(ResampleQuality q) {
 }
 
 bool HasRawExtension(const std::string& path) {
-  std::string ext = std::filesystem::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  const std::string ext = AsciiLower(std::filesystem::path(path).extension().string());
   return ext == ".raw" || ext == ".pcm" || ext == ".s16";
 }
 
@@ -99,9 +98,7 @@ Audio ReadWithSndfile(const std::string& path) {
 Audio ReadRaw(const std::string& path, const AudioReadOptions& options) {
   if (options.raw_rate <= 0) Fail(path, "headerless PCM needs its sample rate (raw rate not given)");
   if (options.raw_channels <= 0) Fail(path, "headerless PCM needs a positive channel count");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) Fail(path, std::string("cannot be opened: ") + std::strerror(errno));
-  std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string bytes = ReadFileBytes(path, "audio file");
   Audio audio;
   audio.source_rate = options.raw_rate;
   audio.sample_rate = options.raw_rate;

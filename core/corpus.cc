@@ -53,8 +53,7 @@ toml::table ParseTomlOrThrow(std::string_view text, const std::string& source, c
 }
 
 bool IsMeshFile(const fs::path& p) {
-  std::string ext = p.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  const std::string ext = AsciiLower(p.extension().string());
   return ext == ".obj" || ext == ".ply" || ext == ".vl";
 }
 

@@ -4,11 +4,11 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "core/error.h"
+#include "core/text.h"
 
 namespace speechmesh {
 namespace {
@@ -26,34 +26,6 @@ struct RawInterval {
   std::string msg = "labels '" + source + "'";
   if (line > 0) msg += ", line " + std::to_string(line);
   throw Error(msg + ": " + what);
-}
-
-std::vector<std::string_view> SplitFields(std::string_view line) {
-  std::vector<std::string_view> out;
-  std::size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && std::isspace(static_cast<unsigned char>(line[i]))) ++i;
-    std::size_t j = i;
-    while (j < line.size() && !std::isspace(static_cast<unsigned char>(line[j]))) ++j;
-    if (j > i) out.push_back(line.substr(i, j - i));
-    i = j;
-  }
-  return out;
-}
-
-template <typename F>
-void ForEachLine(std::string_view text, F&& f) {
-  int line_no = 0;
-  std::size_t at = 0;
-  while (at < text.size()) {
-    std::size_t nl = text.find('\n', at);
-    if (nl == std::string_view::npos) nl = text.size();
-    std::string_view line = text.substr(at, nl - at);
-    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    ++line_no;
-    f(line, line_no);
-    at = nl + 1;
-  }
 }
 
 bool ParseDouble(std::string_view s, double* out) {
@@ -574,12 +546,7 @@ LabelSequence ParseLabels(std::string_view text, const std::string& source, cons
 
 LabelSequence ReadLabelFile(const std::string& path, const PhonemeInventory& inventory,
                             const LabelReadOptions& options) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) Fail(path, 0, "cannot be opened (missing or unreadable)");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) Fail(path, 0, "read error");
-  return ParseLabels(ss.str(), path, inventory, options);
+  return ParseLabels(ReadFileBytes(path, "labels"), path, inventory, options);
 }
 
 std::string FormatPlainLabels(const LabelSequence& labels, const PhonemeInventory& inventory) {

@@ -5,11 +5,11 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <sstream>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/text.h"
 
 namespace speechmesh {
 namespace {
@@ -19,19 +19,6 @@ namespace {
   std::string msg = what + " '" + name + "'";
   if (line > 0) msg += ", line " + std::to_string(line);
   throw Error(msg + ": " + why);
-}
-
-std::vector<std::string_view> Fields(std::string_view line) {
-  std::vector<std::string_view> out;
-  std::size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
-    std::size_t j = i;
-    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
-    if (j > i) out.push_back(line.substr(i, j - i));
-    i = j;
-  }
-  return out;
 }
 
 bool ToFloat(std::string_view s, float* v) {
@@ -48,18 +35,6 @@ bool ToLong(std::string_view s, long* v) {
   return ec == std::errc() && p == s.data() + s.size();
 }
 
-template <typename F>
-void Lines(std::string_view text, F&& f) {
-  int n = 0;
-  std::size_t at = 0;
-  while (at < text.size()) {
-    std::size_t nl = text.find('\n', at);
-    if (nl == std::string_view::npos) nl = text.size();
-    f(text.substr(at, nl - at), ++n);
-    at = nl + 1;
-  }
-}
-
 void CheckFaces(const Mesh& m, const std::string& what, const std::string& name) {
   const int n = m.num_vertices();
   for (std::size_t i = 0; i < m.faces.size(); ++i) {
@@ -73,24 +48,7 @@ void CheckFaces(const Mesh& m, const std::string& what, const std::string& name)
   }
 }
 
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
 }  // namespace
-
-std::string ReadFileBytes(const std::string& path, const std::string& what) {
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) throw Error(what + " '" + path + "': no such file");
-  if (std::filesystem::is_directory(path, ec)) throw Error(what + " '" + path + "': is a directory");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(what + " '" + path + "': cannot be opened");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) throw Error(what + " '" + path + "': read error");
-  return ss.str();
-}
 
 Vertices MeshSequence::Frame(int f) const {
   Vertices v(num_vertices, 3);
@@ -101,8 +59,8 @@ Vertices MeshSequence::Frame(int f) const {
 Mesh ParseObj(std::string_view text, const std::string& name) {
   std::vector<float> xyz;
   Mesh m;
-  Lines(text, [&](std::string_view line, int n) {
-    const auto f = Fields(line);
+  ForEachLine(text, [&](std::string_view line, int n) {
+    const auto f = SplitFields(line);
     if (f.empty() || f[0].front() == '#') return;
     if (f[0] == "v") {
       if (f.size() < 4) Fail("OBJ", name, "vertex needs x y z", n);
@@ -156,7 +114,7 @@ Mesh ParsePly(std::string_view bytes, const std::string& name) {
     const std::string_view line = bytes.substr(at, nl - at);
     at = nl + 1;
     ++line_no;
-    const auto f = Fields(line);
+    const auto f = SplitFields(line);
     if (line_no == 1) {
       if (f.empty() || f[0] != "ply") Fail("PLY", name, "does not start with 'ply'", 1);
       continue;
@@ -319,7 +277,7 @@ Vertices ParseVl(std::string_view bytes, const std::string& name) {
 }
 
 Mesh ReadMesh(const std::string& path) {
-  const std::string ext = Lower(std::filesystem::path(path).extension().string());
+  const std::string ext = AsciiLower(std::filesystem::path(path).extension().string());
   if (ext == ".obj") return ParseObj(ReadFileBytes(path, "OBJ"), path);
   if (ext == ".ply") return ParsePly(ReadFileBytes(path, "PLY"), path);
   if (ext == ".vl") {

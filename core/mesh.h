@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "core/matrix.h"
+#include "core/text.h"
 
 namespace speechmesh {
 
@@ -60,8 +61,5 @@ void WriteNpy(const std::string& path, std::span<const std::int64_t> shape, std:
 // Sequences as a (frames, N, 3) float32 .npy.
 MeshSequence ReadSequenceNpy(const std::string& path);
 void WriteSequenceNpy(const std::string& path, const MeshSequence& seq);
-
-// Reads a whole file into memory; throws speechmesh::Error naming it ("what 'path': ...").
-std::string ReadFileBytes(const std::string& path, const std::string& what);
 
 }  // namespace speechmesh

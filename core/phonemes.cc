@@ -4,21 +4,12 @@
 
 #include <algorithm>
 #include <filesystem>
-#include <fstream>
 #include <sstream>
 
 #include "core/error.h"
 
 namespace speechmesh {
 namespace {
-
-std::string ReadText(const std::string& path, const std::string& what) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(what + " '" + path + "': cannot be opened");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 std::string_view Trim(std::string_view s) {
   while (!s.empty() && (s.front() == ' ' || s.front() == '\t' || s.front() == '\r' || s.front() == '\n')) {
@@ -69,14 +60,6 @@ std::vector<std::string> StringArray(const toml::table& t, std::string_view key,
 }
 
 }  // namespace
-
-std::string AsciiLower(std::string_view s) {
-  std::string out(s);
-  for (char& c : out) {
-    if (c >= 'A' && c <= 'Z') c = static_cast<char>(c - 'A' + 'a');
-  }
-  return out;
-}
 
 PhonemeInventory::PhonemeInventory(std::string name, std::vector<std::string> names, std::string silence,
                                    std::vector<std::string> silence_symbols,
@@ -148,7 +131,7 @@ SymbolSet PhonemeInventory::ParseSymbolTable(std::string_view text, const std::s
 }
 
 PhonemeInventory PhonemeInventory::Load(const std::string& inventory_toml, const std::string& map_dir) {
-  const std::string text = ReadText(inventory_toml, "phoneme inventory");
+  const std::string text = ReadFileBytes(inventory_toml, "phoneme inventory");
   toml::table t;
   try {
     t = toml::parse(text, inventory_toml);
@@ -174,7 +157,7 @@ PhonemeInventory PhonemeInventory::Load(const std::string& inventory_toml, const
       const auto set_name = (*st)["name"].value<std::string>();
       if (!set_name) throw Error("phoneme inventory '" + inventory_toml + "': a symbol_set has no name");
       const std::string table_path = (std::filesystem::path(map_dir) / (*set_name + ".tsv")).string();
-      SymbolSet set = ParseSymbolTable(ReadText(table_path, "symbol table"), *set_name, table_path);
+      SymbolSet set = ParseSymbolTable(ReadFileBytes(table_path, "symbol table"), *set_name, table_path);
       set.case_sensitive = (*st)["case_sensitive"].value_or(true);
       set.strip_stress_digits = (*st)["strip_stress_digits"].value_or(false);
       set.strip_ipa_marks = (*st)["strip_ipa_marks"].value_or(false);

@@ -15,6 +15,8 @@
 #include <string_view>
 #include <vector>
 
+#include "core/text.h"
+
 namespace speechmesh {
 
 using PhoneId = int;
@@ -70,8 +72,5 @@ class PhonemeInventory {
   std::vector<bool> bilabial_;
   std::vector<SymbolSet> sets_;
 };
-
-// Lower-cases ASCII letters.
-std::string AsciiLower(std::string_view s);
 
 }  // namespace speechmesh

@@ -1,7 +1,5 @@
-#include <fstream>
 #include <iostream>
 #include <memory>
-#include <sstream>
 
 #include "core/audio.h"
 #include "core/error.h"
@@ -9,6 +7,7 @@
 #include "core/features.h"
 #include "core/labels.h"
 #include "core/mfcc.h"
+#include "core/text.h"
 #include "tools/cli/commands.h"
 #include "tools/cli/config_paths.h"
 #include "tools/cli/csv.h"
@@ -32,17 +31,9 @@ struct FeaturesOptions {
   bool print_config = false;
 };
 
-std::string ReadConfigFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error("config '" + path + "': cannot be opened");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 void RunFeatures(const FeaturesOptions& o) {
   FeatureConfig config;
-  if (!o.config.empty()) ApplyFeatureToml(ReadConfigFile(o.config), o.config, &config);
+  if (!o.config.empty()) ApplyFeatureToml(ReadFileBytes(o.config, "config"), o.config, &config);
   for (const auto& s : o.settings) ApplyFeatureSetting(s, &config);
   if (o.what != "mfcc") config.set = ParseFeatureSet(o.what);
   config.Validate();
