@@ -7,6 +7,7 @@ add_library(speechmesh_core STATIC
   face_rig.cc
   audio.cc
   face_model.cc
+  stream_synth.cc
   feature_config.cc
   features.cc
   label_stream.cc

@@ -6,6 +6,7 @@
 
 #include "core/error.h"
 #include "core/sha256.h"
+#include "core/stream_synth.h"
 
 namespace speechmesh {
 
@@ -174,11 +175,16 @@ Tracks Synthesize(const FaceModel& model, std::span<const float> audio, const La
     throw Error("synth: this is an '" + model.feature_set +
                 "' model: it needs phoneme labels (--labels FILE)");
   }
+  if (o.post && o.causal) {
+    StreamOptions so;
+    so.bilabial_delay_frames = o.bilabial_delay_frames;
+    return SynthesizeStreaming(model, audio, labels, inventory, so);
+  }
   const FeatureMatrix x =
       ComputeFeatures(audio, model.needs_labels() ? labels : nullptr, model.features, inventory);
   Tracks y = model.regressor->PredictBatch(x);
   if (o.post) {
-    y = o.causal ? model.lowpass.CausalFilter(y) : model.lowpass.ZeroPhase(y);
+    y = model.lowpass.ZeroPhase(y);
     // After the filter, which otherwise reopens the lips.
     if (labels != nullptr) {
       ApplyBilabialConstraint(&y, *labels, inventory, model.pca, model.lips(), model.closed_lip,

@@ -87,8 +87,11 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
                          const RandomForest::ParallelFor& parallel = RandomForest::SequentialFor);
 
 struct SynthOptions {
-  bool post = true;     // low-pass and bilabial constraint
-  bool causal = false;  // the causal low-pass (the streaming form) instead of zero phase
+  bool post = true;  // low-pass and bilabial constraint
+  // The streaming form (core/stream_synth.h): causal low-pass, then the constraint within a delay of
+  // bilabial_delay_frames; exactly what the daemon publishes for the same input.
+  bool causal = false;
+  int bilabial_delay_frames = 4;
 };
 
 // Face parameters (frames x D, 50 fps) for an utterance. `labels` may be null for a "c" model; an "x" or

@@ -167,22 +167,27 @@ void FeatureStream::InputFinished() {
 
 bool FeatureStream::AudioReady(std::int64_t k) const { return k + layout_.last_offset < mfcc_.end_frame(); }
 
-std::int64_t FeatureStream::end_frame() const {
+std::int64_t FeatureStream::audio_end_frame() const {
   std::int64_t end = std::max<std::int64_t>(0, mfcc_.end_frame() - layout_.last_offset);
   if (total_frames_ >= 0) end = std::min(end, total_frames_);
+  return end;
+}
+
+std::int64_t FeatureStream::end_frame() const {
+  std::int64_t end = audio_end_frame();
   if (config_.set == FeatureSet::kX || config_.set == FeatureSet::kS) {
     // Frame k is ready when 2 t_k + J < 2 limit.
     const std::int64_t num = 2 * labels_.SpvLimit() - labels_.extra_us();
     end = std::min(end, num <= 0 ? 0 : CeilDiv(num, 2 * hop_us_));
   } else if (config_.set == FeatureSet::kP) {
-    const std::int64_t num = labels_.watermark() - layout_.last_offset * hop_us_;
+    const std::int64_t num = labels_.known_until() - layout_.last_offset * hop_us_;
     end = std::min(end, num <= 0 ? 0 : CeilDiv(num, hop_us_));
   }
   return end;
 }
 
-FeatureStream::FrameStatus FeatureStream::ComputeFrame(std::int64_t k, std::span<float> out) {
-  if (k < 0 || k >= end_frame()) return FrameStatus::kNotReady;
+FeatureStream::FrameStatus FeatureStream::ComputeFrame(std::int64_t k, std::span<float> out, bool force) {
+  if (k < 0 || k >= (force ? audio_end_frame() : end_frame())) return FrameStatus::kNotReady;
   const bool want_c = config_.set == FeatureSet::kX || config_.set == FeatureSet::kC;
   if (want_c && k + layout_.first_offset < mfcc_.oldest_retained_frame()) return FrameStatus::kLost;
   const Micros t = FrameTime(k);

@@ -90,8 +90,12 @@ class FeatureStream {
   std::int64_t end_frame() const;
   // Total frames once the audio has ended, -1 before.
   std::int64_t total_frames() const { return total_frames_; }
-  // Writes frame k (dim() values). Frames must be asked in non-decreasing order.
-  FrameStatus ComputeFrame(std::int64_t k, std::span<float> out);
+  // One past the newest frame whose audio is all in (labels aside).
+  std::int64_t audio_end_frame() const;
+  // Writes frame k (dim() values). Frames must be asked in non-decreasing order. With `force`, a frame
+  // whose audio is in is computed from the labels known so far (the streaming "degraded" frame: later
+  // labels can no longer change it).
+  FrameStatus ComputeFrame(std::int64_t k, std::span<float> out, bool force = false);
 
   int dim() const { return dim_; }
   const ContextLayout& layout() const { return layout_; }

@@ -93,14 +93,14 @@ void LabelStream::Finish() {
 }
 
 Micros LabelStream::SpvLimit() const {
-  return open_ ? std::min(watermark_, At(count_ - 1).start) : watermark_;
+  return open_ ? std::min(watermark_, At(count_ - 1).start) : known_until();
 }
 
 bool LabelStream::SpvReady(Micros t) const {
   // Occurrences that can still arrive start at or after the watermark; one starting at b influences t iff
   // b - J/2 <= t. The open occurrence's window is not known until it ends.
   const double reach = static_cast<double>(t) + static_cast<double>(extra_us_) / 2.0;
-  if (!(reach < static_cast<double>(watermark_))) return false;
+  if (!(reach < static_cast<double>(known_until()))) return false;
   if (open_ && !(reach < static_cast<double>(At(count_ - 1).start))) return false;
   return true;
 }

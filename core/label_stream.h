@@ -15,6 +15,7 @@
 // store is a ring sized at construction; Push() reports kFull instead of growing.
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <span>
@@ -70,12 +71,15 @@ class LabelStream {
   void Reset();
 
   Micros watermark() const { return watermark_; }
+  // The labels are final before this time: the watermark, or the end of the newest event when that is
+  // later (an event starting before it would overlap and be rejected).
+  Micros known_until() const { return open_ ? watermark_ : std::max(watermark_, last_end_); }
   // Whether S(t) is final: every occurrence with b - J/2 <= t is known with its end.
   bool SpvReady(Micros t) const;
   // S(t) is final exactly when t + J/2 < SpvLimit(): the watermark, or the start of an open event.
   Micros SpvLimit() const;
   // Whether the phoneme at t is final.
-  bool PhoneReady(Micros t) const { return t < watermark_; }
+  bool PhoneReady(Micros t) const { return t < known_until(); }
   // S(t) into `out` (num_phones values). Call only when SpvReady(t), or the value may still change.
   void Spv(Micros t, std::span<float> out) const;
   // The phoneme at t (start <= t < end); silence where nothing is labelled.

@@ -80,6 +80,73 @@ double ClosedLipDistance(const PcaModel& pca, const std::vector<Tracks>& tracks,
   return s / static_cast<double>(k);
 }
 
+LipCloser::LipCloser(const PcaModel& pca, LipVertices lips, double closed, double rest,
+                     const BilabialOptions& options)
+    : o_(options),
+      closed_(closed),
+      target_(closed + options.tolerance * std::max(0.0, rest - closed)),
+      offset0_(pca.mean().segment<3>(3 * lips.upper) - pca.mean().segment<3>(3 * lips.lower)),
+      jacobian_(pca.basis().middleRows<3>(3 * lips.upper) - pca.basis().middleRows<3>(3 * lips.lower)),
+      base_(pca.dim()),
+      g_(pca.dim()),
+      cand_(pca.dim()),
+      delta_(pca.dim()),
+      step_(pca.dim()) {
+  jacobian_t_ = jacobian_.cast<double>().transpose();
+  Eigen::Matrix3d jj = jacobian_t_.transpose() * jacobian_t_;
+  jj.diagonal().array() += 1e-9 * std::max(1.0, jj.trace());
+  jjt_.compute(jj);
+}
+
+bool LipCloser::FindDelta(const Eigen::VectorXf& base, const Eigen::VectorXf& g) {
+  // 1-D search for alpha: a coarse scan of |dist - closed|, refined by golden section around the best.
+  auto cost = [&](double a) {
+    cand_ = base + static_cast<float>(a) * g;
+    return std::abs(Distance(cand_) - closed_);
+  };
+  double a_best = 0.0, c_best = cost(0.0);
+  const int steps = 64;
+  for (int i = 1; i <= steps; ++i) {
+    const double a = o_.max_alpha * i / steps;
+    const double c = cost(a);
+    if (c < c_best) {
+      c_best = c;
+      a_best = a;
+    }
+  }
+  double lo = std::max(0.0, a_best - o_.max_alpha / steps),
+         hi = std::min(o_.max_alpha, a_best + o_.max_alpha / steps);
+  const double phi = (std::sqrt(5.0) - 1.0) / 2.0;
+  for (int it = 0; it < 40; ++it) {
+    const double a = hi - phi * (hi - lo), b = lo + phi * (hi - lo);
+    if (cost(a) < cost(b)) {
+      hi = b;
+    } else {
+      lo = a;
+    }
+  }
+  const double alpha = 0.5 * (lo + hi);
+  if (cost(alpha) < c_best) a_best = alpha;
+  delta_ = static_cast<float>(a_best) * g;
+  cand_ = base + delta_;
+  const double along_g = Distance(cand_);
+  if (along_g <= target_) return false;
+  // The lip-centre offset u - w is affine in the parameters (J = B_upper - B_lower): the smallest change that
+  // makes it `closed` long (in its current direction) solves J delta = r in the least-norm sense.
+  const Eigen::Vector3f off = offset0_ + jacobian_ * base;
+  const Eigen::Vector3f dir =
+      off.norm() > 0.0f ? Eigen::Vector3f(off / off.norm()) : Eigen::Vector3f(0, 1, 0);
+  const Eigen::Vector3d r = (static_cast<float>(closed_) * dir - off).cast<double>();
+  const Eigen::Vector3d s = jjt_.solve(r);
+  step_.noalias() = jacobian_t_ * s;
+  cand_ = base + step_.cast<float>();
+  if (Distance(cand_) < along_g) {
+    delta_ = cand_ - base;
+    return true;
+  }
+  return false;
+}
+
 BilabialReport ApplyBilabialConstraint(Tracks* y, const LabelSequence& labels,
                                        const PhonemeInventory& inventory, const PcaModel& pca,
                                        LipVertices lips, double closed, double rest, double fps,
@@ -87,9 +154,13 @@ BilabialReport ApplyBilabialConstraint(Tracks* y, const LabelSequence& labels,
   BilabialReport rep;
   Tracks& Y = *y;
   const int n = static_cast<int>(Y.rows());
-  const double target = closed + o.tolerance * std::max(0.0, rest - closed);
-  auto dist_of = [&](const Eigen::VectorXf& v) {
-    return LipDistance(pca, {v.data(), static_cast<std::size_t>(v.size())}, lips);
+  const int d = static_cast<int>(Y.cols());
+  LipCloser closer(pca, lips, closed, rest, o);
+  // Frames as columns, so that a frame is contiguous.
+  Eigen::MatrixXf cols = Y.transpose();
+  auto row = [&](int t) { return Eigen::Map<Eigen::VectorXf>(cols.col(t).data(), d); };
+  auto add = [&](int t, float w, const Eigen::VectorXf& delta) {
+    if (t >= 0 && t < n) cols.col(t) += w * delta;
   };
   for (const auto& l : labels.labels) {
     if (!inventory.IsBilabial(l.phone)) continue;
@@ -98,82 +169,24 @@ BilabialReport ApplyBilabialConstraint(Tracks* y, const LabelSequence& labels,
         std::max(1, static_cast<int>(std::floor(MicrosToSeconds(l.start) * fps)) - o.search_frames);
     const int last =
         std::min(n - 2, static_cast<int>(std::ceil(MicrosToSeconds(l.end) * fps)) + o.search_frames);
-    if (first > last) continue;
-    int tm = first;
-    double best = 1e300;
-    for (int t = first; t <= last; ++t) {
-      const double dd = dist_of(Y.row(t).transpose());
-      if (dd < best) {
-        best = dd;
-        tm = t;
-      }
-    }
-    if (best <= target) {
-      ++rep.already_closed;
-      continue;
-    }
-    const Eigen::VectorXf base = Y.row(tm).transpose();
-    const Eigen::VectorXf g = base - 0.5f * (Y.row(tm - 1).transpose() + Y.row(tm + 1).transpose());
-    // 1-D search for alpha: a coarse scan of |dist - closed|, refined by golden section around the best.
-    auto cost = [&](double a) { return std::abs(dist_of(base + static_cast<float>(a) * g) - closed); };
-    double a_best = 0.0, c_best = cost(0.0);
-    const int steps = 64;
-    for (int i = 1; i <= steps; ++i) {
-      const double a = o.max_alpha * i / steps;
-      const double c = cost(a);
-      if (c < c_best) {
-        c_best = c;
-        a_best = a;
-      }
-    }
-    double lo = std::max(0.0, a_best - o.max_alpha / steps),
-           hi = std::min(o.max_alpha, a_best + o.max_alpha / steps);
-    const double phi = (std::sqrt(5.0) - 1.0) / 2.0;
-    for (int it = 0; it < 40; ++it) {
-      const double a = hi - phi * (hi - lo), b = lo + phi * (hi - lo);
-      if (cost(a) < cost(b)) {
-        hi = b;
-      } else {
-        lo = a;
-      }
-    }
-    const double alpha = 0.5 * (lo + hi);
-    if (cost(alpha) < c_best) a_best = alpha;
-    Eigen::VectorXf delta = static_cast<float>(a_best) * g;
-    bool by_gradient = false;
-    if (dist_of(base + delta) > target) {
-      // The lip-centre offset u - w is affine in the parameters (J = B_upper - B_lower): the smallest change
-      // that makes it `closed` long (in its current direction) solves J delta = r in the least-norm sense.
-      const auto& B = pca.basis();
-      const Eigen::Vector3f u = pca.Vertex({base.data(), static_cast<std::size_t>(base.size())}, lips.upper);
-      const Eigen::Vector3f w = pca.Vertex({base.data(), static_cast<std::size_t>(base.size())}, lips.lower);
-      const Eigen::Vector3f off = u - w;
-      const Eigen::Vector3f dir =
-          off.norm() > 0.0f ? Eigen::Vector3f(off / off.norm()) : Eigen::Vector3f(0, 1, 0);
-      const Eigen::Vector3d r = (static_cast<float>(closed) * dir - off).cast<double>();
-      const Eigen::MatrixXd J =
-          (B.middleRows<3>(3 * lips.upper) - B.middleRows<3>(3 * lips.lower)).cast<double>();
-      Eigen::Matrix3d jj = J * J.transpose();
-      jj.diagonal().array() += 1e-9 * std::max(1.0, jj.trace());
-      const Eigen::VectorXf v = base + (J.transpose() * jj.ldlt().solve(r)).cast<float>();
-      if (dist_of(v) < dist_of(base + delta)) {
-        delta = v - base;
-        by_gradient = true;
-      }
-    }
-    // Spread the change with a Hann window centred on t_m (weight 1 there).
-    for (int t = std::max(0, tm - o.spread_frames); t <= std::min(n - 1, tm + o.spread_frames); ++t) {
-      const double w = 0.5 + 0.5 * std::cos(std::numbers::pi * (t - tm) / (o.spread_frames + 1));
-      Y.row(t) += static_cast<float>(w) * delta.transpose();
-    }
-    if (dist_of(Y.row(tm).transpose()) > target) {
-      ++rep.not_reached;
-    } else if (by_gradient) {
-      ++rep.closed_by_gradient;
-    } else {
-      ++rep.closed;
+    switch (closer.Close(first, last, row, add)) {
+      case BilabialOutcome::kAlreadyClosed:
+        ++rep.already_closed;
+        break;
+      case BilabialOutcome::kClosed:
+        ++rep.closed;
+        break;
+      case BilabialOutcome::kClosedByGradient:
+        ++rep.closed_by_gradient;
+        break;
+      case BilabialOutcome::kNotReached:
+        ++rep.not_reached;
+        break;
+      case BilabialOutcome::kSkipped:
+        break;
     }
   }
+  Y = cols.transpose();
   return rep;
 }
 

@@ -7,7 +7,10 @@
 // Functions are pure and allocate; LowPassBank::Causal::Process() does not allocate.
 #pragma once
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <cmath>
+#include <numbers>
 #include <span>
 #include <vector>
 
@@ -45,6 +48,64 @@ struct BilabialReport {
       0;                // G could not close them (a smooth track): closed along the lip-distance gradient
   int not_reached = 0;  // still open
 };
+enum class BilabialOutcome { kAlreadyClosed, kClosed, kClosedByGradient, kNotReached, kSkipped };
+
+// The constraint at one p/b/m label, on a track held in any store (a whole Tracks, or the streaming
+// ring of core/stream_synth.h). Precomputes the lip rows of the basis; Close() does not allocate.
+// Not thread-safe (it owns its workspace).
+class LipCloser {
+ public:
+  LipCloser(const PcaModel& pca, LipVertices lips, double closed, double rest,
+            const BilabialOptions& options);
+  double Distance(const Eigen::Ref<const Eigen::VectorXf>& y) const {
+    return (offset0_ + jacobian_ * y).norm();
+  }
+  // t_m is searched over frames [first, last]; `row(t)` gives frame t (t in [first - 1, last + 1]) as a
+  // mutable Eigen::Map<Eigen::VectorXf>; the change is added to the frames t_m +- spread through
+  // `add(t, weight, delta)` (the store decides what to do with frames it does not hold).
+  template <class Row, class Add>
+  BilabialOutcome Close(int first, int last, const Row& row, const Add& add);
+
+ private:
+  // The change that closes the lips from `base` (into delta_); whether it came from the gradient fallback.
+  bool FindDelta(const Eigen::VectorXf& base, const Eigen::VectorXf& g);
+
+  BilabialOptions o_;
+  double closed_ = 0.0;
+  double target_ = 0.0;
+  Eigen::Vector3f offset0_;                           // mean_upper - mean_lower
+  Eigen::Matrix<float, 3, Eigen::Dynamic> jacobian_;  // B_upper - B_lower
+  Eigen::Matrix<double, Eigen::Dynamic, 3> jacobian_t_;
+  Eigen::LDLT<Eigen::Matrix3d> jjt_;
+  Eigen::VectorXf base_, g_, cand_, delta_;
+  Eigen::VectorXd step_;
+};
+
+template <class Row, class Add>
+BilabialOutcome LipCloser::Close(int first, int last, const Row& row, const Add& add) {
+  if (first > last) return BilabialOutcome::kSkipped;
+  int tm = first;
+  double best = 1e300;
+  for (int t = first; t <= last; ++t) {
+    const double d = Distance(row(t));
+    if (d < best) {
+      best = d;
+      tm = t;
+    }
+  }
+  if (best <= target_) return BilabialOutcome::kAlreadyClosed;
+  base_ = row(tm);
+  g_ = base_ - 0.5f * (row(tm - 1) + row(tm + 1));
+  const bool by_gradient = FindDelta(base_, g_);
+  // Spread the change with a Hann window centred on t_m (weight 1 there).
+  for (int t = tm - o_.spread_frames; t <= tm + o_.spread_frames; ++t) {
+    const double w = 0.5 + 0.5 * std::cos(std::numbers::pi * (t - tm) / (o_.spread_frames + 1));
+    add(t, static_cast<float>(w), delta_);
+  }
+  if (Distance(row(tm)) > target_) return BilabialOutcome::kNotReached;
+  return by_gradient ? BilabialOutcome::kClosedByGradient : BilabialOutcome::kClosed;
+}
+
 // Applies the constraint at every p/b/m label: t_m the frame of maximal closure near the label,
 // G = Y[t_m] - (Y[t_m - 1] + Y[t_m + 1]) / 2, alpha found by 1-D search so that Y[t_m] + alpha G reaches the
 // closed-lip distance, alpha G spread smoothly over the neighbouring frames. `rest` is the lip distance of

@@ -38,6 +38,7 @@ speechmesh_test(evaluation_test evaluation_test.cc)
 target_link_libraries(evaluation_test PRIVATE speechmesh_cli nlohmann_json::nlohmann_json)
 # Counts heap allocations with a replaced operator new: its own binary so no other test is affected.
 speechmesh_test(realtime_alloc_test realtime_alloc_test.cc)
+target_link_libraries(realtime_alloc_test PRIVATE speechmesh_cli)
 
 # The code is formatted with the repository's .clang-format.
 find_program(CLANG_FORMAT clang-format)
@@ -49,3 +50,5 @@ if(CLANG_FORMAT)
        ${PROJECT_SOURCE_DIR}/bench/*.cc)
   add_test(NAME clang_format COMMAND ${CLANG_FORMAT} --dry-run --Werror ${SPEECHMESH_SOURCES})
 endif()
+speechmesh_test(stream_synth_test stream_synth_test.cc)
+target_link_libraries(stream_synth_test PRIVATE speechmesh_cli)

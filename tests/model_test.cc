@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "core/model_io.h"
 #include "tests/test_util.h"
+#include "tests/trained_model.h"
 #include "tools/cli/corpus_synth.h"
 #include "tools/parallel.h"
 
@@ -20,30 +21,8 @@ namespace {
 namespace fs = std::filesystem;
 using test::DefaultInventory;
 
-struct Trained {
-  test::TempDir dir;
-  std::string corpus;
-  FaceModel model;
-  std::string model_path;
-  Trained() {
-    cli::DemoCorpusOptions o;
-    o.out = dir / "corpus";
-    o.sentences = 8;
-    cli::SynthesizeDemoCorpus(o, {});
-    corpus = o.out;
-    TrainOptions t;
-    t.forest.n_trees = 20;
-    t.exclude = {"s008"};
-    model = TrainFaceModel(Corpus::Open(corpus), DefaultInventory(), t, {}, ThreadPoolFor(2));
-    model_path = dir / "model.smm";
-    SaveModel(model_path, model);
-  }
-};
-
-Trained& Shared() {
-  static Trained t;
-  return t;
-}
+using Trained = test::TrainedModel;
+Trained& Shared() { return test::SharedTrainedModel(); }
 
 int Speechmesh(const std::string& args) {
   const int st = std::system((std::string(SPEECHMESH_BINARY) + " " + args + " > /dev/null 2>&1").c_str());

@@ -12,8 +12,10 @@
 #include "core/features.h"
 #include "core/mfcc.h"
 #include "core/regressor.h"
+#include "core/stream_synth.h"
 #include "core/visual.h"
 #include "tests/test_util.h"
+#include "tests/trained_model.h"
 
 namespace {
 std::atomic<long> g_allocations{0};
@@ -96,6 +98,34 @@ TEST(RealtimeAllocation, ForestPredictionAndCausalFilterAllocateNothing) {
   }
   EXPECT_EQ(g_allocations.load() - before, 0);
   EXPECT_TRUE(std::all_of(out.begin(), out.end(), [](float v) { return std::isfinite(v); }));
+}
+
+TEST(RealtimeAllocation, TheWholeFrameChainAllocatesNothing) {
+  // A trained model on a real sentence: MFCC hop, S, forest, causal low-pass, bilabial constraint.
+  const auto& t = test::SharedTrainedModel();
+  const Corpus c = Corpus::Open(t.corpus);
+  const CorpusSentence s = c.Load(c.IndexOf("s008"), test::DefaultInventory(), 16000);
+  FrameSynthesizer synth(t.model, test::DefaultInventory());
+  SynthFrame f;
+  std::size_t next_label = 0;
+  std::int64_t frames = 0;
+  const long before = g_allocations.load();
+  for (std::size_t at = 0; at + 320 <= s.audio.samples.size(); at += 320) {
+    const Micros audio_end = static_cast<Micros>((at + 320) * 1000000 / 16000);
+    while (next_label < s.labels.labels.size() && s.labels.labels[next_label].start <= audio_end + 500000) {
+      const auto& l = s.labels.labels[next_label++];
+      synth.PushLabel({l.start, l.end, l.phone});
+    }
+    synth.AcceptWaveform({s.audio.samples.data() + at, 320});
+    while (synth.Next(&f)) ++frames;
+  }
+  synth.InputFinished();
+  synth.LabelsFinished();
+  while (synth.Next(&f)) ++frames;
+  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_TRUE(synth.Done());
+  EXPECT_EQ(frames, 1 + static_cast<std::int64_t>(s.audio.samples.size()) / 320);
+  EXPECT_GT(synth.counters().bilabials, 0);
 }
 
 }  // namespace

@@ -1,0 +1,121 @@
+// Streaming synthesis: audio and phoneme events in, face parameters out, one 50 fps frame at a time.
+// The chain of the paper's synthesis in its causal form: features (core/features.h) -> the regressor
+// -> the causal low-pass with the model's cut-offs -> the bilabial constraint within a bounded delay.
+//
+// The constraint needs frames around each p/b/m label, so output frame j is released once frame
+// j + bilabial_delay_frames has been filtered (the delay is added to the latency and reported by
+// lookahead_us()). A label whose frames are not all in by its deadline is closed within the frames that
+// are; one that arrives after its frames were released is counted as late and skipped.
+//
+// Labels may lag the audio: once the audio runs `max_label_wait_ms` (media time) past what a frame
+// needs, the frame is computed from the labels known and flagged degraded; the output never stalls on
+// labels. A "c" model ignores labels.
+//
+// `speechmesh synth --causal` runs this very object over a whole file, and so does the daemon on live
+// input, so the two agree. Not thread-safe. After construction, AcceptWaveform(), PushLabel(),
+// SetLabelWatermark() and Next() do not allocate.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "core/face_model.h"
+
+namespace speechmesh {
+
+struct StreamOptions {
+  bool post = true;  // causal low-pass and bilabial constraint
+  int bilabial_delay_frames = SynthOptions{}.bilabial_delay_frames;  // frames held for the constraint (>= 0)
+  double max_label_wait_ms = 200;  // media time the audio may run ahead of the labels; < 0: wait forever
+  std::size_t label_capacity = 1024;
+  std::size_t mfcc_retain_frames = 512;
+  void Validate() const;  // throws speechmesh::Error naming the field
+};
+
+struct SynthFrame {
+  std::int64_t index = 0;         // frame k at t_k = k * 20 ms
+  std::span<const float> coeffs;  // D values, valid until the next call
+  bool degraded = false;          // computed before its labels were all in
+};
+
+struct StreamCounters {
+  std::int64_t frames = 0;
+  std::int64_t degraded = 0;
+  std::int64_t lost = 0;  // frames whose audio left the MFCC history before they were computed
+  std::int64_t bilabials = 0;
+  std::int64_t bilabials_truncated = 0;  // closed within fewer frames than the label spans
+  std::int64_t bilabials_late = 0;       // arrived after their frames were released
+  std::int64_t labels_rejected = 0;
+};
+
+class FrameSynthesizer {
+ public:
+  // `model` and `inventory` must outlive the object.
+  FrameSynthesizer(const FaceModel& model, const PhonemeInventory& inventory,
+                   const StreamOptions& options = {});
+
+  // 16 kHz mono samples; at most mfcc_retain_frames hops per call between calls of Next().
+  void AcceptWaveform(std::span<const float> samples);
+  LabelStream::Status PushLabel(const PhonemeEvent& event);
+  void SetLabelWatermark(Micros t);
+  void InputFinished();   // the audio has ended
+  void LabelsFinished();  // every label is in
+  // The next output frame, or false when none is ready yet (or all are out).
+  bool Next(SynthFrame* frame);
+  // Whether every frame of a finished input has been released.
+  bool Done() const;
+  void Reset();
+
+  int dim() const { return dim_; }
+  std::int64_t frames_out() const { return next_out_; }
+  const StreamCounters& counters() const { return counters_; }
+  // Algorithmic latency: how far beyond t_k the input must reach before frame k is released.
+  Micros lookahead_us() const;
+  Micros audio_lookahead_us() const;
+  const StreamOptions& options() const { return options_; }
+  bool uses_labels() const { return uses_labels_; }
+
+ private:
+  struct PendingBilabial {
+    Micros start;
+    Micros end;  // kUnknownEnd until the next event
+  };
+  float* Slot(std::int64_t k) { return ring_.data() + static_cast<std::size_t>(k % window_) * dim_; }
+  bool ComputeNext();
+  void CloseBilabials(bool before_release);
+  void PushBilabial(const PhonemeEvent& e);
+
+  const FaceModel* model_;
+  const PhonemeInventory* inventory_;
+  StreamOptions options_;
+  bool uses_labels_;
+  bool bilabial_;
+  int dim_;
+  int delay_;
+  std::int64_t window_;
+  std::int64_t wait_frames_;
+  FeatureStream features_;
+  LowPassBank::Causal lowpass_;
+  LipCloser closer_;
+  std::vector<float> x_;
+  std::vector<float> y_;
+  std::vector<float> ring_;     // window_ frames: filtered values plus pending corrections
+  std::vector<char> degraded_;  // per ring slot
+  std::vector<float> out_;
+  std::vector<PendingBilabial> pending_;  // ring of bilabial labels not yet applied
+  std::size_t pending_head_ = 0, pending_count_ = 0;
+  std::int64_t next_feature_ = 0;  // next frame to compute
+  std::int64_t next_out_ = 0;      // next frame to release
+  bool audio_done_ = false;
+  bool labels_done_ = false;
+  StreamCounters counters_;
+};
+
+// A whole utterance through one FrameSynthesizer, every label known (never degraded): what the daemon
+// publishes for the same input. `labels` may be null for a "c" model.
+Tracks SynthesizeStreaming(const FaceModel& model, std::span<const float> audio_16k,
+                           const LabelSequence* labels, const PhonemeInventory& inventory,
+                           const StreamOptions& options = {});
+
+}  // namespace speechmesh

@@ -1,0 +1,193 @@
+// The streaming synthesizer against independent references: the offline chain (batch prediction, the
+// causal filter over the whole track, the bilabial constraint with every frame known), chunking
+// invariance, the label-wait policy, and a finite face for hostile audio.
+#include "core/stream_synth.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "tests/trained_model.h"
+
+namespace speechmesh {
+namespace {
+
+using test::DefaultInventory;
+
+struct Sentence {
+  std::vector<float> audio;
+  LabelSequence labels;
+};
+
+const Sentence& HeldOut() {
+  static const Sentence s = [] {
+    const auto& t = test::SharedTrainedModel();
+    const Corpus c = Corpus::Open(t.corpus);
+    CorpusSentence cs = c.Load(c.IndexOf("s008"), DefaultInventory(), 16000);
+    return Sentence{cs.audio.samples, cs.labels};
+  }();
+  return s;
+}
+
+// Streams audio in chunks of `chunk` samples, each label sent `lead_ms` before the audio reaches its start.
+Tracks Stream(const FaceModel& m, const Sentence& s, std::size_t chunk, double lead_ms, StreamOptions o,
+              std::vector<bool>* degraded = nullptr, StreamCounters* counters = nullptr) {
+  FrameSynthesizer synth(m, DefaultInventory(), o);
+  std::vector<std::vector<float>> rows;
+  std::size_t next_label = 0;
+  SynthFrame f;
+  auto drain = [&] {
+    while (synth.Next(&f)) {
+      EXPECT_EQ(f.index, static_cast<std::int64_t>(rows.size()));
+      rows.emplace_back(f.coeffs.begin(), f.coeffs.end());
+      if (degraded != nullptr) degraded->push_back(f.degraded);
+    }
+  };
+  for (std::size_t at = 0; at < s.audio.size(); at += chunk) {
+    const std::size_t n = std::min(chunk, s.audio.size() - at);
+    const Micros audio_end = static_cast<Micros>((at + n) * 1000000 / 16000);
+    if (lead_ms >= 0.0) {
+      while (next_label < s.labels.labels.size() &&
+             s.labels.labels[next_label].start <= audio_end + MillisToMicros(lead_ms)) {
+        const auto& l = s.labels.labels[next_label++];
+        EXPECT_EQ(synth.PushLabel({l.start, l.end, l.phone}), LabelStream::Status::kOk);
+      }
+      if (next_label < s.labels.labels.size()) synth.SetLabelWatermark(s.labels.labels[next_label].start);
+    }
+    synth.AcceptWaveform({s.audio.data() + at, n});
+    drain();
+  }
+  synth.InputFinished();
+  if (lead_ms >= 0.0) {
+    for (; next_label < s.labels.labels.size(); ++next_label) {
+      const auto& l = s.labels.labels[next_label];
+      synth.PushLabel({l.start, l.end, l.phone});
+    }
+    synth.LabelsFinished();
+  }
+  drain();
+  EXPECT_TRUE(synth.Done());
+  if (counters != nullptr) *counters = synth.counters();
+  Tracks y(static_cast<Eigen::Index>(rows.size()), synth.dim());
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    for (int d = 0; d < synth.dim(); ++d)
+      y(static_cast<Eigen::Index>(i), d) = rows[i][static_cast<std::size_t>(d)];
+  }
+  return y;
+}
+
+TEST(StreamSynth, EqualsTheOfflineCausalChainWhenTheDelayCoversEveryLabel) {
+  const FaceModel& m = test::SharedTrainedModel().model;
+  const Sentence& s = HeldOut();
+  // The reference, written independently of the streaming code: batch features and prediction, the
+  // causal filter over the whole track, then the constraint with every frame known.
+  Tracks ref = m.regressor->PredictBatch(ComputeFeatures(s.audio, &s.labels, m.features, DefaultInventory()));
+  ref = m.lowpass.CausalFilter(ref);
+  const BilabialReport rep = ApplyBilabialConstraint(&ref, s.labels, DefaultInventory(), m.pca, m.lips(),
+                                                     m.closed_lip, m.rest_lip, m.visual_fps, m.bilabial);
+  ASSERT_GT(rep.bilabials, 0);
+  StreamOptions o;
+  o.bilabial_delay_frames = 40;  // 800 ms: longer than any label here plus its search and spread
+  StreamCounters c;
+  const Tracks y = Stream(m, s, 320, 500.0, o, nullptr, &c);
+  ASSERT_EQ(y.rows(), ref.rows());
+  EXPECT_LT((y - ref).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_EQ(c.bilabials, rep.bilabials);
+  EXPECT_EQ(c.bilabials_truncated, 0);
+  EXPECT_EQ(c.degraded, 0);
+  EXPECT_EQ(c.frames, ref.rows());
+}
+
+TEST(StreamSynth, AnyChunkingGivesIdenticalFramesAndSynthCausalIsTheSameObject) {
+  const FaceModel& m = test::SharedTrainedModel().model;
+  const Sentence& s = HeldOut();
+  const Tracks a = Stream(m, s, 1, 500.0, {});
+  for (std::size_t chunk : {37u, 320u, 4800u}) {
+    const Tracks b = Stream(m, s, chunk, 500.0, {});
+    ASSERT_EQ(a.rows(), b.rows());
+    EXPECT_EQ((a - b).cwiseAbs().maxCoeff(), 0.0f) << "chunk " << chunk;
+  }
+  SynthOptions so;
+  so.causal = true;
+  const Tracks offline = Synthesize(m, s.audio, &s.labels, DefaultInventory(), so);
+  ASSERT_EQ(offline.rows(), a.rows());
+  EXPECT_LT((offline - a).cwiseAbs().maxCoeff(), 1e-5);
+  EXPECT_EQ(a.rows(), 1 + static_cast<Eigen::Index>(s.audio.size()) / 320);
+}
+
+TEST(StreamSynth, TheDefaultDelayStillClosesTheLips) {
+  const FaceModel& m = test::SharedTrainedModel().model;
+  const Sentence& s = HeldOut();
+  const Tracks y = Stream(m, s, 320, 500.0, {});
+  const Tracks raw = Stream(m, s, 320, 500.0, [] {
+    StreamOptions o;
+    o.post = false;
+    return o;
+  }());
+  // At each p/b/m: the most closed frame within the label +- 1 frame, with and without post-processing.
+  int better = 0, total = 0;
+  for (const auto& l : s.labels.labels) {
+    if (!DefaultInventory().IsBilabial(l.phone)) continue;
+    ++total;
+    double best_post = 1e9, best_raw = 1e9;
+    for (auto k = static_cast<int>(l.start / 20000) - 1; k <= static_cast<int>(l.end / 20000) + 1; ++k) {
+      if (k < 0 || k >= y.rows()) continue;
+      const Eigen::VectorXf a = y.row(k).transpose(), b = raw.row(k).transpose();
+      best_post = std::min(best_post, LipDistance(m.pca, {a.data(), 17}, m.lips()));
+      best_raw = std::min(best_raw, LipDistance(m.pca, {b.data(), 17}, m.lips()));
+    }
+    const double target = m.closed_lip + 0.05 * (m.rest_lip - m.closed_lip);
+    EXPECT_LE(best_post, target + 1e-3) << "label at " << l.start;
+    better += best_post <= best_raw + 1e-6;
+  }
+  ASSERT_GT(total, 0);
+  EXPECT_EQ(better, total);
+}
+
+TEST(StreamSynth, LabelsThatNeverArriveDegradeFramesButNeverStallThem) {
+  const FaceModel& m = test::SharedTrainedModel().model;
+  const Sentence& s = HeldOut();
+  StreamOptions o;
+  o.max_label_wait_ms = 100.0;
+  std::vector<bool> degraded;
+  StreamCounters c;
+  FrameSynthesizer synth(m, DefaultInventory(), o);
+  SynthFrame f;
+  std::int64_t out = 0;
+  // Audio only, in 20 ms chunks: after each chunk, frames lag the audio by at most the context, the
+  // wait and the bilabial delay.
+  const Micros max_lag = synth.audio_lookahead_us() + MillisToMicros(100.0) + 20000;
+  for (std::size_t at = 0; at + 320 <= s.audio.size(); at += 320) {
+    synth.AcceptWaveform({s.audio.data() + at, 320});
+    while (synth.Next(&f)) {
+      EXPECT_TRUE(f.degraded);
+      EXPECT_EQ(f.index, out++);
+      for (float v : f.coeffs) EXPECT_TRUE(std::isfinite(v));
+    }
+    const Micros audio_t = static_cast<Micros>((at + 320) * 1000000 / 16000);
+    EXPECT_GE(out * 20000, audio_t - max_lag) << "at " << audio_t;
+  }
+  synth.InputFinished();
+  while (synth.Next(&f)) ++out;
+  EXPECT_TRUE(synth.Done());
+  EXPECT_EQ(out, 1 + static_cast<std::int64_t>(s.audio.size()) / 320);
+  EXPECT_EQ(synth.counters().degraded, out);
+}
+
+TEST(StreamSynth, HostileAudioGivesAFiniteFace) {
+  const FaceModel& m = test::SharedTrainedModel().model;
+  const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+  for (const float value : {0.0f, 1.0f, -1.0f, 0.5f, nan, inf, -inf}) {
+    Sentence s;
+    s.audio.assign(16000, value);
+    for (std::size_t i = 0; i < s.audio.size() && value == 1.0f; ++i) s.audio[i] = (i / 8) % 2 ? 1.0f : -1.0f;
+    s.labels.labels.push_back({0, 1000000, DefaultInventory().silence(), "", 0});
+    const Tracks y = Stream(m, s, 320, 500.0, {});
+    ASSERT_EQ(y.rows(), 51);
+    EXPECT_TRUE(y.allFinite()) << "audio value " << value;
+  }
+}
+
+}  // namespace
+}  // namespace speechmesh
