@@ -31,13 +31,20 @@ find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(TinyGLTF REQUIRED)
+pkg_check_modules(ZMQ REQUIRED IMPORTED_TARGET libzmq)
+pkg_check_modules(PORTAUDIO REQUIRED IMPORTED_TARGET portaudio-2.0)
+find_package(cppzmq REQUIRED)
+find_package(spdlog REQUIRED)
 
 # Where the installed default configuration (phoneme inventory, symbol maps) lives; programs also look
 # next to the source tree so that a build directory works without installing.
 set(SPEECHMESH_CONFIG_DIR "${CMAKE_CURRENT_SOURCE_DIR}/config")
 
 add_subdirectory(core)
+add_subdirectory(protocol)
 add_subdirectory(tools)
+add_subdirectory(clients)
+add_subdirectory(daemon)
 
 if(SPEECHMESH_BUILD_TESTS)
   enable_testing()

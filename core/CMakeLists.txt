@@ -28,4 +28,4 @@ target_link_libraries(speechmesh_core
   PRIVATE PkgConfig::SNDFILE PkgConfig::SAMPLERATE PkgConfig::KISSFFT tomlplusplus::tomlplusplus
           nlohmann_json::nlohmann_json OpenSSL::Crypto)
 # msgpack-cxx is header-only; without Boost.
-target_compile_definitions(speechmesh_core PRIVATE MSGPACK_NO_BOOST MSGPACK_DEFAULT_API_VERSION=3)
+target_compile_definitions(speechmesh_core PUBLIC MSGPACK_NO_BOOST MSGPACK_DEFAULT_API_VERSION=3)

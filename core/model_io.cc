@@ -8,6 +8,7 @@
 #include "core/error.h"
 #include "core/feature_config.h"
 #include "core/mesh.h"
+#include "core/msgpack_map.h"
 #include "core/sha256.h"
 
 namespace speechmesh {
@@ -15,76 +16,9 @@ namespace {
 
 using Packer = msgpack::packer<msgpack::sbuffer>;
 
-void Key(Packer& p, const char* k) { p.pack(std::string(k)); }
-
-template <typename T>
-void Bin(Packer& p, const T* data, std::size_t count) {
-  p.pack_bin(static_cast<std::uint32_t>(count * sizeof(T)));
-  p.pack_bin_body(reinterpret_cast<const char*>(data), static_cast<std::uint32_t>(count * sizeof(T)));
-}
-
-// Reading: typed accessors that name what is missing or malformed.
-class Reader {
- public:
-  Reader(const msgpack::object& o, std::string where) : o_(o), where_(std::move(where)) {
-    if (o_.type != msgpack::type::MAP) Fail("is not a map");
-  }
-  [[noreturn]] void Fail(const std::string& why) const { throw Error(where_ + ": " + why); }
-  const msgpack::object& Get(const char* key) const {
-    for (std::uint32_t i = 0; i < o_.via.map.size; ++i) {
-      const auto& kv = o_.via.map.ptr[i];
-      if (kv.key.type == msgpack::type::STR && kv.key.as<std::string>() == key) return kv.val;
-    }
-    Fail(std::string("'") + key + "' is missing");
-  }
-  bool Has(const char* key) const {
-    for (std::uint32_t i = 0; i < o_.via.map.size; ++i) {
-      const auto& kv = o_.via.map.ptr[i];
-      if (kv.key.type == msgpack::type::STR && kv.key.as<std::string>() == key) return true;
-    }
-    return false;
-  }
-  std::string Str(const char* key) const { return Convert<std::string>(key); }
-  double Num(const char* key) const {
-    const auto& v = Get(key);
-    if (v.type == msgpack::type::FLOAT32 || v.type == msgpack::type::FLOAT64) return v.via.f64;
-    if (v.type == msgpack::type::POSITIVE_INTEGER) return static_cast<double>(v.via.u64);
-    if (v.type == msgpack::type::NEGATIVE_INTEGER) return static_cast<double>(v.via.i64);
-    Fail(std::string("'") + key + "' is not a number");
-  }
-  std::int64_t Int(const char* key) const {
-    const auto& v = Get(key);
-    if (v.type == msgpack::type::POSITIVE_INTEGER) return static_cast<std::int64_t>(v.via.u64);
-    if (v.type == msgpack::type::NEGATIVE_INTEGER) return v.via.i64;
-    Fail(std::string("'") + key + "' is not an integer");
-  }
-  template <typename T>
-  T Convert(const char* key) const {
-    try {
-      return Get(key).as<T>();
-    } catch (const msgpack::type_error&) {
-      Fail(std::string("'") + key + "' has the wrong type");
-    }
-  }
-  template <typename T>
-  std::vector<T> BinVec(const char* key, std::size_t expected = static_cast<std::size_t>(-1)) const {
-    const auto& v = Get(key);
-    if (v.type != msgpack::type::BIN || v.via.bin.size % sizeof(T) != 0)
-      Fail(std::string("'") + key + "' is not a binary array");
-    std::vector<T> out(v.via.bin.size / sizeof(T));
-    std::memcpy(out.data(), v.via.bin.ptr, v.via.bin.size);
-    if (expected != static_cast<std::size_t>(-1) && out.size() != expected) {
-      Fail(std::string("'") + key + "' holds " + std::to_string(out.size()) + " values, expected " +
-           std::to_string(expected));
-    }
-    return out;
-  }
-  Reader Sub(const char* key) const { return Reader(Get(key), where_ + "." + key); }
-
- private:
-  const msgpack::object& o_;
-  std::string where_;
-};
+using msgpack_map::Bin;
+using msgpack_map::Key;
+using Reader = msgpack_map::Reader;
 
 std::string PackPayload(const FaceModel& m) {
   msgpack::sbuffer buf;

@@ -12,6 +12,8 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libespeak-ng-dev espeak-ng-data libarchive-dev
   libmsgpack-cxx-dev libtinygltf-dev libssl-dev
+  portaudio19-dev libzmq3-dev cppzmq-dev
+  python3 python3-zmq python3-msgpack python3-numpy
   clang-format
 )
 

@@ -1,0 +1,180 @@
+// The speechmesh wire protocol, version 1 (docs/protocol.md describes every field).
+// Every message is a msgpack map with "v" (the major version) and "type"; unknown keys are ignored and a
+// different major version is rejected.
+//
+// Decoding is strict and never trusts the peer: every field is type-checked, sizes are bounded, and a
+// failure is a DecodeError naming the field and the kind of error (so the daemon can count it).
+// Encoding of a frame writes into a caller-owned FrameEncoder buffer that is reused: after the first
+// frame of a given size it does not allocate. Functions are thread-safe; objects are not.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <variant>
+#include <vector>
+
+namespace speechmesh::protocol {
+
+inline constexpr int kVersion = 1;
+inline constexpr std::size_t kMaxStreamIdLength = 64;
+inline constexpr std::size_t kMaxPhonemeEvents = 4096;  // per phonemes message
+inline constexpr std::size_t kMaxTextLength = 4096;     // per say request
+
+enum class ErrorKind {
+  kMalformed,  // not msgpack, not a map, a field missing or of the wrong type, trailing bytes
+  kVersion,    // "v" is not 1
+  kUnknownType,
+  kOversized,  // a field over its bound (pcm, events, text)
+  kInvalid,    // well-formed but wrong: a bad stream id, a sample rate out of range, a time < 0
+};
+std::string_view ErrorKindName(ErrorKind kind);
+
+class DecodeError : public std::runtime_error {
+ public:
+  DecodeError(ErrorKind kind, const std::string& what) : std::runtime_error(what), kind_(kind) {}
+  ErrorKind kind() const { return kind_; }
+
+ private:
+  ErrorKind kind_;
+};
+
+// A stream id: 1..64 characters of [A-Za-z0-9_.-]. It names a stream and a topic, never a file.
+bool ValidStreamId(std::string_view id);
+
+// ---- Ingest (PULL): client -> daemon -----------------------------------------------------------------
+
+struct AudioMsg {
+  std::string stream;
+  int sample_rate = 16000;
+  std::int64_t seq = 0;
+  std::vector<std::int16_t> pcm;  // mono
+};
+struct PhonemeEventMsg {
+  std::string phoneme;
+  double start = 0.0;  // seconds of media time
+  double end = 0.0;
+};
+struct PhonemesMsg {
+  std::string stream;
+  std::vector<PhonemeEventMsg> events;
+  double watermark = -1.0;  // seconds; < 0 when absent
+};
+struct EndMsg {
+  std::string stream;
+};
+using IngestMsg = std::variant<AudioMsg, PhonemesMsg, EndMsg>;
+
+// Throws DecodeError. `max_pcm_samples` bounds one audio chunk.
+IngestMsg DecodeIngest(std::span<const std::uint8_t> bytes, std::size_t max_pcm_samples = 48000);
+
+std::string EncodeAudio(const AudioMsg& m);
+std::string EncodeAudio(std::string_view stream, int sample_rate, std::int64_t seq,
+                        std::span<const std::int16_t> pcm);
+std::string EncodePhonemes(const PhonemesMsg& m);
+std::string EncodeEnd(std::string_view stream);
+
+// ---- Control (REQ/REP) -------------------------------------------------------------------------------
+
+struct ModelRequest {};
+struct StatusRequest {};
+struct SayRequest {
+  std::string text;
+  std::string voice;  // "" for the configured voice
+};
+using ControlRequest = std::variant<ModelRequest, StatusRequest, SayRequest>;
+// "v" may be left out of a request (it means 1); a different one is rejected. Throws DecodeError.
+ControlRequest DecodeControl(std::span<const std::uint8_t> bytes);
+std::string EncodeModelRequest();
+std::string EncodeStatusRequest();
+std::string EncodeSay(std::string_view text, std::string_view voice = {});
+
+// The face model as a client needs it to build vertices: vertex = mean + basis * coeffs.
+struct ModelInfo {
+  int dim = 0;
+  double fps = 50.0;
+  int vertices = 0;
+  std::vector<float> mean;                // 3N: x0 y0 z0 x1 ...
+  std::vector<float> basis;               // 3N x D, row-major
+  std::vector<std::array<int, 3>> faces;  // triangles
+  std::vector<std::pair<std::string, int>> landmarks;
+  std::string sha256;
+  std::string feature_set;
+  double lookahead_ms = 0.0;
+};
+std::string EncodeModelReply(const ModelInfo& m);
+ModelInfo DecodeModelReply(std::span<const std::uint8_t> bytes);  // throws DecodeError
+
+// {"v":1, "type":"error", "error": text} answers a request that could not be served, and
+// {"v":1, "type":"ok", ...} a say request that was accepted.
+std::string EncodeError(std::string_view message);
+std::string EncodeOk(std::string_view what);
+
+// ---- Publish (PUB): daemon -> clients ----------------------------------------------------------------
+
+struct FrameMsg {
+  std::string stream;
+  std::int64_t seq = 0;
+  double t_media = 0.0;
+  std::int64_t t_capture_ns = 0;
+  std::int64_t t_publish_ns = 0;
+  bool degraded = false;
+  std::vector<float> coeffs;
+};
+FrameMsg DecodeFrame(std::span<const std::uint8_t> bytes);  // throws DecodeError
+
+// Reusable encoder for the hot path: Encode() writes the frame payload into its buffer and returns a
+// view of it, valid until the next call. No allocation once the buffer has grown to a frame's size.
+class FrameEncoder {
+ public:
+  FrameEncoder();
+  std::span<const char> Encode(std::string_view stream, std::int64_t seq, double t_media,
+                               std::int64_t t_capture_ns, std::int64_t t_publish_ns, bool degraded,
+                               std::span<const float> coeffs);
+  void write(const char* data, std::size_t n);  // the msgpack writer interface
+
+ private:
+  std::vector<char> buf_;
+  std::size_t size_ = 0;
+};
+std::string FrameTopic(std::string_view stream);   // "frame.<stream>"
+std::string StatusTopic(std::string_view stream);  // "status.<stream>"
+
+// Per-stream counters and latency, published every second on status.<stream> and answered to
+// {"type":"status"} (one entry per stream).
+struct StreamStatus {
+  std::string stream;
+  std::string source;  // mic | file | network | tts
+  std::int64_t frames = 0;
+  std::int64_t overruns = 0;  // audio samples lost in the ring
+  std::int64_t degraded = 0;
+  std::int64_t dropped = 0;  // frames not sent (the publisher refused them)
+  std::int64_t protocol_errors = 0;
+  std::int64_t labels_rejected = 0;
+  std::int64_t device_errors = 0;
+  double t_media = 0.0;
+  double latency_p50_us = 0.0, latency_p99_us = 0.0, latency_max_us = 0.0;  // t_publish - t_capture
+  bool active = true;
+};
+struct DaemonStatus {
+  std::string version;
+  std::string model_sha256;
+  double uptime_s = 0.0;
+  std::int64_t protocol_errors = 0;  // ingest and control, all streams
+  std::int64_t reloads = 0, reload_failures = 0;
+  std::vector<StreamStatus> streams;
+};
+std::string EncodeStreamStatus(const StreamStatus& s);
+StreamStatus DecodeStreamStatus(std::span<const std::uint8_t> bytes);
+std::string EncodeDaemonStatus(const DaemonStatus& s);
+DaemonStatus DecodeDaemonStatus(std::span<const std::uint8_t> bytes);
+
+inline std::span<const std::uint8_t> Bytes(std::string_view s) {
+  return {reinterpret_cast<const std::uint8_t*>(s.data()), s.size()};
+}
+
+}  // namespace speechmesh::protocol
