@@ -9,21 +9,14 @@
 #include <string_view>
 #include <vector>
 
+#include "core/config_schema.h"
 #include "core/features.h"
 
 namespace speechmesh {
 
-struct ConfigKey {
-  std::string key;   // "mfcc.hop_ms"
-  std::string type;  // "int", "float", "string"
-  std::string doc;
-  double min = 0.0;
-  double max = 0.0;
-  std::vector<std::string> choices;  // for strings
-};
-
 // Every key of FeatureConfig.
 const std::vector<ConfigKey>& FeatureConfigKeys();
+const ConfigSchema<FeatureConfig>& FeatureConfigSchema();
 
 // Applies the TOML document `text` onto `config`. `source` names it in errors. Keys outside the schema
 // (in the sections it owns: mfcc, context, spv, features) are errors; other top-level tables are ignored so
