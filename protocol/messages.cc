@@ -372,6 +372,17 @@ std::string EncodeError(std::string_view message) {
   return Done(b);
 }
 
+ReplyHeader DecodeReplyHeader(std::span<const std::uint8_t> bytes) {
+  const msgpack::object_handle h = Parse(bytes, "reply");
+  return Guard("reply", [&] {
+    const Reader r(h.get(), "reply");
+    ReplyHeader out;
+    out.type = Header(r, "reply", false);
+    if (out.type == "error") out.error = r.Str("error");
+    return out;
+  });
+}
+
 std::string EncodeOk(std::string_view what) {
   msgpack::sbuffer b;
   Packer p(b);
@@ -381,9 +392,7 @@ std::string EncodeOk(std::string_view what) {
   return Done(b);
 }
 
-FrameEncoder::FrameEncoder() : buf_(1024) {}
-
-void FrameEncoder::write(const char* data, std::size_t n) {
+void MsgBuffer::write(const char* data, std::size_t n) {
   if (size_ + n > buf_.size()) buf_.resize(std::max(2 * buf_.size(), size_ + n));
   std::memcpy(buf_.data() + size_, data, n);
   size_ += n;
@@ -392,8 +401,8 @@ void FrameEncoder::write(const char* data, std::size_t n) {
 std::span<const char> FrameEncoder::Encode(std::string_view stream, std::int64_t seq, double t_media,
                                            std::int64_t t_capture_ns, std::int64_t t_publish_ns,
                                            bool degraded, std::span<const float> coeffs) {
-  size_ = 0;
-  msgpack::packer<FrameEncoder> p(*this);
+  buf_.clear();
+  msgpack::packer<MsgBuffer> p(buf_);
   p.pack_map(9);
   Key(p, "v");
   p.pack(kVersion);
@@ -414,7 +423,7 @@ std::span<const char> FrameEncoder::Encode(std::string_view stream, std::int64_t
   Key(p, "coeffs");
   p.pack_array(static_cast<std::uint32_t>(coeffs.size()));
   for (float c : coeffs) p.pack_float(c);
-  return {buf_.data(), size_};
+  return buf_.view();
 }
 
 FrameMsg DecodeFrame(std::span<const std::uint8_t> bytes) {
@@ -448,11 +457,12 @@ std::string StatusTopic(std::string_view stream) {
 
 namespace {
 
-void PackStreamStatus(Packer& p, const StreamStatus& s) {
+template <typename P>
+void PackStreamStatus(P& p, const StreamStatus& s) {
   Key(p, "stream");
-  p.pack(s.stream);
+  Key(p, s.stream);
   Key(p, "source");
-  p.pack(s.source);
+  Key(p, s.source);
   Key(p, "frames");
   p.pack(s.frames);
   Key(p, "overruns");
@@ -510,6 +520,18 @@ std::string EncodeStreamStatus(const StreamStatus& s) {
   PackHeader(p, kStreamStatusFields, "status");
   PackStreamStatus(p, s);
   return Done(b);
+}
+
+std::span<const char> EncodeStreamStatus(const StreamStatus& s, MsgBuffer* out) {
+  out->clear();
+  msgpack::packer<MsgBuffer> p(*out);
+  p.pack_map(kStreamStatusFields + 2);
+  Key(p, "v");
+  p.pack(kVersion);
+  Key(p, "type");
+  Key(p, "status");
+  PackStreamStatus(p, s);
+  return out->view();
 }
 
 StreamStatus DecodeStreamStatus(std::span<const std::uint8_t> bytes) {

@@ -113,6 +113,12 @@ ModelInfo DecodeModelReply(std::span<const std::uint8_t> bytes);  // throws Deco
 // {"v":1, "type":"ok", ...} a say request that was accepted.
 std::string EncodeError(std::string_view message);
 std::string EncodeOk(std::string_view what);
+// The type of any reply and, for an error, its text. Throws DecodeError.
+struct ReplyHeader {
+  std::string type;
+  std::string error;
+};
+ReplyHeader DecodeReplyHeader(std::span<const std::uint8_t> bytes);
 
 // ---- Publish (PUB): daemon -> clients ----------------------------------------------------------------
 
@@ -127,19 +133,30 @@ struct FrameMsg {
 };
 FrameMsg DecodeFrame(std::span<const std::uint8_t> bytes);  // throws DecodeError
 
-// Reusable encoder for the hot path: Encode() writes the frame payload into its buffer and returns a
-// view of it, valid until the next call. No allocation once the buffer has grown to a frame's size.
-class FrameEncoder {
+// A reusable output buffer (the msgpack writer interface): no allocation once it has grown to a
+// message's size.
+class MsgBuffer {
  public:
-  FrameEncoder();
-  std::span<const char> Encode(std::string_view stream, std::int64_t seq, double t_media,
-                               std::int64_t t_capture_ns, std::int64_t t_publish_ns, bool degraded,
-                               std::span<const float> coeffs);
-  void write(const char* data, std::size_t n);  // the msgpack writer interface
+  MsgBuffer() : buf_(1024) {}
+  void write(const char* data, std::size_t n);
+  void clear() { size_ = 0; }
+  std::span<const char> view() const { return {buf_.data(), size_}; }
 
  private:
   std::vector<char> buf_;
   std::size_t size_ = 0;
+};
+
+// Reusable encoder for the hot path: Encode() writes the frame payload into its buffer and returns a
+// view of it, valid until the next call.
+class FrameEncoder {
+ public:
+  std::span<const char> Encode(std::string_view stream, std::int64_t seq, double t_media,
+                               std::int64_t t_capture_ns, std::int64_t t_publish_ns, bool degraded,
+                               std::span<const float> coeffs);
+
+ private:
+  MsgBuffer buf_;
 };
 std::string FrameTopic(std::string_view stream);   // "frame.<stream>"
 std::string StatusTopic(std::string_view stream);  // "status.<stream>"
@@ -169,6 +186,8 @@ struct DaemonStatus {
   std::vector<StreamStatus> streams;
 };
 std::string EncodeStreamStatus(const StreamStatus& s);
+// The same into a reused buffer (no allocation once it has grown).
+std::span<const char> EncodeStreamStatus(const StreamStatus& s, MsgBuffer* out);
 StreamStatus DecodeStreamStatus(std::span<const std::uint8_t> bytes);
 std::string EncodeDaemonStatus(const DaemonStatus& s);
 DaemonStatus DecodeDaemonStatus(std::span<const std::uint8_t> bytes);

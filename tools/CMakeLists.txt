@@ -19,6 +19,6 @@ target_compile_definitions(speechmesh_cli PRIVATE SPEECHMESH_SOURCE_CONFIG_DIR="
 target_link_libraries(speechmesh_cli PUBLIC speechmesh_core speechmesh_tts CLI11::CLI11 PRIVATE PkgConfig::LIBARCHIVE TinyGLTF::TinyGLTF)
 
 add_executable(speechmesh speechmesh_main.cc)
-target_link_libraries(speechmesh PRIVATE speechmesh_cli)
+target_link_libraries(speechmesh PRIVATE speechmesh_cli speechmesh_clients)
 # The programs land at the top of the build tree: build/speechmesh.
 set_target_properties(speechmesh PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

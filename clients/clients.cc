@@ -1,0 +1,272 @@
+#include "clients/clients.h"
+
+#include <time.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <thread>
+#include <zmq.hpp>
+
+#include "core/atomic_file.h"
+#include "core/audio.h"
+#include "core/error.h"
+#include "core/labels.h"
+#include "tools/cli/config_paths.h"
+
+namespace speechmesh::clients {
+namespace {
+
+std::int64_t NowNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+void Secure(zmq::socket_t& s, const Security& sec) {
+  if (sec.server_key.empty()) return;
+  char pub[41] = {}, secret[41] = {};
+  if (zmq_curve_keypair(pub, secret) != 0) throw Error("CURVE is not available in this libzmq");
+  s.set(zmq::sockopt::curve_serverkey, sec.server_key);
+  s.set(zmq::sockopt::curve_publickey, std::string(pub));
+  s.set(zmq::sockopt::curve_secretkey, std::string(secret));
+}
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const auto i = static_cast<std::size_t>(std::ceil(p / 100.0 * static_cast<double>(v.size())));
+  return v[std::min(v.size() - 1, i == 0 ? 0 : i - 1)];
+}
+
+}  // namespace
+
+std::string Request(const std::string& endpoint, const std::string& request, double timeout_s,
+                    const Security& security) {
+  zmq::context_t ctx(1);
+  zmq::socket_t req(ctx, zmq::socket_type::req);
+  req.set(zmq::sockopt::linger, 0);
+  req.set(zmq::sockopt::rcvtimeo, static_cast<int>(timeout_s * 1000));
+  Secure(req, security);
+  req.connect(endpoint);
+  req.send(zmq::buffer(request), zmq::send_flags::none);
+  zmq::message_t reply;
+  if (!req.recv(reply)) {
+    throw Error("no reply from '" + endpoint + "' within " + std::to_string(timeout_s) +
+                " s (is speechmeshd running?)");
+  }
+  return reply.to_string();
+}
+
+SubscribeResult Subscribe(const SubscribeOptions& o) {
+  zmq::context_t ctx(1);
+  zmq::socket_t sub(ctx, zmq::socket_type::sub);
+  sub.set(zmq::sockopt::linger, 0);
+  sub.set(zmq::sockopt::rcvhwm, 100000);
+  Secure(sub, o.security);
+  sub.connect(o.endpoint);
+  // Frames of the stream (or all), and status messages, which also tell when the subscription is live.
+  sub.set(zmq::sockopt::subscribe, o.stream.empty() ? std::string("frame.") : protocol::FrameTopic(o.stream));
+  sub.set(zmq::sockopt::subscribe,
+          o.stream.empty() ? std::string("status.") : protocol::StatusTopic(o.stream));
+  std::optional<protocol::ModelInfo> model;
+  if (o.vertices)
+    model = protocol::DecodeModelReply(
+        protocol::Bytes(Request(o.control, protocol::EncodeModelRequest(), 5.0, o.security)));
+  // A PUB/SUB subscription takes a moment to reach the publisher (libzmq's "slow joiner"): wait for it
+  // by the first status message or frame, within a second, before telling the caller.
+  SubscribeResult r;
+  std::map<std::string, std::int64_t> next_seq;
+  std::map<std::string, protocol::StreamStatus> status;
+  std::vector<double> latency, transit;
+  std::ofstream out;
+  const bool csv = o.out.size() > 4 && o.out.substr(o.out.size() - 4) == ".csv";
+  std::string tmp;
+  if (!o.out.empty()) {
+    tmp = o.out + ".tmp";
+    out.open(tmp);
+    if (!out) throw Error("sub: cannot write '" + o.out + "'");
+    out.precision(9);
+  }
+  bool header = false;
+  const std::int64_t t0 = NowNs();
+  std::int64_t last_frame_ns = t0, last_print = t0;
+  bool subscribed = false;
+  auto mark_subscribed = [&] {
+    if (!subscribed) {
+      subscribed = true;
+      if (o.on_subscribed) o.on_subscribed();
+    }
+  };
+  std::int64_t since_print = 0;
+  zmq::message_t topic, payload;
+  for (;;) {
+    const std::int64_t now = NowNs();
+    if (!subscribed && now - t0 > 1500000000LL) mark_subscribed();  // a daemon without status yet
+    if (o.timeout_s > 0 && static_cast<double>(now - t0) / 1e9 > o.timeout_s) break;
+    if (o.idle_timeout_s > 0 && subscribed &&
+        static_cast<double>(now - last_frame_ns) / 1e9 > o.idle_timeout_s)
+      break;
+    if (o.count > 0 && static_cast<std::int64_t>(r.frames.size()) >= o.count) break;
+    zmq::pollitem_t items[] = {{static_cast<void*>(sub), 0, ZMQ_POLLIN, 0}};
+    zmq::poll(items, 1, std::chrono::milliseconds(20));
+    if (!(items[0].revents & ZMQ_POLLIN)) continue;
+    while (sub.recv(topic, zmq::recv_flags::dontwait)) {
+      if (!topic.more() || !sub.recv(payload, zmq::recv_flags::none)) continue;
+      const std::int64_t recv_ns = NowNs();
+      const std::string t = topic.to_string();
+      const auto bytes =
+          std::span<const std::uint8_t>(static_cast<const std::uint8_t*>(payload.data()), payload.size());
+      if (t.rfind("status.", 0) == 0) {
+        mark_subscribed();
+        try {
+          const protocol::StreamStatus st = protocol::DecodeStreamStatus(bytes);
+          status[st.stream] = st;
+        } catch (const protocol::DecodeError&) {
+        }
+        continue;
+      }
+      protocol::FrameMsg f;
+      try {
+        f = protocol::DecodeFrame(bytes);
+      } catch (const protocol::DecodeError& e) {
+        std::fprintf(stderr, "sub: bad frame: %s\n", e.what());
+        continue;
+      }
+      if (!o.stream.empty() && f.stream != o.stream) continue;  // a longer id with the same prefix
+      mark_subscribed();
+      last_frame_ns = recv_ns;
+      auto it = next_seq.find(f.stream);
+      if (it != next_seq.end()) {
+        if (f.seq > it->second) r.gaps += f.seq - it->second;
+        if (f.seq < it->second && f.seq != 0) ++r.duplicates;
+      }
+      next_seq[f.stream] = f.seq + 1;
+      latency.push_back(static_cast<double>(f.t_publish_ns - f.t_capture_ns) / 1e3);
+      transit.push_back(static_cast<double>(recv_ns - f.t_publish_ns) / 1e3);
+      if (out) {
+        if (csv) {
+          if (!header) {
+            out << "stream,seq,t_media,degraded";
+            for (std::size_t d = 0; d < f.coeffs.size(); ++d) out << ",y" << d + 1;
+            out << "\n";
+            header = true;
+          }
+          out << f.stream << "," << f.seq << "," << f.t_media << "," << (f.degraded ? 1 : 0);
+          for (float c : f.coeffs) out << "," << c;
+          out << "\n";
+        } else {
+          out << "{\"stream\":\"" << f.stream << "\",\"seq\":" << f.seq << ",\"t_media\":" << f.t_media
+              << ",\"t_capture_ns\":" << f.t_capture_ns << ",\"t_publish_ns\":" << f.t_publish_ns
+              << ",\"degraded\":" << (f.degraded ? "true" : "false") << ",\"coeffs\":[";
+          for (std::size_t d = 0; d < f.coeffs.size(); ++d) out << (d ? "," : "") << f.coeffs[d];
+          out << "]";
+          if (model && static_cast<int>(f.coeffs.size()) == model->dim) {
+            out << ",\"vertices\":[";
+            const auto D = static_cast<std::size_t>(model->dim);
+            for (std::size_t v = 0; v < model->mean.size(); ++v) {
+              double x = model->mean[v];
+              for (std::size_t d = 0; d < D; ++d)
+                x += static_cast<double>(model->basis[v * D + d]) * f.coeffs[d];
+              out << (v ? "," : "") << static_cast<float>(x);
+            }
+            out << "]";
+          }
+          out << "}\n";
+        }
+      }
+      r.frames.push_back(std::move(f));
+      ++since_print;
+      if (o.count > 0 && static_cast<std::int64_t>(r.frames.size()) >= o.count) break;
+    }
+    if (!o.quiet && NowNs() - last_print > 1000000000LL) {
+      const double dt = static_cast<double>(NowNs() - last_print) / 1e9;
+      std::fprintf(stderr, "\rsub: %zu frames, %.1f fps, %lld gaps, latency p50 %.0f us p99 %.0f us   ",
+                   r.frames.size(), static_cast<double>(since_print) / dt, static_cast<long long>(r.gaps),
+                   Percentile(latency, 50), Percentile(latency, 99));
+      last_print = NowNs();
+      since_print = 0;
+    }
+    // A stream reported inactive after it has sent frames has ended.
+    if (o.count == 0 && !o.stream.empty()) {
+      auto st = status.find(o.stream);
+      if (st != status.end() && !st->second.active && !r.frames.empty() && st->second.frames > 0 &&
+          next_seq[o.stream] >= st->second.frames) {
+        break;
+      }
+    }
+  }
+  if (!o.quiet) std::fprintf(stderr, "\n");
+  if (out) {
+    out.close();
+    std::rename(tmp.c_str(), o.out.c_str());
+  }
+  r.latency_p50_us = Percentile(latency, 50);
+  r.latency_p99_us = Percentile(latency, 99);
+  r.latency_max_us = latency.empty() ? 0.0 : *std::max_element(latency.begin(), latency.end());
+  r.transit_p50_us = Percentile(transit, 50);
+  r.transit_p99_us = Percentile(transit, 99);
+  r.seconds = static_cast<double>(NowNs() - t0) / 1e9;
+  for (auto& [k, v] : status) r.statuses.push_back(v);
+  return r;
+}
+
+ReplayResult Replay(const ReplayOptions& o) {
+  if (o.chunk_samples < 1 || o.chunk_samples > 48000)
+    throw Error("replay: --chunk must be within 1..48000 samples");
+  const Audio audio = ReadAudioFile(o.audio);
+  std::optional<LabelSequence> labels;
+  PhonemeInventory inv = cli::LoadInventory(o.inventory);
+  if (!o.labels.empty()) labels = ReadLabelFile(o.labels, inv);
+  zmq::context_t ctx(1);
+  zmq::socket_t push(ctx, zmq::socket_type::push);
+  push.set(zmq::sockopt::linger, 5000);  // what was sent is delivered before the process exits
+  push.set(zmq::sockopt::sndhwm, 100000);
+  Secure(push, o.security);
+  push.connect(o.to);
+  ReplayResult r;
+  const auto t0 = std::chrono::steady_clock::now();
+  std::size_t next_label = 0;
+  const std::size_t n_labels = labels ? labels->labels.size() : 0;
+  const auto lead = MillisToMicros(o.label_lead_ms);
+  std::vector<std::int16_t> pcm;
+  const auto chunk = static_cast<std::size_t>(o.chunk_samples);
+  for (std::size_t at = 0; at < audio.samples.size(); at += chunk) {
+    const std::size_t n = std::min(chunk, audio.samples.size() - at);
+    const auto end_us = static_cast<Micros>((at + n) * 1000000 / 16000);
+    protocol::PhonemesMsg pm;
+    pm.stream = o.stream;
+    while (next_label < n_labels && labels->labels[next_label].start <= end_us + lead) {
+      const PhoneLabel& l = labels->labels[next_label++];
+      pm.events.push_back({inv.Name(l.phone), MicrosToSeconds(l.start), MicrosToSeconds(l.end)});
+    }
+    if (!pm.events.empty()) {
+      pm.watermark = next_label < n_labels ? MicrosToSeconds(labels->labels[next_label].start)
+                                           : MicrosToSeconds(labels->labels.back().end);
+      push.send(zmq::buffer(protocol::EncodePhonemes(pm)), zmq::send_flags::none);
+      r.events += static_cast<std::int64_t>(pm.events.size());
+    }
+    pcm.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      // x 32768, as libsndfile scales 16-bit PCM, so that a 16-bit file goes over the wire unchanged.
+      const long v = std::lrint(static_cast<double>(audio.samples[at + i]) * 32768.0);
+      pcm[i] = static_cast<std::int16_t>(std::clamp(v, -32768L, 32767L));
+    }
+    push.send(zmq::buffer(protocol::EncodeAudio(o.stream, 16000, r.chunks, pcm)), zmq::send_flags::none);
+    ++r.chunks;
+    r.samples += static_cast<std::int64_t>(n);
+    if (o.speed > 0) {
+      std::this_thread::sleep_until(
+          t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                   std::chrono::duration<double>(static_cast<double>(at + n) / 16000.0 / o.speed)));
+    }
+  }
+  if (o.send_end) push.send(zmq::buffer(protocol::EncodeEnd(o.stream)), zmq::send_flags::none);
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return r;
+}
+
+}  // namespace speechmesh::clients

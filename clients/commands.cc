@@ -1,0 +1,136 @@
+#include "clients/commands.h"
+
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+#include "clients/clients.h"
+#include "core/error.h"
+#include "core/model_io.h"
+#include "tools/cli/gltf_export.h"
+
+namespace speechmesh::clients {
+
+cli::Runner AddSubCommand(CLI::App& app) {
+  auto o = std::make_shared<SubscribeOptions>();
+  auto model = std::make_shared<std::string>();
+  CLI::App* cmd = app.add_subcommand("sub", "Record frames from speechmeshd and show live statistics");
+  cmd->add_option("--endpoint", o->endpoint, "PUB endpoint of the daemon")->capture_default_str();
+  cmd->add_option("--stream", o->stream, "Only this stream (default: all)");
+  cmd->add_option("--count", o->count, "Stop after this many frames (0: when the stream ends)")
+      ->capture_default_str();
+  cmd->add_option("--timeout", o->timeout_s, "Stop after this many seconds (0: never)")
+      ->capture_default_str();
+  cmd->add_option("--idle-timeout", o->idle_timeout_s,
+                  "Stop after this many seconds without a frame (0: never)")
+      ->capture_default_str();
+  cmd->add_option(
+      "--out", o->out,
+      "Write the frames: .jsonl (one frame per line), .csv (stream,seq,t_media,degraded,y1..yD) or "
+      ".glb (an animation; needs --model)");
+  cmd->add_flag("--vertices", o->vertices, "Add the vertices to each .jsonl line (fetches the model first)");
+  cmd->add_option("--control", o->control, "Control endpoint, for --vertices")->capture_default_str();
+  cmd->add_option("--model", *model, "The model file the daemon serves, for --out FILE.glb");
+  cmd->add_option("--server-key", o->security.server_key,
+                  "The daemon's CURVE public key (Z85), if CURVE is on");
+  return [cmd, o, model] {
+    if (!cmd->parsed()) return;
+    SubscribeOptions opt = *o;
+    const bool glb = opt.out.size() > 4 && opt.out.substr(opt.out.size() - 4) == ".glb";
+    if (glb && model->empty()) throw Error("sub: --out FILE.glb needs --model MODEL");
+    const std::string glb_path = glb ? opt.out : "";
+    if (glb) opt.out.clear();
+    const SubscribeResult r = Subscribe(opt);
+    std::printf(
+        "frames %zu, gaps %lld, duplicates %lld, latency (t_publish - t_capture) p50 %.1f us, p99 %.1f us, "
+        "max %.1f us; delivery p50 %.1f us, p99 %.1f us\n",
+        r.frames.size(), static_cast<long long>(r.gaps), static_cast<long long>(r.duplicates),
+        r.latency_p50_us, r.latency_p99_us, r.latency_max_us, r.transit_p50_us, r.transit_p99_us);
+    if (glb) {
+      if (r.frames.empty()) throw Error("sub: no frames arrived: nothing to write to '" + glb_path + "'");
+      const FaceModel m = LoadModel(*model);
+      Tracks y(static_cast<Eigen::Index>(r.frames.size()), m.pca.dim());
+      for (std::size_t i = 0; i < r.frames.size(); ++i) {
+        if (static_cast<int>(r.frames[i].coeffs.size()) != m.pca.dim()) {
+          throw Error("sub: the frames have " + std::to_string(r.frames[i].coeffs.size()) +
+                      " coefficients, the model '" + *model + "' " + std::to_string(m.pca.dim()));
+        }
+        for (int d = 0; d < m.pca.dim(); ++d)
+          y(static_cast<Eigen::Index>(i), d) = r.frames[i].coeffs[static_cast<std::size_t>(d)];
+      }
+      cli::WriteGlb(glb_path, m, y, m.visual_fps);
+      std::printf("wrote %s (%zu frames)\n", glb_path.c_str(), r.frames.size());
+    }
+  };
+}
+
+cli::Runner AddReplayCommand(CLI::App& app) {
+  auto o = std::make_shared<ReplayOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "replay", "Feed a recording to speechmeshd's network source, paced like live speech");
+  cmd->add_option("--audio", o->audio, "Audio file (WAV, FLAC, OGG; resampled to 16 kHz)")->required();
+  cmd->add_option("--labels", o->labels, "Its phoneme labels (HTK, TextGrid, JSON, plain)");
+  cmd->add_option("--to", o->to, "The daemon's ingest endpoint")->capture_default_str();
+  cmd->add_option("--stream", o->stream, "Stream id")->capture_default_str();
+  cmd->add_option("--speed", o->speed, "1 = real time, 2 = twice as fast, 0 = as fast as possible")
+      ->capture_default_str();
+  cmd->add_option("--label-lead-ms", o->label_lead_ms, "Send each phoneme event this long before its audio")
+      ->capture_default_str();
+  cmd->add_option("--chunk", o->chunk_samples, "Samples per audio message")->capture_default_str();
+  cmd->add_option("--inventory", o->inventory, "Phoneme inventory TOML for reading the labels");
+  cmd->add_option("--server-key", o->security.server_key,
+                  "The daemon's CURVE public key (Z85), if CURVE is on");
+  return [cmd, o] {
+    if (!cmd->parsed()) return;
+    const ReplayResult r = Replay(*o);
+    std::printf("sent %lld chunks (%.2f s of audio) and %lld phoneme events to %s as stream '%s' in %.2f s\n",
+                static_cast<long long>(r.chunks), static_cast<double>(r.samples) / 16000.0,
+                static_cast<long long>(r.events), o->to.c_str(), o->stream.c_str(), r.seconds);
+  };
+}
+
+cli::Runner AddSayCommand(CLI::App& app) {
+  auto text = std::make_shared<std::string>();
+  auto to = std::make_shared<std::string>("tcp://127.0.0.1:5572");
+  auto voice = std::make_shared<std::string>();
+  auto key = std::make_shared<std::string>();
+  CLI::App* cmd = app.add_subcommand("say", "Ask speechmeshd (source tts) to speak a text");
+  cmd->add_option("text", *text, "What to say")->required();
+  cmd->add_option("--to", *to, "The daemon's control endpoint")->capture_default_str();
+  cmd->add_option("--voice", *voice, "espeak-ng voice (default: the daemon's tts.voice)");
+  cmd->add_option("--server-key", *key, "The daemon's CURVE public key (Z85), if CURVE is on");
+  return [cmd, text, to, voice, key] {
+    if (!cmd->parsed()) return;
+    const std::string reply = Request(*to, protocol::EncodeSay(*text, *voice), 5.0, {*key});
+    const protocol::ReplyHeader h = protocol::DecodeReplyHeader(protocol::Bytes(reply));
+    if (h.type == "error") throw Error("say: the daemon refused: " + h.error);
+    std::printf("queued\n");
+  };
+}
+
+cli::Runner AddStatusCommand(CLI::App& app) {
+  auto to = std::make_shared<std::string>("tcp://127.0.0.1:5572");
+  CLI::App* cmd = app.add_subcommand("status", "Print speechmeshd's counters and latency per stream");
+  cmd->add_option("--to", *to, "The daemon's control endpoint")->capture_default_str();
+  return [cmd, to] {
+    if (!cmd->parsed()) return;
+    const protocol::DaemonStatus s =
+        protocol::DecodeDaemonStatus(protocol::Bytes(Request(*to, protocol::EncodeStatusRequest())));
+    std::printf("speechmeshd %s, up %.1f s, model %s, protocol errors %lld, reloads %lld (%lld rejected)\n",
+                s.version.c_str(), s.uptime_s, s.model_sha256.substr(0, 16).c_str(),
+                static_cast<long long>(s.protocol_errors), static_cast<long long>(s.reloads),
+                static_cast<long long>(s.reload_failures));
+    for (const auto& st : s.streams) {
+      std::printf(
+          "  %-16s %-8s %s frames %lld t %.2f s degraded %lld overruns %lld dropped %lld errors %lld "
+          "latency p50 %.0f us p99 %.0f us max %.0f us\n",
+          st.stream.c_str(), st.source.c_str(), st.active ? "active" : "ended ",
+          static_cast<long long>(st.frames), st.t_media, static_cast<long long>(st.degraded),
+          static_cast<long long>(st.overruns), static_cast<long long>(st.dropped),
+          static_cast<long long>(st.protocol_errors), st.latency_p50_us, st.latency_p99_us,
+          st.latency_max_us);
+    }
+  };
+}
+
+}  // namespace speechmesh::clients

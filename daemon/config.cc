@@ -1,0 +1,187 @@
+#include "daemon/config.h"
+
+#include "core/error.h"
+
+namespace speechmesh::daemon {
+namespace {
+
+void Validate(const DaemonConfig& c) {
+  if (c.mic_retry_max_ms < c.mic_retry_initial_ms) {
+    throw Error("'mic.retry_max_ms' must be at least 'mic.retry_initial_ms'");
+  }
+  for (const std::string* e : {&c.publish, &c.ingest, &c.control}) {
+    if (e->rfind("tcp://", 0) != 0 && e->rfind("ipc://", 0) != 0 && e->rfind("inproc://", 0) != 0) {
+      throw Error("endpoint '" + *e + "' must start with tcp://, ipc:// or inproc://");
+    }
+  }
+}
+
+}  // namespace
+
+const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
+  using C = DaemonConfig;
+  static const ConfigSchema<C> kSchema = [] {
+    ConfigSchema<C> s(
+        {"daemon", "source", "stream", "publish", "ingest", "control", "security", "mic", "file", "tts"},
+        Validate);
+    s.String(
+        "daemon.model", "model file (from 'speechmesh train'); --model overrides", {},
+        [](C & c) -> auto& { return c.model; });
+    s.String(
+        "daemon.inventory", "phoneme inventory TOML; empty = the installed config/phonemes.toml", {},
+        [](C & c) -> auto& { return c.inventory; });
+    s.String(
+        "daemon.log_level", "log level", {"trace", "debug", "info", "warn", "error", "off"},
+        [](C & c) -> auto& { return c.log_level; });
+    s.Number(
+        "daemon.status_interval_ms", "period of the status.<stream> messages", 50, 60000,
+        [](C & c) -> auto& { return c.status_interval_ms; });
+    s.Number(
+        "daemon.max_streams", "most streams served at once (network streams beyond it are refused)", 1, 4096,
+        [](C & c) -> auto& { return c.max_streams; });
+    s.String(
+        "source.type", "where speech comes from", {"mic", "file", "network", "tts"},
+        [](C & c) -> auto& { return c.source; });
+    s.String(
+        "source.stream", "stream id of the mic, file or tts source (network streams name themselves)", {},
+        [](C & c) -> auto& { return c.stream; });
+    s.Bool(
+        "stream.post", "post-processing: causal low-pass and bilabial constraint",
+        [](C & c) -> auto& { return c.post; });
+    s.Number(
+        "stream.bilabial_delay_frames", "frames held after the low-pass so the bilabial constraint can act",
+        0, 100, [](C & c) -> auto& { return c.bilabial_delay_frames; });
+    s.Number(
+        "stream.max_label_wait_ms",
+        "media time the audio may run ahead of the phoneme labels before a frame is computed without them "
+        "(counted as degraded); < 0 waits forever",
+        -1, 60000, [](C & c) -> auto& { return c.max_label_wait_ms; });
+    s.Number(
+        "stream.ring_seconds", "audio each stream can buffer between its source and the inference thread",
+        0.1, 60, [](C & c) -> auto& { return c.ring_seconds; });
+    s.Number(
+        "stream.label_capacity", "phoneme events each stream can hold ahead of the audio", 16, 65536,
+        [](C & c) -> auto& { return c.label_capacity; });
+    s.String(
+        "publish.endpoint", "ZeroMQ PUB endpoint for frame.<stream> and status.<stream>", {},
+        [](C & c) -> auto& { return c.publish; });
+    s.Number(
+        "publish.hwm", "messages queued per subscriber before it is dropped (ZMQ_SNDHWM)", 1, 1000000,
+        [](C & c) -> auto& { return c.publish_hwm; });
+    s.String(
+        "ingest.endpoint", "ZeroMQ PULL endpoint for audio, phonemes and end messages", {},
+        [](C & c) -> auto& { return c.ingest; });
+    s.Number(
+        "ingest.max_message_bytes", "ZMQ_MAXMSGSIZE of the ingest socket", 1024, 1 << 26,
+        [](C & c) -> auto& { return c.ingest_max_message_bytes; });
+    s.Number(
+        "ingest.max_chunk_samples", "most samples in one audio message", 1, 1 << 22,
+        [](C & c) -> auto& { return c.ingest_max_chunk_samples; });
+    s.Number(
+        "ingest.block_ms",
+        "a network stream whose queue is full holds the ingest socket this long (back-pressure to the "
+        "sender) before its audio is dropped and counted as an overrun",
+        0, 60000, [](C & c) -> auto& { return c.ingest_block_ms; });
+    s.String(
+        "control.endpoint", "ZeroMQ REP endpoint for model, status and say requests", {},
+        [](C & c) -> auto& { return c.control; });
+    s.Number(
+        "control.max_message_bytes", "ZMQ_MAXMSGSIZE of the control socket", 256, 1 << 24,
+        [](C & c) -> auto& { return c.control_max_message_bytes; });
+    s.Number(
+        "control.linger_ms", "ZMQ_LINGER of every socket: how long shutdown waits for unsent messages", 0,
+        10000, [](C & c) -> auto& { return c.linger_ms; });
+    s.Bool(
+        "security.allow_insecure_remote", "allow a non-loopback bind without CURVE encryption",
+        [](C & c) -> auto& { return c.allow_insecure_remote; });
+    s.String(
+        "security.curve_secret_key",
+        "the server's CURVE secret key (Z85, 40 characters; 'speechmeshd --curve-keypair' makes one); "
+        "set, every socket requires CURVE",
+        {}, [](C & c) -> auto& { return c.curve_secret_key; });
+    s.String(
+        "mic.device", "input device: a name or part of one; empty = the default input", {},
+        [](C & c) -> auto& { return c.mic_device; });
+    s.Number(
+        "mic.sample_rate", "capture sample rate in Hz (resampled to the model's rate)", 8000, 192000,
+        [](C & c) -> auto& { return c.mic_sample_rate; });
+    s.Number(
+        "mic.block_frames", "samples per PortAudio callback", 16, 16384,
+        [](C & c) -> auto& { return c.mic_block_frames; });
+    s.Number(
+        "mic.retry_initial_ms", "first wait before reopening a vanished device (doubles each time)", 10,
+        60000, [](C & c) -> auto& { return c.mic_retry_initial_ms; });
+    s.Number(
+        "mic.retry_max_ms", "longest wait between reopening attempts", 10, 600000,
+        [](C & c) -> auto& { return c.mic_retry_max_ms; });
+    s.Number(
+        "mic.stall_ms", "no callback for this long means the device is gone", 50, 60000,
+        [](C & c) -> auto& { return c.mic_stall_ms; });
+    s.String(
+        "file.audio", "audio file to replay (WAV, FLAC, OGG)", {},
+        [](C & c) -> auto& { return c.file_audio; });
+    s.String(
+        "file.labels", "its phoneme labels (HTK, TextGrid, JSON, plain); empty for a c model", {},
+        [](C & c) -> auto& { return c.file_labels; });
+    s.Number(
+        "file.speed", "replay speed: 1 = real time, 2 = twice as fast, 0 = as fast as possible", 0, 1000,
+        [](C & c) -> auto& { return c.file_speed; });
+    s.Number(
+        "file.label_lead_ms", "each phoneme event is sent this long before the audio reaches it", 0, 60000,
+        [](C & c) -> auto& { return c.file_label_lead_ms; });
+    s.Bool(
+        "file.loop", "replay the file again and again", [](C & c) -> auto& { return c.file_loop; });
+    s.String(
+        "tts.voice", "espeak-ng voice of the say requests", {}, [](C & c) -> auto& { return c.tts_voice; });
+    s.String(
+        "tts.output_device", "where the voice is played: none, default, or an output device name", {},
+        [](C & c) -> auto& { return c.tts_output_device; });
+    s.Number(
+        "tts.idle_fps", "neutral frames per second published between utterances (0: the stream holds)", 0, 50,
+        [](C & c) -> auto& { return c.tts_idle_fps; });
+    return s;
+  }();
+  return kSchema;
+}
+
+bool IsLoopbackEndpoint(std::string_view e) {
+  if (e.rfind("ipc://", 0) == 0 || e.rfind("inproc://", 0) == 0) return true;
+  if (e.rfind("tcp://", 0) != 0) return false;
+  std::string_view host = e.substr(6);
+  if (!host.empty() && host.front() == '[') {
+    const std::size_t close = host.find(']');
+    if (close == std::string_view::npos) return false;
+    host = host.substr(1, close - 1);
+    return host == "::1";
+  }
+  host = host.substr(0, host.rfind(':'));
+  if (host == "localhost") return true;
+  // 127.0.0.0/8
+  if (host.rfind("127.", 0) != 0) return false;
+  int dots = 0;
+  for (char c : host) {
+    if (c == '.') {
+      ++dots;
+    } else if (c < '0' || c > '9') {
+      return false;
+    }
+  }
+  return dots == 3;
+}
+
+void CheckSecurity(const DaemonConfig& c) {
+  if (!c.curve_secret_key.empty() && c.curve_secret_key.size() != 40) {
+    throw Error("config 'security.curve_secret_key': a Z85 CURVE key has 40 characters, this one " +
+                std::to_string(c.curve_secret_key.size()));
+  }
+  const std::pair<const char*, const std::string*> endpoints[] = {
+      {"publish.endpoint", &c.publish}, {"ingest.endpoint", &c.ingest}, {"control.endpoint", &c.control}};
+  for (const auto& [key, e] : endpoints) {
+    if (IsLoopbackEndpoint(*e) || !c.curve_secret_key.empty() || c.allow_insecure_remote) continue;
+    throw Error("config '" + std::string(key) + "' = '" + *e +
+                "' is not a loopback address: set security.curve_secret_key (CURVE encryption) or "
+                "security.allow_insecure_remote = true");
+  }
+}
+
+}  // namespace speechmesh::daemon

@@ -1,0 +1,69 @@
+// speechmeshd's configuration: every key declared once (core/config_schema.h) with its default, range and
+// meaning; config/speechmeshd.toml is generated from this table (`speechmeshd --print-config`).
+#pragma once
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/config_schema.h"
+
+namespace speechmesh::daemon {
+
+struct DaemonConfig {
+  // [daemon]
+  std::string model;      // path of the model file
+  std::string inventory;  // phoneme inventory TOML; "" = the installed config/phonemes.toml
+  std::string log_level = "info";
+  double status_interval_ms = 1000.0;
+  int max_streams = 256;
+  // [source]
+  std::string source = "network";  // mic | file | network | tts
+  std::string stream = "default";  // the stream id of the mic, file and tts sources
+  // [stream]
+  bool post = true;
+  int bilabial_delay_frames = 4;
+  double max_label_wait_ms = 200.0;
+  double ring_seconds = 4.0;
+  int label_capacity = 1024;
+  // [publish] [ingest] [control]
+  std::string publish = "tcp://127.0.0.1:5570";
+  int publish_hwm = 1000;
+  std::string ingest = "tcp://127.0.0.1:5571";
+  int ingest_max_message_bytes = 1 << 18;
+  int ingest_max_chunk_samples = 48000;
+  double ingest_block_ms = 2000.0;
+  std::string control = "tcp://127.0.0.1:5572";
+  int control_max_message_bytes = 1 << 16;
+  int linger_ms = 100;
+  // [security]
+  bool allow_insecure_remote = false;
+  std::string curve_secret_key;  // Z85, 40 characters: the server's secret key; turns CURVE on
+  // [mic]
+  std::string mic_device;  // a device name (substring match), "" = the default input
+  int mic_sample_rate = 16000;
+  int mic_block_frames = 320;
+  double mic_retry_initial_ms = 250.0;
+  double mic_retry_max_ms = 5000.0;
+  double mic_stall_ms = 500.0;
+  // [file]
+  std::string file_audio;
+  std::string file_labels;
+  double file_speed = 1.0;  // 1 = real time, 2 = twice as fast, 0 = as fast as possible
+  double file_label_lead_ms = 500.0;
+  bool file_loop = false;
+  // [tts]
+  std::string tts_voice = "en-us";
+  std::string tts_output_device = "none";  // "none", "default" or a device name: where the voice is played
+  double tts_idle_fps = 50.0;              // neutral frames per second between utterances (0: hold)
+};
+
+const ConfigSchema<DaemonConfig>& DaemonConfigSchema();
+
+// Whether an endpoint is local (tcp on a loopback address, ipc or inproc).
+bool IsLoopbackEndpoint(std::string_view endpoint);
+// Refuses a non-loopback bind without CURVE keys unless allow_insecure_remote; checks the endpoints'
+// syntax and the key's form. Throws speechmesh::Error naming the key.
+void CheckSecurity(const DaemonConfig& c);
+
+}  // namespace speechmesh::daemon

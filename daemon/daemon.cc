@@ -1,0 +1,193 @@
+#include "daemon/daemon.h"
+
+#include <zmq.h>
+
+#include "core/error.h"
+#include "core/text.h"
+
+namespace speechmesh::daemon {
+
+DaemonConfig ConfigRecipe::Build() const {
+  DaemonConfig c;
+  if (!file.empty()) {
+    const std::string text = ReadFileBytes(file, "config");
+    DaemonConfigSchema().ApplyToml(text, file, &c);
+  }
+  for (const std::string& s : settings) DaemonConfigSchema().ApplySetting(s, &c);
+  CheckSecurity(c);
+  return c;
+}
+
+std::pair<std::string, std::string> CurveKeypair() {
+  char pub[41] = {}, sec[41] = {};
+  if (zmq_curve_keypair(pub, sec) != 0) throw Error("CURVE is not available in this libzmq");
+  return {pub, sec};
+}
+
+std::string CurvePublicKey(const std::string& secret) {
+  char pub[41] = {};
+  if (secret.size() != 40 || zmq_curve_public(pub, secret.c_str()) != 0) {
+    throw Error("not a Z85 CURVE secret key (40 characters)");
+  }
+  return pub;
+}
+
+void Daemon::ConfigureSocket(zmq::socket_t& s, int max_message_bytes) {
+  s.set(zmq::sockopt::linger, config_.linger_ms);
+  if (max_message_bytes > 0) s.set(zmq::sockopt::maxmsgsize, static_cast<std::int64_t>(max_message_bytes));
+  if (!config_.curve_secret_key.empty()) {
+    s.set(zmq::sockopt::curve_server, 1);
+    s.set(zmq::sockopt::curve_secretkey, config_.curve_secret_key);
+  }
+}
+
+Daemon::Daemon(ConfigRecipe recipe)
+    : recipe_(std::move(recipe)),
+      config_(recipe_.Build()),
+      ctx_(1),
+      pub_(ctx_, zmq::socket_type::pub),
+      pull_(ctx_, zmq::socket_type::pull),
+      rep_(ctx_, zmq::socket_type::rep) {
+  SetUpLogging(config_.log_level);
+  auto model = LoadServingModel(config_);
+  spdlog::info("model '{}' ({}, D = {}, sha256 {}), look-ahead {:.0f} ms", config_.model,
+               model->model.feature_set, model->model.pca.dim(), model->sha256.substr(0, 16),
+               model->lookahead_ms);
+  ConfigureSocket(pub_, 0);
+  pub_.set(zmq::sockopt::sndhwm, config_.publish_hwm);
+  ConfigureSocket(pull_, config_.ingest_max_message_bytes);
+  ConfigureSocket(rep_, config_.control_max_message_bytes);
+  const std::pair<zmq::socket_t*, const std::string*> binds[] = {
+      {&pub_, &config_.publish}, {&pull_, &config_.ingest}, {&rep_, &config_.control}};
+  for (const auto& [sock, ep] : binds) {
+    try {
+      sock->bind(*ep);
+    } catch (const zmq::error_t& e) {
+      throw Error("cannot bind '" + *ep + "': " + e.what());
+    }
+  }
+  engine_ = std::make_unique<Engine>(config_, model, &pub_);
+  std::string reserved;
+  if (config_.source != "network") {
+    if (!protocol::ValidStreamId(config_.stream)) {
+      throw Error("config 'source.stream' = '" + config_.stream + "': 1-64 characters of A-Z a-z 0-9 _ . -");
+    }
+    reserved = config_.stream;
+    Stream* s = engine_->AddStream(config_.stream, config_.source);
+    if (config_.source == "file") {
+      source_ = std::make_unique<FileSource>(config_, engine_.get(), s);
+    } else if (config_.source == "tts") {
+      auto t = std::make_unique<TtsSource>(config_, engine_.get(), s);
+      tts_ = t.get();
+      source_ = std::move(t);
+    } else {
+      if (model->model.needs_labels()) {
+        spdlog::warn(
+            "source 'mic' with an '{}' model: no phoneme events arrive from a microphone, so every frame "
+            "is computed without labels (degraded); a 'c' model needs none",
+            model->model.feature_set);
+      }
+      source_ = std::make_unique<MicSource>(config_, engine_.get(), s);
+    }
+  }
+  ingest_ = std::make_unique<Ingest>(config_, engine_.get(), &pull_, reserved, &log_);
+  spdlog::info("publishing on {}, ingest on {}, control on {}, source {}{}", config_.publish, config_.ingest,
+               config_.control, config_.source, config_.curve_secret_key.empty() ? "" : ", CURVE on");
+}
+
+Daemon::~Daemon() { Stop(); }
+
+void Daemon::Start() {
+  if (started_) return;
+  started_ = true;
+  engine_thread_ = std::thread([this] { engine_->Run(); });
+  ingest_thread_ = std::thread([this] { ingest_->Run(stop_io_); });
+  control_thread_ = std::thread([this] { ControlLoop(); });
+  if (source_) source_->Start();
+}
+
+void Daemon::Stop() {
+  if (!started_ || stopped_) return;
+  stopped_ = true;
+  if (source_) source_->Stop();
+  stop_io_.store(true);
+  if (ingest_thread_.joinable()) ingest_thread_.join();
+  if (control_thread_.joinable()) control_thread_.join();
+  engine_->RequestStop();
+  if (engine_thread_.joinable()) engine_thread_.join();
+  pub_.close();
+  pull_.close();
+  rep_.close();
+  spdlog::info("stopped");
+  spdlog::default_logger()->flush();
+}
+
+std::string Daemon::Reload() {
+  try {
+    DaemonConfig next = recipe_.Build();
+    if (next.publish != config_.publish || next.ingest != config_.ingest || next.control != config_.control ||
+        next.source != config_.source || next.stream != config_.stream) {
+      spdlog::warn("reload: endpoint and source changes take effect at the next start");
+    }
+    auto model = LoadServingModel(next);
+    const auto current = engine_->model();
+    if (model->model.inventory != current->model.inventory) {
+      throw Error("the new model's phoneme inventory differs from the running one: restart the daemon");
+    }
+    if (model->model.pca.dim() != current->model.pca.dim()) {
+      spdlog::warn("reload: the new model has D = {} (was {}): clients must fetch it again",
+                   model->model.pca.dim(), current->model.pca.dim());
+    }
+    engine_->SetModel(model);
+    engine_->reloads.fetch_add(1);
+    spdlog::info("reload: model '{}' (sha256 {}) takes over", next.model, model->sha256.substr(0, 16));
+    return "";
+  } catch (const std::exception& e) {
+    engine_->reload_failures.fetch_add(1);
+    spdlog::error("reload rejected, the running model keeps serving: {}", e.what());
+    return e.what();
+  }
+}
+
+std::string Daemon::HandleControl(std::span<const std::uint8_t> bytes) {
+  protocol::ControlRequest req;
+  try {
+    req = protocol::DecodeControl(bytes);
+  } catch (const protocol::DecodeError& e) {
+    engine_->protocol_errors.fetch_add(1);
+    log_.Warn(std::string("control: ") + std::string(protocol::ErrorKindName(e.kind())) + ": " + e.what());
+    return protocol::EncodeError(e.what());
+  }
+  if (std::holds_alternative<protocol::ModelRequest>(req)) return engine_->model()->model_reply;
+  if (std::holds_alternative<protocol::StatusRequest>(req))
+    return protocol::EncodeDaemonStatus(engine_->Status());
+  const auto& say = std::get<protocol::SayRequest>(req);
+  if (tts_ == nullptr) {
+    return protocol::EncodeError("say: this daemon's source is '" + config_.source +
+                                 "'; say needs source.type = tts");
+  }
+  const std::string err = tts_->Say(say.text, say.voice);
+  return err.empty() ? protocol::EncodeOk("say") : protocol::EncodeError(err);
+}
+
+void Daemon::ControlLoop() {
+  zmq::message_t m;
+  while (!stop_io_.load()) {
+    zmq::pollitem_t items[] = {{static_cast<void*>(rep_), 0, ZMQ_POLLIN, 0}};
+    zmq::poll(items, 1, std::chrono::milliseconds(50));
+    if (!(items[0].revents & ZMQ_POLLIN)) continue;
+    if (!rep_.recv(m, zmq::recv_flags::dontwait)) continue;
+    std::string reply;
+    if (m.more()) {
+      while (m.more() && rep_.recv(m, zmq::recv_flags::dontwait)) {
+      }
+      engine_->protocol_errors.fetch_add(1);
+      reply = protocol::EncodeError("control: one part per request");
+    } else {
+      reply = HandleControl({static_cast<const std::uint8_t*>(m.data()), m.size()});
+    }
+    (void)rep_.send(zmq::buffer(reply), zmq::send_flags::dontwait);
+  }
+}
+
+}  // namespace speechmesh::daemon

@@ -1,0 +1,187 @@
+#include "daemon/ingest.h"
+
+#include <chrono>
+#include <cmath>
+#include <thread>
+
+namespace speechmesh::daemon {
+
+std::optional<PhoneId> MapPhoneme(const PhonemeInventory& inventory, std::string_view symbol) {
+  if (auto id = inventory.Find(symbol)) return id;
+  for (const SymbolSet& set : inventory.symbol_sets()) {
+    if (auto id = inventory.Map(symbol, &set)) return id;
+  }
+  return std::nullopt;
+}
+
+Ingest::Ingest(const DaemonConfig& config, Engine* engine, zmq::socket_t* pull, std::string reserved,
+               RateLimitedLog* log)
+    : config_(config), engine_(engine), pull_(pull), reserved_(std::move(reserved)), log_(log) {}
+
+void Ingest::Error(Stream* s, const std::string& what) {
+  if (s != nullptr) {
+    s->counters().protocol_errors.fetch_add(1, std::memory_order_relaxed);
+  } else {
+    engine_->protocol_errors.fetch_add(1, std::memory_order_relaxed);
+  }
+  log_->Warn("ingest: " + what);
+}
+
+Ingest::Peer* Ingest::PeerFor(const std::string& id) {
+  auto it = peers_.find(id);
+  if (it != peers_.end()) return &it->second;
+  if (id == reserved_) return nullptr;
+  Stream* s = engine_->AddStream(id, "network");
+  if (s == nullptr) return nullptr;
+  Peer& p = peers_[id];
+  p.stream = s;
+  spdlog::info("stream '{}': new network stream", id);
+  return &p;
+}
+
+bool Ingest::WaitForRoom(Stream* s, std::size_t samples, std::size_t commands) {
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::duration<double, std::milli>(config_.ingest_block_ms);
+  while (s->free_samples() < samples || s->free_commands() < commands) {
+    if (stop_->load() || std::chrono::steady_clock::now() >= deadline) return false;
+    engine_->Wake();
+    std::this_thread::sleep_for(std::chrono::microseconds(500));
+  }
+  return true;
+}
+
+void Ingest::Restart(Peer& p) {
+  // A stream that ended and speaks again is a new incarnation: seq and media time from 0.
+  Command c;
+  c.kind = CommandKind::kRestart;
+  c.arrival_ns = MonotonicNs();
+  WaitForRoom(p.stream, 0, 1);
+  p.stream->PushCommand(c);
+  p.ended = false;
+  p.last_seq = -1;
+  p.samples = 0;
+  if (p.resampler) p.resampler->Reset();
+}
+
+void Ingest::Handle(std::span<const std::uint8_t> bytes) {
+  const std::int64_t arrival = MonotonicNs();
+  protocol::IngestMsg msg;
+  try {
+    msg = protocol::DecodeIngest(bytes, static_cast<std::size_t>(config_.ingest_max_chunk_samples));
+  } catch (const protocol::DecodeError& e) {
+    // The stream a bad message meant cannot be trusted from it: counted globally.
+    Error(nullptr, std::string(protocol::ErrorKindName(e.kind())) + ": " + e.what());
+    return;
+  }
+  const std::string& id = std::visit([](const auto& m) -> const std::string& { return m.stream; }, msg);
+  Peer* p = PeerFor(id);
+  if (p == nullptr) {
+    Error(nullptr, id == reserved_ ? "stream '" + id + "' belongs to the local " + config_.source + " source"
+                                   : "stream '" + id + "' refused: " + std::to_string(config_.max_streams) +
+                                         " streams in use (daemon.max_streams)");
+    return;
+  }
+  Stream* s = p->stream;
+  if (auto* a = std::get_if<protocol::AudioMsg>(&msg)) {
+    if (p->ended) Restart(*p);
+    if (a->seq <= p->last_seq) {
+      Error(s, "stream '" + id + "': audio seq " + std::to_string(a->seq) + " after " +
+                   std::to_string(p->last_seq) + " (out of order or duplicated): dropped");
+      return;
+    }
+    if (p->last_seq >= 0 && a->seq != p->last_seq + 1) {
+      Error(s, "stream '" + id + "': audio seq jumps from " + std::to_string(p->last_seq) + " to " +
+                   std::to_string(a->seq) + " (chunks lost on the way)");
+    }
+    p->last_seq = a->seq;
+    p->in.resize(a->pcm.size());
+    for (std::size_t i = 0; i < a->pcm.size(); ++i) p->in[i] = static_cast<float>(a->pcm[i]) / 32768.0f;
+    std::span<const float> samples = p->in;
+    if (a->sample_rate != 16000) {
+      if (!p->resampler || p->rate != a->sample_rate) {
+        p->resampler = std::make_unique<Resampler>(a->sample_rate, 16000);
+        p->rate = a->sample_rate;
+      }
+      p->out.resize(
+          static_cast<std::size_t>(std::ceil(static_cast<double>(p->in.size()) * 16000.0 / a->sample_rate)) +
+          64);
+      std::size_t produced = 0, consumed = 0;
+      while (consumed < p->in.size()) {
+        const auto r = p->resampler->Process(std::span<const float>(p->in).subspan(consumed),
+                                             std::span<float>(p->out).subspan(produced), false);
+        consumed += r.consumed;
+        produced += r.produced;
+        if (r.consumed == 0 && r.produced == 0) break;
+        if (produced == p->out.size()) p->out.resize(p->out.size() * 2);
+      }
+      samples = std::span<const float>(p->out).first(produced);
+    }
+    if (!WaitForRoom(s, samples.size(), 1)) {
+      s->counters().overruns.fetch_add(static_cast<std::int64_t>(samples.size()), std::memory_order_relaxed);
+      log_->Warn("stream '" + id + "': queue full for " + std::to_string(config_.ingest_block_ms) +
+                 " ms: audio dropped (overrun)");
+      return;
+    }
+    s->PushAudio(samples, arrival);
+    p->samples += static_cast<std::int64_t>(samples.size());
+  } else if (auto* ph = std::get_if<protocol::PhonemesMsg>(&msg)) {
+    if (p->ended) Restart(*p);
+    const auto model = engine_->model();
+    for (const auto& ev : ph->events) {
+      const auto phone = MapPhoneme(model->inventory, ev.phoneme);
+      if (!phone) {
+        Error(s, "stream '" + id + "': unknown phoneme '" + ev.phoneme.substr(0, 16) + "': event dropped");
+        continue;
+      }
+      Command c;
+      c.kind = CommandKind::kLabel;
+      c.a = static_cast<std::int64_t>(std::llround(ev.start * 1e6));
+      c.b = static_cast<std::int64_t>(std::llround(ev.end * 1e6));
+      c.phone = *phone;
+      c.arrival_ns = arrival;
+      if (!WaitForRoom(s, 0, 1) || !s->PushCommand(c)) {
+        s->counters().labels_rejected.fetch_add(1, std::memory_order_relaxed);
+      }
+    }
+    if (ph->watermark >= 0.0) {
+      Command c;
+      c.kind = CommandKind::kWatermark;
+      c.a = static_cast<std::int64_t>(std::llround(ph->watermark * 1e6));
+      c.arrival_ns = arrival;
+      if (WaitForRoom(s, 0, 1)) s->PushCommand(c);
+    }
+  } else {
+    Command c;
+    c.kind = CommandKind::kEnd;
+    c.arrival_ns = arrival;
+    if (WaitForRoom(s, 0, 1)) s->PushCommand(c);
+    p->ended = true;
+  }
+  engine_->Wake();
+}
+
+void Ingest::Run(const std::atomic<bool>& stop) {
+  stop_ = &stop;
+  zmq::message_t m;
+  while (!stop.load()) {
+    zmq::pollitem_t items[] = {{static_cast<void*>(*pull_), 0, ZMQ_POLLIN, 0}};
+    zmq::poll(items, 1, std::chrono::milliseconds(50));
+    if (!(items[0].revents & ZMQ_POLLIN)) continue;
+    // Drain what is there, then poll again.
+    while (!stop.load()) {
+      const auto got = pull_->recv(m, zmq::recv_flags::dontwait);
+      if (!got) break;
+      messages_.fetch_add(1, std::memory_order_relaxed);
+      if (m.more()) {
+        // One frame per message: a multi-part message is malformed; drop every part.
+        Error(nullptr, "a multi-part message (the protocol sends one part)");
+        while (m.more() && pull_->recv(m, zmq::recv_flags::dontwait)) {
+        }
+        continue;
+      }
+      Handle({static_cast<const std::uint8_t*>(m.data()), m.size()});
+    }
+  }
+}
+
+}  // namespace speechmesh::daemon

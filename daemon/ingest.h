@@ -1,0 +1,61 @@
+// The network source: audio chunks and phoneme events pushed by any client to the PULL (ingest)
+// endpoint, one stream per stream id. Each message is decoded strictly (protocol/messages.h); a bad one
+// is counted on its stream (or globally when it names none), logged at a limited rate and dropped,
+// and every other stream goes on. Audio at any rate is resampled to 16 kHz here, off the inference
+// thread. A full stream queue holds the socket for up to ingest.block_ms (back-pressure to the sender),
+// then the audio is dropped and counted as an overrun.
+//
+// Threading: Run() is the ingest thread and the only producer of the network streams.
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <string>
+#include <unordered_map>
+#include <zmq.hpp>
+
+#include "core/audio.h"
+#include "daemon/engine.h"
+#include "daemon/log.h"
+
+namespace speechmesh::daemon {
+
+// A phoneme symbol through the inventory: its own names first, then each symbol set (ARPAbet, IPA,
+// SAMPA, espeak ...). Empty when unknown.
+std::optional<PhoneId> MapPhoneme(const PhonemeInventory& inventory, std::string_view symbol);
+
+class Ingest {
+ public:
+  // `reserved` is the stream id of the local source (mic, file, tts), which the network may not feed.
+  Ingest(const DaemonConfig& config, Engine* engine, zmq::socket_t* pull, std::string reserved,
+         RateLimitedLog* log);
+  void Run(const std::atomic<bool>& stop);
+  std::int64_t messages() const { return messages_.load(); }
+
+ private:
+  struct Peer {
+    Stream* stream = nullptr;
+    std::unique_ptr<Resampler> resampler;
+    int rate = 0;
+    std::int64_t last_seq = -1;
+    std::int64_t samples = 0;  // 16 kHz samples of this incarnation
+    bool ended = false;
+    std::vector<float> in, out;
+  };
+  void Handle(std::span<const std::uint8_t> bytes);
+  Peer* PeerFor(const std::string& id);
+  void Error(Stream* s, const std::string& what);
+  bool WaitForRoom(Stream* s, std::size_t samples, std::size_t commands);
+  void Restart(Peer& p);
+
+  DaemonConfig config_;
+  Engine* engine_;
+  zmq::socket_t* pull_;
+  std::string reserved_;
+  RateLimitedLog* log_;
+  std::unordered_map<std::string, Peer> peers_;
+  std::atomic<std::int64_t> messages_{0};
+  const std::atomic<bool>* stop_ = nullptr;
+};
+
+}  // namespace speechmesh::daemon

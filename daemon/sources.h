@@ -1,0 +1,95 @@
+// The local sources, each one stream and one producer thread:
+//  - FileSource: replays an audio file and its labels at real-time pace, faster, or as fast as the
+//    queue takes them; each phoneme event goes `label_lead_ms` ahead of the audio that reaches it.
+//  - TtsSource: speaks the texts of "say" requests with libespeak-ng, optionally plays them on a
+//    PortAudio output, and streams their audio and phoneme events like a file at real-time pace;
+//    between utterances it publishes neutral frames.
+//  - MicSource: PortAudio capture. The audio callback only copies into a preallocated ring and counts
+//    overflows; the source thread resamples and feeds the stream. A device that vanishes (no callback
+//    for mic.stall_ms, or the stream stops) is reported, the face goes neutral, and PortAudio is
+//    re-initialised with exponential backoff until the device is back.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "daemon/engine.h"
+
+namespace speechmesh::daemon {
+
+class Source {
+ public:
+  virtual ~Source() = default;
+  virtual void Start() = 0;
+  // Stops producing (the stream's input ends) and joins the thread.
+  virtual void Stop() = 0;
+};
+
+class FileSource final : public Source {
+ public:
+  FileSource(const DaemonConfig& config, Engine* engine, Stream* stream);
+  ~FileSource() override { Stop(); }
+  void Start() override;
+  void Stop() override;
+
+ private:
+  void Run();
+  DaemonConfig config_;
+  Engine* engine_;
+  Stream* stream_;
+  std::vector<float> audio_;
+  LabelSequence labels_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+class TtsSource final : public Source {
+ public:
+  TtsSource(const DaemonConfig& config, Engine* engine, Stream* stream);
+  ~TtsSource() override { Stop(); }
+  void Start() override;
+  void Stop() override;
+  // Queues a text; returns "" or the reason it was refused. Thread-safe.
+  std::string Say(const std::string& text, const std::string& voice);
+
+ private:
+  void Run();
+  void Speak(const std::string& text, const std::string& voice);
+  DaemonConfig config_;
+  Engine* engine_;
+  Stream* stream_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::deque<std::pair<std::string, std::string>> queue_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+class MicSource final : public Source {
+ public:
+  MicSource(const DaemonConfig& config, Engine* engine, Stream* stream);
+  ~MicSource() override;
+  void Start() override;
+  void Stop() override;
+  // For the PortAudio callback.
+  struct Shared;
+
+ private:
+  void Run();
+  DaemonConfig config_;
+  Engine* engine_;
+  Stream* stream_;
+  std::unique_ptr<Shared> shared_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+// Lists PortAudio's devices (for `speechmeshd --list-devices`).
+std::string ListAudioDevices();
+
+}  // namespace speechmesh::daemon

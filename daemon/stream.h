@@ -1,0 +1,125 @@
+// One stream of the daemon: its input queues (filled by exactly one source thread), its counters (read
+// by anyone), and the state the inference thread keeps for it.
+//
+// Threading: the Push*() side belongs to one producer thread (the stream's source), the engine side
+// (everything under "engine-owned") to the inference thread; the counters are atomics anyone may read.
+// Nothing here allocates after construction, except Engine::Service() when a reloaded model takes over.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/stream_synth.h"
+#include "daemon/spsc_ring.h"
+#include "protocol/messages.h"
+
+namespace speechmesh::daemon {
+
+// CLOCK_MONOTONIC in nanoseconds.
+std::int64_t MonotonicNs();
+
+enum class CommandKind : std::uint8_t {
+  kAudio,      // `count` samples are in the sample ring
+  kLabel,      // a phoneme event [a, b) in microseconds of the segment
+  kWatermark,  // no event will start before a
+  kEnd,        // the input of this segment is over: flush its frames
+  kSegment,    // a new segment: fresh analysis, times from 0 again, seq continues
+  kRestart,    // a new incarnation of the stream: fresh analysis, seq from 0
+  kNeutral,    // `count` neutral frames (idle between utterances, a lost device)
+};
+
+struct Command {
+  CommandKind kind = CommandKind::kAudio;
+  std::int32_t count = 0;
+  std::int32_t phone = 0;
+  std::int64_t a = 0;
+  std::int64_t b = 0;
+  std::int64_t arrival_ns = 0;
+};
+
+struct StreamCounters {
+  std::atomic<std::int64_t> frames{0};
+  std::atomic<std::int64_t> overruns{0};  // samples refused by the full ring
+  std::atomic<std::int64_t> degraded{0};
+  std::atomic<std::int64_t> dropped{0};  // frames the publisher refused
+  std::atomic<std::int64_t> protocol_errors{0};
+  std::atomic<std::int64_t> labels_rejected{0};
+  std::atomic<std::int64_t> device_errors{0};
+  std::atomic<std::int64_t> queue_full{0};  // commands refused by the full command ring
+  std::atomic<std::int64_t> t_media_us{0};
+  std::atomic<std::int64_t> latency_p50_ns{0}, latency_p99_ns{0}, latency_max_ns{0};
+  std::atomic<bool> active{true};
+};
+
+// Latency histogram: 10 us bins up to 100 ms, plus the maximum. Engine-owned; no allocation per sample.
+class LatencyHistogram {
+ public:
+  LatencyHistogram() : bins_(kBins, 0) {}
+  void Add(std::int64_t ns);
+  std::int64_t Percentile(double p) const;  // ns, bin upper edge; 0 when empty
+  std::int64_t max() const { return max_; }
+  std::int64_t count() const { return count_; }
+  void Reset();
+
+ private:
+  static constexpr std::int64_t kBinNs = 10000;
+  static constexpr std::size_t kBins = 10000;
+  std::vector<std::uint32_t> bins_;
+  std::int64_t count_ = 0;
+  std::int64_t max_ = 0;
+};
+
+class Stream {
+ public:
+  Stream(std::string id, std::string source, std::size_t ring_samples, std::size_t ring_commands);
+
+  const std::string& id() const { return id_; }
+  const std::string& source() const { return source_; }
+  StreamCounters& counters() { return counters_; }
+  const StreamCounters& counters() const { return counters_; }
+  protocol::StreamStatus Snapshot() const;  // allocates: for the control thread
+
+  // ---- producer side (one thread) ----
+  // All samples or none (an overrun, counted). 16 kHz mono.
+  bool PushAudio(std::span<const float> samples, std::int64_t arrival_ns);
+  bool PushCommand(const Command& c);
+  std::size_t free_samples() const { return samples_.free_space(); }
+  std::size_t free_commands() const { return commands_.free_space(); }
+
+  // ---- engine-owned ----
+  SpscRing<float>& sample_ring() { return samples_; }
+  SpscRing<Command>& command_ring() { return commands_; }
+  struct EngineState {
+    std::unique_ptr<FrameSynthesizer> synth;
+    const void* model = nullptr;      // the model the synthesizer runs
+    std::int64_t seq = 0;             // next seq to publish
+    std::int64_t segment_base = 0;    // seq of the segment's frame 0
+    std::int64_t label_shift_us = 0;  // subtracted from label times (a reload started a new segment)
+    std::int64_t skip_samples = 0;    // samples dropped to realign after a reload
+    std::int64_t pending_audio = 0;   // samples of the current kAudio command not yet consumed
+    std::int64_t samples_in_segment = 0;
+    std::int64_t last_arrival_ns = 0;
+    std::int64_t watermark_us = -1;
+    bool ended = false;
+    LatencyHistogram latency;
+    protocol::StreamStatus status;  // strings set once; numbers refreshed per status message
+    std::string frame_topic, status_topic;
+    // Recent labels (segment times), re-sent to a synthesizer that takes over after a reload.
+    std::vector<PhonemeEvent> recent;
+    std::size_t recent_head = 0, recent_count = 0;
+  };
+  EngineState& engine() { return engine_; }
+
+ private:
+  std::string id_;
+  std::string source_;
+  SpscRing<float> samples_;
+  SpscRing<Command> commands_;
+  StreamCounters counters_;
+  EngineState engine_;
+};
+
+}  // namespace speechmesh::daemon
