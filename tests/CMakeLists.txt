@@ -11,7 +11,8 @@ function(speechmesh_test name)
   target_compile_definitions(${name} PRIVATE
     SPEECHMESH_SHARED_DATA="${SPEECHMESH_SHARED_DATA}"
     SPEECHMESH_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}"
-    SPEECHMESH_BINARY="$<TARGET_FILE:speechmesh>")
+    SPEECHMESH_BINARY="$<TARGET_FILE:speechmesh>"
+    SPEECHMESH_BINARY_DIR="${PROJECT_BINARY_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
@@ -54,3 +55,8 @@ speechmesh_test(stream_synth_test stream_synth_test.cc)
 target_link_libraries(stream_synth_test PRIVATE speechmesh_cli)
 speechmesh_test(protocol_test protocol_test.cc)
 target_link_libraries(protocol_test PRIVATE speechmesh_protocol)
+speechmesh_test(daemon_config_test daemon_config_test.cc)
+target_link_libraries(daemon_config_test PRIVATE speechmesh_daemon)
+speechmesh_test(daemon_test daemon_test.cc)
+target_link_libraries(daemon_test PRIVATE speechmesh_clients speechmesh_cli)
+add_dependencies(daemon_test speechmeshd)

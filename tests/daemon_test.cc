@@ -1,0 +1,400 @@
+// speechmeshd end to end: a private daemon per test on loopback, recorded speech replayed into it, and
+// what a subscriber receives checked against the offline path (`synth --causal`, the same core code).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <zmq.hpp>
+
+#include "core/audio.h"
+#include "core/labels.h"
+#include "core/model_io.h"
+#include "core/stream_synth.h"
+#include "tests/daemon_util.h"
+#include "tests/trained_model.h"
+
+namespace speechmesh {
+namespace {
+
+namespace fs = std::filesystem;
+using test::PrivateDaemon;
+using test::Record;
+
+struct Input {
+  std::string audio, labels;
+  std::int64_t frames = 0;
+  Tracks offline;  // synth --causal
+  std::vector<float> samples;
+};
+
+Input Prepare(const std::string& audio, const std::string& labels) {
+  const auto& m = test::SharedTrainedModel().model;
+  Input in{audio, labels, 0, {}, {}};
+  in.samples = ReadAudioFile(audio).samples;
+  const LabelSequence l = ReadLabelFile(labels, test::DefaultInventory());
+  SynthOptions so;
+  so.causal = true;
+  in.offline = Synthesize(m, in.samples, &l, test::DefaultInventory(), so);
+  in.frames = 1 + static_cast<std::int64_t>(in.samples.size()) / 320;
+  return in;
+}
+
+const Input& HeldOutSentence() {
+  static const Input in = [] {
+    const std::string dir = test::SharedTrainedModel().corpus + "/sentences/s008/";
+    return Prepare(dir + "audio.wav", dir + "labels.lab");
+  }();
+  return in;
+}
+
+clients::ReplayOptions ReplayOf(const PrivateDaemon& d, const Input& in, const std::string& stream) {
+  clients::ReplayOptions r;
+  r.audio = in.audio;
+  r.labels = in.labels;
+  r.to = d.ingest;
+  r.stream = stream;
+  r.speed = 0.0;
+  return r;
+}
+
+// Frames complete, in order, and equal to the offline path.
+void ExpectMatchesOffline(const clients::SubscribeResult& r, const Input& in, const std::string& what) {
+  ASSERT_EQ(static_cast<std::int64_t>(r.frames.size()), in.frames) << what;
+  double worst = 0.0;
+  for (std::size_t i = 0; i < r.frames.size(); ++i) {
+    ASSERT_EQ(r.frames[i].seq, static_cast<std::int64_t>(i)) << what;
+    EXPECT_NEAR(r.frames[i].t_media, 0.02 * static_cast<double>(i), 1e-9);
+    for (int d = 0; d < in.offline.cols(); ++d) {
+      worst = std::max(worst, std::abs(static_cast<double>(r.frames[i].coeffs[static_cast<std::size_t>(d)]) -
+                                       in.offline(static_cast<Eigen::Index>(i), d)));
+    }
+  }
+  EXPECT_LE(worst, 1e-4) << what;
+  EXPECT_EQ(r.gaps, 0);
+}
+
+TEST(Daemon, ReplayedSpeechEqualsSynthCausalAndTheMouthFollowsTheAudio) {
+  const auto& t = test::SharedTrainedModel();
+  PrivateDaemon d(t.model_path);
+  const Input& in = HeldOutSentence();
+  const auto r = Record(d, "s008", in.frames, [&] { clients::Replay(ReplayOf(d, in, "s008")); });
+  ExpectMatchesOffline(r, in, "demo sentence");
+  // Mouth opening (lip distance) follows the loudness of the audio around each frame.
+  std::vector<double> open, loud;
+  for (std::size_t i = 0; i < r.frames.size(); ++i) {
+    open.push_back(LipDistance(t.model.pca, r.frames[i].coeffs, t.model.lips()));
+    double e = 0.0;
+    const std::size_t c = i * 320;
+    for (std::size_t k = c > 320 ? c - 320 : 0; k < std::min(in.samples.size(), c + 320); ++k)
+      e += in.samples[k] * in.samples[k];
+    loud.push_back(std::log(e + 1e-6));
+  }
+  const auto corr = [](const std::vector<double>& a, const std::vector<double>& b) {
+    double ma = 0, mb = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) ma += a[i], mb += b[i];
+    ma /= a.size(), mb /= b.size();
+    double sab = 0, saa = 0, sbb = 0;
+    for (std::size_t i = 0; i < a.size(); ++i)
+      sab += (a[i] - ma) * (b[i] - mb), saa += (a[i] - ma) * (a[i] - ma), sbb += (b[i] - mb) * (b[i] - mb);
+    return sab / std::sqrt(saa * sbb);
+  };
+  const double c = corr(open, loud);
+  std::printf("lip distance vs log energy: r = %.2f\n", c);
+  EXPECT_GT(c, 0.3);
+  const auto [code, seconds] = d.Stop();
+  EXPECT_EQ(code, 0);
+  EXPECT_LT(seconds, 1.0);
+}
+
+TEST(Daemon, ARealRecordingFromSharedData) {
+  SPEECHMESH_REQUIRE_DATA(test::SharedData("cmu-arctic/arctic_a0009.wav"));
+  const Input in = Prepare(test::SharedData("cmu-arctic/arctic_a0009.wav"),
+                           test::SharedData("cmu-arctic/arctic_a0009_phone.lab"));
+  PrivateDaemon d(test::SharedTrainedModel().model_path);
+  const auto r = Record(d, "arctic", in.frames, [&] { clients::Replay(ReplayOf(d, in, "arctic")); });
+  ExpectMatchesOffline(r, in, "arctic_a0009");
+}
+
+TEST(Daemon, ChunkSizesFromOneTo4800SamplesGiveIdenticalFrames) {
+  PrivateDaemon d(test::SharedTrainedModel().model_path);
+  const Input& in = HeldOutSentence();
+  std::vector<std::vector<float>> first;
+  for (int chunk : {1, 37, 320, 4800}) {
+    const std::string id = "chunk" + std::to_string(chunk);
+    auto opt = ReplayOf(d, in, id);
+    opt.chunk_samples = chunk;
+    const auto r = Record(d, id, in.frames, [&] { clients::Replay(opt); });
+    ASSERT_EQ(static_cast<std::int64_t>(r.frames.size()), in.frames) << chunk;
+    for (std::size_t i = 0; i < r.frames.size(); ++i) {
+      if (first.size() < r.frames.size()) {
+        first.push_back(r.frames[i].coeffs);
+      } else {
+        ASSERT_EQ(r.frames[i].coeffs, first[i]) << "chunk " << chunk << " frame " << i;
+      }
+    }
+  }
+}
+
+TEST(Daemon, ServesManyStreamsAtOnceEachWithItsOwnState) {
+  PrivateDaemon d(test::SharedTrainedModel().model_path);
+  const Input& in = HeldOutSentence();
+  clients::SubscribeOptions o;
+  o.endpoint = d.publish;
+  o.count = 4 * in.frames;
+  o.timeout_s = 60;
+  o.quiet = true;
+  std::vector<std::thread> feeders;
+  o.on_subscribed = [&] {
+    for (int s = 0; s < 4; ++s) {
+      feeders.emplace_back([&, s] {
+        auto opt = ReplayOf(d, in, "many" + std::to_string(s));
+        opt.speed = 4.0;
+        clients::Replay(opt);
+      });
+    }
+  };
+  const auto r = clients::Subscribe(o);
+  for (auto& f : feeders) f.join();
+  for (int s = 0; s < 4; ++s) {
+    clients::SubscribeResult one;
+    for (const auto& f : r.frames) {
+      if (f.stream == "many" + std::to_string(s)) one.frames.push_back(f);
+    }
+    ExpectMatchesOffline(one, in, "stream " + std::to_string(s));
+  }
+}
+
+TEST(Daemon, AudioPausingForHalfASecondResumesWithoutDrift) {
+  PrivateDaemon d(test::SharedTrainedModel().model_path);
+  const Input& in = HeldOutSentence();
+  const auto r = Record(d, "pause", in.frames, [&] {
+    // The first half, a 500 ms silence on the wire, then the rest: the same frames as without the pause.
+    zmq::context_t ctx(1);
+    zmq::socket_t push(ctx, zmq::socket_type::push);
+    push.set(zmq::sockopt::linger, 2000);
+    push.connect(d.ingest);
+    const LabelSequence l = ReadLabelFile(in.labels, test::DefaultInventory());
+    protocol::PhonemesMsg pm{"pause", {}, -1};
+    for (const auto& x : l.labels)
+      pm.events.push_back({test::DefaultInventory().Name(x.phone), x.start / 1e6, x.end / 1e6});
+    push.send(zmq::buffer(protocol::EncodePhonemes(pm)), zmq::send_flags::none);
+    std::int64_t seq = 0;
+    for (std::size_t at = 0; at < in.samples.size(); at += 320) {
+      if (at == in.samples.size() / 640 * 320) std::this_thread::sleep_for(std::chrono::milliseconds(500));
+      std::vector<std::int16_t> pcm;
+      for (std::size_t k = at; k < std::min(in.samples.size(), at + 320); ++k)
+        pcm.push_back(static_cast<std::int16_t>(std::lrint(in.samples[k] * 32768.0)));
+      push.send(zmq::buffer(protocol::EncodeAudio("pause", 16000, seq++, pcm)), zmq::send_flags::none);
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    push.send(zmq::buffer(protocol::EncodeEnd("pause")), zmq::send_flags::none);
+  });
+  ExpectMatchesOffline(r, in, "with a pause");
+}
+
+TEST(Daemon, LabelsThatNeverArriveDegradeButNeverFreezeTheFace) {
+  PrivateDaemon d(test::SharedTrainedModel().model_path);
+  const Input& in = HeldOutSentence();
+  auto opt = ReplayOf(d, in, "nolabels");
+  opt.labels.clear();
+  opt.speed = 2.0;
+  const auto r = Record(d, "nolabels", in.frames, [&] { clients::Replay(opt); });
+  ASSERT_EQ(static_cast<std::int64_t>(r.frames.size()), in.frames);
+  std::int64_t degraded = 0;
+  for (const auto& f : r.frames) {
+    degraded += f.degraded;
+    for (float c : f.coeffs) ASSERT_TRUE(std::isfinite(c));
+  }
+  // Every frame is degraded except those released after "end" (nothing more to wait for): at most the
+  // label wait (200 ms) plus the audio look-ahead (180 ms) and the bilabial delay (80 ms) before the end.
+  EXPECT_GE(degraded, in.frames - (200 + 180 + 80) / 20 - 1);
+  EXPECT_LT(degraded, in.frames);
+  EXPECT_EQ(r.gaps, 0);
+  const auto st = d.Status();
+  ASSERT_EQ(st.streams.size(), 1u);
+  EXPECT_EQ(st.streams[0].degraded, degraded);
+}
+
+TEST(Daemon, BadMessagesAreCountedDroppedAndEveryStreamGoesOn) {
+  PrivateDaemon d(test::SharedTrainedModel().model_path);
+  const Input& in = HeldOutSentence();
+  int sent_bad = 0;
+  const auto r = Record(d, "good", in.frames, [&] {
+    std::thread good([&] {
+      auto opt = ReplayOf(d, in, "good");
+      opt.speed = 2.0;
+      clients::Replay(opt);
+    });
+    zmq::context_t ctx(1);
+    zmq::socket_t push(ctx, zmq::socket_type::push);
+    push.set(zmq::sockopt::linger, 2000);
+    push.connect(d.ingest);
+    const std::vector<std::string> bad = {
+        "",
+        "\xc1",
+        "garbage bytes",
+        protocol::EncodeEnd("good") + "x",
+        protocol::EncodeAudio("../etc", 16000, 0, std::vector<std::int16_t>(4)),
+        protocol::EncodeAudio("s", 100, 0, std::vector<std::int16_t>(4)),
+        protocol::EncodeAudio("s", 16000, 0, std::vector<std::int16_t>(48001))};
+    for (int i = 0; i < 500; ++i) {
+      push.send(zmq::buffer(bad[static_cast<std::size_t>(i) % bad.size()]), zmq::send_flags::none);
+      ++sent_bad;
+    }
+    good.join();
+  });
+  ASSERT_EQ(static_cast<std::int64_t>(r.frames.size()), in.frames);
+  EXPECT_EQ(r.gaps, 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const auto st = d.Status();
+  EXPECT_EQ(st.protocol_errors, sent_bad);
+  // Control requests that are garbage get an error reply, and the socket still serves.
+  const auto reply = clients::Request(d.control, "not msgpack");
+  EXPECT_EQ(protocol::DecodeReplyHeader(protocol::Bytes(reply)).type, "error");
+  EXPECT_EQ(d.Status().protocol_errors, sent_bad + 1);
+}
+
+TEST(Daemon, TheModelReplyRebuildsTheFace) {
+  const auto& t = test::SharedTrainedModel();
+  PrivateDaemon d(t.model_path);
+  const auto m = protocol::DecodeModelReply(
+      protocol::Bytes(clients::Request(d.control, protocol::EncodeModelRequest())));
+  EXPECT_EQ(m.dim, 17);
+  EXPECT_EQ(m.vertices * 3, t.model.pca.size());
+  EXPECT_EQ(m.sha256, ModelChecksum(t.model_path));
+  EXPECT_EQ(m.faces.size(), t.model.faces.size());
+  // mean + basis * y equals the model's own reconstruction.
+  std::vector<float> y(17, 0.5f);
+  std::vector<float> v(static_cast<std::size_t>(t.model.pca.size()));
+  t.model.pca.ReconstructFrame(y, v);
+  for (int i = 0; i < t.model.pca.size(); i += 97) {
+    double x = m.mean[static_cast<std::size_t>(i)];
+    for (int k = 0; k < 17; ++k)
+      x += m.basis[static_cast<std::size_t>(i) * 17 + static_cast<std::size_t>(k)] *
+           y[static_cast<std::size_t>(k)];
+    EXPECT_NEAR(x, v[static_cast<std::size_t>(i)], 1e-4);
+  }
+}
+
+TEST(Daemon, SighupReloadsAGoodModelWithoutAGapAndKeepsServingOnABadOne) {
+  const auto& t = test::SharedTrainedModel();
+  test::TempDir dir;
+  const std::string live = dir / "live.smm";
+  fs::copy_file(t.model_path, live);
+  PrivateDaemon d(live);
+  const Input& in = HeldOutSentence();
+  const auto r = Record(d, "reload", in.frames, [&] {
+    auto opt = ReplayOf(d, in, "reload");
+    opt.speed = 1.0;
+    std::thread feed([&] { clients::Replay(opt); });
+    std::this_thread::sleep_for(std::chrono::milliseconds(600));
+    // A truncated model: rejected, the old one serves on.
+    const std::string bytes = test::ReadText(t.model_path);
+    test::WriteText(live, bytes.substr(0, bytes.size() / 2));
+    d.Signal(SIGHUP);
+    std::this_thread::sleep_for(std::chrono::milliseconds(600));
+    // A good one: takes over between frames.
+    test::WriteText(live, bytes);
+    d.Signal(SIGHUP);
+    feed.join();
+  });
+  ASSERT_EQ(static_cast<std::int64_t>(r.frames.size()), in.frames);
+  EXPECT_EQ(r.gaps, 0);
+  EXPECT_EQ(r.duplicates, 0);
+  for (std::size_t i = 0; i < r.frames.size(); ++i) ASSERT_EQ(r.frames[i].seq, static_cast<std::int64_t>(i));
+  const auto st = d.Status();
+  EXPECT_EQ(st.reload_failures, 1);
+  EXPECT_EQ(st.reloads, 1);
+  EXPECT_NE(test::ReadText(d.log).find("reload rejected"), std::string::npos);
+}
+
+TEST(Daemon, StopsWithinASecondWithAStalledSubscriber) {
+  PrivateDaemon d(test::SharedTrainedModel().model_path,
+                  "[tts]\nidle_fps = 50.0\n[source]\ntype = \"tts\"\n");
+  // A subscriber that never reads, with the smallest queue.
+  zmq::context_t ctx(1);
+  zmq::socket_t stalled(ctx, zmq::socket_type::sub);
+  stalled.set(zmq::sockopt::rcvhwm, 1);
+  stalled.set(zmq::sockopt::subscribe, "");
+  stalled.connect(d.publish);
+  // A well-behaved one sees the idle stream at 50 fps, without a gap.
+  const auto r = Record(d, "default", 50, [] {});
+  EXPECT_EQ(r.frames.size(), 50u);
+  EXPECT_EQ(r.gaps, 0);
+  const auto [code, seconds] = d.Stop();
+  EXPECT_EQ(code, 0);
+  EXPECT_LT(seconds, 1.0);
+}
+
+TEST(Daemon, TtsSpeaksAndTheFaceMovesThenRests) {
+  const auto& t = test::SharedTrainedModel();
+  PrivateDaemon d(t.model_path, "[source]\ntype = \"tts\"\n");
+  const auto r = Record(d, "default", 200, [&] {
+    const auto reply = clients::Request(d.control, protocol::EncodeSay("Bob paid me a bit."));
+    EXPECT_EQ(protocol::DecodeReplyHeader(protocol::Bytes(reply)).type, "ok");
+  });
+  ASSERT_EQ(r.frames.size(), 200u);
+  EXPECT_EQ(r.gaps, 0);
+  // Neutral frames while idle, and lips that move (and close for the b/p/m) while speaking.
+  double lo = 1e9, hi = 0;
+  int neutral = 0;
+  for (const auto& f : r.frames) {
+    const double lip = LipDistance(t.model.pca, f.coeffs, t.model.lips());
+    lo = std::min(lo, lip);
+    hi = std::max(hi, lip);
+    bool is_neutral = true;
+    for (int k = 0; k < 17; ++k) is_neutral &= f.coeffs[static_cast<std::size_t>(k)] == t.model.neutral[k];
+    neutral += is_neutral;
+  }
+  EXPECT_GT(neutral, 0);
+  EXPECT_GT(hi - lo, 0.3 * (t.model.rest_lip - t.model.closed_lip));
+  // say to a daemon without tts is refused with a reason.
+  PrivateDaemon n(t.model_path);
+  const auto reply = clients::Request(n.control, protocol::EncodeSay("hello"));
+  EXPECT_NE(protocol::DecodeReplyHeader(protocol::Bytes(reply)).error.find("source.type = tts"),
+            std::string::npos);
+}
+
+TEST(Daemon, FileSourceReplaysAFileAsFastAsAsked) {
+  const Input& in = HeldOutSentence();
+  PrivateDaemon d(test::SharedTrainedModel().model_path,
+                  "[source]\ntype = \"file\"\nstream = \"f\"\n[file]\naudio = \"" + in.audio +
+                      "\"\nlabels = \"" + in.labels + "\"\nspeed = 2.0\n",
+                  /*wait=*/false);
+  // The file starts at once: subscribe fast, and read the frames from the start via the count.
+  clients::SubscribeOptions o;
+  o.endpoint = d.publish;
+  o.stream = "f";
+  o.count = in.frames;
+  o.timeout_s = 30;
+  o.quiet = true;
+  const auto r = clients::Subscribe(o);
+  ASSERT_GT(r.frames.size(), 0u);
+  // The frames seen (the first ones may pass before the subscription) equal the offline ones.
+  const std::int64_t first = r.frames.front().seq;
+  for (std::size_t i = 0; i < r.frames.size(); ++i) {
+    const auto& f = r.frames[i];
+    ASSERT_EQ(f.seq, first + static_cast<std::int64_t>(i));
+    for (int k = 0; k < 17; ++k)
+      EXPECT_NEAR(f.coeffs[static_cast<std::size_t>(k)], in.offline(f.seq, k), 1e-4);
+  }
+}
+
+TEST(Daemon, ANonLoopbackBindIsRefusedAtStart) {
+  test::TempDir dir;
+  const std::string cfg = dir / "d.toml";
+  test::WriteText(cfg, "[daemon]\nmodel = \"" + test::SharedTrainedModel().model_path +
+                           "\"\n[ingest]\nendpoint = \"tcp://0.0.0.0:" + std::to_string(test::FreePort()) +
+                           "\"\n");
+  const std::string cmd = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd --config " + cfg + " > " +
+                          (dir / "out.txt") + " 2>&1";
+  const int st = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_EQ(WEXITSTATUS(st), 1);
+  EXPECT_NE(test::ReadText(dir / "out.txt").find("is not a loopback address"), std::string::npos)
+      << test::ReadText(dir / "out.txt");
+}
+
+}  // namespace
+}  // namespace speechmesh

@@ -1,0 +1,139 @@
+// A private speechmeshd per test: free loopback ports, a temporary config, the real binary started as
+// a child process, and a clean stop (SIGTERM, exit status and how long it took).
+#pragma once
+
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "clients/clients.h"
+#include "tests/test_util.h"
+
+extern char** environ;
+
+namespace speechmesh::test {
+
+// A TCP port on 127.0.0.1 that was free a moment ago.
+inline int FreePort() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  socklen_t len = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  const int port = ntohs(a.sin_port);
+  ::close(fd);
+  return port;
+}
+
+class PrivateDaemon {
+ public:
+  // `extra` is appended to the generated config (TOML); `model` is the model file.
+  PrivateDaemon(const std::string& model, const std::string& extra = "", bool wait = true) {
+    publish = "tcp://127.0.0.1:" + std::to_string(FreePort());
+    ingest = "tcp://127.0.0.1:" + std::to_string(FreePort());
+    control = "tcp://127.0.0.1:" + std::to_string(FreePort());
+    config = dir / "speechmeshd.toml";
+    WriteText(config, "[daemon]\nmodel = \"" + model +
+                          "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" +
+                          "[publish]\nendpoint = \"" + publish + "\"\n[ingest]\nendpoint = \"" + ingest +
+                          "\"\n[control]\nendpoint = \"" + control + "\"\n" + extra);
+    log = dir / "daemon.log";
+    Spawn();
+    if (wait) WaitReady();
+  }
+  ~PrivateDaemon() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+  }
+  void Spawn() {
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    posix_spawn_file_actions_adddup2(&fa, 1, 2);
+    const std::string bin = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
+    std::vector<std::string> args = {bin, "--config", config};
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    ASSERT_EQ(posix_spawn(&pid_, bin.c_str(), &fa, nullptr, argv.data(), environ), 0);
+    posix_spawn_file_actions_destroy(&fa);
+  }
+  // Until the control endpoint answers (or the process died).
+  void WaitReady() {
+    for (int i = 0; i < 100; ++i) {
+      int st = 0;
+      if (::waitpid(pid_, &st, WNOHANG) == pid_) {
+        pid_ = -1;
+        FAIL() << "speechmeshd exited: " << ReadText(log);
+      }
+      try {
+        clients::Request(control, protocol::EncodeStatusRequest(), 0.2);
+        return;
+      } catch (const std::exception&) {
+      }
+    }
+    FAIL() << "speechmeshd did not answer: " << ReadText(log);
+  }
+  protocol::DaemonStatus Status() {
+    return protocol::DecodeDaemonStatus(
+        protocol::Bytes(clients::Request(control, protocol::EncodeStatusRequest())));
+  }
+  void Signal(int sig) { ::kill(pid_, sig); }
+  // SIGTERM; returns the exit status (-1 if killed by a signal) and the time to exit.
+  std::pair<int, double> Stop() {
+    const auto t0 = std::chrono::steady_clock::now();
+    ::kill(pid_, SIGTERM);
+    int st = 0;
+    ::waitpid(pid_, &st, 0);
+    pid_ = -1;
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, s};
+  }
+  // Waits for the process to exit by itself (a start-up error); returns its exit status.
+  int WaitExit() {
+    int st = 0;
+    ::waitpid(pid_, &st, 0);
+    pid_ = -1;
+    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  }
+
+  TempDir dir;
+  std::string publish, ingest, control, config, log;
+
+ private:
+  pid_t pid_ = -1;
+};
+
+// Subscribes to `stream`, then runs `feed` once the subscription is live, until `count` frames arrived.
+inline clients::SubscribeResult Record(const PrivateDaemon& d, const std::string& stream, std::int64_t count,
+                                       const std::function<void()>& feed, double timeout_s = 60.0) {
+  clients::SubscribeOptions o;
+  o.endpoint = d.publish;
+  o.stream = stream;
+  o.count = count;
+  o.timeout_s = timeout_s;
+  o.quiet = true;
+  std::thread feeder;
+  o.on_subscribed = [&] { feeder = std::thread(feed); };
+  clients::SubscribeResult r = clients::Subscribe(o);
+  if (feeder.joinable()) feeder.join();
+  return r;
+}
+
+}  // namespace speechmesh::test
