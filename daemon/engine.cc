@@ -90,7 +90,7 @@ Stream* Engine::AddStream(const std::string& id, const std::string& source) {
   // the model changed in between.
   const std::shared_ptr<const LoadedModel> m = pending_ ? pending_ : current_;
   s->engine().synth = std::make_unique<FrameSynthesizer>(m->model, m->inventory, m->options);
-  s->engine().model = m.get();
+  s->engine().model = m;
   s->engine().ended = true;  // the first input starts the first segment
   slots_[n] = std::move(s);
   count_.store(n + 1, std::memory_order_release);
@@ -170,9 +170,9 @@ void Engine::FinishSegment(Stream& s) {
 void Engine::StartSegment(Stream& s, bool restart) {
   Stream::EngineState& e = s.engine();
   FinishSegment(s);
-  if (e.model != current_.get()) {
+  if (e.model.get() != current_.get()) {
     e.synth = MakeSynth();
-    e.model = current_.get();
+    e.model = current_;
   } else {
     e.synth->Reset();
   }
@@ -218,14 +218,14 @@ void Engine::TakeOverModel(Stream& s) {
   Stream::EngineState& e = s.engine();
   if (e.ended) {
     e.synth = MakeSynth();
-    e.model = current_.get();
+    e.model = current_;
     return;
   }
   const std::int64_t old_base = e.segment_base;
   const std::int64_t consumed = e.samples_in_segment;
-  FinishSegment(s);
+  FinishSegment(s);  // the old synthesizer runs the old model, which e.model keeps alive until here
   e.synth = MakeSynth();
-  e.model = current_.get();
+  e.model = current_;
   e.ended = false;
   const std::int64_t frames_done = e.seq - old_base;  // 1 + floor(consumed / hop)
   e.skip_samples = frames_done * hop_samples_ - consumed;
@@ -239,7 +239,7 @@ void Engine::TakeOverModel(Stream& s) {
 
 bool Engine::Service(Stream& s) {
   Stream::EngineState& e = s.engine();
-  if (e.model != current_.get()) TakeOverModel(s);
+  if (e.model.get() != current_.get()) TakeOverModel(s);
   bool did = false;
   // A bounded amount of work per visit keeps the streams fair.
   for (int step = 0; step < 512; ++step) {

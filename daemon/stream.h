@@ -94,12 +94,12 @@ class Stream {
   SpscRing<Command>& command_ring() { return commands_; }
   struct EngineState {
     std::unique_ptr<FrameSynthesizer> synth;
-    const void* model = nullptr;      // the model the synthesizer runs
-    std::int64_t seq = 0;             // next seq to publish
-    std::int64_t segment_base = 0;    // seq of the segment's frame 0
-    std::int64_t label_shift_us = 0;  // subtracted from label times (a reload started a new segment)
-    std::int64_t skip_samples = 0;    // samples dropped to realign after a reload
-    std::int64_t pending_audio = 0;   // samples of the current kAudio command not yet consumed
+    std::shared_ptr<const void> model;  // the model the synthesizer runs (kept alive by this)
+    std::int64_t seq = 0;               // next seq to publish
+    std::int64_t segment_base = 0;      // seq of the segment's frame 0
+    std::int64_t label_shift_us = 0;    // subtracted from label times (a reload started a new segment)
+    std::int64_t skip_samples = 0;      // samples dropped to realign after a reload
+    std::int64_t pending_audio = 0;     // samples of the current kAudio command not yet consumed
     std::int64_t samples_in_segment = 0;
     std::int64_t last_arrival_ns = 0;
     std::int64_t watermark_us = -1;

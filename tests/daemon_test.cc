@@ -306,7 +306,13 @@ TEST(Daemon, SighupReloadsAGoodModelWithoutAGapAndKeepsServingOnABadOne) {
   const auto st = d.Status();
   EXPECT_EQ(st.reload_failures, 1);
   EXPECT_EQ(st.reloads, 1);
-  EXPECT_NE(test::ReadText(d.log).find("reload rejected"), std::string::npos);
+  // The log is written by an asynchronous logger: give it a moment.
+  bool logged = false;
+  for (int i = 0; i < 50 && !logged; ++i) {
+    logged = test::ReadText(d.log).find("reload rejected") != std::string::npos;
+    if (!logged) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_TRUE(logged) << test::ReadText(d.log);
 }
 
 TEST(Daemon, StopsWithinASecondWithAStalledSubscriber) {
