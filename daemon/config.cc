@@ -62,6 +62,11 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.Number(
         "stream.label_capacity", "phoneme events each stream can hold ahead of the audio", 16, 65536,
         [](C & c) -> auto& { return c.label_capacity; });
+    s.Number(
+        "stream.realtime_priority",
+        "SCHED_FIFO priority (1-99) of the inference thread, so that other processes cannot delay frames; "
+        "0 = normal scheduling. Needs CAP_SYS_NICE (or an rtprio limit); refused, it warns and runs normally",
+        0, 99, [](C & c) -> auto& { return c.realtime_priority; });
     s.String(
         "publish.endpoint", "ZeroMQ PUB endpoint for frame.<stream> and status.<stream>", {},
         [](C & c) -> auto& { return c.publish; });

@@ -1,6 +1,10 @@
 #include "daemon/daemon.h"
 
+#include <pthread.h>
+#include <sched.h>
 #include <zmq.h>
+
+#include <cstring>
 
 #include "core/error.h"
 #include "core/text.h"
@@ -101,6 +105,17 @@ void Daemon::Start() {
   if (started_) return;
   started_ = true;
   engine_thread_ = std::thread([this] { engine_->Run(); });
+  if (config_.realtime_priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = config_.realtime_priority;
+    if (const int e = pthread_setschedparam(engine_thread_.native_handle(), SCHED_FIFO, &sp); e != 0) {
+      spdlog::warn(
+          "stream.realtime_priority = {}: not permitted ({}); the inference thread runs at normal priority",
+          config_.realtime_priority, std::strerror(e));
+    } else {
+      spdlog::info("inference thread at SCHED_FIFO priority {}", config_.realtime_priority);
+    }
+  }
   ingest_thread_ = std::thread([this] { ingest_->Run(stop_io_); });
   control_thread_ = std::thread([this] { ControlLoop(); });
   if (source_) source_->Start();

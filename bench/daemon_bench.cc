@@ -1,0 +1,246 @@
+// speechmeshd's latency and capacity on this machine, measured through the real daemon and sockets.
+//
+// For each stream count N: a private speechmeshd (network source) on loopback; N streams of demo
+// speech fed at real-time pace, each with its own phase within the 20 ms tick (independent talkers),
+// phoneme events 500 ms ahead; a subscriber receives every frame. Reported per N: frames delivered
+// per second, processing latency t_publish - t_capture (p50/p99/max over all frames, as the daemon
+// stamps them, after a 1 s warm-up since all N streams join within the same 20 ms), delivery
+// (receive - t_publish), degraded frames, gaps. The capacity is the largest N
+// with p99 <= 5 ms, no degraded frame and no gap. The baseline in the same run is N = 1.
+//
+// Usage: daemon_bench --model MODEL --audio WAV --labels LAB [--streams 1,50,100,200,300] [--seconds 10]
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <thread>
+#include <zmq.hpp>
+
+#include "clients/clients.h"
+#include "core/audio.h"
+#include "core/labels.h"
+#include "tools/cli/config_paths.h"
+
+extern char** environ;
+
+namespace {
+
+using namespace speechmesh;
+using Clock = std::chrono::steady_clock;
+
+int FreePort() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  socklen_t len = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  const int port = ntohs(a.sin_port);
+  ::close(fd);
+  return port;
+}
+
+std::int64_t NowNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+double Pct(std::vector<double>& v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(p / 100.0 * static_cast<double>(v.size())))];
+}
+
+struct Row {
+  int streams = 0;
+  double fps = 0, p50 = 0, p99 = 0, max = 0, d50 = 0, d99 = 0;
+  std::int64_t frames = 0, expected = 0, degraded = 0, gaps = 0, overruns = 0;
+};
+
+Row RunOnce(const std::string& daemon, const std::string& model, const std::vector<float>& audio,
+            const LabelSequence& labels, const PhonemeInventory& inv, int n, double seconds, int rt) {
+  const std::string pub = "tcp://127.0.0.1:" + std::to_string(FreePort());
+  const std::string ing = "tcp://127.0.0.1:" + std::to_string(FreePort());
+  const std::string ctl = "tcp://127.0.0.1:" + std::to_string(FreePort());
+  const std::string cfg = "/tmp/speechmesh-bench-" + std::to_string(getpid()) + ".toml";
+  std::ofstream(cfg) << "[daemon]\nmodel = \"" << model << "\"\nlog_level = \"warn\"\nmax_streams = " << n + 1
+                     << "\n[publish]\nendpoint = \"" << pub << "\"\nhwm = 100000\n[ingest]\nendpoint = \""
+                     << ing << "\"\n[control]\nendpoint = \"" << ctl
+                     << "\"\n[stream]\nrealtime_priority = " << rt << "\n";
+  pid_t pid = 0;
+  std::vector<std::string> args = {daemon, "--config", cfg};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  if (posix_spawn(&pid, daemon.c_str(), nullptr, nullptr, argv.data(), environ) != 0) {
+    throw std::runtime_error("cannot start " + daemon);
+  }
+  for (int i = 0; i < 100; ++i) {
+    try {
+      clients::Request(ctl, protocol::EncodeStatusRequest(), 0.2);
+      break;
+    } catch (const std::exception&) {
+    }
+  }
+  // The subscriber.
+  zmq::context_t ctx(2);
+  zmq::socket_t sub(ctx, zmq::socket_type::sub);
+  sub.set(zmq::sockopt::rcvhwm, 1000000);
+  sub.set(zmq::sockopt::subscribe, "frame.");
+  sub.set(zmq::sockopt::rcvtimeo, 100);
+  sub.connect(pub);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the subscription reaches the daemon
+  std::atomic<bool> done{false};
+  std::vector<double> latency, delivery;
+  std::int64_t degraded = 0, gaps = 0, frames = 0;
+  std::map<std::string, std::int64_t> next;
+  std::thread receiver([&] {
+    zmq::message_t topic, payload;
+    while (!done.load()) {
+      if (!sub.recv(topic)) continue;  // ZMQ_RCVTIMEO bounds the wait
+      if (!sub.recv(payload)) continue;
+      const std::int64_t now = NowNs();
+      const auto f =
+          protocol::DecodeFrame({static_cast<const std::uint8_t*>(payload.data()), payload.size()});
+      ++frames;
+      auto it = next.find(f.stream);
+      if (it != next.end() && f.seq != it->second) gaps += std::abs(f.seq - it->second);
+      next[f.stream] = f.seq + 1;
+      degraded += f.degraded;
+      // Latency after a 1 s warm-up: every stream joins in the same 20 ms here, which real talkers do not.
+      if (f.t_media < 1.0) continue;
+      latency.push_back(static_cast<double>(f.t_publish_ns - f.t_capture_ns) / 1e3);
+      delivery.push_back(static_cast<double>(now - f.t_publish_ns) / 1e3);
+    }
+  });
+  // The feeder: one PUSH socket, N streams each with its own phase within the 20 ms tick.
+  zmq::socket_t push(ctx, zmq::socket_type::push);
+  push.set(zmq::sockopt::sndhwm, 1000000);
+  push.set(zmq::sockopt::linger, 1000);
+  push.connect(ing);
+  const std::size_t chunks = static_cast<std::size_t>(seconds * 50.0);
+  std::vector<std::int16_t> pcm(320);
+  std::vector<std::size_t> next_label(static_cast<std::size_t>(n), 0);
+  const auto t0 = Clock::now() + std::chrono::milliseconds(50);
+  // Message k of the run goes to stream k % n, chunk k / n, at its own phase; sent in 1 ms batches.
+  const std::size_t total = chunks * static_cast<std::size_t>(n);
+  std::size_t k = 0;
+  while (k < total) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    const auto now = Clock::now();
+    for (; k < total; ++k) {
+      const std::size_t c = k / static_cast<std::size_t>(n);
+      const int s = static_cast<int>(k % static_cast<std::size_t>(n));
+      const auto due = t0 + std::chrono::microseconds(static_cast<std::int64_t>(c) * 20000 + s * 20000 / n);
+      if (due > now) break;
+      std::string id = "b";
+      id += std::to_string(s);
+      // The sentence, looped; media time runs on.
+      const std::size_t at = (c * 320) % (audio.size() / 320 * 320);
+      const auto end_us = static_cast<Micros>((c + 1) * 20000);
+      protocol::PhonemesMsg pm{id, {}, -1};
+      const Micros loop_us = static_cast<Micros>(audio.size() / 320 * 20000);
+      auto& nl = next_label[static_cast<std::size_t>(s)];
+      for (;;) {
+        const std::size_t k = nl % labels.labels.size();
+        const Micros base = static_cast<Micros>(nl / labels.labels.size()) * loop_us;
+        const PhoneLabel& l = labels.labels[k];
+        if (base + l.start > end_us + 500000) break;
+        const Micros e = std::min(l.end, loop_us);
+        if (l.start < loop_us)
+          pm.events.push_back({inv.Name(l.phone), (base + l.start) / 1e6, (base + e) / 1e6});
+        ++nl;
+        if (k + 1 == labels.labels.size() && e < loop_us) {
+          pm.events.push_back({"sil", (base + e) / 1e6, (base + loop_us) / 1e6});
+        }
+      }
+      if (!pm.events.empty()) {
+        pm.watermark = pm.events.back().end;
+        push.send(zmq::buffer(protocol::EncodePhonemes(pm)), zmq::send_flags::none);
+      }
+      for (std::size_t i = 0; i < 320; ++i)
+        pcm[i] = static_cast<std::int16_t>(std::lrint(audio[at + i] * 32767.0f));
+      push.send(zmq::buffer(protocol::EncodeAudio(id, 16000, static_cast<std::int64_t>(c), pcm)),
+                zmq::send_flags::none);
+    }
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));  // the look-ahead's frames
+  const auto status =
+      protocol::DecodeDaemonStatus(protocol::Bytes(clients::Request(ctl, protocol::EncodeStatusRequest())));
+  done.store(true);
+  receiver.join();
+  ::kill(pid, SIGTERM);
+  ::waitpid(pid, nullptr, 0);
+  std::remove(cfg.c_str());
+  Row r;
+  r.streams = n;
+  r.frames = frames;
+  // Frames owed while the input is live: those whose look-ahead the audio already covers.
+  for (const auto& st : status.streams) r.overruns += st.overruns;
+  r.expected = static_cast<std::int64_t>(n) * static_cast<std::int64_t>(chunks);
+  r.fps = static_cast<double>(frames) / seconds;
+  r.p50 = Pct(latency, 50);
+  r.p99 = Pct(latency, 99);
+  r.max = latency.empty() ? 0 : *std::max_element(latency.begin(), latency.end());
+  r.d50 = Pct(delivery, 50);
+  r.d99 = Pct(delivery, 99);
+  r.degraded = degraded;
+  r.gaps = gaps;
+  return r;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"speechmeshd latency and capacity benchmark"};
+  std::string model, audio_path, labels_path, daemon = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
+  std::vector<int> counts = {1, 50, 100, 200, 300};
+  double seconds = 10;
+  int rt = 0;
+  app.add_option("--model", model, "model file")->required();
+  app.add_option("--realtime-priority", rt, "the daemon's stream.realtime_priority (0: normal scheduling)");
+  app.add_option("--audio", audio_path, "speech (16 kHz WAV)")->required();
+  app.add_option("--labels", labels_path, "its labels")->required();
+  app.add_option("--streams", counts, "stream counts")->delimiter(',');
+  app.add_option("--seconds", seconds, "media seconds per run");
+  app.add_option("--daemon", daemon, "speechmeshd binary");
+  CLI11_PARSE(app, argc, argv);
+  const auto inv = cli::LoadInventory("");
+  const std::vector<float> audio = ReadAudioFile(audio_path).samples;
+  const LabelSequence labels = ReadLabelFile(labels_path, inv);
+  std::printf(
+      "speechmeshd at real-time pace, %.0f s of media per run, one 50 fps stream per talker, "
+      "inference thread %s\n",
+      seconds, rt > 0 ? ("SCHED_FIFO " + std::to_string(rt)).c_str() : "at normal priority");
+  std::printf("%8s %10s %10s %10s %10s %10s %10s %9s %6s %9s\n", "streams", "frames/s", "lat p50us",
+              "lat p99us", "lat max us", "deliv p50", "deliv p99", "degraded", "gaps", "overruns");
+  int capacity = 0;
+  double base_p99 = 0;
+  for (int n : counts) {
+    const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt);
+    std::printf("%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld\n", r.streams, r.fps, r.p50,
+                r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
+                static_cast<long long>(r.gaps), static_cast<long long>(r.overruns));
+    std::fflush(stdout);
+    if (n == counts.front()) base_p99 = r.p99;
+    if (r.p99 <= 5000 && r.degraded == 0 && r.gaps == 0 && r.overruns == 0) capacity = std::max(capacity, n);
+  }
+  std::printf(
+      "capacity (p99 <= 5 ms, no degraded frame, no gap): %d streams; p99 at 1 stream %.0f us (baseline)\n",
+      capacity, base_p99);
+  return 0;
+}
