@@ -116,6 +116,10 @@ cli::Runner AddStatusCommand(CLI::App& app) {
     if (!cmd->parsed()) return;
     const protocol::DaemonStatus s =
         protocol::DecodeDaemonStatus(protocol::Bytes(Request(*to, protocol::EncodeStatusRequest())));
+    const protocol::ModelInfo m =
+        protocol::DecodeModelReply(protocol::Bytes(Request(*to, protocol::EncodeModelRequest())));
+    std::printf("model: %s, D = %d, %d vertices, %.0f fps, look-ahead %.0f ms\n", m.feature_set.c_str(),
+                m.dim, m.vertices, m.fps, m.lookahead_ms);
     std::printf("speechmeshd %s, up %.1f s, model %s, protocol errors %lld, reloads %lld (%lld rejected)\n",
                 s.version.c_str(), s.uptime_s, s.model_sha256.substr(0, 16).c_str(),
                 static_cast<long long>(s.protocol_errors), static_cast<long long>(s.reloads),

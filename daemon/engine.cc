@@ -284,7 +284,7 @@ bool Engine::Service(Stream& s) {
         break;
       case CommandKind::kEnd:
         FinishSegment(s);
-        s.counters().active.store(false, std::memory_order_relaxed);
+        if (c.count == 1) s.counters().active.store(false, std::memory_order_relaxed);
         break;
       case CommandKind::kSegment:
         StartSegment(s, false);

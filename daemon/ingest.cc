@@ -153,6 +153,7 @@ void Ingest::Handle(std::span<const std::uint8_t> bytes) {
   } else {
     Command c;
     c.kind = CommandKind::kEnd;
+    c.count = 1;  // the stream is over
     c.arrival_ns = arrival;
     if (WaitForRoom(s, 0, 1)) s->PushCommand(c);
     p->ended = true;

@@ -38,9 +38,11 @@ void Push(Stream* s, Engine* engine, Command c, const std::atomic<bool>& stop) {
 using ChunkHook = std::function<bool(std::span<const float> chunk)>;
 
 // Feeds one utterance: 20 ms chunks of 16 kHz audio, each label `lead_ms` before the audio reaches it,
-// paced at `speed` x real time (0: as fast as the queue takes it), then kEnd.
+// paced at `speed` x real time (0: as fast as the queue takes it), then kEnd (of the stream too when
+// `stream_over`).
 void FeedUtterance(Stream* s, Engine* engine, std::span<const float> audio, const LabelSequence* labels,
-                   double speed, double lead_ms, const std::atomic<bool>& stop, const ChunkHook& hook = {}) {
+                   double speed, double lead_ms, bool stream_over, const std::atomic<bool>& stop,
+                   const ChunkHook& hook = {}) {
   const auto t0 = Clock::now();
   std::size_t next_label = 0;
   const std::size_t n_labels = labels != nullptr ? labels->labels.size() : 0;
@@ -77,6 +79,7 @@ void FeedUtterance(Stream* s, Engine* engine, std::span<const float> audio, cons
   }
   Command e;
   e.kind = CommandKind::kEnd;
+  e.count = stream_over ? 1 : 0;
   Push(s, engine, e, stop);
   engine->Wake();
 }
@@ -124,7 +127,7 @@ void FileSource::Run() {
         static_cast<double>(audio_.size()) / 16000.0,
         config_.file_speed > 0 ? std::to_string(config_.file_speed) + "x" : std::string("full speed"));
     FeedUtterance(stream_, engine_, audio_, labels_.labels.empty() ? nullptr : &labels_, config_.file_speed,
-                  config_.file_label_lead_ms, stop_);
+                  config_.file_label_lead_ms, /*stream_over=*/!config_.file_loop, stop_);
   } while (config_.file_loop && !stop_.load());
 }
 
@@ -236,7 +239,8 @@ void TtsSource::Speak(const std::string& text, const std::string& voice) {
       return !stop_.load();
     };
   }
-  FeedUtterance(stream_, engine_, audio, &labels, out.stream != nullptr ? 0.0 : 1.0, 500.0, stop_, hook);
+  FeedUtterance(stream_, engine_, audio, &labels, out.stream != nullptr ? 0.0 : 1.0, 500.0,
+                /*stream_over=*/false, stop_, hook);
 }
 
 void TtsSource::Run() {

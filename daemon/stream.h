@@ -25,7 +25,7 @@ enum class CommandKind : std::uint8_t {
   kAudio,      // `count` samples are in the sample ring
   kLabel,      // a phoneme event [a, b) in microseconds of the segment
   kWatermark,  // no event will start before a
-  kEnd,        // the input of this segment is over: flush its frames
+  kEnd,        // the input of this segment is over: flush its frames; count = 1: the stream is over too
   kSegment,    // a new segment: fresh analysis, times from 0 again, seq continues
   kRestart,    // a new incarnation of the stream: fresh analysis, seq from 0
   kNeutral,    // `count` neutral frames (idle between utterances, a lost device)

@@ -9,6 +9,7 @@
 
 #include "core/audio.h"
 #include "core/labels.h"
+#include "core/mesh.h"
 #include "core/model_io.h"
 #include "core/stream_synth.h"
 #include "tests/daemon_util.h"
@@ -400,6 +401,27 @@ TEST(Daemon, ANonLoopbackBindIsRefusedAtStart) {
   EXPECT_EQ(WEXITSTATUS(st), 1);
   EXPECT_NE(test::ReadText(dir / "out.txt").find("is not a loopback address"), std::string::npos)
       << test::ReadText(dir / "out.txt");
+}
+
+TEST(Daemon, ThePythonClientRebuildsTheSameVertices) {
+  const auto& t = test::SharedTrainedModel();
+  const Input& in = HeldOutSentence();
+  PrivateDaemon d(t.model_path);
+  // The reference, from the C++ side: frame 10 of the offline synthesis, back-projected.
+  std::vector<float> y(in.offline.cols()), v(static_cast<std::size_t>(t.model.pca.size()));
+  for (int k = 0; k < in.offline.cols(); ++k) y[static_cast<std::size_t>(k)] = in.offline(10, k);
+  t.model.pca.ReconstructFrame(y, v);
+  const std::string npy = d.dir / "frame10.npy";
+  const std::int64_t shape[] = {t.model.pca.size() / 3, 3};
+  WriteNpy(npy, shape, v);
+  const std::string cmd = "SPEECHMESH_PUBLISH=" + d.publish + " SPEECHMESH_CONTROL=" + d.control +
+                          " SPEECHMESH_INGEST=" + d.ingest + " SPEECHMESH_BIN=" + SPEECHMESH_BINARY +
+                          " SPEECHMESH_AUDIO=" + in.audio + " SPEECHMESH_LABELS=" + in.labels +
+                          " SPEECHMESH_EXPECT_FRAMES=" + std::to_string(in.frames) +
+                          " SPEECHMESH_VERTICES_NPY=" + npy + " /usr/bin/python3 " + SPEECHMESH_SOURCE_DIR +
+                          "/clients/python/test_speechmesh_client.py > " + (d.dir / "py.txt") + " 2>&1";
+  const int st = std::system(cmd.c_str());
+  EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << test::ReadText(d.dir / "py.txt");
 }
 
 }  // namespace

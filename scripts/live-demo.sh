@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# The live demo (the last step of quickstart.sh; needs the build and demo-out/model.smm): speechmeshd with
+# the text-to-speech source, three sentences spoken through it, what it streamed recorded by
+# `speechmesh sub` as demo-out/live.glb, and a short report in demo-out/live-report.txt.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+# The live demo, on ports of its own so that it does not meet a speechmeshd already running.
+pub=tcp://127.0.0.1:15570 ing=tcp://127.0.0.1:15571 ctl=tcp://127.0.0.1:15572
+./build/speechmeshd --model demo-out/model.smm --source tts --publish $pub --ingest $ing --control $ctl \
+  --log-level warn 2> demo-out/speechmeshd.log &
+daemon=$!
+trap 'kill $daemon 2>/dev/null || true' EXIT
+for _ in $(seq 50); do ./build/speechmesh status --to $ctl > /dev/null 2>&1 && break; sleep 0.1; done
+./build/speechmesh sub --endpoint $pub --stream default --timeout 14 --out demo-out/live.glb --model demo-out/model.smm \
+  > demo-out/live-sub.txt 2> /dev/null &
+sub=$!
+sleep 1
+for text in "Bob paid me a bit more for the maps." "The birch canoe slid on the smooth planks." \
+            "Please move the lamp by the window."; do
+  ./build/speechmesh say "$text" --to $ctl
+done
+wait $sub
+./build/speechmesh status --to $ctl > demo-out/live-status.txt
+kill -INT $daemon
+wait $daemon
+trap - EXIT
+{
+  echo "speechmeshd live demo (source tts, 3 sentences, recorded by speechmesh sub for 14 s):"
+  grep -E '^frames' demo-out/live-sub.txt
+  grep -E 'look-ahead' demo-out/live-status.txt
+  grep -E '^  default' demo-out/live-status.txt
+} > demo-out/live-report.txt
+cat demo-out/live-report.txt
