@@ -429,12 +429,25 @@ void MicSource::Run() {
         break;
       }
     }
-    Pa_AbortStream(pa);
-    Pa_CloseStream(pa);
-    Pa_Terminate();
     Command end;
     end.kind = CommandKind::kEnd;
     Push(stream_, engine_, end, stop_);
+    // Closing a stream whose server died can block inside PortAudio (its JACK host waits for a callback
+    // that never comes): tear down on a helper thread while this one keeps the face neutral.
+    auto torn = std::make_shared<std::atomic<bool>>(false);
+    std::thread teardown([pa, torn] {
+      Pa_AbortStream(pa);
+      Pa_CloseStream(pa);
+      Pa_Terminate();
+      torn->store(true);
+    });
+    while (!torn->load() && !stop_.load()) neutral_frames(std::chrono::milliseconds(100));
+    if (torn->load()) {
+      teardown.join();
+    } else {
+      teardown.detach();  // stopping: the process exits without waiting for PortAudio
+      break;
+    }
     if (!stop_.load()) neutral_frames(backoff);
   }
 }

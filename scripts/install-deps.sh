@@ -12,7 +12,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libespeak-ng-dev espeak-ng-data libarchive-dev
   libmsgpack-cxx-dev libtinygltf-dev libssl-dev
-  portaudio19-dev libzmq3-dev cppzmq-dev
+  portaudio19-dev libzmq3-dev cppzmq-dev jackd2 jack-tools
   python3 python3-zmq python3-msgpack python3-numpy
   clang-format
 )

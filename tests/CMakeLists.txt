@@ -61,3 +61,8 @@ target_link_libraries(daemon_config_test PRIVATE speechmesh_daemon)
 speechmesh_test(daemon_test daemon_test.cc)
 target_link_libraries(daemon_test PRIVATE speechmesh_clients speechmesh_cli)
 add_dependencies(daemon_test speechmeshd)
+speechmesh_test(audio_device_test audio_device_test.cc)
+target_link_libraries(audio_device_test PRIVATE speechmesh_clients speechmesh_cli)
+add_dependencies(audio_device_test speechmeshd)
+# One JACK server at a time.
+set_tests_properties(${audio_device_test_TESTS} PROPERTIES RUN_SERIAL TRUE)
