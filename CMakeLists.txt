@@ -13,6 +13,7 @@ endif()
 option(SPEECHMESH_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(SPEECHMESH_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(SPEECHMESH_WERROR "Treat warnings as errors" OFF)
+option(SPEECHMESH_FUZZ "Build the fuzz targets as libFuzzer binaries (clang)" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(SPEECHMESH_WERROR)

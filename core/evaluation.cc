@@ -58,7 +58,6 @@ MetricSummary Summarise(const std::vector<double>& v) {
   return s;
 }
 
-constexpr const char* kMetrics[] = {"param_mse", "lve_mm", "closure_mm", "open_corr", "jitter"};
 
 MetricTable Table(const std::vector<SentenceMetrics>& m) {
   std::vector<double> a, b, c, d, e;

@@ -66,3 +66,4 @@ target_link_libraries(audio_device_test PRIVATE speechmesh_clients speechmesh_cl
 add_dependencies(audio_device_test speechmeshd)
 # One JACK server at a time.
 set_tests_properties(${audio_device_test_TESTS} PROPERTIES RUN_SERIAL TRUE)
+add_subdirectory(fuzz)

@@ -204,3 +204,18 @@ TEST(Model, CModelNeedsNoLabelsAndRidgeWorks) {
 
 }  // namespace
 }  // namespace speechmesh
+
+namespace speechmesh {
+namespace {
+
+// The model fuzz target's seed is a real model file of the current format (regenerate it with
+// build/tests/fuzz/fuzz_make_seeds tests/fuzz/corpus when the format changes).
+TEST(Model, TheFuzzSeedIsAModelOfTheCurrentFormat) {
+  const std::string path = std::string(SPEECHMESH_SOURCE_DIR) + "/tests/fuzz/corpus/model/tiny.smm";
+  const FaceModel m = DeserializeModel(test::ReadText(path), path);
+  EXPECT_EQ(m.pca.dim(), 2);
+  EXPECT_EQ(m.regressor->kind(), "ridge");
+}
+
+}  // namespace
+}  // namespace speechmesh
