@@ -58,7 +58,6 @@ MetricSummary Summarise(const std::vector<double>& v) {
   return s;
 }
 
-
 MetricTable Table(const std::vector<SentenceMetrics>& m) {
   std::vector<double> a, b, c, d, e;
   for (const auto& x : m) {
