@@ -223,8 +223,10 @@ ReplayResult Replay(const ReplayOptions& o) {
   if (!o.labels.empty()) labels = ReadLabelFile(o.labels, inv);
   zmq::context_t ctx(1);
   zmq::socket_t push(ctx, zmq::socket_type::push);
-  push.set(zmq::sockopt::linger, 5000);  // what was sent is delivered before the process exits
-  push.set(zmq::sockopt::sndhwm, 100000);
+  // A small queue: sends block (back-pressure from the daemon) rather than pile up, so that what is
+  // queued at the end is delivered within the linger time before the process exits.
+  push.set(zmq::sockopt::linger, 30000);
+  push.set(zmq::sockopt::sndhwm, 1000);
   Secure(push, o.security);
   push.connect(o.to);
   ReplayResult r;

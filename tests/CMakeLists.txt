@@ -67,3 +67,6 @@ add_dependencies(audio_device_test speechmeshd)
 # One JACK server at a time.
 set_tests_properties(${audio_device_test_TESTS} PROPERTIES RUN_SERIAL TRUE)
 add_subdirectory(fuzz)
+speechmesh_test(soak_test soak_test.cc)
+target_link_libraries(soak_test PRIVATE speechmesh_clients speechmesh_cli)
+add_dependencies(soak_test speechmeshd)

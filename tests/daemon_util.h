@@ -47,10 +47,9 @@ class PrivateDaemon {
     ingest = "tcp://127.0.0.1:" + std::to_string(FreePort());
     control = "tcp://127.0.0.1:" + std::to_string(FreePort());
     config = dir / "speechmeshd.toml";
+    // The endpoints go on the command line, so that `extra` may hold any section.
     WriteText(config, "[daemon]\nmodel = \"" + model +
-                          "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" +
-                          "[publish]\nendpoint = \"" + publish + "\"\n[ingest]\nendpoint = \"" + ingest +
-                          "\"\n[control]\nendpoint = \"" + control + "\"\n" + extra);
+                          "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" + extra);
     log = dir / "daemon.log";
     Spawn();
     if (wait) WaitReady();
@@ -67,7 +66,8 @@ class PrivateDaemon {
     posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
     posix_spawn_file_actions_adddup2(&fa, 1, 2);
     const std::string bin = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
-    std::vector<std::string> args = {bin, "--config", config};
+    std::vector<std::string> args = {bin,        "--config", config,      "--publish", publish,
+                                     "--ingest", ingest,     "--control", control};
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -95,6 +95,7 @@ class PrivateDaemon {
         protocol::Bytes(clients::Request(control, protocol::EncodeStatusRequest())));
   }
   void Signal(int sig) { ::kill(pid_, sig); }
+  pid_t pid() const { return pid_; }
   // SIGTERM; returns the exit status (-1 if killed by a signal) and the time to exit.
   std::pair<int, double> Stop() {
     const auto t0 = std::chrono::steady_clock::now();

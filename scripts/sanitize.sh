@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The test suite under a sanitizer, in its own build directory:
+#   scripts/sanitize.sh asan   AddressSanitizer + UndefinedBehaviorSanitizer (-fno-sanitize-recover=all), build-asan
+#   scripts/sanitize.sh tsan   ThreadSanitizer, build-tsan
+# Extra arguments go to ctest (e.g. -R Daemon). Libraries that are not instrumented (libzmq, spdlog,
+# PortAudio, JACK, espeak-ng) are named in tests/sanitizers/tsan.supp; a report anywhere else fails the run.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+kind=${1:?usage: sanitize.sh asan|tsan [ctest args]}
+shift
+case "$kind" in
+  asan) flags="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer" ;;
+  tsan) flags="-fsanitize=thread" ;;
+  *) echo "sanitize.sh: unknown sanitizer '$kind' (asan or tsan)" >&2; exit 2 ;;
+esac
+dir=build-$kind
+cmake -S . -B $dir -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS="$flags" \
+  -DCMAKE_EXE_LINKER_FLAGS="$flags" -DSPEECHMESH_BUILD_BENCH=OFF -DSPEECHMESH_WERROR=ON > $dir.log
+cmake --build $dir -j"$(nproc)" >> $dir.log
+supp="$PWD/tests/sanitizers"
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1"
+export LSAN_OPTIONS="suppressions=$supp/lsan.supp"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+export TSAN_OPTIONS="suppressions=$supp/tsan.supp:halt_on_error=1:second_deadlock_stack=1"
+cd $dir
+ctest --output-on-failure -j"$(nproc)" --timeout 600 "$@"
