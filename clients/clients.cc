@@ -225,7 +225,7 @@ ReplayResult Replay(const ReplayOptions& o) {
   zmq::socket_t push(ctx, zmq::socket_type::push);
   // A small queue: sends block (back-pressure from the daemon) rather than pile up, so that what is
   // queued at the end is delivered within the linger time before the process exits.
-  push.set(zmq::sockopt::linger, 30000);
+  push.set(zmq::sockopt::linger, o.linger_ms);
   push.set(zmq::sockopt::sndhwm, 1000);
   Secure(push, o.security);
   push.connect(o.to);

@@ -60,6 +60,7 @@ struct ReplayOptions {
   bool send_end = true;
   std::string inventory;  // for reading the labels; "" = the installed one
   Security security;
+  int linger_ms = 30000;  // how long the end waits for what is still queued to be delivered
 };
 struct ReplayResult {
   std::int64_t chunks = 0;

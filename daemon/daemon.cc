@@ -51,7 +51,7 @@ Daemon::Daemon(ConfigRecipe recipe)
       ctx_(1),
       pub_(ctx_, zmq::socket_type::pub),
       pull_(ctx_, zmq::socket_type::pull),
-      rep_(ctx_, zmq::socket_type::rep) {
+      rep_(ctx_, zmq::socket_type::router) {
   SetUpLogging(config_.log_level);
   auto model = LoadServingModel(config_);
   spdlog::info("model '{}' ({}, D = {}, sha256 {}), look-ahead {:.0f} ms", config_.model,
@@ -185,23 +185,44 @@ std::string Daemon::HandleControl(std::span<const std::uint8_t> bytes) {
   return err.empty() ? protocol::EncodeOk("say") : protocol::EncodeError(err);
 }
 
+// The control endpoint is a ROUTER socket speaking REQ/REP's envelope ([routing id, empty, request] in,
+// [routing id, empty, reply] out): unlike a REP socket it cannot be wedged by a peer that sends half a
+// conversation, and every well-formed request from any REQ client gets exactly one reply.
 void Daemon::ControlLoop() {
-  zmq::message_t m;
+  std::vector<zmq::message_t> parts;
   while (!stop_io_.load()) {
     zmq::pollitem_t items[] = {{static_cast<void*>(rep_), 0, ZMQ_POLLIN, 0}};
     zmq::poll(items, 1, std::chrono::milliseconds(50));
     if (!(items[0].revents & ZMQ_POLLIN)) continue;
-    if (!rep_.recv(m, zmq::recv_flags::dontwait)) continue;
-    std::string reply;
-    if (m.more()) {
-      while (m.more() && rep_.recv(m, zmq::recv_flags::dontwait)) {
+    for (;;) {
+      parts.clear();
+      zmq::message_t m;
+      if (!rep_.recv(m, zmq::recv_flags::dontwait)) break;
+      parts.push_back(std::move(m));
+      while (parts.back().more()) {
+        zmq::message_t more;
+        if (!rep_.recv(more, zmq::recv_flags::dontwait)) break;  // ZeroMQ delivers whole messages
+        parts.push_back(std::move(more));
       }
-      engine_->protocol_errors.fetch_add(1);
-      reply = protocol::EncodeError("control: one part per request");
-    } else {
-      reply = HandleControl({static_cast<const std::uint8_t*>(m.data()), m.size()});
+      // [id, empty, body]: the envelope of a REQ client.
+      std::size_t delim = 1;
+      while (delim < parts.size() && parts[delim].size() != 0) ++delim;
+      std::string reply;
+      if (delim >= parts.size() || parts.size() != delim + 2) {
+        engine_->protocol_errors.fetch_add(1);
+        log_.Warn("control: a request that is not [envelope, empty, one part]: dropped");
+        if (delim >= parts.size()) continue;  // no envelope to answer to
+        reply = protocol::EncodeError("control: one part per request");
+      } else {
+        const zmq::message_t& body = parts[delim + 1];
+        reply = HandleControl({static_cast<const std::uint8_t*>(body.data()), body.size()});
+      }
+      for (std::size_t i = 0; i <= delim; ++i) {
+        (void)rep_.send(zmq::buffer(parts[i].data(), parts[i].size()),
+                        zmq::send_flags::sndmore | zmq::send_flags::dontwait);
+      }
+      (void)rep_.send(zmq::buffer(reply), zmq::send_flags::dontwait);
     }
-    (void)rep_.send(zmq::buffer(reply), zmq::send_flags::dontwait);
   }
 }
 

@@ -17,6 +17,12 @@
 #include "tests/test_util.h"
 #include "tests/trained_model.h"
 
+// GCC, inlining the replaced operators (as the sanitizer builds' -O2 -g does), takes the malloc/free
+// pair for a mismatch; it is the documented way to replace them.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
+
 namespace {
 std::atomic<long> g_allocations{0};
 }

@@ -1,5 +1,6 @@
 // speechmesh: the command-line tool. Thin: the subcommands live in tools/cli, the algorithms in core/.
 #include <CLI/CLI.hpp>
+#include <csignal>
 #include <iostream>
 
 #include "clients/commands.h"
@@ -7,6 +8,8 @@
 #include "tools/cli/commands.h"
 
 int main(int argc, char** argv) {
+  // A file-size limit (or a full disk) must fail the write with an error, not kill the process.
+  std::signal(SIGXFSZ, SIG_IGN);
   CLI::App app{"speechmesh: visual speech synthesis from speech features (Kuhnke & Ostermann, ICME 2017)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "speechmesh 0.1.0");
