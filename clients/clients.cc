@@ -226,9 +226,16 @@ ReplayResult Replay(const ReplayOptions& o) {
   // A small queue: sends block (back-pressure from the daemon) rather than pile up, so that what is
   // queued at the end is delivered within the linger time before the process exits.
   push.set(zmq::sockopt::linger, o.linger_ms);
+  push.set(zmq::sockopt::sndtimeo, o.send_timeout_ms);
   push.set(zmq::sockopt::sndhwm, 1000);
   Secure(push, o.security);
   push.connect(o.to);
+  auto send = [&](const std::string& m) {
+    if (!push.send(zmq::buffer(m), zmq::send_flags::none)) {
+      throw Error("replay: '" + o.to + "' took nothing for " + std::to_string(o.send_timeout_ms) +
+                  " ms (is speechmeshd running there? does it need --server-key?)");
+    }
+  };
   ReplayResult r;
   const auto t0 = std::chrono::steady_clock::now();
   std::size_t next_label = 0;
@@ -248,7 +255,7 @@ ReplayResult Replay(const ReplayOptions& o) {
     if (!pm.events.empty()) {
       pm.watermark = next_label < n_labels ? MicrosToSeconds(labels->labels[next_label].start)
                                            : MicrosToSeconds(labels->labels.back().end);
-      push.send(zmq::buffer(protocol::EncodePhonemes(pm)), zmq::send_flags::none);
+      send(protocol::EncodePhonemes(pm));
       r.events += static_cast<std::int64_t>(pm.events.size());
     }
     pcm.resize(n);
@@ -257,7 +264,7 @@ ReplayResult Replay(const ReplayOptions& o) {
       const long v = std::lrint(static_cast<double>(audio.samples[at + i]) * 32768.0);
       pcm[i] = static_cast<std::int16_t>(std::clamp(v, -32768L, 32767L));
     }
-    push.send(zmq::buffer(protocol::EncodeAudio(o.stream, 16000, r.chunks, pcm)), zmq::send_flags::none);
+    send(protocol::EncodeAudio(o.stream, 16000, r.chunks, pcm));
     ++r.chunks;
     r.samples += static_cast<std::int64_t>(n);
     if (o.speed > 0) {
@@ -266,7 +273,7 @@ ReplayResult Replay(const ReplayOptions& o) {
                    std::chrono::duration<double>(static_cast<double>(at + n) / 16000.0 / o.speed)));
     }
   }
-  if (o.send_end) push.send(zmq::buffer(protocol::EncodeEnd(o.stream)), zmq::send_flags::none);
+  if (o.send_end) send(protocol::EncodeEnd(o.stream));
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return r;
 }

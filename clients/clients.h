@@ -60,7 +60,8 @@ struct ReplayOptions {
   bool send_end = true;
   std::string inventory;  // for reading the labels; "" = the installed one
   Security security;
-  int linger_ms = 30000;  // how long the end waits for what is still queued to be delivered
+  int linger_ms = 30000;        // how long the end waits for what is still queued to be delivered
+  int send_timeout_ms = 30000;  // a send that cannot go out for this long is an error (no daemon there)
 };
 struct ReplayResult {
   std::int64_t chunks = 0;

@@ -14,7 +14,7 @@ packages=(
   libmsgpack-cxx-dev libtinygltf-dev libssl-dev
   portaudio19-dev libzmq3-dev cppzmq-dev jackd2 jack-tools
   python3 python3-zmq python3-msgpack python3-numpy
-  clang-format
+  clang-format clang libclang-rt-14-dev
 )
 
 missing=()

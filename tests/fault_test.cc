@@ -264,6 +264,7 @@ TEST(Fault, WithCurveAClientWithoutTheServerKeyGetsNothing) {
   o.stream = "plain";
   o.speed = 0;
   o.linger_ms = 0;  // nothing will ever be delivered
+  o.send_timeout_ms = 1000;
   std::thread plain([&] {
     try {
       clients::Replay(o);
