@@ -323,7 +323,7 @@ std::vector<RawInterval> ParseJson(std::string_view text, const std::string& sou
   nlohmann::json doc;
   try {
     doc = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, and out_of_range for huge numbers
     Fail(source, 0, std::string("malformed JSON: ") + e.what());
   }
   auto number = [&](const nlohmann::json& j, const char* key, const std::string& where) {

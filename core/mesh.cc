@@ -142,6 +142,17 @@ Mesh ParsePly(std::string_view bytes, const std::string& name) {
     }
   }
   if (!ended) Fail("PLY", name, "no end_header");
+  // Every row of an element takes at least one byte of the body: a count beyond that is corrupt (and
+  // must not be looped over).
+  for (const auto& e : elements) {
+    if (e.count > 0 && e.props.empty())
+      Fail("PLY", name, "element '" + e.name + "' has rows but no properties");
+    if (static_cast<std::size_t>(e.count) > bytes.size() - std::min(bytes.size(), at)) {
+      Fail("PLY", name,
+           "element '" + e.name + "' claims " + std::to_string(e.count) + " rows, more than the " +
+               std::to_string(bytes.size() - std::min(bytes.size(), at)) + " bytes after the header");
+    }
+  }
   const bool ascii = format == "ascii";
   if (!ascii && format != "binary_little_endian") {
     Fail("PLY", name, "format '" + format + "' is not supported (ascii or binary_little_endian)");
@@ -209,6 +220,7 @@ Mesh ParsePly(std::string_view bytes, const std::string& name) {
           const auto& p = e.props[i];
           if (!p.count_type.empty()) {
             const auto n = static_cast<long>(read(p.count_type));
+            if (n < 0 || n > 1000) Fail("PLY", name, "bad list length " + std::to_string(n));
             for (long k = 0; k < n; ++k) read(p.type);
             continue;
           }

@@ -1,5 +1,6 @@
 #include "core/model_io.h"
 
+#include <algorithm>
 #include <cstring>
 #include <msgpack.hpp>
 #include <sstream>
@@ -248,7 +249,11 @@ struct Envelope {
 Envelope Open(std::string_view bytes, const std::string& name) {
   Envelope env;
   try {
-    env.handle = msgpack::unpack(bytes.data(), bytes.size());
+    // No container may claim more elements than there are bytes left: a corrupt length must not make
+    // the reader allocate for it.
+    const auto n = static_cast<std::size_t>(std::min<std::size_t>(bytes.size(), 0xffffffffu));
+    env.handle = msgpack::unpack(bytes.data(), bytes.size(), nullptr, nullptr,
+                                 msgpack::unpack_limit(n, n, n, n, n, 64));
   } catch (const std::exception& e) {
     throw Error("model '" + name + "': not a speechmesh model, or truncated (" + e.what() + ")");
   }

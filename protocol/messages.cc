@@ -1,5 +1,6 @@
 #include "protocol/messages.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <msgpack.hpp>
@@ -16,9 +17,11 @@ using msgpack_map::Reader;
 using Packer = msgpack::packer<msgpack::sbuffer>;
 
 // Bounds on what one message may hold: no array, map or string beyond these is even built.
-msgpack::unpack_limit Limits() {
-  return msgpack::unpack_limit(/*array=*/1u << 20, /*map=*/64, /*str=*/1u << 16, /*bin=*/1u << 26, /*ext=*/0,
-                               /*depth=*/8);
+// (and none may claim more elements than the message has bytes).
+msgpack::unpack_limit Limits(std::size_t size) {
+  const auto n = static_cast<std::size_t>(std::min<std::size_t>(size, 1u << 26));
+  return msgpack::unpack_limit(/*array=*/std::min<std::size_t>(n, 1u << 20), /*map=*/64,
+                               /*str=*/std::min<std::size_t>(n, 1u << 16), /*bin=*/n, /*ext=*/0, /*depth=*/8);
 }
 
 msgpack::object_handle Parse(std::span<const std::uint8_t> bytes, const char* what) {
@@ -28,7 +31,7 @@ msgpack::object_handle Parse(std::span<const std::uint8_t> bytes, const char* wh
   msgpack::object_handle h;
   try {
     h = msgpack::unpack(reinterpret_cast<const char*>(bytes.data()), bytes.size(), off, referenced, nullptr,
-                        nullptr, Limits());
+                        nullptr, Limits(bytes.size()));
   } catch (const msgpack::size_overflow& e) {
     throw DecodeError(ErrorKind::kOversized, std::string(what) + ": a field is too large (" + e.what() + ")");
   } catch (const std::exception& e) {

@@ -79,3 +79,21 @@ TEST(FeatureConfig, SetOverridesOneKey) {
 
 }  // namespace
 }  // namespace speechmesh
+
+namespace speechmesh {
+namespace {
+
+// Found by fuzzing: toml++ misbehaves on some non-ASCII characters where it expects whitespace, so they
+// are refused outside strings and comments, and allowed inside them.
+TEST(FeatureConfig, NonAsciiOutsideStringsIsRefusedInsideStringsAndCommentsIsFine) {
+  FeatureConfig c;
+  EXPECT_NE(test::ErrorOf([&] {
+              ApplyFeatureToml("[mfcc]\nhop_ms\xe2\x80\x83= 10\n", "x.toml", &c);
+            }).find("line 2: a non-ASCII character outside a string or comment"),
+            std::string::npos);
+  EXPECT_NO_THROW(ApplyFeatureToml("# caf\xc3\xa9\n[features]\nset = \"x\" # \xc3\xa9\n", "x.toml", &c));
+  EXPECT_NO_THROW(ApplyFeatureToml("[features]\nset = 'x'\n# \"\"\" \xc3\xa9\n", "x.toml", &c));
+}
+
+}  // namespace
+}  // namespace speechmesh
