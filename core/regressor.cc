@@ -8,6 +8,12 @@
 #include "core/error.h"
 #include "core/random.h"
 
+#if defined(__SANITIZE_THREAD__)
+#define SPEECHMESH_SWEEP_CLONES
+#else
+#define SPEECHMESH_SWEEP_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+
 namespace speechmesh {
 
 FeatureMatrix Regressor::PredictBatch(const FeatureMatrix& x) const {
@@ -145,9 +151,9 @@ class Splitter {
   // One pass over the samples in key order: ||S_L||^2 and S_T.S_L are kept up to date incrementally
   // (||S_L + y||^2 = ||S_L||^2 + 2 S_L.y + y.y), so each step costs two length-D loops. Returns the position
   // i of the best split between keys_[i] and keys_[i + 1] if it beats *best, else kNone.
-  // Built for AVX2 too, chosen at run time: the length-D loops are the forest's hot spot.
-  __attribute__((target_clones("avx2", "default"))) std::size_t Sweep(std::size_t n, int min_leaf, double tt,
-                                                                      double* best) {
+  // Built for AVX2 too, chosen at run time: the length-D loops are the forest's hot spot. (Not under
+  // ThreadSanitizer, whose runtime is not up yet when the loader runs the clone's resolver.)
+  SPEECHMESH_SWEEP_CLONES std::size_t Sweep(std::size_t n, int min_leaf, double tt, double* best) {
     const auto d = static_cast<std::size_t>(d_);
     double* left = left_.data();
     std::fill(left, left + d, 0.0);

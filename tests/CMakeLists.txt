@@ -14,7 +14,8 @@ function(speechmesh_test name)
     SPEECHMESH_BINARY="$<TARGET_FILE:speechmesh>"
     SPEECHMESH_BINARY_DIR="${PROJECT_BINARY_DIR}"
     SPEECHMESH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  # Discovered when CTest runs, so that a build never runs its tests (sanitizer builds among them).
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 DISCOVERY_MODE PRE_TEST)
 endfunction()
 
 speechmesh_test(audio_test audio_test.cc)
