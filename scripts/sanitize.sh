@@ -21,6 +21,8 @@ supp="$PWD/tests/sanitizers"
 export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1"
 export LSAN_OPTIONS="suppressions=$supp/lsan.supp"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+# Sanitized code runs several times slower: wall-clock limits in the tests stretch by this much.
+export SPEECHMESH_TIME_SCALE=5
 export TSAN_OPTIONS="suppressions=$supp/tsan.supp:halt_on_error=1:second_deadlock_stack=1"
 cd $dir
 ctest --output-on-failure -j"$(nproc)" --timeout 600 "$@"

@@ -105,7 +105,7 @@ TEST(Daemon, ReplayedSpeechEqualsSynthCausalAndTheMouthFollowsTheAudio) {
   EXPECT_GT(c, 0.3);
   const auto [code, seconds] = d.Stop();
   EXPECT_EQ(code, 0);
-  EXPECT_LT(seconds, 1.0);
+  EXPECT_LT(seconds, 1.0 * test::TimeScale());  // 1 s; more under a sanitizer
 }
 
 TEST(Daemon, ARealRecordingFromSharedData) {
@@ -331,7 +331,7 @@ TEST(Daemon, StopsWithinASecondWithAStalledSubscriber) {
   EXPECT_EQ(r.gaps, 0);
   const auto [code, seconds] = d.Stop();
   EXPECT_EQ(code, 0);
-  EXPECT_LT(seconds, 1.0);
+  EXPECT_LT(seconds, 1.0 * test::TimeScale());  // 1 s; more under a sanitizer
 }
 
 TEST(Daemon, TtsSpeaksAndTheFaceMovesThenRests) {

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -35,6 +36,13 @@ inline std::string SharedData(const std::string& relative) {
   do {                                                                                       \
     if (!std::filesystem::exists(path)) GTEST_SKIP() << "shared data not found: " << (path); \
   } while (0)
+
+// Wall-clock limits in tests are multiplied by this: 1, or SPEECHMESH_TIME_SCALE (the sanitizer builds
+// set it, their code runs several times slower).
+inline double TimeScale() {
+  const char* s = std::getenv("SPEECHMESH_TIME_SCALE");
+  return s != nullptr && std::atof(s) > 0 ? std::atof(s) : 1.0;
+}
 
 inline const PhonemeInventory& DefaultInventory() {
   static const PhonemeInventory inv =
