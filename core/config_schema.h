@@ -90,11 +90,12 @@ class ConfigSchema {
 
   // All or nothing: `config` changes only when the whole document is valid.
   void ApplyToml(std::string_view text, const std::string& source, C* config) const {
-    if (const int line = NonAsciiOutsideStrings(text); line > 0) {
-      // toml++ 3.3 misbehaves (undefined behaviour, found by fuzzing) on some non-ASCII characters where
-      // it expects whitespace; TOML allows them nowhere there, so they are refused before it sees them.
+    if (const int line = FirstNonAscii(text); line > 0) {
+      // toml++ 3.3 misbehaves (undefined behaviour, found by fuzzing) on non-ASCII characters where it
+      // looks for whitespace, and a scan for strings and comments did not close every way there: config
+      // files are ASCII (a non-ASCII path can still be given with --set or --model).
       throw Error("config '" + source + "', line " + std::to_string(line) +
-                  ": a non-ASCII character outside a string or comment");
+                  ": a non-ASCII character (configuration files are ASCII; use --set for a non-ASCII path)");
     }
     toml::table t;
     try {
@@ -211,8 +212,16 @@ class ConfigSchema {
     std::function<void(C&, const std::string&)> set_string;
   };
 
-  // The line of the first byte >= 0x80 outside strings and comments, or 0.
-  static int NonAsciiOutsideStrings(std::string_view t) {
+  static int FirstNonAscii(std::string_view t) {
+    int line = 1;
+    for (char c : t) {
+      if (c == '\n') ++line;
+      if (static_cast<unsigned char>(c) >= 0x80) return line;
+    }
+    return 0;
+  }
+  // The line of the first byte >= 0x80 outside strings and comments, or 0 (kept for reference; unused).
+  [[maybe_unused]] static int NonAsciiOutsideStrings(std::string_view t) {
     enum { kCode, kComment, kBasic, kLiteral, kMlBasic, kMlLiteral } state = kCode;
     int line = 1;
     for (std::size_t i = 0; i < t.size(); ++i) {

@@ -243,7 +243,12 @@ Mesh ParsePly(std::string_view bytes, const std::string& name) {
           const auto n = static_cast<long>(read(p.count_type));
           if (n < 0 || n > 1000) Fail("PLY", name, "bad list length " + std::to_string(n));
           std::vector<int> idx(static_cast<std::size_t>(n));
-          for (auto& v : idx) v = static_cast<int>(read(p.type));
+          for (auto& v : idx) {
+            const double d = read(p.type);
+            if (!(d >= 0.0 && d <= 2147483647.0))
+              Fail("PLY", name, "bad vertex index in row " + std::to_string(r + 1));
+            v = static_cast<int>(d);
+          }
           if (faces && (p.name == "vertex_indices" || p.name == "vertex_index")) {
             if (n < 3) Fail("PLY", name, "face " + std::to_string(r + 1) + " has fewer than 3 vertices");
             for (std::size_t i = 1; i + 1 < idx.size(); ++i) m.faces.push_back({idx[0], idx[i], idx[i + 1]});

@@ -16,9 +16,11 @@ cmake --build build-fuzz -j"$(nproc)" --target $(printf 'fuzz_%s ' "${targets[@]
 status=0
 for t in "${targets[@]}"; do
   mkdir -p build-fuzz/work/$t build-fuzz/crashes/$t
+  dirs=(build-fuzz/work/$t tests/fuzz/corpus/$t)
+  [ -d tests/fuzz/regressions/$t ] && dirs+=(tests/fuzz/regressions/$t)  # git keeps no empty folder
   if ! ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
       build-fuzz/tests/fuzz/fuzz_$t -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
-      -artifact_prefix=build-fuzz/crashes/$t/ build-fuzz/work/$t tests/fuzz/corpus/$t tests/fuzz/regressions/$t \
+      -artifact_prefix=build-fuzz/crashes/$t/ "${dirs[@]}" \
       > build-fuzz/$t.log 2>&1; then
     echo "fuzz: $t FAILED; see build-fuzz/$t.log and build-fuzz/crashes/$t/" >&2
     tail -n 30 build-fuzz/$t.log >&2

@@ -83,16 +83,19 @@ TEST(FeatureConfig, SetOverridesOneKey) {
 namespace speechmesh {
 namespace {
 
-// Found by fuzzing: toml++ misbehaves on some non-ASCII characters where it expects whitespace, so they
-// are refused outside strings and comments, and allowed inside them.
-TEST(FeatureConfig, NonAsciiOutsideStringsIsRefusedInsideStringsAndCommentsIsFine) {
+// Found by fuzzing: toml++ misbehaves on non-ASCII characters where it looks for whitespace, so
+// configuration files are ASCII; the error names the line.
+TEST(FeatureConfig, NonAsciiIsRefusedWithItsLine) {
   FeatureConfig c;
   EXPECT_NE(test::ErrorOf([&] {
               ApplyFeatureToml("[mfcc]\nhop_ms\xe2\x80\x83= 10\n", "x.toml", &c);
-            }).find("line 2: a non-ASCII character outside a string or comment"),
+            }).find("line 2: a non-ASCII character"),
             std::string::npos);
-  EXPECT_NO_THROW(ApplyFeatureToml("# caf\xc3\xa9\n[features]\nset = \"x\" # \xc3\xa9\n", "x.toml", &c));
-  EXPECT_NO_THROW(ApplyFeatureToml("[features]\nset = 'x'\n# \"\"\" \xc3\xa9\n", "x.toml", &c));
+  EXPECT_NE(test::ErrorOf([&] {
+              ApplyFeatureToml("# ok\n[features]\nset = \"x\" # \xc3\xa9\n", "x.toml", &c);
+            }).find("line 3"),
+            std::string::npos);
+  EXPECT_NO_THROW(ApplyFeatureToml("# plain\n[features]\nset = 'x'\n", "x.toml", &c));
 }
 
 }  // namespace
