@@ -1,4 +1,5 @@
 add_library(speechmesh_daemon STATIC
+  capture.cc
   config.cc
   daemon.cc
   engine.cc

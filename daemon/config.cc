@@ -120,8 +120,13 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         "mic.retry_max_ms", "longest wait between reopening attempts", 10, 600000,
         [](C & c) -> auto& { return c.mic_retry_max_ms; });
     s.Number(
-        "mic.stall_ms", "no callback for this long means the device is gone", 50, 60000,
+        "mic.stall_ms", "no audio for this long means the device is gone", 50, 60000,
         [](C & c) -> auto& { return c.mic_stall_ms; });
+    s.String(
+        "mic.capture_command",
+        "the program that captures (PortAudio runs in it, a child process the daemon can always kill); "
+        "empty = this speechmeshd with --capture-helper",
+        {}, [](C & c) -> auto& { return c.mic_capture_command; });
     s.String(
         "file.audio", "audio file to replay (WAV, FLAC, OGG)", {},
         [](C & c) -> auto& { return c.file_audio; });

@@ -47,6 +47,7 @@ struct DaemonConfig {
   double mic_retry_initial_ms = 250.0;
   double mic_retry_max_ms = 5000.0;
   double mic_stall_ms = 500.0;
+  std::string mic_capture_command;  // the capture helper; "" = this speechmeshd with --capture-helper
   // [file]
   std::string file_audio;
   std::string file_labels;

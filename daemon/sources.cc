@@ -1,7 +1,13 @@
 #include "daemon/sources.h"
 
+#include <fcntl.h>
+#include <poll.h>
 #include <portaudio.h>
+#include <signal.h>
+#include <spawn.h>
 #include <spdlog/spdlog.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
@@ -11,7 +17,10 @@
 #include "core/audio.h"
 #include "core/error.h"
 #include "core/labels.h"
+#include "daemon/capture.h"
 #include "tools/tts/espeak_tts.h"
+
+extern char** environ;
 
 namespace speechmesh::daemon {
 namespace {
@@ -175,19 +184,6 @@ struct Playback {
   }
 };
 
-PaDeviceIndex FindDevice(const std::string& name, bool input) {
-  if (name.empty() || name == "default")
-    return input ? Pa_GetDefaultInputDevice() : Pa_GetDefaultOutputDevice();
-  const int n = Pa_GetDeviceCount();
-  for (int i = 0; i < n; ++i) {
-    const PaDeviceInfo* d = Pa_GetDeviceInfo(i);
-    if (d == nullptr) continue;
-    if ((input ? d->maxInputChannels : d->maxOutputChannels) <= 0) continue;
-    if (std::string(d->name).find(name) != std::string::npos) return i;
-  }
-  return paNoDevice;
-}
-
 }  // namespace
 
 void TtsSource::Speak(const std::string& text, const std::string& voice) {
@@ -210,7 +206,7 @@ void TtsSource::Speak(const std::string& text, const std::string& voice) {
     if (Pa_Initialize() == paNoError) {
       out.initialised = true;
       PaStreamParameters p{};
-      p.device = FindDevice(config_.tts_output_device, false);
+      p.device = FindAudioDevice(config_.tts_output_device, false);
       if (p.device != paNoDevice) {
         p.channelCount = 1;
         p.sampleFormat = paFloat32;
@@ -281,35 +277,73 @@ void TtsSource::Run() {
 
 // ---- MicSource ----------------------------------------------------------------------------------------
 
-struct MicSource::Shared {
-  explicit Shared(std::size_t capacity) : ring(capacity) {}
-  SpscRing<float> ring;
-  std::atomic<std::int64_t> last_callback_ns{0};
-  std::atomic<std::int64_t> overflows{0};  // PortAudio's input-overflow flags
-  std::atomic<std::int64_t> dropped{0};    // samples the full ring refused
-};
-
 namespace {
 
-// The real-time callback: copies, counts, returns. No allocation, lock, log or Pa_* call.
-int MicCallback(const void* input, void*, unsigned long frames, const PaStreamCallbackTimeInfo*,
-                PaStreamCallbackFlags flags, void* user) {
-  auto* sh = static_cast<MicSource::Shared*>(user);
-  if (flags & paInputOverflow) sh->overflows.fetch_add(1, std::memory_order_relaxed);
-  if (input != nullptr && !sh->ring.Push(std::span<const float>(static_cast<const float*>(input), frames))) {
-    sh->dropped.fetch_add(static_cast<std::int64_t>(frames), std::memory_order_relaxed);
+// The capture helper as a child process: its stdout is the read end of a pipe.
+struct Helper {
+  pid_t pid = -1;
+  int fd = -1;
+  // Kills it (it may be stuck inside PortAudio, so no polite request) and reaps it.
+  void Kill() {
+    if (pid > 0) {
+      ::kill(pid, SIGKILL);
+      ::waitpid(pid, nullptr, 0);
+      pid = -1;
+    }
+    if (fd >= 0) ::close(fd);
+    fd = -1;
   }
-  sh->last_callback_ns.store(MonotonicNs(), std::memory_order_release);
-  return paContinue;
+};
+
+std::string HelperProgram(const DaemonConfig& c) {
+  if (!c.mic_capture_command.empty()) return c.mic_capture_command;
+  char path[4096];
+  const ssize_t n = ::readlink("/proc/self/exe", path, sizeof path - 1);
+  return n > 0 ? std::string(path, static_cast<std::size_t>(n)) : std::string("speechmeshd");
+}
+
+// Starts the helper, or returns the reason it could not be started.
+std::string SpawnHelper(const DaemonConfig& c, Helper* h) {
+  int fds[2];
+  if (::pipe2(fds, O_CLOEXEC) != 0) return std::string("pipe: ") + std::strerror(errno);
+  const std::string program = HelperProgram(c);
+  std::vector<std::string> args = {program,      "--capture-helper",
+                                   "--device",   c.mic_device,
+                                   "--rate",     std::to_string(c.mic_sample_rate),
+                                   "--block",    std::to_string(c.mic_block_frames),
+                                   "--stall-ms", std::to_string(c.mic_stall_ms)};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_adddup2(&fa, fds[1], 1);  // dup2 clears O_CLOEXEC on the copy
+  // The daemon blocks its signals for sigtimedwait; the helper starts with none blocked, all default.
+  posix_spawnattr_t attr;
+  posix_spawnattr_init(&attr);
+  sigset_t none, all;
+  sigemptyset(&none);
+  sigfillset(&all);
+  posix_spawnattr_setsigmask(&attr, &none);
+  posix_spawnattr_setsigdefault(&attr, &all);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
+  const int e = posix_spawn(&h->pid, program.c_str(), &fa, &attr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  posix_spawnattr_destroy(&attr);
+  ::close(fds[1]);
+  if (e != 0) {
+    ::close(fds[0]);
+    h->pid = -1;
+    return "cannot start the capture helper '" + program + "': " + std::strerror(e);
+  }
+  h->fd = fds[0];
+  return "";
 }
 
 }  // namespace
 
 MicSource::MicSource(const DaemonConfig& config, Engine* engine, Stream* stream)
-    : config_(config),
-      engine_(engine),
-      stream_(stream),
-      shared_(std::make_unique<Shared>(static_cast<std::size_t>(config.mic_sample_rate) * 2)) {}
+    : config_(config), engine_(engine), stream_(stream) {}
 
 MicSource::~MicSource() { Stop(); }
 
@@ -323,132 +357,136 @@ void MicSource::Stop() {
 }
 
 void MicSource::Run() {
-  auto backoff = std::chrono::duration<double, std::milli>(config_.mic_retry_initial_ms);
+  using Ms = std::chrono::duration<double, std::milli>;
+  auto backoff = Ms(config_.mic_retry_initial_ms);
   std::unique_ptr<Resampler> resampler;
   if (config_.mic_sample_rate != 16000)
     resampler = std::make_unique<Resampler>(config_.mic_sample_rate, 16000);
-  std::vector<float> raw(static_cast<std::size_t>(config_.mic_sample_rate)), out(16000 + 64);
-  auto neutral_frames = [&](std::chrono::duration<double, std::milli> span) {
-    // The device is gone: neutral frames at 50 fps for `span`, then try again.
+  std::vector<float> samples(static_cast<std::size_t>(config_.mic_sample_rate)), out(16000 + 64);
+  std::vector<std::byte> chunk(64 * 1024);
+  auto neutral = [&] {
+    Command c;
+    c.kind = CommandKind::kNeutral;
+    c.count = 1;
+    Push(stream_, engine_, c, stop_);
+    engine_->Wake();
+  };
+  auto neutral_frames = [&](Ms span) {
+    // No device: neutral frames at 50 fps for `span`.
     const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(span);
     auto next = Clock::now();
     while (!stop_.load() && Clock::now() < end) {
-      Command c;
-      c.kind = CommandKind::kNeutral;
-      c.count = 1;
-      Push(stream_, engine_, c, stop_);
-      engine_->Wake();
+      neutral();
       next += std::chrono::milliseconds(20);
       std::this_thread::sleep_until(next);
     }
   };
+  // How long a starting helper may take to open its device before it is given up on.
+  const auto open_timeout = Ms(config_.mic_stall_ms + 5000.0);
   while (!stop_.load()) {
-    PaStream* pa = nullptr;
-    std::string failure;
-    if (const PaError e = Pa_Initialize(); e != paNoError) {
-      failure = std::string("PortAudio: ") + Pa_GetErrorText(e);
-    } else {
-      PaStreamParameters p{};
-      p.device = FindDevice(config_.mic_device, true);
-      if (p.device == paNoDevice) {
-        failure = config_.mic_device.empty() ? "no audio input device (PortAudio found none)"
-                                             : "no audio input device matching '" + config_.mic_device + "'";
-      } else {
-        p.channelCount = 1;
-        p.sampleFormat = paFloat32;
-        p.suggestedLatency = Pa_GetDeviceInfo(p.device)->defaultLowInputLatency;
-        const PaError oe = Pa_OpenStream(&pa, &p, nullptr, config_.mic_sample_rate,
-                                         static_cast<unsigned long>(config_.mic_block_frames), paNoFlag,
-                                         MicCallback, shared_.get());
-        if (oe != paNoError) {
-          failure =
-              std::string("cannot open '") + Pa_GetDeviceInfo(p.device)->name + "': " + Pa_GetErrorText(oe);
-          pa = nullptr;
-        } else if (const PaError se = Pa_StartStream(pa); se != paNoError) {
-          failure =
-              std::string("cannot start '") + Pa_GetDeviceInfo(p.device)->name + "': " + Pa_GetErrorText(se);
-          Pa_CloseStream(pa);
-          pa = nullptr;
-        } else {
-          spdlog::info("stream '{}': capturing from '{}' at {} Hz, {} samples per block", stream_->id(),
-                       Pa_GetDeviceInfo(p.device)->name, config_.mic_sample_rate, config_.mic_block_frames);
-        }
-      }
-    }
-    if (pa == nullptr) {
-      Pa_Terminate();
-      stream_->counters().device_errors.fetch_add(1, std::memory_order_relaxed);
-      spdlog::error("stream '{}': microphone: {}; neutral face, retrying in {:.0f} ms", stream_->id(),
-                    failure, backoff.count());
-      neutral_frames(backoff);
-      backoff = std::min(backoff * 2, std::chrono::duration<double, std::milli>(config_.mic_retry_max_ms));
-      continue;
-    }
-    backoff = std::chrono::duration<double, std::milli>(config_.mic_retry_initial_ms);
-    shared_->last_callback_ns.store(MonotonicNs());
+    Helper helper;
+    std::string failure = SpawnHelper(config_, &helper);
+    bool opened = false;
     std::int64_t reported_overflows = 0, reported_dropped = 0;
-    while (!stop_.load()) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-      const std::size_t got = shared_->ring.Pop(raw);
-      if (got > 0) {
-        std::span<const float> in(raw.data(), got);
-        std::span<const float> samples = in;
-        if (resampler) {
-          std::size_t consumed = 0, produced = 0;
-          while (consumed < in.size()) {
-            const auto r =
-                resampler->Process(in.subspan(consumed), std::span<float>(out).subspan(produced), false);
-            consumed += r.consumed;
-            produced += r.produced;
-            if (r.consumed == 0 && r.produced == 0) break;
+    if (failure.empty()) {
+      CaptureReader reader;
+      const auto started = Clock::now();
+      auto last_audio = started, next_neutral = started;
+      try {
+        while (!stop_.load()) {
+          pollfd pfd{helper.fd, POLLIN, 0};
+          ::poll(&pfd, 1, 10);
+          const auto now = Clock::now();
+          if (pfd.revents & (POLLIN | POLLHUP | POLLERR)) {
+            const ssize_t n = ::read(helper.fd, chunk.data(), chunk.size());
+            if (n < 0 && errno == EINTR) continue;
+            if (n <= 0) {
+              if (failure.empty())
+                failure = opened ? "the capture helper ended without a word (crashed?): device lost"
+                                 : "the capture helper ended before opening a device";
+              break;
+            }
+            reader.Feed(std::span<const std::byte>(chunk.data(), static_cast<std::size_t>(n)));
           }
-          samples = std::span<const float>(out.data(), produced);
+          CaptureRecord kind;
+          std::span<const std::byte> payload;
+          while (reader.Next(&kind, &payload)) {
+            if (kind == CaptureRecord::kOpened) {
+              opened = true;
+              last_audio = now;
+              backoff = Ms(config_.mic_retry_initial_ms);
+              spdlog::info("stream '{}': capturing from '{}' at {} Hz, {} samples per block (helper pid {})",
+                           stream_->id(),
+                           std::string_view(reinterpret_cast<const char*>(payload.data()), payload.size()),
+                           config_.mic_sample_rate, config_.mic_block_frames, static_cast<long>(helper.pid));
+            } else if (kind == CaptureRecord::kError) {
+              failure.assign(reinterpret_cast<const char*>(payload.data()), payload.size());
+            } else if (kind == CaptureRecord::kOverflow && payload.size() == 2 * sizeof(std::int64_t)) {
+              std::int64_t totals[2];
+              std::memcpy(totals, payload.data(), sizeof totals);
+              stream_->counters().overruns.fetch_add(
+                  totals[0] - reported_overflows + totals[1] - reported_dropped, std::memory_order_relaxed);
+              if (totals[0] != reported_overflows)
+                spdlog::warn("stream '{}': microphone input overflow ({} so far)", stream_->id(), totals[0]);
+              reported_overflows = totals[0];
+              reported_dropped = totals[1];
+            } else if (kind == CaptureRecord::kAudio && opened && payload.size() >= sizeof(std::int64_t)) {
+              std::int64_t captured_ns;
+              std::memcpy(&captured_ns, payload.data(), sizeof captured_ns);
+              const std::size_t count =
+                  std::min((payload.size() - sizeof captured_ns) / sizeof(float), samples.size());
+              std::memcpy(samples.data(), payload.data() + sizeof captured_ns, count * sizeof(float));
+              last_audio = now;
+              std::span<const float> in(samples.data(), count), feed = in;
+              if (resampler) {
+                std::size_t consumed = 0, produced = 0;
+                while (consumed < in.size()) {
+                  const auto r = resampler->Process(in.subspan(consumed),
+                                                    std::span<float>(out).subspan(produced), false);
+                  consumed += r.consumed;
+                  produced += r.produced;
+                  if (r.consumed == 0 && r.produced == 0) break;
+                }
+                feed = std::span<const float>(out.data(), produced);
+              }
+              stream_->PushAudio(
+                  feed, captured_ns);  // a live device is not held back: a full queue counts overruns
+              engine_->Wake();
+            }
+          }
+          if (!opened) {
+            // Opening: the face stays neutral meanwhile, and a helper that never answers is given up on.
+            if (now >= next_neutral) {
+              neutral();
+              next_neutral += std::chrono::milliseconds(20);
+            }
+            if (now - started > open_timeout) {
+              failure = "the capture helper did not open a device within " +
+                        std::to_string(static_cast<int>(open_timeout.count())) + " ms";
+              break;
+            }
+          } else if (const Ms silent = now - last_audio; silent.count() > config_.mic_stall_ms) {
+            failure = "no audio for " + std::to_string(static_cast<int>(silent.count())) +
+                      " ms (the capture helper stopped answering): device lost";
+            break;
+          }
         }
-        stream_->PushAudio(samples, shared_->last_callback_ns.load(std::memory_order_acquire));
-        engine_->Wake();
-      }
-      const std::int64_t ov = shared_->overflows.load(), dr = shared_->dropped.load();
-      if (dr != reported_dropped) {
-        stream_->counters().overruns.fetch_add(dr - reported_dropped, std::memory_order_relaxed);
-        reported_dropped = dr;
-      }
-      if (ov != reported_overflows) {
-        stream_->counters().overruns.fetch_add(ov - reported_overflows, std::memory_order_relaxed);
-        spdlog::warn("stream '{}': microphone input overflow ({} so far)", stream_->id(), ov);
-        reported_overflows = ov;
-      }
-      const double silent_ms =
-          static_cast<double>(MonotonicNs() - shared_->last_callback_ns.load(std::memory_order_acquire)) /
-          1e6;
-      if (Pa_IsStreamActive(pa) != 1 || silent_ms > config_.mic_stall_ms) {
-        stream_->counters().device_errors.fetch_add(1, std::memory_order_relaxed);
-        spdlog::error(
-            "stream '{}': the microphone stopped delivering audio ({:.0f} ms without a callback): "
-            "device lost; neutral face, reopening",
-            stream_->id(), silent_ms);
-        break;
+      } catch (const std::exception& e) {
+        failure = e.what();
       }
     }
-    Command end;
-    end.kind = CommandKind::kEnd;
-    Push(stream_, engine_, end, stop_);
-    // Closing a stream whose server died can block inside PortAudio (its JACK host waits for a callback
-    // that never comes): tear down on a helper thread while this one keeps the face neutral.
-    auto torn = std::make_shared<std::atomic<bool>>(false);
-    std::thread teardown([pa, torn] {
-      Pa_AbortStream(pa);
-      Pa_CloseStream(pa);
-      Pa_Terminate();
-      torn->store(true);
-    });
-    while (!torn->load() && !stop_.load()) neutral_frames(std::chrono::milliseconds(100));
-    if (torn->load()) {
-      teardown.join();
-    } else {
-      teardown.detach();  // stopping: the process exits without waiting for PortAudio
-      break;
+    helper.Kill();
+    if (stop_.load()) break;
+    if (opened) {
+      Command end;
+      end.kind = CommandKind::kEnd;
+      Push(stream_, engine_, end, stop_);
     }
-    if (!stop_.load()) neutral_frames(backoff);
+    stream_->counters().device_errors.fetch_add(1, std::memory_order_relaxed);
+    spdlog::error("stream '{}': microphone: {}; neutral face, retrying in {:.0f} ms", stream_->id(), failure,
+                  backoff.count());
+    neutral_frames(backoff);
+    if (!opened) backoff = std::min(backoff * 2, Ms(config_.mic_retry_max_ms));
   }
 }
 

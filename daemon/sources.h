@@ -4,10 +4,12 @@
 //  - TtsSource: speaks the texts of "say" requests with libespeak-ng, optionally plays them on a
 //    PortAudio output, and streams their audio and phoneme events like a file at real-time pace;
 //    between utterances it publishes neutral frames.
-//  - MicSource: PortAudio capture. The audio callback only copies into a preallocated ring and counts
-//    overflows; the source thread resamples and feeds the stream. A device that vanishes (no callback
-//    for mic.stall_ms, or the stream stops) is reported, the face goes neutral, and PortAudio is
-//    re-initialised with exponential backoff until the device is back.
+//  - MicSource: PortAudio capture in a child process (daemon/capture.h: `speechmeshd --capture-helper`,
+//    or mic.capture_command). The helper's audio callback only copies into a preallocated ring; the
+//    source thread reads the helper's records, resamples and feeds the stream. A device that vanishes
+//    (the helper reports it, dies, or sends no audio for mic.stall_ms) is reported, the helper is
+//    killed, the face goes neutral, and a new helper is started with exponential backoff until the
+//    device is back. A helper stuck inside PortAudio is killed like any other.
 #pragma once
 
 #include <atomic>
@@ -76,15 +78,12 @@ class MicSource final : public Source {
   ~MicSource() override;
   void Start() override;
   void Stop() override;
-  // For the PortAudio callback.
-  struct Shared;
 
  private:
   void Run();
   DaemonConfig config_;
   Engine* engine_;
   Stream* stream_;
-  std::unique_ptr<Shared> shared_;
   std::atomic<bool> stop_{false};
   std::thread thread_;
 };

@@ -1,9 +1,13 @@
 // speechmeshd: the streaming daemon. Thin: the work is in daemon/ (and core/ under it).
+#include <sys/prctl.h>
+
 #include <CLI/CLI.hpp>
 #include <csignal>
+#include <cstring>
 #include <iostream>
 
 #include "core/error.h"
+#include "daemon/capture.h"
 #include "daemon/daemon.h"
 
 namespace {
@@ -11,9 +15,33 @@ namespace {
 using speechmesh::daemon::ConfigRecipe;
 using speechmesh::daemon::DaemonConfigSchema;
 
+// `speechmeshd --capture-helper ...`: the microphone's child process (daemon/capture.h), started by the
+// daemon itself; its records go to stdout.
+int CaptureHelperMain(int argc, char** argv) {
+  CLI::App app{"speechmeshd's capture helper (started by the daemon for source.type = \"mic\")"};
+  speechmesh::daemon::CaptureOptions o;
+  bool helper = true;
+  app.add_flag("--capture-helper", helper, "run as the capture helper");
+  app.add_option("--device", o.device, "input device name or part of one; empty = the default");
+  app.add_option("--rate", o.sample_rate, "sample rate in Hz")->check(CLI::Range(8000, 192000));
+  app.add_option("--block", o.block_frames, "samples per callback")->check(CLI::Range(16, 16384));
+  app.add_option("--stall-ms", o.stall_ms, "no callback for this long: the device is gone");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  // The daemon may die without a word: then this process goes too (and a write to the pipe fails
+  // with EPIPE instead of a signal).
+  prctl(PR_SET_PDEATHSIG, SIGKILL);
+  std::signal(SIGPIPE, SIG_IGN);
+  return speechmesh::daemon::RunCaptureHelper(o, 1);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc > 1 && std::strcmp(argv[1], "--capture-helper") == 0) return CaptureHelperMain(argc, argv);
   CLI::App app{
       "speechmeshd: drives a face live from speech. Reads audio (microphone, file, text-to-speech or a "
       "network feed) and phoneme events, and publishes the face model's coefficients over ZeroMQ at 50 fps."};
@@ -74,6 +102,8 @@ int main(int argc, char** argv) {
     sigaddset(&set, SIGTERM);
     sigaddset(&set, SIGHUP);
     pthread_sigmask(SIG_BLOCK, &set, nullptr);
+    // A peer that goes away is an error return (EPIPE), never the end of the daemon.
+    std::signal(SIGPIPE, SIG_IGN);
     speechmesh::daemon::Daemon daemon(recipe);
     if (check) {
       std::cout << "speechmeshd: configuration and model are valid\n";

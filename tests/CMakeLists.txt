@@ -4,8 +4,10 @@ include(GoogleTest)
 # Real data beside the checkout (../shared/data); tests that need it skip with a message when it is absent.
 get_filename_component(SPEECHMESH_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
 
+# speechmesh_test(name source... [SERIAL]): SERIAL tests run alone (RUN_SERIAL).
 function(speechmesh_test name)
-  add_executable(${name} ${ARGN})
+  cmake_parse_arguments(PARSE_ARGV 1 ARG "SERIAL" "" "")
+  add_executable(${name} ${ARG_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE speechmesh_core GTest::gtest GTest::gtest_main
                         PkgConfig::SNDFILE)
   target_compile_definitions(${name} PRIVATE
@@ -15,7 +17,12 @@ function(speechmesh_test name)
     SPEECHMESH_BINARY_DIR="${PROJECT_BINARY_DIR}"
     SPEECHMESH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   # Discovered when CTest runs, so that a build never runs its tests (sanitizer builds among them).
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 DISCOVERY_MODE PRE_TEST)
+  # (With PRE_TEST the test names are not known at configure time: properties go through here.)
+  if(ARG_SERIAL)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 DISCOVERY_MODE PRE_TEST PROPERTIES RUN_SERIAL TRUE)
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 DISCOVERY_MODE PRE_TEST)
+  endif()
 endfunction()
 
 speechmesh_test(audio_test audio_test.cc)
@@ -62,11 +69,15 @@ target_link_libraries(daemon_config_test PRIVATE speechmesh_daemon)
 speechmesh_test(daemon_test daemon_test.cc)
 target_link_libraries(daemon_test PRIVATE speechmesh_clients speechmesh_cli)
 add_dependencies(daemon_test speechmeshd)
-speechmesh_test(audio_device_test audio_device_test.cc)
+# One JACK server at a time, and nothing else loading the machine while devices are timed.
+speechmesh_test(audio_device_test audio_device_test.cc SERIAL)
+speechmesh_test(capture_test capture_test.cc)
+target_link_libraries(capture_test PRIVATE speechmesh_daemon)
+add_executable(fake_capture fake_capture.cc)
+target_link_libraries(fake_capture PRIVATE speechmesh_daemon)
 target_link_libraries(audio_device_test PRIVATE speechmesh_clients speechmesh_cli)
-add_dependencies(audio_device_test speechmeshd)
-# One JACK server at a time.
-set_tests_properties(${audio_device_test_TESTS} PROPERTIES RUN_SERIAL TRUE)
+target_compile_definitions(audio_device_test PRIVATE SPEECHMESH_FAKE_CAPTURE="$<TARGET_FILE:fake_capture>")
+add_dependencies(audio_device_test speechmeshd fake_capture)
 add_subdirectory(fuzz)
 speechmesh_test(soak_test soak_test.cc)
 target_link_libraries(soak_test PRIVATE speechmesh_clients speechmesh_cli)

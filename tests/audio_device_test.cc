@@ -5,8 +5,10 @@
 // reported and recovered from the same way.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <sstream>
 
 #include "core/audio.h"
 #include "tests/daemon_util.h"
@@ -34,17 +36,22 @@ class JackServer {
     const std::string cmd = "jackd -n " + name_ + " --no-realtime -d dummy -r 16000 -p 320 > " + log_ +
                             " 2>&1 & echo $! > " + pidfile_;
     ASSERT_EQ(std::system(cmd.c_str()), 0);
+    pid_ = std::stol(test::ReadText(pidfile_));
     for (int i = 0; i < 50; ++i) {
       if (std::system("jack_lsp > /dev/null 2>&1") == 0) return;
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
     FAIL() << "jackd did not start: " << test::ReadText(log_);
   }
-  void Stop() {
-    std::system(
-        ("test -f " + pidfile_ + " && kill $(cat " + pidfile_ + ") 2>/dev/null; rm -f " + pidfile_).c_str());
-    for (int i = 0; i < 50 && std::system("jack_lsp > /dev/null 2>&1") == 0; ++i)
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  // `sig`: SIGTERM (an orderly shutdown) or SIGKILL. Returns once the server process is gone (it is
+  // the shell's child, not ours, so it is polled rather than reaped).
+  void Stop(int sig = SIGTERM) {
+    if (pid_ <= 0) return;
+    ::kill(static_cast<pid_t>(pid_), sig);
+    for (int i = 0; i < 100 && ::kill(static_cast<pid_t>(pid_), 0) == 0; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    pid_ = -1;
+    std::remove(pidfile_.c_str());
   }
   // Waits for the daemon's PortAudio input port.
   bool WaitPort(const std::string& port, double seconds) {
@@ -57,6 +64,7 @@ class JackServer {
 
  private:
   std::string name_;
+  long pid_ = -1;
   std::string log_ = "/tmp/speechmesh-jackd-" + std::to_string(getpid()) + ".log";
   std::string pidfile_ = "/tmp/speechmesh-jackd-" + std::to_string(getpid()) + ".pid";
 };
@@ -152,7 +160,91 @@ TEST(AudioDevice, NoDeviceIsReportedTheFaceStaysNeutralAndADeviceThatAppearsIsTa
   EXPECT_EQ(lost.frames.size(), 50u);
   EXPECT_EQ(lost.gaps, 0);
   EXPECT_GT(d.Status().streams[0].device_errors, errors_before);
-  EXPECT_TRUE(IsNeutral(lost.frames.back(), t.model));
+  EXPECT_TRUE(IsNeutral(lost.frames.back(), t.model)) << d.Health();
+  // Back again, then killed outright (SIGKILL: no goodbye to its clients): PortAudio's JACK host then
+  // blocks for ever in its stream teardown, which is why capture runs in a helper process the daemon
+  // can kill. The device is taken again each time.
+  jack.Start();
+  EXPECT_TRUE(jack.WaitPort("PortAudio:in_0", 10)) << test::ReadText(d.log);
+  jack.Stop(SIGKILL);
+  const auto killed = test::Record(d, "default", 25, [] {});
+  EXPECT_EQ(killed.frames.size(), 25u) << d.Health();
+  EXPECT_EQ(killed.gaps, 0);
+  jack.Start();
+  EXPECT_TRUE(jack.WaitPort("PortAudio:in_0", 10)) << test::ReadText(d.log);
+  const auto back = test::Record(d, "default", 25, [] {});
+  EXPECT_EQ(back.frames.size(), 25u) << d.Health();
+  EXPECT_EQ(back.gaps, 0);
+}
+
+// The fake backend (tests/fake_capture.cc) in place of the capture helper: every way a device can fail.
+TEST(AudioDevice, FakeBackendAbsentVanishingHangingCrashingGarbledEachReportedAndRecovered) {
+  const auto& t = test::SharedTrainedModel();
+  test::TempDir tmp;
+  const std::string state = tmp / "launches.txt";
+  setenv("SPEECHMESH_FAKE_CAPTURE", "absent,absent,vanish:50,hang:50,crash:50,garbage:50,run", 1);
+  setenv("SPEECHMESH_FAKE_CAPTURE_STATE", state.c_str(), 1);
+  // A stall limit well above the scheduling noise of a sanitizer build.
+  const double stall_ms = 300.0 * test::TimeScale();
+  PrivateDaemon d(t.model_path,
+                  "[source]\ntype = \"mic\"\n[mic]\nretry_initial_ms = 100.0\nretry_max_ms = 400.0\n"
+                  "stall_ms = " +
+                      std::to_string(stall_ms) + "\ncapture_command = \"" +
+                      std::string(SPEECHMESH_FAKE_CAPTURE) + "\"\n");
+  // Until the seventh launch ('run') has streamed for a second.
+  auto launches = [&] {
+    const std::string s = test::ReadText(state);
+    return static_cast<int>(std::count(s.begin(), s.end(), '\n'));
+  };
+  std::int64_t frames = 0, gaps = 0, neutral = 0, moving = 0;
+  bool finite = true;
+  for (int round = 0; round < 40 && launches() < 7; ++round) {
+    const auto r = test::Record(d, "default", 50, [] {});
+    EXPECT_EQ(r.frames.size(), 50u) << d.Health() << test::ReadText(d.log);
+    frames += static_cast<std::int64_t>(r.frames.size());
+    gaps += r.gaps;
+    for (const auto& f : r.frames) {
+      (IsNeutral(f, t.model) ? neutral : moving) += 1;
+      for (float c : f.coeffs) finite = finite && std::isfinite(c);
+    }
+  }
+  ASSERT_EQ(launches(), 7) << test::ReadText(d.log);
+  const auto running = test::Record(d, "default", 50, [] {});
+  EXPECT_EQ(running.frames.size(), 50u);
+  EXPECT_EQ(running.gaps, 0);
+  std::int64_t running_moving = 0;
+  for (const auto& f : running.frames) running_moving += !IsNeutral(f, t.model);
+  EXPECT_GT(running_moving, 25) << "the face should follow the tone once the device runs";
+  EXPECT_EQ(gaps, 0);
+  EXPECT_TRUE(finite);
+  EXPECT_GT(neutral, 20);  // while no device delivered
+  EXPECT_GT(moving, 50);   // while one did (3 s of tone before 'run')
+  EXPECT_EQ(launches(), 7) << "'run' must not be given up on";
+  EXPECT_EQ(d.Status().streams[0].device_errors, 6);
+  const std::string log = test::ReadText(d.log);
+  for (const char* said :
+       {"microphone: no audio input device (fake backend)", "microphone: fake device vanished",
+        "the capture helper stopped answering", "the capture helper ended without a word",
+        "capture helper: unknown record kind 127"})
+    EXPECT_NE(log.find(said), std::string::npos) << said << "\n" << log;
+  // Every helper but the running one is gone (the hung one was killed), and that one goes with the daemon.
+  std::vector<long> pids;
+  {
+    std::istringstream in(test::ReadText(state));
+    for (std::string line; std::getline(in, line);) pids.push_back(std::stol(line));
+  }
+  for (std::size_t i = 0; i + 1 < pids.size(); ++i)
+    EXPECT_NE(::kill(static_cast<pid_t>(pids[i]), 0), 0) << "helper " << pids[i] << " still there";
+  EXPECT_EQ(::kill(static_cast<pid_t>(pids.back()), 0), 0);
+  EXPECT_EQ(d.Stop().first, 0);
+  bool gone = false;
+  for (int i = 0; i < 50 && !gone; ++i) {
+    gone = ::kill(static_cast<pid_t>(pids.back()), 0) != 0;
+    if (!gone) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_TRUE(gone) << "the running helper outlived the daemon";
+  unsetenv("SPEECHMESH_FAKE_CAPTURE");
+  unsetenv("SPEECHMESH_FAKE_CAPTURE_STATE");
 }
 
 }  // namespace

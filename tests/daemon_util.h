@@ -95,6 +95,16 @@ class PrivateDaemon {
         protocol::Bytes(clients::Request(control, protocol::EncodeStatusRequest())));
   }
   void Signal(int sig) { ::kill(pid_, sig); }
+  // "running", or how the process ended (it is reaped), for failure messages.
+  std::string Health() {
+    if (pid_ <= 0) return "not running";
+    int st = 0;
+    if (::waitpid(pid_, &st, WNOHANG) != pid_) return "running";
+    pid_ = -1;
+    if (WIFSIGNALED(st))
+      return "speechmeshd died of signal " + std::to_string(WTERMSIG(st)) + "\n" + ReadText(log);
+    return "speechmeshd exited with status " + std::to_string(WEXITSTATUS(st)) + "\n" + ReadText(log);
+  }
   pid_t pid() const { return pid_; }
   // SIGTERM; returns the exit status (-1 if killed by a signal) and the time to exit.
   std::pair<int, double> Stop() {

@@ -1,0 +1,188 @@
+#include "daemon/capture.h"
+
+#include <portaudio.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+#include <thread>
+
+#include "core/error.h"
+#include "daemon/spsc_ring.h"
+#include "daemon/stream.h"
+
+namespace speechmesh::daemon {
+namespace {
+
+bool WriteAll(int fd, const std::byte* p, std::size_t n) {
+  while (n > 0) {
+    const ssize_t w = ::write(fd, p, n);
+    if (w < 0) {
+      if (errno == EINTR) continue;
+      return false;
+    }
+    p += w;
+    n -= static_cast<std::size_t>(w);
+  }
+  return true;
+}
+
+std::uint32_t ReadLe32(const std::byte* p) {
+  return static_cast<std::uint32_t>(p[0]) | static_cast<std::uint32_t>(p[1]) << 8 |
+         static_cast<std::uint32_t>(p[2]) << 16 | static_cast<std::uint32_t>(p[3]) << 24;
+}
+
+bool KnownKind(std::byte b) {
+  const auto k = static_cast<CaptureRecord>(b);
+  return k == CaptureRecord::kOpened || k == CaptureRecord::kAudio || k == CaptureRecord::kOverflow ||
+         k == CaptureRecord::kError;
+}
+
+// What the real-time callback shares with the helper's main thread.
+struct Shared {
+  explicit Shared(std::size_t capacity) : ring(capacity) {}
+  SpscRing<float> ring;
+  std::atomic<std::int64_t> last_callback_ns{0};
+  std::atomic<std::int64_t> overflows{0};  // PortAudio's input-overflow flags
+  std::atomic<std::int64_t> dropped{0};    // samples the full ring refused
+};
+
+// The real-time callback: copies, counts, returns. No allocation, lock, log or Pa_* call.
+int Callback(const void* input, void*, unsigned long frames, const PaStreamCallbackTimeInfo*,
+             PaStreamCallbackFlags flags, void* user) {
+  auto* sh = static_cast<Shared*>(user);
+  if (flags & paInputOverflow) sh->overflows.fetch_add(1, std::memory_order_relaxed);
+  if (input != nullptr && !sh->ring.Push(std::span<const float>(static_cast<const float*>(input), frames))) {
+    sh->dropped.fetch_add(static_cast<std::int64_t>(frames), std::memory_order_relaxed);
+  }
+  sh->last_callback_ns.store(MonotonicNs(), std::memory_order_release);
+  return paContinue;
+}
+
+}  // namespace
+
+bool WriteCaptureRecord(int fd, CaptureRecord kind, std::span<const std::byte> payload) {
+  if (payload.size() > kMaxCapturePayload) return false;
+  const auto n = static_cast<std::uint32_t>(payload.size());
+  const std::byte header[5] = {static_cast<std::byte>(kind), static_cast<std::byte>(n & 0xff),
+                               static_cast<std::byte>((n >> 8) & 0xff),
+                               static_cast<std::byte>((n >> 16) & 0xff), static_cast<std::byte>(n >> 24)};
+  return WriteAll(fd, header, sizeof header) && WriteAll(fd, payload.data(), payload.size());
+}
+
+bool WriteCaptureText(int fd, CaptureRecord kind, std::string_view text) {
+  return WriteCaptureRecord(fd, kind, std::as_bytes(std::span<const char>(text.data(), text.size())));
+}
+
+CaptureReader::CaptureReader() : buf_(64 * 1024) {}
+
+void CaptureReader::Feed(std::span<const std::byte> bytes) {
+  if (begin_ > 0 && begin_ == end_) begin_ = end_ = 0;
+  if (end_ + bytes.size() > buf_.size()) {
+    // Move the unread rest to the front; grow only when a record is larger than the buffer.
+    std::memmove(buf_.data(), buf_.data() + begin_, end_ - begin_);
+    end_ -= begin_;
+    begin_ = 0;
+    if (end_ + bytes.size() > buf_.size()) buf_.resize(end_ + bytes.size());
+  }
+  std::memcpy(buf_.data() + end_, bytes.data(), bytes.size());
+  end_ += bytes.size();
+}
+
+bool CaptureReader::Next(CaptureRecord* kind, std::span<const std::byte>* payload) {
+  if (end_ - begin_ < 5) return false;
+  const std::byte* h = buf_.data() + begin_;
+  if (!KnownKind(h[0]))
+    throw Error("capture helper: unknown record kind " + std::to_string(static_cast<int>(h[0])));
+  const std::uint32_t n = ReadLe32(h + 1);
+  if (n > kMaxCapturePayload)
+    throw Error("capture helper: a record of " + std::to_string(n) + " bytes (at most " +
+                std::to_string(kMaxCapturePayload) + ")");
+  if (end_ - begin_ < 5 + static_cast<std::size_t>(n)) return false;
+  *kind = static_cast<CaptureRecord>(h[0]);
+  *payload = std::span<const std::byte>(h + 5, n);
+  begin_ += 5 + n;
+  return true;
+}
+
+int FindAudioDevice(const std::string& name, bool input) {
+  if (name.empty() || name == "default")
+    return input ? Pa_GetDefaultInputDevice() : Pa_GetDefaultOutputDevice();
+  const int n = Pa_GetDeviceCount();
+  for (int i = 0; i < n; ++i) {
+    const PaDeviceInfo* d = Pa_GetDeviceInfo(i);
+    if (d == nullptr) continue;
+    if ((input ? d->maxInputChannels : d->maxOutputChannels) <= 0) continue;
+    if (std::string(d->name).find(name) != std::string::npos) return i;
+  }
+  return paNoDevice;
+}
+
+int RunCaptureHelper(const CaptureOptions& o, int fd) {
+  auto fail = [&](const std::string& message, int status) {
+    WriteCaptureText(fd, CaptureRecord::kError, message);
+    // No Pa_Terminate: with a dead server it may never return, and the process ends anyway.
+    std::_Exit(status);
+    return status;
+  };
+  if (const PaError e = Pa_Initialize(); e != paNoError)
+    return fail(std::string("PortAudio: ") + Pa_GetErrorText(e), 2);
+  PaStreamParameters p{};
+  p.device = FindAudioDevice(o.device, true);
+  if (p.device == paNoDevice)
+    return fail(o.device.empty() ? "no audio input device (PortAudio found none)"
+                                 : "no audio input device matching '" + o.device + "'",
+                2);
+  const std::string name = Pa_GetDeviceInfo(p.device)->name;
+  p.channelCount = 1;
+  p.sampleFormat = paFloat32;
+  p.suggestedLatency = Pa_GetDeviceInfo(p.device)->defaultLowInputLatency;
+  Shared shared(static_cast<std::size_t>(o.sample_rate) * 2);
+  PaStream* pa = nullptr;
+  if (const PaError e =
+          Pa_OpenStream(&pa, &p, nullptr, o.sample_rate, static_cast<unsigned long>(o.block_frames), paNoFlag,
+                        Callback, &shared);
+      e != paNoError)
+    return fail("cannot open '" + name + "': " + Pa_GetErrorText(e), 2);
+  shared.last_callback_ns.store(MonotonicNs());
+  if (const PaError e = Pa_StartStream(pa); e != paNoError)
+    return fail("cannot start '" + name + "': " + Pa_GetErrorText(e), 2);
+  if (!WriteCaptureText(fd, CaptureRecord::kOpened, name)) std::_Exit(0);
+  // Audio records: the capture time, then up to 20 ms of samples.
+  const std::size_t most = static_cast<std::size_t>(o.sample_rate) / 10;
+  std::vector<std::byte> record(sizeof(std::int64_t) + most * sizeof(float));
+  std::vector<float> samples(most);
+  std::int64_t reported_overflows = 0, reported_dropped = 0;
+  for (;;) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    const std::int64_t at = shared.last_callback_ns.load(std::memory_order_acquire);
+    const std::size_t got = shared.ring.Pop(samples);
+    if (got > 0) {
+      std::memcpy(record.data(), &at, sizeof at);
+      std::memcpy(record.data() + sizeof at, samples.data(), got * sizeof(float));
+      if (!WriteCaptureRecord(fd, CaptureRecord::kAudio,
+                              std::span<const std::byte>(record.data(), sizeof at + got * sizeof(float))))
+        std::_Exit(0);  // the daemon is gone
+    }
+    const std::int64_t ov = shared.overflows.load(), dr = shared.dropped.load();
+    if (ov != reported_overflows || dr != reported_dropped) {
+      const std::int64_t totals[2] = {ov, dr};
+      if (!WriteCaptureRecord(fd, CaptureRecord::kOverflow,
+                              std::as_bytes(std::span<const std::int64_t>(totals))))
+        std::_Exit(0);
+      reported_overflows = ov;
+      reported_dropped = dr;
+    }
+    const double silent_ms = static_cast<double>(MonotonicNs() - at) / 1e6;
+    if (Pa_IsStreamActive(pa) != 1 || silent_ms > o.stall_ms) {
+      char text[160];
+      std::snprintf(text, sizeof text, "'%s' stopped delivering audio (%.0f ms without a callback)",
+                    name.c_str(), silent_ms);
+      return fail(text, 3);
+    }
+  }
+}
+
+}  // namespace speechmesh::daemon

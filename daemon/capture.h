@@ -1,0 +1,63 @@
+// Microphone capture in a child process. PortAudio runs in `speechmeshd --capture-helper`, never in the
+// daemon: a host API whose server dies can block inside PortAudio for ever (JACK's waits for a callback
+// that never comes) or crash, and only a process can always be stopped. The helper writes records to a
+// pipe; the daemon's MicSource reads them, kills the helper when the device is lost or the helper stops
+// answering, and starts a new one.
+//
+// A record is a 1-byte kind, a 4-byte little-endian payload length, and the payload:
+//   'O' opened:   the device's name (text)
+//   'A' audio:    int64 capture time (CLOCK_MONOTONIC ns, the callback's) + float32 samples, mono
+//   'V' overflow: int64 PortAudio input-overflow flags so far + int64 samples dropped so far (totals)
+//   'E' error:    a message (text); the helper exits after it
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace speechmesh::daemon {
+
+enum class CaptureRecord : std::uint8_t { kOpened = 'O', kAudio = 'A', kOverflow = 'V', kError = 'E' };
+
+// The largest payload a record may carry (a second of 192 kHz audio with room to spare).
+constexpr std::uint32_t kMaxCapturePayload = 1u << 20;
+
+// Writes one whole record; false when the reader is gone (EPIPE) or on another write error.
+bool WriteCaptureRecord(int fd, CaptureRecord kind, std::span<const std::byte> payload);
+bool WriteCaptureText(int fd, CaptureRecord kind, std::string_view text);
+
+// Splits the helper's byte stream into records. Preallocated: Feed never allocates once the buffer
+// has grown to its largest record.
+class CaptureReader {
+ public:
+  CaptureReader();
+  // Appends bytes read from the pipe.
+  void Feed(std::span<const std::byte> bytes);
+  // The next whole record, or false. Throws speechmesh::Error on an unknown kind or an oversized length
+  // (the stream cannot be resynchronised after that).
+  bool Next(CaptureRecord* kind, std::span<const std::byte>* payload);
+
+ private:
+  std::vector<std::byte> buf_;
+  std::size_t begin_ = 0, end_ = 0;
+};
+
+// PortAudio's device index for a name or part of one ("" or "default": the default device), or
+// paNoDevice. PortAudio must be initialised.
+int FindAudioDevice(const std::string& name, bool input);
+
+struct CaptureOptions {
+  std::string device;  // a name or part of one; "" = the default input
+  int sample_rate = 16000;
+  int block_frames = 320;
+  double stall_ms = 500.0;
+};
+
+// The helper's main: opens the device, streams records to `fd` until the device stops delivering (an 'E'
+// record, exit status 3), no device can be opened ('E', status 2), or the reader goes away (status 0).
+int RunCaptureHelper(const CaptureOptions& options, int fd);
+
+}  // namespace speechmesh::daemon
