@@ -129,7 +129,11 @@ std::string PackPayload(const FaceModel& m) {
 FaceModel UnpackPayload(std::string_view payload, const std::string& name) {
   msgpack::object_handle oh;
   try {
-    oh = msgpack::unpack(payload.data(), payload.size());
+    // As in Open(): no container may claim more elements than there are bytes (found by fuzzing: the
+    // checksum does not stop a hostile file, which can carry a matching one).
+    const auto n = static_cast<std::size_t>(std::min<std::size_t>(payload.size(), 0xffffffffu));
+    oh = msgpack::unpack(payload.data(), payload.size(), nullptr, nullptr,
+                         msgpack::unpack_limit(n, n, n, n, n, 64));
   } catch (const std::exception& e) {
     throw Error("model '" + name + "': corrupt payload (" + e.what() + ")");
   }

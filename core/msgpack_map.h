@@ -79,7 +79,7 @@ class Reader {
     if (v.type != msgpack::type::BIN || v.via.bin.size % sizeof(T) != 0)
       Fail(std::string("'") + key + "' is not a binary array");
     std::vector<T> out(v.via.bin.size / sizeof(T));
-    std::memcpy(out.data(), v.via.bin.ptr, v.via.bin.size);
+    if (!out.empty()) std::memcpy(out.data(), v.via.bin.ptr, v.via.bin.size);  // an empty bin has no pointer
     if (expected != static_cast<std::size_t>(-1) && out.size() != expected) {
       Fail(std::string("'") + key + "' holds " + std::to_string(out.size()) + " values, expected " +
            std::to_string(expected));
