@@ -417,9 +417,9 @@ NpyArray ParseNpy(std::string_view bytes, const std::string& name) {
              std::to_string(static_cast<std::size_t>(total) * elem) + " (truncated?)");
   }
   a.data.resize(static_cast<std::size_t>(total));
-  if (f4) {
+  if (f4 && !a.data.empty()) {  // an empty array has no data pointer to copy to
     std::memcpy(a.data.data(), bytes.data() + at, a.data.size() * 4);
-  } else {
+  } else if (!f4) {
     for (std::size_t i = 0; i < a.data.size(); ++i) {
       double d = 0.0;
       std::memcpy(&d, bytes.data() + at + 8 * i, 8);

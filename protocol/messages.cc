@@ -157,7 +157,7 @@ IngestMsg DecodeIngest(std::span<const std::uint8_t> bytes, std::size_t max_pcm_
       }
       m.pcm.resize(pcm.via.bin.size / 2);
       // s16le on the wire; this code assumes a little-endian host, as Debian's amd64 and arm64 are.
-      std::memcpy(m.pcm.data(), pcm.via.bin.ptr, pcm.via.bin.size);
+      if (!m.pcm.empty()) std::memcpy(m.pcm.data(), pcm.via.bin.ptr, pcm.via.bin.size);
       return m;
     }
     if (type == "phonemes") {
@@ -396,6 +396,7 @@ std::string EncodeOk(std::string_view what) {
 }
 
 void MsgBuffer::write(const char* data, std::size_t n) {
+  if (n == 0) return;
   if (size_ + n > buf_.size()) buf_.resize(std::max(2 * buf_.size(), size_ + n));
   std::memcpy(buf_.data() + size_, data, n);
   size_ += n;
