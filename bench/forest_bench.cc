@@ -82,13 +82,17 @@ int main(int argc, char** argv) {
   o.n_trees = trees;
   std::vector<double> times;
   RandomForest forest = RandomForest::Train(xtr.topRows(10), ytr.topRows(10), ForestOptions{.n_trees = 1});
+  // Each repeat its own seed (1, 2, ...): the held-out MSE is the mean over those forests, so that one
+  // lucky or unlucky seed does not decide the comparison.
+  double mse = 0.0;
   for (int r = 0; r < repeats; ++r) {
+    o.seed = static_cast<std::uint64_t>(r + 1);
     const auto t0 = std::chrono::steady_clock::now();
     forest = RandomForest::Train(xtr, ytr, o, {}, ThreadPoolFor(2));
     times.push_back(Seconds(t0));
+    mse += (forest.PredictBatch(xte) - yte).rowwise().squaredNorm().mean() / repeats;
   }
   std::sort(times.begin(), times.end());
-  const double mse = (forest.PredictBatch(xte) - yte).rowwise().squaredNorm().mean();
   // Single-frame latency over every held-out frame, repeated.
   std::vector<double> lat;
   std::vector<float> out(17);
@@ -106,8 +110,8 @@ int main(int argc, char** argv) {
   const double per_frame_batch = Seconds(t0) / (5.0 * static_cast<double>(xte.rows())) * 1e6;
   std::printf(
       "speechmesh forest: %d trees, %zu nodes, training %.2f s (median of %d, 2 threads), held-out MSE "
-      "%.4f\n",
-      trees, forest.nodes().size(), times[times.size() / 2], repeats, mse);
+      "%.4f (mean over seeds 1..%d)\n",
+      trees, forest.nodes().size(), times[times.size() / 2], repeats, mse, repeats);
   std::printf(
       "speechmesh predict: one frame median %.2f us, p99 %.2f us; batch %.2f us/frame (%.0f frames/s)\n",
       lat[lat.size() / 2], lat[lat.size() * 99 / 100], per_frame_batch, 1e6 / per_frame_batch);

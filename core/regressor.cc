@@ -3,6 +3,7 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 
 #include "core/error.h"
@@ -38,14 +39,18 @@ void ForestOptions::Validate() const {
 
 namespace {
 
-// Dense ranks of each feature's values over all rows (ties share a rank), feature-major.
+// Dense ranks of each feature's values over all rows (ties share a rank), and each feature's rows in rank
+// order; both feature-major. Computed once per forest and shared read-only by the trees.
 struct Ranks {
   std::vector<std::uint32_t> r;
-  int bits = 1;  // bits needed for the largest rank
+  std::vector<std::int32_t> order;
   Eigen::Index rows = 0;
   std::uint32_t At(int feature, int row) const {
     return r[static_cast<std::size_t>(feature) * static_cast<std::size_t>(rows) +
              static_cast<std::size_t>(row)];
+  }
+  const std::int32_t* Order(int feature) const {
+    return order.data() + static_cast<std::size_t>(feature) * static_cast<std::size_t>(rows);
   }
 };
 
@@ -53,166 +58,238 @@ Ranks ComputeRanks(const FeatureMatrix& x) {
   Ranks k;
   k.rows = x.rows();
   k.r.resize(static_cast<std::size_t>(x.rows() * x.cols()));
+  k.order.resize(k.r.size());
   std::vector<int> order(static_cast<std::size_t>(x.rows()));
-  std::uint32_t max_rank = 0;
   for (Eigen::Index f = 0; f < x.cols(); ++f) {
     std::iota(order.begin(), order.end(), 0);
-    std::sort(order.begin(), order.end(), [&](int a, int b) { return x(a, f) < x(b, f); });
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return x(a, f) < x(b, f); });
     std::uint32_t rank = 0;
+    const std::size_t base = static_cast<std::size_t>(f) * static_cast<std::size_t>(x.rows());
     for (std::size_t i = 0; i < order.size(); ++i) {
       if (i > 0 && x(order[i - 1], f) < x(order[i], f)) ++rank;
-      k.r[static_cast<std::size_t>(f) * static_cast<std::size_t>(x.rows()) +
-          static_cast<std::size_t>(order[i])] = rank;
+      k.r[base + static_cast<std::size_t>(order[i])] = rank;
+      k.order[base + i] = order[i];
     }
-    max_rank = std::max(max_rank, rank);
   }
-  while (k.bits < 32 && (max_rank >> k.bits) != 0) ++k.bits;
   return k;
 }
 
-// Split search with reusable scratch space (one per tree). Each candidate feature's samples are ordered by
-// their precomputed rank (a radix sort of integer keys), so no float sorting happens per node.
-class Splitter {
+using V4f = float __attribute__((vector_size(16)));
+using V4d = double __attribute__((vector_size(32)));
+
+// One tree's samples and their split search. A bootstrap sample holds each row some number of times;
+// here each distinct row appears once with that count as its weight (about 63 % of the rows), which
+// gives the same splits and leaves as the repeated rows would. Every feature keeps the tree's samples in
+// rank order (from the forest's presorted order); a node is the same range [b, e) of every list, and a
+// split partitions each list stably, so no node ever sorts.
+class TreeSamples {
  public:
-  Splitter(const FeatureMatrix& x, const FeatureMatrix& y, const Ranks& ranks)
-      : x_(x), y_(y), ranks_(ranks), d_(static_cast<int>(y.cols())) {
-    left_.resize(static_cast<std::size_t>(d_));
-    total_.resize(static_cast<std::size_t>(d_));
-    buckets_.resize(1u << kDigit);
+  TreeSamples(const FeatureMatrix& x, const FeatureMatrix& y, const Ranks& ranks, std::span<const int> rows)
+      : x_(x), d_(static_cast<std::size_t>(y.cols())), nf_(static_cast<std::size_t>(x.cols())) {
+    const auto n_all = static_cast<std::size_t>(x.rows());
+    std::vector<std::int32_t> count(n_all, 0);
+    for (int r : rows) ++count[static_cast<std::size_t>(r)];
+    std::vector<std::int32_t> local(n_all, -1);
+    for (std::size_t r = 0; r < n_all; ++r) {
+      if (count[r] == 0) continue;
+      local[r] = static_cast<std::int32_t>(row_.size());
+      row_.push_back(static_cast<std::int32_t>(r));
+    }
+    m_ = row_.size();
+    // Weighted targets w*y and per sample ||w*y||^2 and w.
+    dp_ = (d_ + 3) / 4 * 4;  // rows padded with zeros to whole 4-vectors for the sweep
+    wy_.assign(m_ * dp_, 0.0f);
+    info_.resize(m_);
+    for (std::size_t i = 0; i < m_; ++i) {
+      const auto w = static_cast<float>(count[static_cast<std::size_t>(row_[i])]);
+      double yy = 0.0;
+      for (std::size_t k = 0; k < d_; ++k) {
+        const float v = w * y(row_[i], static_cast<Eigen::Index>(k));
+        wy_[i * dp_ + k] = v;
+        yy += static_cast<double>(v) * v;
+      }
+      info_[i] = {yy, 0.0, static_cast<double>(w)};
+    }
+    for (int side = 0; side < 2; ++side) list_[side].resize(m_ * nf_);
+    for (std::size_t f = 0; f < nf_; ++f) {
+      const std::int32_t* order = ranks.Order(static_cast<int>(f));
+      Entry* out = list_[0].data() + f * m_;
+      for (std::size_t p = 0; p < n_all; ++p) {
+        const std::int32_t l = local[static_cast<std::size_t>(order[p])];
+        if (l >= 0) *out++ = {static_cast<std::uint32_t>(l), ranks.At(static_cast<int>(f), order[p])};
+      }
+    }
+    left_.resize(dp_);
+    total_.resize(d_);
+    flag_.resize(m_);
   }
 
-  Split Best(std::span<const int> rows, std::span<const int> features, int min_leaf) {
+  std::size_t size() const { return m_; }
+
+  // The best split of node [b, e) over `features`, whose lists are in buffer `side` (0 at the root,
+  // alternating with depth); also leaves the node's sums for ParentScore and Mean.
+  Split Best(int side, std::size_t b, std::size_t e, std::span<const int> features, int min_leaf) {
+    side_ = side;
+    Sums(b, e);
     Split best;
-    const std::size_t n = rows.size();
-    if (n < 2 * static_cast<std::size_t>(min_leaf)) return best;
-    const auto d = static_cast<std::size_t>(d_);
-    // The node's targets, contiguous in node order, and per sample y.y and S_T.y (S_T: the node's sum).
-    ynode_.resize(n * d);
-    std::fill(total_.begin(), total_.end(), 0.0);
-    for (std::size_t i = 0; i < n; ++i) {
-      const float* yr = y_.row(rows[i]).data();
-      for (std::size_t k = 0; k < d; ++k) {
-        ynode_[i * d + k] = yr[k];
-        total_[k] += yr[k];
-      }
-    }
-    yy_.resize(n);
-    ty_.resize(n);
-    double tt = 0.0;
-    for (std::size_t k = 0; k < d; ++k) tt += total_[k] * total_[k];
-    for (std::size_t i = 0; i < n; ++i) {
-      double a = 0.0, b = 0.0;
-      for (std::size_t k = 0; k < d; ++k) {
-        const double v = ynode_[i * d + k];
-        a += v * v;
-        b += v * total_[k];
-      }
-      yy_[i] = a;
-      ty_[i] = b;
-    }
-    keys_.resize(n);
-    tmp_.resize(n);
+    if (e - b < 2 || weight_ < 2.0 * min_leaf) return best;
     best.score = -1.0;
-    std::size_t best_a = 0, best_b = 0;
+    std::size_t best_pos = kNone;
     for (int f : features) {
-      for (std::size_t i = 0; i < n; ++i) {
-        keys_[i] = (static_cast<std::uint64_t>(ranks_.At(f, rows[i])) << 32) | static_cast<std::uint64_t>(i);
-      }
-      SortKeys();
-      if ((keys_.front() >> 32) == (keys_.back() >> 32)) continue;  // constant feature here
-      const std::size_t pos = Sweep(n, min_leaf, tt, &best.score);
+      const Entry* list = List(f);
+      if (list[b].rank == list[e - 1].rank) continue;  // constant feature here
+      const std::size_t pos = Sweep(list, b, e, static_cast<double>(min_leaf), &best.score);
       if (pos != kNone) {
         best.feature = f;
-        best_a = keys_[pos] & 0xFFFFFFFFu;
-        best_b = keys_[pos + 1] & 0xFFFFFFFFu;
+        best_pos = pos;
       }
     }
     if (best.feature < 0) {
       best.score = 0.0;
       return best;
     }
-    const float va = x_(rows[best_a], best.feature), vb = x_(rows[best_b], best.feature);
+    const Entry* list = List(best.feature);
+    const float va = x_(row_[list[best_pos].i], best.feature);
+    const float vb = x_(row_[list[best_pos + 1].i], best.feature);
     float t = 0.5f * (va + vb);
     if (!(t < vb)) t = va;  // rounding: keep the split strict
     best.threshold = t;
+    split_pos_ = best_pos;
     return best;
   }
 
-  double ParentScore(std::span<const int> rows) const {
-    double s = 0.0;
-    for (double v : total_) s += v * v;
-    return rows.empty() ? 0.0 : s / static_cast<double>(rows.size());
+  // After Best(): the node's summed weight, ||S_T||^2 / W, and the leaf value S_T / W.
+  double Weight() const { return weight_; }
+  double ParentScore() const { return weight_ > 0 ? tt_ / weight_ : 0.0; }
+  void Mean(std::vector<float>* out) const {
+    for (std::size_t k = 0; k < d_; ++k) out->push_back(static_cast<float>(total_[k] / weight_));
+  }
+
+  // Applies the split Best() found to node [b, e): every feature's range is copied to the other buffer
+  // as left part, right part (stable, branch-free). Returns where the right part starts; the children's
+  // lists are in buffer 1 - side.
+  std::size_t Partition(std::size_t b, std::size_t e, int feature) {
+    const Entry* chosen = List(feature);
+    const std::size_t mid = split_pos_ + 1;
+    for (std::size_t p = b; p < e; ++p) flag_[chosen[p].i] = p < mid;
+    const int to = 1 - side_;
+    for (std::size_t f = 0; f < nf_; ++f) {
+      const Entry* src = list_[side_].data() + f * m_;
+      Entry* dst = list_[to].data() + f * m_;
+      if (static_cast<int>(f) == feature) {  // already in that order
+        std::copy(src + b, src + e, dst + b);
+        continue;
+      }
+      std::size_t kl = b, kr = mid;  // next slot of the left part and of the right part
+      for (std::size_t p = b; p < e; ++p) {
+        const Entry en = src[p];
+        const std::size_t l = flag_[en.i];
+        dst[l ? kl : kr] = en;  // a select, not a branch
+        kl += l;
+        kr += 1 - l;
+      }
+    }
+    return mid;
   }
 
  private:
-  static constexpr int kDigit = 11;
+  struct Info {
+    double yy, ty, w;  // ||w*y||^2, S_T.(w*y) for the current node, weight
+  };
   static constexpr std::size_t kNone = static_cast<std::size_t>(-1);
+  struct Entry {
+    std::uint32_t i;     // local sample index
+    std::uint32_t rank;  // its value's rank in this feature (kept here: the sweep reads it in order)
+  };
 
-  // One pass over the samples in key order: ||S_L||^2 and S_T.S_L are kept up to date incrementally
-  // (||S_L + y||^2 = ||S_L||^2 + 2 S_L.y + y.y), so each step costs two length-D loops. Returns the position
-  // i of the best split between keys_[i] and keys_[i + 1] if it beats *best, else kNone.
-  // Built for AVX2 too, chosen at run time: the length-D loops are the forest's hot spot. (Not under
-  // ThreadSanitizer, whose runtime is not up yet when the loader runs the clone's resolver.)
-  SPEECHMESH_SWEEP_CLONES std::size_t Sweep(std::size_t n, int min_leaf, double tt, double* best) {
-    const auto d = static_cast<std::size_t>(d_);
+  const Entry* List(int feature) const {
+    return list_[side_].data() + static_cast<std::size_t>(feature) * m_;
+  }
+
+  // The node's S_T, ||S_T||^2, weight, and per sample S_T.(w*y).
+  void Sums(std::size_t b, std::size_t e) {
+    std::fill(total_.begin(), total_.end(), 0.0);
+    weight_ = 0.0;
+    const Entry* list = List(0);
+    for (std::size_t p = b; p < e; ++p) {
+      const std::size_t i = list[p].i;
+      const float* yr = wy_.data() + i * dp_;
+      for (std::size_t k = 0; k < d_; ++k) total_[k] += yr[k];
+      weight_ += info_[i].w;
+    }
+    tt_ = 0.0;
+    for (std::size_t k = 0; k < d_; ++k) tt_ += total_[k] * total_[k];
+    for (std::size_t p = b; p < e; ++p) {
+      const std::size_t i = list[p].i;
+      const float* yr = wy_.data() + i * dp_;
+      double t = 0.0;
+      for (std::size_t k = 0; k < d_; ++k) t += total_[k] * yr[k];
+      info_[i].ty = t;
+    }
+  }
+
+  // One pass over the node in rank order: ||S_L||^2 and S_T.S_L are kept up to date incrementally
+  // (||S_L + v||^2 = ||S_L||^2 + 2 S_L.v + v.v), so each step costs one length-D pass, in 4-wide double
+  // vectors (GCC's vector extensions: four independent sums instead of one chain of D dependent adds).
+  // Returns the position p of the best split between list[p] and list[p + 1] if it beats *best, else
+  // kNone. Built for AVX2 too, chosen at run time; both builds do the same operations in the same order,
+  // so they give the same bits. (No clones under ThreadSanitizer, whose runtime is not up yet when the
+  // loader runs the clone's resolver.)
+  SPEECHMESH_SWEEP_CLONES std::size_t Sweep(const Entry* list, std::size_t b, std::size_t e, double min_leaf,
+                                            double* best) {
+    const std::size_t q = dp_ / 4;
+    // Unaligned loads and stores (memcpy): a std::vector of vector-extension types is not guaranteed
+    // their 32-byte alignment.
     double* left = left_.data();
-    std::fill(left, left + d, 0.0);
-    double sl = 0.0, tl = 0.0;
+    std::fill(left_.begin(), left_.end(), 0.0);
+    double sl = 0.0, tl = 0.0, nl = 0.0;
+    const double total_w = weight_, tt = tt_;
     std::size_t found = kNone;
-    for (std::size_t i = 0; i + 1 < n; ++i) {
-      const std::size_t j = keys_[i] & 0xFFFFFFFFu;
-      const float* yr = ynode_.data() + j * d;
-      double dot = 0.0;
-      for (std::size_t k = 0; k < d; ++k) {
-        dot += left[k] * yr[k];
-        left[k] += yr[k];
+    for (std::size_t p = b; p + 1 < e; ++p) {
+      const std::size_t i = list[p].i;
+      const float* yr = wy_.data() + i * dp_;
+      V4d acc = {0.0, 0.0, 0.0, 0.0};
+      for (std::size_t j = 0; j < q; ++j) {
+        V4f f;
+        std::memcpy(&f, yr + 4 * j, sizeof f);
+        const V4d v = __builtin_convertvector(f, V4d);
+        V4d l;
+        std::memcpy(&l, left + 4 * j, sizeof l);
+        acc += l * v;
+        l += v;
+        std::memcpy(left + 4 * j, &l, sizeof l);
       }
-      sl += 2.0 * dot + yy_[j];
-      tl += ty_[j];
-      const std::size_t nl = i + 1, nr = n - nl;
-      if (nl < static_cast<std::size_t>(min_leaf)) continue;
-      if (nr < static_cast<std::size_t>(min_leaf)) break;
-      if ((keys_[i] >> 32) == (keys_[i + 1] >> 32)) continue;  // equal values: no threshold between them
-      const double sr = tt - 2.0 * tl + sl;                    // ||S_T - S_L||^2
-      const double score = sl / static_cast<double>(nl) + sr / static_cast<double>(nr);
+      const double dot = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+      const Info& in = info_[i];
+      sl += 2.0 * dot + in.yy;
+      tl += in.ty;
+      nl += in.w;
+      const double nr = total_w - nl;
+      if (nl < min_leaf) continue;
+      if (nr < min_leaf) break;
+      if (list[p].rank == list[p + 1].rank) continue;  // equal values: no threshold between them
+      const double sr = tt - 2.0 * tl + sl;            // ||S_T - S_L||^2
+      const double score = sl / nl + sr / nr;
       if (score > *best) {
         *best = score;
-        found = i;
+        found = p;
       }
     }
     return found;
   }
 
-  // Sorts keys_ by their upper 32 bits (the rank), keeping the order of equal ranks (the lower bits).
-  void SortKeys() {
-    const std::size_t n = keys_.size();
-    if (n < 512) {
-      std::sort(keys_.begin(), keys_.end());
-      return;
-    }
-    for (int shift = 32; shift < 32 + ranks_.bits; shift += kDigit) {
-      std::fill(buckets_.begin(), buckets_.end(), 0u);
-      const std::uint64_t mask = (1u << kDigit) - 1;
-      for (std::uint64_t k : keys_) ++buckets_[(k >> shift) & mask];
-      std::uint32_t sum = 0;
-      for (auto& b : buckets_) {
-        const std::uint32_t c = b;
-        b = sum;
-        sum += c;
-      }
-      for (std::uint64_t k : keys_) tmp_[buckets_[(k >> shift) & mask]++] = k;
-      keys_.swap(tmp_);
-    }
-  }
-
   const FeatureMatrix& x_;
-  const FeatureMatrix& y_;
-  const Ranks& ranks_;
-  int d_;
-  std::vector<std::uint64_t> keys_, tmp_;
-  std::vector<std::uint32_t> buckets_;
-  std::vector<double> left_, total_, yy_, ty_;
-  std::vector<float> ynode_;
+  std::size_t d_, nf_, m_ = 0, dp_ = 0;
+  std::vector<std::int32_t> row_;  // local index -> row of x
+  std::vector<float> wy_;
+  std::vector<Info> info_;
+  // Each feature's samples in rank order, in two buffers (a node's children go to the other one).
+  std::vector<Entry> list_[2];
+  std::vector<std::uint8_t> flag_;
+  int side_ = 0;
+  std::vector<double> left_, total_;
+  double weight_ = 0.0, tt_ = 0.0;
+  std::size_t split_pos_ = 0;
 };
 
 RandomForest::Tree GrowTreeRanked(const FeatureMatrix& x, const FeatureMatrix& y, const Ranks& ranks,
@@ -220,7 +297,6 @@ RandomForest::Tree GrowTreeRanked(const FeatureMatrix& x, const FeatureMatrix& y
   Rng rng(o.seed * 0x9E3779B97F4A7C15ULL + static_cast<std::uint64_t>(tree_index) + 1);
   const int n = static_cast<int>(x.rows());
   const int nf = static_cast<int>(x.cols());
-  const int d = static_cast<int>(y.cols());
   std::vector<int> rows(static_cast<std::size_t>(n));
   if (o.bootstrap) {
     for (int& r : rows) r = static_cast<int>(rng.Next() % static_cast<std::uint64_t>(n));
@@ -232,55 +308,38 @@ RandomForest::Tree GrowTreeRanked(const FeatureMatrix& x, const FeatureMatrix& y
                               1, nf);
   std::vector<int> all_features(static_cast<std::size_t>(nf));
   std::iota(all_features.begin(), all_features.end(), 0);
-  Splitter splitter(x, y, ranks);
+  TreeSamples samples(x, y, ranks, rows);
   RandomForest::Tree t;
   struct Work {
-    int node, begin, end, depth;
+    int node;
+    std::size_t begin, end;
+    int depth;
   };
   std::vector<Work> stack;
   t.nodes.push_back({-1, 0.0f, 0, 0});
-  stack.push_back({0, 0, n, 0});
+  stack.push_back({0, 0, samples.size(), 0});
   std::vector<int> features(static_cast<std::size_t>(mtry));
-  std::vector<int> scratch;
-  scratch.reserve(rows.size());
   while (!stack.empty()) {
     const Work w = stack.back();
     stack.pop_back();
-    const std::span<int> node_rows(rows.data() + w.begin, static_cast<std::size_t>(w.end - w.begin));
     // Candidate features: a partial Fisher-Yates shuffle.
     for (int i = 0; i < mtry; ++i) {
       const int j = i + static_cast<int>(rng.Next() % static_cast<std::uint64_t>(nf - i));
       std::swap(all_features[static_cast<std::size_t>(i)], all_features[static_cast<std::size_t>(j)]);
       features[static_cast<std::size_t>(i)] = all_features[static_cast<std::size_t>(i)];
     }
-    Split s;
-    const bool can_split = (o.max_depth == 0 || w.depth < o.max_depth) &&
-                           node_rows.size() >= 2 * static_cast<std::size_t>(o.min_samples_leaf);
-    if (can_split) s = splitter.Best(node_rows, features, o.min_samples_leaf);
-    const double parent = can_split ? splitter.ParentScore(node_rows) : 0.0;
+    const bool may_split = o.max_depth == 0 || w.depth < o.max_depth;
+    const Split s =
+        samples.Best(w.depth % 2, w.begin, w.end,
+                     may_split ? std::span<const int>(features) : std::span<const int>(), o.min_samples_leaf);
+    const double parent = samples.ParentScore();
     if (s.feature < 0 || !(s.score > parent * (1.0 + 1e-12) + 1e-12)) {
-      // Leaf: the mean of its samples.
-      std::vector<double> sum(static_cast<std::size_t>(d), 0.0);
-      for (int r : node_rows) {
-        for (int k = 0; k < d; ++k) sum[static_cast<std::size_t>(k)] += y(r, k);
-      }
+      // Leaf: the (weighted) mean of its samples.
       t.nodes[static_cast<std::size_t>(w.node)] = {-1, 0.0f, static_cast<std::int32_t>(t.leaves.size()), 0};
-      for (int k = 0; k < d; ++k)
-        t.leaves.push_back(static_cast<float>(sum[static_cast<std::size_t>(k)] / node_rows.size()));
+      samples.Mean(&t.leaves);
       continue;
     }
-    // Stable partition through a scratch buffer (std::stable_partition would allocate per node).
-    scratch.clear();
-    int kept = 0;
-    for (int r : node_rows) {
-      if (x(r, s.feature) <= s.threshold) {
-        node_rows[static_cast<std::size_t>(kept++)] = r;
-      } else {
-        scratch.push_back(r);
-      }
-    }
-    std::copy(scratch.begin(), scratch.end(), node_rows.begin() + kept);
-    const int split_at = w.begin + kept;
+    const std::size_t split_at = samples.Partition(w.begin, w.end, s.feature);
     const int left = static_cast<int>(t.nodes.size());
     t.nodes.push_back({-1, 0.0f, 0, 0});
     t.nodes.push_back({-1, 0.0f, 0, 0});
@@ -301,8 +360,8 @@ RandomForest::Tree RandomForest::GrowTree(const FeatureMatrix& x, const FeatureM
 Split FindBestSplit(const FeatureMatrix& x, const FeatureMatrix& y, std::span<const int> rows,
                     std::span<const int> features, int min_leaf) {
   const Ranks ranks = ComputeRanks(x);
-  Splitter s(x, y, ranks);
-  return s.Best(rows, features, min_leaf);
+  TreeSamples samples(x, y, ranks, rows);
+  return samples.Best(0, 0, samples.size(), features, min_leaf);
 }
 
 RandomForest::RandomForest(int input_dim, int output_dim, std::vector<Node> nodes,

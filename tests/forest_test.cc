@@ -78,6 +78,31 @@ TEST(Forest, SplitSearchMatchesBruteForce) {
   }
 }
 
+// A bootstrap sample (rows repeated) over features with many tied values: the split search counts each
+// repeat (the forest weights distinct rows by their count) and never splits between equal values.
+TEST(Forest, SplitSearchWithRepeatedRowsAndTiesMatchesBruteForce) {
+  for (unsigned seed = 1; seed <= 30; ++seed) {
+    FeatureMatrix x, y;
+    RandomData(40, 5, 3, seed, &x, &y);
+    for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = std::round(x.data()[i] * 3.0f) / 3.0f;
+    std::mt19937 rng(seed);
+    std::vector<int> rows(40);
+    for (int& r : rows) r = static_cast<int>(rng() % 40);
+    const std::vector<int> features = {0, 1, 2, 3, 4};
+    const int min_leaf = 1 + static_cast<int>(seed % 4);
+    const Split s = FindBestSplit(x, y, rows, features, min_leaf);
+    int bf = -1;
+    float bt = 0.0f;
+    BruteForceSse(x, y, rows, min_leaf, &bf, &bt);
+    EXPECT_EQ(s.feature, bf) << "seed " << seed;
+    if (bf >= 0) {
+      // The same partition of the rows (the threshold may sit anywhere between the same two values).
+      for (int r : rows)
+        EXPECT_EQ(x(r, bf) <= s.threshold, x(r, bf) <= bt) << "seed " << seed << " row " << r;
+    }
+  }
+}
+
 TEST(Forest, OneFullTreeReproducesItsTrainingTargets) {
   FeatureMatrix x, y;
   RandomData(200, 5, 4, 7, &x, &y);
