@@ -9,11 +9,7 @@
 // with p99 <= 5 ms, no degraded frame and no gap. The baseline in the same run is N = 1.
 //
 // Usage: daemon_bench --model MODEL --audio WAV --labels LAB [--streams 1,50,100,200,300] [--seconds 10]
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <signal.h>
-#include <spawn.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -29,29 +25,15 @@
 #include <zmq.hpp>
 
 #include "clients/clients.h"
+#include "clients/daemon_process.h"
 #include "core/audio.h"
 #include "core/labels.h"
 #include "tools/cli/config_paths.h"
-
-extern char** environ;
 
 namespace {
 
 using namespace speechmesh;
 using Clock = std::chrono::steady_clock;
-
-int FreePort() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
-  socklen_t len = sizeof a;
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  const int port = ntohs(a.sin_port);
-  ::close(fd);
-  return port;
-}
 
 std::int64_t NowNs() {
   timespec ts{};
@@ -73,29 +55,17 @@ struct Row {
 
 Row RunOnce(const std::string& daemon, const std::string& model, const std::vector<float>& audio,
             const LabelSequence& labels, const PhonemeInventory& inv, int n, double seconds, int rt) {
-  const std::string pub = "tcp://127.0.0.1:" + std::to_string(FreePort());
-  const std::string ing = "tcp://127.0.0.1:" + std::to_string(FreePort());
-  const std::string ctl = "tcp://127.0.0.1:" + std::to_string(FreePort());
+  const std::string pub = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
+  const std::string ing = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
+  const std::string ctl = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string cfg = "/tmp/speechmesh-bench-" + std::to_string(getpid()) + ".toml";
   std::ofstream(cfg) << "[daemon]\nmodel = \"" << model << "\"\nlog_level = \"warn\"\nmax_streams = " << n + 1
                      << "\n[publish]\nendpoint = \"" << pub << "\"\nhwm = 100000\n[ingest]\nendpoint = \""
                      << ing << "\"\n[control]\nendpoint = \"" << ctl
                      << "\"\n[stream]\nrealtime_priority = " << rt << "\n";
-  pid_t pid = 0;
-  std::vector<std::string> args = {daemon, "--config", cfg};
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  if (posix_spawn(&pid, daemon.c_str(), nullptr, nullptr, argv.data(), environ) != 0) {
-    throw std::runtime_error("cannot start " + daemon);
-  }
-  for (int i = 0; i < 100; ++i) {
-    try {
-      clients::Request(ctl, protocol::EncodeStatusRequest(), 0.2);
-      break;
-    } catch (const std::exception&) {
-    }
-  }
+  const pid_t pid = clients::SpawnProcess({daemon, "--config", cfg});
+  if (!clients::WaitForControl(ctl, pid))
+    throw std::runtime_error(daemon + " did not start (see its output above)");
   // The subscriber.
   zmq::context_t ctx(2);
   zmq::socket_t sub(ctx, zmq::socket_type::sub);

@@ -220,64 +220,6 @@ class ConfigSchema {
     }
     return 0;
   }
-  // The line of the first byte >= 0x80 outside strings and comments, or 0 (kept for reference; unused).
-  [[maybe_unused]] static int NonAsciiOutsideStrings(std::string_view t) {
-    enum { kCode, kComment, kBasic, kLiteral, kMlBasic, kMlLiteral } state = kCode;
-    int line = 1;
-    for (std::size_t i = 0; i < t.size(); ++i) {
-      const char c = t[i];
-      const auto rest = t.substr(i);
-      if (c == '\n') {
-        ++line;
-        if (state == kComment || state == kBasic || state == kLiteral) state = kCode;
-        continue;
-      }
-      switch (state) {
-        case kCode:
-          if (static_cast<unsigned char>(c) >= 0x80) return line;
-          if (c == '#') state = kComment;
-          if (rest.substr(0, 3) == "\"\"\"") {
-            state = kMlBasic;
-            i += 2;
-          } else if (rest.substr(0, 3) == "'''") {
-            state = kMlLiteral;
-            i += 2;
-          } else if (c == '"') {
-            state = kBasic;
-          } else if (c == '\'') {
-            state = kLiteral;
-          }
-          break;
-        case kBasic:
-          if (c == '\\') {
-            ++i;
-          } else if (c == '"') {
-            state = kCode;
-          }
-          break;
-        case kLiteral:
-          if (c == '\'') state = kCode;
-          break;
-        case kMlBasic:
-          if (c == '\\') {
-            ++i;
-          } else if (rest.substr(0, 3) == "\"\"\"") {
-            state = kCode;
-            i += 2;
-          }
-          break;
-        case kMlLiteral:
-          if (rest.substr(0, 3) == "'''") {
-            state = kCode;
-            i += 2;
-          }
-          break;
-        case kComment:
-          break;
-      }
-    }
-    return 0;
-  }
 
   static std::string Format(double v, bool integral) {
     if (integral) return std::to_string(static_cast<long long>(v));

@@ -2,13 +2,8 @@
 // a child process, and a clean stop (SIGTERM, exit status and how long it took).
 #pragma once
 
-#include <arpa/inet.h>
-#include <fcntl.h>
 #include <gtest/gtest.h>
-#include <netinet/in.h>
 #include <signal.h>
-#include <spawn.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -18,26 +13,12 @@
 #include <vector>
 
 #include "clients/clients.h"
+#include "clients/daemon_process.h"
 #include "tests/test_util.h"
-
-extern char** environ;
 
 namespace speechmesh::test {
 
-// A TCP port on 127.0.0.1 that was free a moment ago.
-inline int FreePort() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = 0;
-  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
-  socklen_t len = sizeof a;
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  const int port = ntohs(a.sin_port);
-  ::close(fd);
-  return port;
-}
+inline int FreePort() { return clients::FreeLoopbackPort(); }
 
 class PrivateDaemon {
  public:
@@ -61,32 +42,17 @@ class PrivateDaemon {
     }
   }
   void Spawn() {
-    posix_spawn_file_actions_t fa;
-    posix_spawn_file_actions_init(&fa);
-    posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-    posix_spawn_file_actions_adddup2(&fa, 1, 2);
     const std::string bin = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
-    std::vector<std::string> args = {bin,        "--config", config,      "--publish", publish,
-                                     "--ingest", ingest,     "--control", control};
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    ASSERT_EQ(posix_spawn(&pid_, bin.c_str(), &fa, nullptr, argv.data(), environ), 0);
-    posix_spawn_file_actions_destroy(&fa);
+    pid_ = clients::SpawnProcess(
+        {bin, "--config", config, "--publish", publish, "--ingest", ingest, "--control", control}, log);
   }
   // Until the control endpoint answers (or the process died).
   void WaitReady() {
-    for (int i = 0; i < 100; ++i) {
-      int st = 0;
-      if (::waitpid(pid_, &st, WNOHANG) == pid_) {
-        pid_ = -1;
-        FAIL() << "speechmeshd exited: " << ReadText(log);
-      }
-      try {
-        clients::Request(control, protocol::EncodeStatusRequest(), 0.2);
-        return;
-      } catch (const std::exception&) {
-      }
+    if (clients::WaitForControl(control, pid_)) return;
+    int st = 0;
+    if (::waitpid(pid_, &st, WNOHANG) == pid_) {
+      pid_ = -1;
+      FAIL() << "speechmeshd exited: " << ReadText(log);
     }
     FAIL() << "speechmeshd did not answer: " << ReadText(log);
   }
