@@ -232,23 +232,7 @@ FeatureMatrix ComputeFeatures(std::span<const float> audio, const LabelSequence*
   std::size_t next_label = 0;
   const std::size_t n_labels = labels != nullptr && NeedsLabels(config.set) ? labels->labels.size() : 0;
 
-  auto push_labels = [&] {
-    while (next_label < n_labels) {
-      const PhoneLabel& l = labels->labels[next_label];
-      const auto st = fs.PushLabel({l.start, l.end, l.phone});
-      if (st == LabelStream::Status::kFull) break;
-      if (st != LabelStream::Status::kOk) {
-        throw Error("labels '" + labels->source + "': label " + std::to_string(next_label + 1) +
-                    " cannot be streamed (unsorted or overlapping)");
-      }
-      ++next_label;
-    }
-    if (next_label < n_labels) {
-      fs.SetLabelWatermark(labels->labels[next_label].start);
-    } else {
-      fs.LabelsFinished();
-    }
-  };
+  auto push_labels = [&] { FeedLabels(labels, n_labels, &next_label, fs); };
   auto drain = [&] {
     for (; next_frame < fs.end_frame() && next_frame < total; ++next_frame) {
       if (fs.ComputeFrame(next_frame, {out.row(next_frame).data(), static_cast<std::size_t>(fs.dim())}) !=

@@ -16,6 +16,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/error.h"
 #include "core/label_stream.h"
 #include "core/labels.h"
 #include "core/matrix.h"
@@ -117,6 +118,30 @@ class FeatureStream {
   LabelStream labels_;
   std::int64_t total_frames_ = -1;
 };
+
+// Streams the labels [*next, count) of a whole sequence (none if `labels` is null) into `sink` (a
+// FeatureStream or a FrameSynthesizer) as far as it takes them, then sets its watermark at the next label's
+// start, or tells it the labels are finished. Throws speechmesh::Error naming the label that cannot be
+// streamed.
+template <typename Sink>
+void FeedLabels(const LabelSequence* labels, std::size_t count, std::size_t* next, Sink& sink) {
+  if (labels == nullptr) count = 0;
+  while (*next < count) {
+    const PhoneLabel& l = labels->labels[*next];
+    const LabelStream::Status st = sink.PushLabel({l.start, l.end, l.phone});
+    if (st == LabelStream::Status::kFull) break;
+    if (st != LabelStream::Status::kOk) {
+      throw Error("labels '" + labels->source + "': label " + std::to_string(*next + 1) +
+                  " cannot be streamed (unsorted or overlapping)");
+    }
+    ++*next;
+  }
+  if (*next < count) {
+    sink.SetLabelWatermark(labels->labels[*next].start);
+  } else {
+    sink.LabelsFinished();
+  }
+}
 
 // Offline features of a whole utterance: one row per frame 0 .. floor(samples / hop). `labels` may be
 // null for the sets that need none (C).

@@ -226,23 +226,7 @@ Tracks SynthesizeStreaming(const FaceModel& model, std::span<const float> audio,
   const std::int64_t total = 1 + static_cast<std::int64_t>(audio.size()) / model.features.mfcc.hop_samples();
   std::size_t next_label = 0;
   const std::size_t n_labels = labels != nullptr && synth.uses_labels() ? labels->labels.size() : 0;
-  auto push_labels = [&] {
-    while (next_label < n_labels) {
-      const PhoneLabel& l = labels->labels[next_label];
-      const LabelStream::Status st = synth.PushLabel({l.start, l.end, l.phone});
-      if (st == LabelStream::Status::kFull) break;
-      if (st != LabelStream::Status::kOk) {
-        throw Error("labels '" + labels->source + "': label " + std::to_string(next_label + 1) +
-                    " cannot be streamed (unsorted or overlapping)");
-      }
-      ++next_label;
-    }
-    if (next_label < n_labels) {
-      synth.SetLabelWatermark(labels->labels[next_label].start);
-    } else {
-      synth.LabelsFinished();
-    }
-  };
+  auto push_labels = [&] { FeedLabels(labels, n_labels, &next_label, synth); };
   SynthFrame f;
   // A frame is a row: collect them row-major.
   Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rows(total, synth.dim());

@@ -308,18 +308,7 @@ void Engine::PublishStatus(Stream& s) {
   c.latency_p99_ns.store(e.latency.Percentile(99), std::memory_order_relaxed);
   c.latency_max_ns.store(e.latency.max(), std::memory_order_relaxed);
   protocol::StreamStatus& st = e.status;
-  st.frames = c.frames.load(std::memory_order_relaxed);
-  st.overruns = c.overruns.load(std::memory_order_relaxed);
-  st.degraded = c.degraded.load(std::memory_order_relaxed);
-  st.dropped = c.dropped.load(std::memory_order_relaxed);
-  st.protocol_errors = c.protocol_errors.load(std::memory_order_relaxed);
-  st.labels_rejected = c.labels_rejected.load(std::memory_order_relaxed);
-  st.device_errors = c.device_errors.load(std::memory_order_relaxed);
-  st.t_media = static_cast<double>(c.t_media_us.load(std::memory_order_relaxed)) / 1e6;
-  st.latency_p50_us = static_cast<double>(c.latency_p50_ns.load()) / 1e3;
-  st.latency_p99_us = static_cast<double>(c.latency_p99_ns.load()) / 1e3;
-  st.latency_max_us = static_cast<double>(c.latency_max_ns.load()) / 1e3;
-  st.active = c.active.load(std::memory_order_relaxed);
+  c.CopyTo(&st);  // into the preallocated status: no allocation on the engine thread
   const auto payload = protocol::EncodeStreamStatus(st, &status_buf_);
   if (pub_ != nullptr &&
       pub_->send(zmq::buffer(e.status_topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {

@@ -71,23 +71,26 @@ bool Stream::PushCommand(const Command& c) {
   return false;
 }
 
+void StreamCounters::CopyTo(protocol::StreamStatus* s) const {
+  s->frames = frames.load(std::memory_order_relaxed);
+  s->overruns = overruns.load(std::memory_order_relaxed);
+  s->degraded = degraded.load(std::memory_order_relaxed);
+  s->dropped = dropped.load(std::memory_order_relaxed);
+  s->protocol_errors = protocol_errors.load(std::memory_order_relaxed);
+  s->labels_rejected = labels_rejected.load(std::memory_order_relaxed);
+  s->device_errors = device_errors.load(std::memory_order_relaxed);
+  s->t_media = static_cast<double>(t_media_us.load(std::memory_order_relaxed)) / 1e6;
+  s->latency_p50_us = static_cast<double>(latency_p50_ns.load(std::memory_order_relaxed)) / 1e3;
+  s->latency_p99_us = static_cast<double>(latency_p99_ns.load(std::memory_order_relaxed)) / 1e3;
+  s->latency_max_us = static_cast<double>(latency_max_ns.load(std::memory_order_relaxed)) / 1e3;
+  s->active = active.load(std::memory_order_relaxed);
+}
+
 protocol::StreamStatus Stream::Snapshot() const {
   protocol::StreamStatus s;
   s.stream = id_;
   s.source = source_;
-  const auto& c = counters_;
-  s.frames = c.frames.load(std::memory_order_relaxed);
-  s.overruns = c.overruns.load(std::memory_order_relaxed);
-  s.degraded = c.degraded.load(std::memory_order_relaxed);
-  s.dropped = c.dropped.load(std::memory_order_relaxed);
-  s.protocol_errors = c.protocol_errors.load(std::memory_order_relaxed);
-  s.labels_rejected = c.labels_rejected.load(std::memory_order_relaxed);
-  s.device_errors = c.device_errors.load(std::memory_order_relaxed);
-  s.t_media = static_cast<double>(c.t_media_us.load(std::memory_order_relaxed)) / 1e6;
-  s.latency_p50_us = static_cast<double>(c.latency_p50_ns.load(std::memory_order_relaxed)) / 1e3;
-  s.latency_p99_us = static_cast<double>(c.latency_p99_ns.load(std::memory_order_relaxed)) / 1e3;
-  s.latency_max_us = static_cast<double>(c.latency_max_ns.load(std::memory_order_relaxed)) / 1e3;
-  s.active = c.active.load(std::memory_order_relaxed);
+  counters_.CopyTo(&s);
   return s;
 }
 

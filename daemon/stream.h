@@ -52,6 +52,8 @@ struct StreamCounters {
   std::atomic<std::int64_t> t_media_us{0};
   std::atomic<std::int64_t> latency_p50_ns{0}, latency_p99_ns{0}, latency_max_ns{0};
   std::atomic<bool> active{true};
+  // The counters into a status message's fields (all but its stream and source); does not allocate.
+  void CopyTo(protocol::StreamStatus* s) const;
 };
 
 // Latency histogram: 10 us bins up to 100 ms, plus the maximum. Engine-owned; no allocation per sample.
