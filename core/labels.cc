@@ -377,10 +377,13 @@ std::string Location(const RawInterval& r) {
 // match first. Empty if it is not one.
 std::vector<PhoneId> SplitCompound(std::string_view symbol, const PhonemeInventory& inventory,
                                    const SymbolSet* set) {
+  // No phoneme symbol of any set is longer than a few bytes; trying only pieces up to this long keeps
+  // the greedy search linear in the symbol (a 600-byte symbol took 19 s under the fuzzer before).
+  constexpr std::size_t kLongestPiece = 32;
   std::vector<PhoneId> parts;
   std::size_t at = 0;
   while (at < symbol.size()) {
-    std::size_t len = symbol.size() - at;
+    std::size_t len = std::min(symbol.size() - at, kLongestPiece);
     for (; len > 0; --len) {
       const std::string_view piece = symbol.substr(at, len);
       if (piece.find_first_not_of(" \t") == std::string_view::npos) break;

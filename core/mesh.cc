@@ -219,9 +219,10 @@ Mesh ParsePly(std::string_view bytes, const std::string& name) {
         for (std::size_t i = 0; i < e.props.size(); ++i) {
           const auto& p = e.props[i];
           if (!p.count_type.empty()) {
-            const auto n = static_cast<long>(read(p.count_type));
-            if (n < 0 || n > 1000) Fail("PLY", name, "bad list length " + std::to_string(n));
-            for (long k = 0; k < n; ++k) read(p.type);
+            const double count = read(p.count_type);
+            if (!(count >= 0.0 && count <= 1000.0))
+              Fail("PLY", name, "bad list length in vertex " + std::to_string(v + 1));
+            for (long k = 0; k < static_cast<long>(count); ++k) read(p.type);
             continue;
           }
           const double val = read(p.type);
@@ -240,8 +241,10 @@ Mesh ParsePly(std::string_view bytes, const std::string& name) {
             read(p.type);
             continue;
           }
-          const auto n = static_cast<long>(read(p.count_type));
-          if (n < 0 || n > 1000) Fail("PLY", name, "bad list length " + std::to_string(n));
+          const double count = read(p.count_type);  // a float count type can hold anything
+          if (!(count >= 0.0 && count <= 1000.0))
+            Fail("PLY", name, "bad list length in row " + std::to_string(r + 1));
+          const auto n = static_cast<long>(count);
           std::vector<int> idx(static_cast<std::size_t>(n));
           for (auto& v : idx) {
             const double d = read(p.type);
