@@ -410,8 +410,9 @@ NpyArray ParseNpy(std::string_view bytes, const std::string& name) {
     long v = 0;
     if (!ToLong(dim, &v) || v < 0) Fail("NumPy array", name, "bad shape entry '" + dim + "'");
     a.shape.push_back(v);
+    // Checked before multiplying: two large entries must not overflow the product (found by fuzzing).
+    if (v > 0 && total > (1LL << 34) / v) Fail("NumPy array", name, "implausibly large");
     total *= v;
-    if (total > (1LL << 34)) Fail("NumPy array", name, "implausibly large");
   }
   const std::size_t elem = f4 ? 4 : 8;
   if (bytes.size() - at != static_cast<std::size_t>(total) * elem) {
