@@ -150,7 +150,8 @@ int RunCaptureHelper(const CaptureOptions& o, int fd) {
   if (const PaError e = Pa_StartStream(pa); e != paNoError)
     return fail("cannot start '" + name + "': " + Pa_GetErrorText(e), 2);
   if (!WriteCaptureText(fd, CaptureRecord::kOpened, name)) std::_Exit(0);
-  // Audio records: the capture time, then up to 20 ms of samples.
+  // Audio records: the capture time, then what the ring holds, at most 100 ms of samples (about 5 ms per
+  // record at this loop's pace; more only after the helper was held up).
   const std::size_t most = static_cast<std::size_t>(o.sample_rate) / 10;
   std::vector<std::byte> record(sizeof(std::int64_t) + most * sizeof(float));
   std::vector<float> samples(most);
