@@ -127,12 +127,12 @@ cli::Runner AddStatusCommand(CLI::App& app) {
     for (const auto& st : s.streams) {
       std::printf(
           "  %-16s %-8s %s frames %lld t %.2f s degraded %lld overruns %lld dropped %lld errors %lld "
-          "latency p50 %.0f us p99 %.0f us max %.0f us\n",
+          "device errors %lld voice dropped %lld latency p50 %.0f us p99 %.0f us max %.0f us\n",
           st.stream.c_str(), st.source.c_str(), st.active ? "active" : "ended ",
           static_cast<long long>(st.frames), st.t_media, static_cast<long long>(st.degraded),
           static_cast<long long>(st.overruns), static_cast<long long>(st.dropped),
-          static_cast<long long>(st.protocol_errors), st.latency_p50_us, st.latency_p99_us,
-          st.latency_max_us);
+          static_cast<long long>(st.protocol_errors), static_cast<long long>(st.device_errors),
+          static_cast<long long>(st.voice_dropped), st.latency_p50_us, st.latency_p99_us, st.latency_max_us);
     }
   };
 }

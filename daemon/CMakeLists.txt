@@ -1,10 +1,12 @@
 add_library(speechmesh_daemon STATIC
   capture.cc
+  child_process.cc
   config.cc
   daemon.cc
   engine.cc
   ingest.cc
   log.cc
+  playback.cc
   sources.cc
   stream.cc
 )

@@ -144,8 +144,29 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.String(
         "tts.voice", "espeak-ng voice of the say requests", {}, [](C & c) -> auto& { return c.tts_voice; });
     s.String(
-        "tts.output_device", "where the voice is played: none, default, or an output device name", {},
-        [](C & c) -> auto& { return c.tts_output_device; });
+        "tts.output_device",
+        "where the voice is played (by a child process, see playback_command): none, default, or an output "
+        "device name (or part of one; speechmeshd --list-devices)",
+        {}, [](C & c) -> auto& { return c.tts_output_device; });
+    s.Number(
+        "tts.output_delay_ms",
+        "after a pause the voice starts this long after its audio went into the analysis, when its first "
+        "frame is published; -1 = the model's look-ahead (what `speechmesh status` prints)",
+        -1, 1000, [](C & c) -> auto& { return c.tts_output_delay_ms; });
+    s.Number(
+        "tts.output_stall_ms", "the output device took no audio for this long: it is gone", 50, 60000,
+        [](C & c) -> auto& { return c.tts_output_stall_ms; });
+    s.Number(
+        "tts.output_retry_initial_ms", "first wait before reopening the output device after a failure", 10,
+        600000, [](C & c) -> auto& { return c.tts_output_retry_initial_ms; });
+    s.Number(
+        "tts.output_retry_max_ms", "longest wait between reopening attempts", 10, 600000,
+        [](C & c) -> auto& { return c.tts_output_retry_max_ms; });
+    s.String(
+        "tts.playback_command",
+        "the program that plays the voice (PortAudio runs in it, a child process the daemon can always "
+        "kill); empty = this speechmeshd with --playback-helper",
+        {}, [](C & c) -> auto& { return c.tts_playback_command; });
     s.Number(
         "tts.idle_fps", "neutral frames per second published between utterances (0: the stream holds)", 0, 50,
         [](C & c) -> auto& { return c.tts_idle_fps; });

@@ -58,6 +58,11 @@ struct DaemonConfig {
   std::string tts_voice = "en-us";
   std::string tts_output_device = "none";  // "none", "default" or a device name: where the voice is played
   double tts_idle_fps = 50.0;              // neutral frames per second between utterances (0: hold)
+  double tts_output_delay_ms = -1.0;       // the voice's delay; -1 = the model's look-ahead
+  double tts_output_stall_ms = 500.0;      // the device took no audio for this long: it is gone
+  double tts_output_retry_initial_ms = 250.0;  // first wait before a new playback helper after a failure
+  double tts_output_retry_max_ms = 5000.0;     // the wait doubles up to this while no device opens
+  std::string tts_playback_command;            // the playback helper; "" = this speechmeshd --playback-helper
 };
 
 const ConfigSchema<DaemonConfig>& DaemonConfigSchema();

@@ -3,10 +3,7 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <portaudio.h>
-#include <signal.h>
-#include <spawn.h>
 #include <spdlog/spdlog.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -18,9 +15,9 @@
 #include "core/error.h"
 #include "core/labels.h"
 #include "daemon/capture.h"
+#include "daemon/child_process.h"
+#include "daemon/playback.h"
 #include "tools/tts/espeak_tts.h"
-
-extern char** environ;
 
 namespace speechmesh::daemon {
 namespace {
@@ -169,23 +166,6 @@ std::string TtsSource::Say(const std::string& text, const std::string& voice) {
   return "";
 }
 
-namespace {
-
-// A PortAudio output for the voice (blocking writes pace the feed). Null when disabled or unavailable.
-struct Playback {
-  PaStream* stream = nullptr;
-  bool initialised = false;
-  ~Playback() {
-    if (stream != nullptr) {
-      Pa_StopStream(stream);
-      Pa_CloseStream(stream);
-    }
-    if (initialised) Pa_Terminate();
-  }
-};
-
-}  // namespace
-
 void TtsSource::Speak(const std::string& text, const std::string& voice) {
   TtsVoice v;
   v.name = voice.empty() ? config_.tts_voice : voice;
@@ -201,45 +181,29 @@ void TtsSource::Speak(const std::string& text, const std::string& voice) {
   }
   const std::vector<float> audio = Resample(r.samples, r.sample_rate, 16000);
   // Label times are in the utterance's own time base, as are the samples.
-  Playback out;
-  if (config_.tts_output_device != "none") {
-    if (Pa_Initialize() == paNoError) {
-      out.initialised = true;
-      PaStreamParameters p{};
-      p.device = FindAudioDevice(config_.tts_output_device, false);
-      if (p.device != paNoDevice) {
-        p.channelCount = 1;
-        p.sampleFormat = paFloat32;
-        p.suggestedLatency = Pa_GetDeviceInfo(p.device)->defaultLowOutputLatency;
-        if (Pa_OpenStream(&out.stream, nullptr, &p, 16000, kHop, paNoFlag, nullptr, nullptr) != paNoError ||
-            Pa_StartStream(out.stream) != paNoError) {
-          out.stream = nullptr;
-        }
-      }
-    }
-    if (out.stream == nullptr) {
-      spdlog::warn("stream '{}': tts output device '{}' unavailable: the voice is not played", stream_->id(),
-                   config_.tts_output_device);
-    }
-  }
   Command seg;
   seg.kind = CommandKind::kSegment;
   Push(stream_, engine_, seg, stop_);
   spdlog::info("stream '{}': saying \"{}\" ({:.2f} s, {} phonemes)", stream_->id(), text.substr(0, 80),
                static_cast<double>(audio.size()) / 16000.0, labels.labels.size());
   ChunkHook hook;
-  if (out.stream != nullptr) {
-    // The blocking write paces the feed: the voice and the face leave together.
-    hook = [&](std::span<const float> chunk) {
-      Pa_WriteStream(out.stream, chunk.data(), static_cast<unsigned long>(chunk.size()));
-      return !stop_.load();
+  if (voice_) {
+    // Each 20 ms chunk goes to the voice output as it goes into the analysis, paced by this thread's
+    // clock (the helper never holds it back); the helper delays it by the look-ahead.
+    hook = [this](std::span<const float> chunk) {
+      voice_->Write(chunk);
+      return true;
     };
   }
-  FeedUtterance(stream_, engine_, audio, &labels, out.stream != nullptr ? 0.0 : 1.0, 500.0,
-                /*stream_over=*/false, stop_, hook);
+  FeedUtterance(stream_, engine_, audio, &labels, 1.0, 500.0, /*stream_over=*/false, stop_, hook);
 }
 
 void TtsSource::Run() {
+  if (config_.tts_output_device != "none") {
+    const double delay_ms =
+        config_.tts_output_delay_ms >= 0 ? config_.tts_output_delay_ms : engine_->model()->lookahead_ms;
+    voice_ = std::make_unique<VoiceOutput>(config_, stream_, delay_ms);
+  }
   auto next_idle = Clock::now();
   const auto idle_period = config_.tts_idle_fps > 0
                                ? std::chrono::duration_cast<Clock::duration>(
@@ -249,7 +213,8 @@ void TtsSource::Run() {
     std::pair<std::string, std::string> job;
     {
       std::unique_lock<std::mutex> lock(mu_);
-      const auto until = idle_period.count() > 0 ? next_idle : Clock::now() + std::chrono::milliseconds(100);
+      auto until = idle_period.count() > 0 ? next_idle : Clock::now() + std::chrono::milliseconds(100);
+      if (voice_) until = std::min(until, Clock::now() + std::chrono::milliseconds(50));
       cv_.wait_until(lock, until, [&] { return stop_.load() || !queue_.empty(); });
       if (stop_.load()) break;
       if (!queue_.empty()) {
@@ -257,6 +222,7 @@ void TtsSource::Run() {
         queue_.pop_front();
       }
     }
+    if (voice_) voice_->Poll();  // notices a failed output and reopens it while idle
     if (!job.first.empty()) {
       Speak(job.first, job.second);
       next_idle = Clock::now();
@@ -273,6 +239,7 @@ void TtsSource::Run() {
       if (Clock::now() - next_idle > std::chrono::seconds(1)) next_idle = Clock::now();
     }
   }
+  voice_.reset();  // the helper plays what it has queued (briefly) and goes
 }
 
 // ---- MicSource ----------------------------------------------------------------------------------------
@@ -283,58 +250,26 @@ namespace {
 struct Helper {
   pid_t pid = -1;
   int fd = -1;
-  // Kills it (it may be stuck inside PortAudio, so no polite request) and reaps it.
   void Kill() {
-    if (pid > 0) {
-      ::kill(pid, SIGKILL);
-      ::waitpid(pid, nullptr, 0);
-      pid = -1;
-    }
+    KillChild(&pid);
     if (fd >= 0) ::close(fd);
     fd = -1;
   }
 };
 
-std::string HelperProgram(const DaemonConfig& c) {
-  if (!c.mic_capture_command.empty()) return c.mic_capture_command;
-  char path[4096];
-  const ssize_t n = ::readlink("/proc/self/exe", path, sizeof path - 1);
-  return n > 0 ? std::string(path, static_cast<std::size_t>(n)) : std::string("speechmeshd");
-}
-
 // Starts the helper, or returns the reason it could not be started.
 std::string SpawnHelper(const DaemonConfig& c, Helper* h) {
   int fds[2];
   if (::pipe2(fds, O_CLOEXEC) != 0) return std::string("pipe: ") + std::strerror(errno);
-  const std::string program = HelperProgram(c);
-  std::vector<std::string> args = {program,      "--capture-helper",
-                                   "--device",   c.mic_device,
-                                   "--rate",     std::to_string(c.mic_sample_rate),
-                                   "--block",    std::to_string(c.mic_block_frames),
-                                   "--stall-ms", std::to_string(c.mic_stall_ms)};
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_adddup2(&fa, fds[1], 1);  // dup2 clears O_CLOEXEC on the copy
-  // The daemon blocks its signals for sigtimedwait; the helper starts with none blocked, all default.
-  posix_spawnattr_t attr;
-  posix_spawnattr_init(&attr);
-  sigset_t none, all;
-  sigemptyset(&none);
-  sigfillset(&all);
-  posix_spawnattr_setsigmask(&attr, &none);
-  posix_spawnattr_setsigdefault(&attr, &all);
-  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
-  const int e = posix_spawn(&h->pid, program.c_str(), &fa, &attr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&fa);
-  posix_spawnattr_destroy(&attr);
+  const std::string program = c.mic_capture_command.empty() ? SelfExecutable() : c.mic_capture_command;
+  const std::string failure = SpawnChild(
+      {program, "--capture-helper", "--device", c.mic_device, "--rate", std::to_string(c.mic_sample_rate),
+       "--block", std::to_string(c.mic_block_frames), "--stall-ms", std::to_string(c.mic_stall_ms)},
+      -1, fds[1], &h->pid);
   ::close(fds[1]);
-  if (e != 0) {
+  if (!failure.empty()) {
     ::close(fds[0]);
-    h->pid = -1;
-    return "cannot start the capture helper '" + program + "': " + std::strerror(e);
+    return "the capture helper: " + failure;
   }
   h->fd = fds[0];
   return "";

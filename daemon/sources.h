@@ -1,9 +1,10 @@
 // The local sources, each one stream and one producer thread:
 //  - FileSource: replays an audio file and its labels at real-time pace, faster, or as fast as the
 //    queue takes them; each phoneme event goes `label_lead_ms` ahead of the audio that reaches it.
-//  - TtsSource: speaks the texts of "say" requests with libespeak-ng, optionally plays them on a
-//    PortAudio output, and streams their audio and phoneme events like a file at real-time pace;
-//    between utterances it publishes neutral frames.
+//  - TtsSource: speaks the texts of "say" requests with libespeak-ng and streams their audio and phoneme
+//    events like a file at real-time pace; between utterances it publishes neutral frames. With
+//    tts.output_device it also plays the voice, delayed by the model's look-ahead so that voice and face
+//    leave together, through a playback helper process (daemon/playback.h) it restarts after a failure.
 //  - MicSource: PortAudio capture in a child process (daemon/capture.h: `speechmeshd --capture-helper`,
 //    or mic.capture_command). The helper's audio callback only copies into a preallocated ring; the
 //    source thread reads the helper's records, resamples and feeds the stream. A device that vanishes
@@ -21,6 +22,7 @@
 #include <thread>
 
 #include "daemon/engine.h"
+#include "daemon/playback.h"
 
 namespace speechmesh::daemon {
 
@@ -69,6 +71,7 @@ class TtsSource final : public Source {
   std::condition_variable cv_;
   std::deque<std::pair<std::string, std::string>> queue_;
   std::atomic<bool> stop_{false};
+  std::unique_ptr<VoiceOutput> voice_;  // the source thread's; null when tts.output_device = "none"
   std::thread thread_;
 };
 

@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "daemon/capture.h"
 #include "daemon/daemon.h"
+#include "daemon/playback.h"
 
 namespace {
 
@@ -38,10 +39,34 @@ int CaptureHelperMain(int argc, char** argv) {
   return speechmesh::daemon::RunCaptureHelper(o, 1);
 }
 
+// `speechmeshd --playback-helper ...`: the tts voice's child process (daemon/playback.h); samples come on
+// stdin, records go to stdout.
+int PlaybackHelperMain(int argc, char** argv) {
+  CLI::App app{"speechmeshd's playback helper (started by the daemon for tts.output_device)"};
+  speechmesh::daemon::PlaybackOptions o;
+  bool helper = true;
+  app.add_flag("--playback-helper", helper, "run as the playback helper");
+  app.add_option("--device", o.device, "output device name or part of one; empty or default = the default");
+  app.add_option("--rate", o.sample_rate, "sample rate in Hz")->check(CLI::Range(8000, 192000));
+  app.add_option("--block", o.block_frames, "samples per callback")->check(CLI::Range(16, 16384));
+  app.add_option("--stall-ms", o.stall_ms, "no callback for this long: the device is gone");
+  app.add_option("--delay-ms", o.delay_ms, "silence before the samples that follow a pause")
+      ->check(CLI::Range(0.0, 1000.0));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  prctl(PR_SET_PDEATHSIG, SIGKILL);
+  std::signal(SIGPIPE, SIG_IGN);
+  return speechmesh::daemon::RunPlaybackHelper(o, 0, 1);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   if (argc > 1 && std::strcmp(argv[1], "--capture-helper") == 0) return CaptureHelperMain(argc, argv);
+  if (argc > 1 && std::strcmp(argv[1], "--playback-helper") == 0) return PlaybackHelperMain(argc, argv);
   CLI::App app{
       "speechmeshd: drives a face live from speech. Reads audio (microphone, file, text-to-speech or a "
       "network feed) and phoneme events, and publishes the face model's coefficients over ZeroMQ at 50 fps."};

@@ -79,6 +79,7 @@ void StreamCounters::CopyTo(protocol::StreamStatus* s) const {
   s->protocol_errors = protocol_errors.load(std::memory_order_relaxed);
   s->labels_rejected = labels_rejected.load(std::memory_order_relaxed);
   s->device_errors = device_errors.load(std::memory_order_relaxed);
+  s->voice_dropped = voice_dropped.load(std::memory_order_relaxed);
   s->t_media = static_cast<double>(t_media_us.load(std::memory_order_relaxed)) / 1e6;
   s->latency_p50_us = static_cast<double>(latency_p50_ns.load(std::memory_order_relaxed)) / 1e3;
   s->latency_p99_us = static_cast<double>(latency_p99_ns.load(std::memory_order_relaxed)) / 1e3;

@@ -48,7 +48,8 @@ struct StreamCounters {
   std::atomic<std::int64_t> protocol_errors{0};
   std::atomic<std::int64_t> labels_rejected{0};
   std::atomic<std::int64_t> device_errors{0};
-  std::atomic<std::int64_t> queue_full{0};  // commands refused by the full command ring
+  std::atomic<std::int64_t> voice_dropped{0};  // tts voice samples not played (no device, or a full pipe)
+  std::atomic<std::int64_t> queue_full{0};     // commands refused by the full command ring
   std::atomic<std::int64_t> t_media_us{0};
   std::atomic<std::int64_t> latency_p50_ns{0}, latency_p99_ns{0}, latency_max_ns{0};
   std::atomic<bool> active{true};

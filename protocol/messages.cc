@@ -481,6 +481,8 @@ void PackStreamStatus(P& p, const StreamStatus& s) {
   p.pack(s.labels_rejected);
   Key(p, "device_errors");
   p.pack(s.device_errors);
+  Key(p, "voice_dropped");
+  p.pack(s.voice_dropped);
   Key(p, "t_media");
   p.pack(s.t_media);
   Key(p, "latency_us");
@@ -494,7 +496,7 @@ void PackStreamStatus(P& p, const StreamStatus& s) {
   Key(p, "active");
   p.pack(s.active);
 }
-constexpr std::uint32_t kStreamStatusFields = 12;
+constexpr std::uint32_t kStreamStatusFields = 13;
 
 StreamStatus ReadStreamStatus(const Reader& r) {
   StreamStatus s;
@@ -507,6 +509,7 @@ StreamStatus ReadStreamStatus(const Reader& r) {
   s.protocol_errors = r.Int("protocol_errors");
   s.labels_rejected = r.Int("labels_rejected");
   s.device_errors = r.Int("device_errors");
+  if (r.Has("voice_dropped")) s.voice_dropped = r.Int("voice_dropped");
   s.t_media = r.Num("t_media");
   const Reader l = r.Sub("latency_us");
   s.latency_p50_us = l.Num("p50");

@@ -173,6 +173,7 @@ struct StreamStatus {
   std::int64_t protocol_errors = 0;
   std::int64_t labels_rejected = 0;
   std::int64_t device_errors = 0;
+  std::int64_t voice_dropped = 0;  // tts: voice samples not played
   double t_media = 0.0;
   double latency_p50_us = 0.0, latency_p99_us = 0.0, latency_max_us = 0.0;  // t_publish - t_capture
   bool active = true;

@@ -2,7 +2,8 @@
 # What CI runs (.ci/run): the whole matrix, each in its own build directory.
 #   1. the test suite on the Release build (NDEBUG, -Werror): scripts/test.sh
 #   2. the test suite under AddressSanitizer + UndefinedBehaviorSanitizer: scripts/sanitize.sh asan
-#   3. the threaded tests under ThreadSanitizer (the daemon, faults, soak, streaming, the forest's pool):
+#   3. the threaded tests under ThreadSanitizer (the daemon, faults, soak, streaming, the forest's pool,
+#      the audio devices and the playback queue):
 #      scripts/sanitize.sh tsan -R '...'
 #   4. every fuzz target for FUZZ_SECONDS (default 30) under libFuzzer: scripts/fuzz.sh
 # Each step prints its time; the script stops at the first failure.
@@ -20,6 +21,6 @@ step "release build and tests" bash scripts/test.sh
 step "asan + ubsan" bash scripts/sanitize.sh asan
 # The soak runs a minute of media per stream under TSan (5 in the release run).
 export SPEECHMESH_SOAK_MINUTES=1
-step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|AudioDevice'
+step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|AudioDevice|VoiceQueue'
 step "fuzz ${FUZZ_SECONDS:-30} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-30}"
 echo "=== ci: all passed in $SECONDS s"

@@ -8,11 +8,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <sstream>
 
 #include "core/audio.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
+#include "tools/tts/espeak_tts.h"
 
 namespace speechmesh {
 namespace {
@@ -77,6 +79,47 @@ bool IsNeutral(const protocol::FrameMsg& f, const FaceModel& m) {
   return true;
 }
 
+// Per 20 ms block, log energy.
+std::vector<double> LogEnergy(const std::vector<float>& audio) {
+  std::vector<double> loud;
+  for (std::size_t k = 0; k + 320 <= audio.size(); k += 320) {
+    double e = 0;
+    for (std::size_t i = k; i < k + 320; ++i) e += audio[i] * audio[i];
+    loud.push_back(std::log(e + 1e-6));
+  }
+  return loud;
+}
+
+std::vector<double> LipDistances(const std::vector<protocol::FrameMsg>& frames, const FaceModel& m) {
+  std::vector<double> open;
+  for (const auto& f : frames) open.push_back(LipDistance(m.pca, f.coeffs, m.lips()));
+  return open;
+}
+
+// The best correlation of two series over lags of up to 60 frames (at least `min_overlap` overlapping).
+double BestLagCorrelation(const std::vector<double>& open, const std::vector<double>& loud,
+                          std::size_t min_overlap = 100) {
+  double best = -1;
+  for (int lag = -60; lag <= 60; ++lag) {
+    std::vector<double> a, b;
+    for (std::size_t i = 0; i < open.size(); ++i) {
+      const long j = static_cast<long>(i) - lag;
+      if (j < 0 || j >= static_cast<long>(loud.size())) continue;
+      a.push_back(open[i]);
+      b.push_back(loud[static_cast<std::size_t>(j)]);
+    }
+    if (a.size() < min_overlap) continue;
+    double ma = 0, mb = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) ma += a[i], mb += b[i];
+    ma /= static_cast<double>(a.size()), mb /= static_cast<double>(b.size());
+    double sab = 0, saa = 0, sbb = 0;
+    for (std::size_t i = 0; i < a.size(); ++i)
+      sab += (a[i] - ma) * (b[i] - mb), saa += (a[i] - ma) * (a[i] - ma), sbb += (b[i] - mb) * (b[i] - mb);
+    if (saa > 0 && sbb > 0) best = std::max(best, sab / std::sqrt(saa * sbb));
+  }
+  return best;
+}
+
 TEST(AudioDevice, JackDummyServerIntoTheDaemonsPortAudioInput) {
   if (!Have("jackd") || !Have("jack-play") || !Have("jack_lsp"))
     GTEST_SKIP() << "jackd2 / jack-tools not installed";
@@ -99,37 +142,78 @@ TEST(AudioDevice, JackDummyServerIntoTheDaemonsPortAudioInput) {
   });
   ASSERT_EQ(r.frames.size(), static_cast<std::size_t>(seconds * 50));
   EXPECT_EQ(r.gaps, 0);
-  // The mouth follows the audio: the best correlation of lip distance and log energy over a lag search
-  // (the daemon's clock and the player's start are not aligned).
-  std::vector<double> open, loud;
-  for (const auto& f : r.frames) open.push_back(LipDistance(t.model.pca, f.coeffs, t.model.lips()));
-  for (std::size_t k = 0; k + 320 <= audio.size(); k += 320) {
-    double e = 0;
-    for (std::size_t i = k; i < k + 320; ++i) e += audio[i] * audio[i];
-    loud.push_back(std::log(e + 1e-6));
-  }
-  double best = -1;
-  for (int lag = -60; lag <= 60; ++lag) {
-    std::vector<double> a, b;
-    for (std::size_t i = 0; i < open.size(); ++i) {
-      const long j = static_cast<long>(i) - lag;
-      if (j < 0 || j >= static_cast<long>(loud.size())) continue;
-      a.push_back(open[i]);
-      b.push_back(loud[static_cast<std::size_t>(j)]);
-    }
-    if (a.size() < 100) continue;
-    double ma = 0, mb = 0;
-    for (std::size_t i = 0; i < a.size(); ++i) ma += a[i], mb += b[i];
-    ma /= static_cast<double>(a.size()), mb /= static_cast<double>(b.size());
-    double sab = 0, saa = 0, sbb = 0;
-    for (std::size_t i = 0; i < a.size(); ++i)
-      sab += (a[i] - ma) * (b[i] - mb), saa += (a[i] - ma) * (a[i] - ma), sbb += (b[i] - mb) * (b[i] - mb);
-    if (saa > 0 && sbb > 0) best = std::max(best, sab / std::sqrt(saa * sbb));
-  }
+  // The mouth follows the audio (the daemon's clock and the player's start are not aligned).
+  const double best = BestLagCorrelation(LipDistances(r.frames, t.model), LogEnergy(audio));
   std::printf("lip distance vs log energy through JACK: best r = %.2f\n", best);
   EXPECT_GT(best, 0.3);
   const auto st = d.Status();
   EXPECT_EQ(st.streams[0].device_errors, 0);
+}
+
+// The tts voice on a real output: the daemon's playback helper plays into JACK's dummy server, jack-record
+// records it from the helper's port. The recording is the sentence (as long as its animated frames, and
+// the mouth follows its loudness); with the server killed the face goes on and the failure is reported;
+// when the server is back, so is the voice.
+TEST(AudioDevice, JackDummyServerPlaysTheVoiceAndTheVoiceComesBackWithTheServer) {
+  if (!Have("jackd") || !Have("jack-record") || !Have("jack_lsp"))
+    GTEST_SKIP() << "jackd2 / jack-tools not installed";
+  const auto& t = test::SharedTrainedModel();
+  JackServer jack;
+  jack.Start();
+  PrivateDaemon d(t.model_path,
+                  "[source]\ntype = \"tts\"\n[tts]\noutput_device = \"default\"\n"
+                  "output_retry_initial_ms = 100.0\noutput_retry_max_ms = 400.0\n");
+  ASSERT_TRUE(jack.WaitPort("PortAudio:out_0", 10)) << test::ReadText(d.log);
+  const std::string wav = d.dir / "voice.wav";
+  const auto r = test::Record(d, "default", 250, [&] {
+    std::system(("jack-record -p PortAudio:out_0 -n 1 -t 5 " + wav + " > /dev/null 2>&1 &").c_str());
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    const auto reply =
+        clients::Request(d.control, protocol::EncodeSay("Glue the sheet to the dark blue background."));
+    EXPECT_EQ(protocol::DecodeReplyHeader(protocol::Bytes(reply)).type, "ok");
+  });
+  ASSERT_EQ(r.frames.size(), 250u);
+  EXPECT_EQ(r.gaps, 0);
+  for (int i = 0; i < 50 && test::ReadText(wav).size() < 16000 * 4 * 4; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));  // jack-record stops after 5 s
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const std::vector<float> voice = ReadAudioFile(wav).samples;
+  const std::vector<double> loud = LogEnergy(voice);
+  std::size_t first = loud.size(), last = 0, moving = 0;
+  for (std::size_t k = 0; k < loud.size(); ++k)
+    if (loud[k] > std::log(320 * 1e-6)) first = std::min(first, k), last = k;  // RMS above 1e-3
+  for (const auto& f : r.frames) moving += !IsNeutral(f, t.model);
+  ASSERT_LT(first, last) << "nothing was played";
+  const double voiced_s = static_cast<double>(last + 1 - first) * 0.02;
+  std::printf("voice through JACK: %.2f s above -60 dB; %zu animated frames (%.2f s)\n", voiced_s, moving,
+              static_cast<double>(moving) * 0.02);
+  EXPECT_LT(voiced_s, static_cast<double>(moving) * 0.02 + 0.05);
+  EXPECT_GT(voiced_s, static_cast<double>(moving) * 0.02 - 0.5);  // espeak's quiet lead-in and tail
+  // It is the sentence: its loudness follows that of the same text synthesised here (espeak-ng carries
+  // state between utterances, so the two are alike rather than equal), at the best lag.
+  EspeakTts tts("en-us");
+  TtsVoice v;
+  v.name = "en-us";
+  const TtsResult ref = tts.Synthesize("Glue the sheet to the dark blue background.", v);
+  const std::vector<double> ref_loud = LogEnergy(Resample(ref.samples, ref.sample_rate, 16000));
+  const std::vector<double> played(loud.begin() + static_cast<long>(first),
+                                   loud.begin() + static_cast<long>(last) + 1);
+  const double match = BestLagCorrelation(played, ref_loud, played.size() * 3 / 4);
+  std::printf("the played voice's loudness vs the sentence's: best r = %.2f\n", match);
+  EXPECT_GT(match, 0.8);
+  EXPECT_EQ(d.Status().streams.at(0).device_errors, 0);
+  // The server is killed: the face goes on, the voice output's failure is counted.
+  jack.Stop(SIGKILL);
+  const auto lost = test::Record(d, "default", 100, [&] {
+    clients::Request(d.control, protocol::EncodeSay("The birch canoe slid on the smooth planks."));
+  });
+  EXPECT_EQ(lost.frames.size(), 100u) << d.Health();
+  EXPECT_EQ(lost.gaps, 0);
+  EXPECT_GT(d.Status().streams.at(0).device_errors, 0) << test::ReadText(d.log);
+  // Back: a new helper opens the new server's output.
+  jack.Start();
+  EXPECT_TRUE(jack.WaitPort("PortAudio:out_0", 10)) << test::ReadText(d.log);
+  EXPECT_EQ(d.Stop().first, 0);
 }
 
 TEST(AudioDevice, NoDeviceIsReportedTheFaceStaysNeutralAndADeviceThatAppearsIsTaken) {
@@ -245,6 +329,118 @@ TEST(AudioDevice, FakeBackendAbsentVanishingHangingCrashingGarbledEachReportedAn
   EXPECT_TRUE(gone) << "the running helper outlived the daemon";
   unsetenv("SPEECHMESH_FAKE_CAPTURE");
   unsetenv("SPEECHMESH_FAKE_CAPTURE_STATE");
+}
+
+std::vector<float> ReadFloats(const std::string& path, std::size_t from = 0) {
+  const std::string bytes = test::ReadText(path);
+  std::vector<float> v(bytes.size() / sizeof(float) > from ? bytes.size() / sizeof(float) - from : 0);
+  std::memcpy(v.data(), bytes.data() + from * sizeof(float), v.size() * sizeof(float));
+  return v;
+}
+
+// The fake backend in place of the playback helper (tts.playback_command): a device that is absent, one
+// that stops taking audio, one that crashes, then one that plays. Each failure is reported and the next
+// helper started; the face is never held up by the voice; and once a device plays, the voice reaches it
+// delayed by the look-ahead, so that it leaves when its face does.
+TEST(AudioDevice, VoiceOutputAbsentHangingCrashingReportedTheFaceGoesOnAndTheVoiceLeavesWithItsFace) {
+  const auto& t = test::SharedTrainedModel();
+  test::TempDir tmp;
+  const std::string state = tmp / "launches.txt", played = tmp / "played.f32";
+  setenv("SPEECHMESH_FAKE_PLAYBACK", "absent,hang:5,crash:5,play", 1);
+  setenv("SPEECHMESH_FAKE_PLAYBACK_STATE", state.c_str(), 1);
+  setenv("SPEECHMESH_FAKE_PLAYBACK_OUT", played.c_str(), 1);
+  const double stall_ms = 300.0 * test::TimeScale();
+  PrivateDaemon d(t.model_path,
+                  "[source]\ntype = \"tts\"\n[tts]\noutput_device = \"fake\"\n"
+                  "output_retry_initial_ms = 100.0\noutput_retry_max_ms = 200.0\n"
+                  "output_stall_ms = " +
+                      std::to_string(stall_ms) + "\nplayback_command = \"" +
+                      std::string(SPEECHMESH_FAKE_CAPTURE) + "\"\n");
+  auto launches = [&] {
+    const std::string s = test::ReadText(state);
+    return static_cast<int>(std::count(s.begin(), s.end(), '\n'));
+  };
+  auto say = [&](const char* text) {
+    const auto reply = clients::Request(d.control, protocol::EncodeSay(text));
+    EXPECT_EQ(protocol::DecodeReplyHeader(protocol::Bytes(reply)).type, "ok");
+  };
+  for (int i = 0; i < 100 && launches() < 2; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_EQ(launches(), 2) << test::ReadText(d.log);  // absent, then the one that will hang
+  // Speaking into the hanging device: the pipe fills, the helper is killed after output_stall_ms, the
+  // next one crashes, the one after plays; the face runs at 50 fps throughout.
+  const auto first = test::Record(d, "default", 250, [&] {
+    say("Glue the sheet to the dark blue background, and bob paid me a bit more for the maps.");
+  });
+  EXPECT_EQ(first.frames.size(), 250u) << d.Health();
+  EXPECT_EQ(first.gaps, 0);
+  for (int i = 0; i < 100 && launches() < 4; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_EQ(launches(), 4) << test::ReadText(d.log);
+  const auto st = d.Status().streams.at(0);
+  EXPECT_EQ(st.device_errors, 3);
+  EXPECT_GT(st.voice_dropped, 0);
+  const std::string log = test::ReadText(d.log);
+  for (const char* said :
+       {"voice output: no audio output device (fake backend)", "the playback helper took no audio for",
+        "the playback helper ended without a word"})
+    EXPECT_NE(log.find(said), std::string::npos) << said << "\n" << log;
+  // The playing device: what it played of the first sentence is set aside once that is over.
+  std::size_t before = 0;
+  for (int quiet = 0, i = 0; i < 200 && quiet < 8; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const std::size_t now = test::ReadText(played).size() / sizeof(float);
+    quiet = now == before ? quiet + 1 : 0;
+    before = now;
+  }
+  const auto second = test::Record(d, "default", 200, [&] { say("Bob paid me a bit more for the maps."); });
+  EXPECT_EQ(second.frames.size(), 200u);
+  EXPECT_EQ(second.gaps, 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(d.Status().streams.at(0).voice_dropped, st.voice_dropped) << "nothing dropped while it plays";
+  const std::vector<float> voice = ReadFloats(played, before);
+  // The voice: the look-ahead's silence (the queue had run dry), then the utterance, as long as its frames.
+  const double lookahead_ms =
+      protocol::DecodeModelReply(protocol::Bytes(clients::Request(d.control, protocol::EncodeModelRequest())))
+          .lookahead_ms;
+  const auto delay = static_cast<std::size_t>(lookahead_ms * 16.0);
+  ASSERT_GT(voice.size(), delay + 16000) << "the sentence is about 2 s";
+  for (std::size_t i = 0; i < delay; ++i) ASSERT_EQ(voice[i], 0.0f) << "sample " << i;
+  std::size_t moving = 0;
+  for (const auto& f : second.frames) moving += !IsNeutral(f, t.model);
+  const double voice_s = static_cast<double>(voice.size() - delay) / 16000.0;
+  EXPECT_NEAR(voice_s, static_cast<double>(moving) * 0.02, 0.1) << "voice and animated frames";
+  // In sync: the device starts playing the utterance's first sample when the utterance's first frame
+  // is published (both the look-ahead after its audio went in), within a block or two.
+  std::int64_t first_sample_ns = 0;
+  {
+    std::istringstream in(test::ReadText(played + ".times"));
+    long long ns = 0, at = 0;
+    while (first_sample_ns == 0 && in >> ns >> at)
+      if (static_cast<std::size_t>(at) >= before + delay) first_sample_ns = ns;
+  }
+  std::int64_t first_frame_ns = 0;
+  for (const auto& f : second.frames)
+    if (first_frame_ns == 0 && !IsNeutral(f, t.model)) first_frame_ns = f.t_publish_ns;
+  ASSERT_GT(first_sample_ns, 0);
+  ASSERT_GT(first_frame_ns, 0);
+  const double offset_ms = static_cast<double>(first_sample_ns - first_frame_ns) / 1e6;
+  std::printf("voice - face at the utterance's start: %.1f ms (look-ahead %.0f ms)\n", offset_ms,
+              lookahead_ms);
+  EXPECT_LT(std::abs(offset_ms), 60.0 * test::TimeScale());
+  // Every helper but the playing one is gone, and that one goes with the daemon.
+  std::vector<long> pids;
+  {
+    std::istringstream in(test::ReadText(state));
+    for (std::string line; std::getline(in, line);) pids.push_back(std::stol(line));
+  }
+  for (std::size_t i = 0; i + 1 < pids.size(); ++i)
+    EXPECT_NE(::kill(static_cast<pid_t>(pids[i]), 0), 0) << "helper " << pids[i] << " still there";
+  const auto [code, seconds] = d.Stop();
+  EXPECT_EQ(code, 0);
+  EXPECT_LT(seconds, 1.0 * test::TimeScale());
+  EXPECT_NE(::kill(static_cast<pid_t>(pids.back()), 0), 0) << "the playing helper outlived the daemon";
+  unsetenv("SPEECHMESH_FAKE_PLAYBACK");
+  unsetenv("SPEECHMESH_FAKE_PLAYBACK_STATE");
+  unsetenv("SPEECHMESH_FAKE_PLAYBACK_OUT");
 }
 
 }  // namespace

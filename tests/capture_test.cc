@@ -1,13 +1,17 @@
 // The capture helper's record protocol (daemon/capture.h): records written to a real pipe come back whole
-// and in order however the bytes are split, and a stream that is not the protocol is refused.
+// and in order however the bytes are split, and a stream that is not the protocol is refused. The
+// playback helper's queue (daemon/playback.h): its delay after a pause, and none between samples that
+// follow one another.
 #include "daemon/capture.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <random>
+#include <thread>
 
 #include "core/error.h"
+#include "daemon/playback.h"
 
 namespace speechmesh::daemon {
 namespace {
@@ -96,6 +100,94 @@ TEST(Capture, AStreamThatIsNotTheProtocolIsRefused) {
   EXPECT_FALSE(WriteCaptureRecord(fds[1], CaptureRecord::kAudio, big));
   ::close(fds[0]);
   ::close(fds[1]);
+}
+
+std::vector<float> Ramp(float from, std::size_t n) {
+  std::vector<float> v(n);
+  for (std::size_t i = 0; i < n; ++i) v[i] = from + static_cast<float>(i);
+  return v;
+}
+
+TEST(VoiceQueue, AnUtteranceAfterAPauseIsDelayedOneThatFollowsWithoutAPauseIsNot) {
+  VoiceQueue q(1000, 48);
+  std::vector<float> out(32);
+  // Nothing queued: silence, and no samples counted.
+  EXPECT_EQ(q.Pull(out), 0u);
+  for (float v : out) EXPECT_EQ(v, 0.0f);
+  // The first utterance: 48 zeros, then its samples.
+  EXPECT_EQ(q.Push(Ramp(1, 40)), 40u);
+  std::vector<float> played;
+  auto pull = [&](std::size_t n) {
+    std::vector<float> b(n, -1.0f);
+    const std::size_t got = q.Pull(b);
+    played.insert(played.end(), b.begin(), b.end());
+    return got;
+  };
+  EXPECT_EQ(pull(60), 60u);  // 48 zeros and 12 samples: all queued
+  // More of it arrives before the queue runs dry: no second delay.
+  EXPECT_EQ(q.Push(Ramp(41, 20)), 20u);
+  EXPECT_EQ(pull(48), 48u);
+  std::vector<float> want(48, 0.0f);
+  for (float v : Ramp(1, 60)) want.push_back(v);
+  EXPECT_EQ(played, want);
+  // Run dry (a pause): the next utterance is delayed again, and what was missing is silence.
+  played.clear();
+  EXPECT_EQ(pull(10), 0u);
+  EXPECT_EQ(played, std::vector<float>(10, 0.0f));
+  played.clear();
+  EXPECT_EQ(q.Push(Ramp(100, 5)), 5u);
+  EXPECT_EQ(pull(48 + 5 + 3), 48u + 5u);
+  want.assign(48, 0.0f);
+  for (float v : Ramp(100, 5)) want.push_back(v);
+  want.insert(want.end(), 3, 0.0f);
+  EXPECT_EQ(played, want);
+}
+
+TEST(VoiceQueue, PushTakesAtMostItsRoomAndRoomAlwaysLeavesTheDelay) {
+  VoiceQueue q(100, 30);
+  const std::size_t room = q.room();
+  EXPECT_GE(room, 100u);
+  // More than the room: it takes exactly the room, and the delay still fits before it.
+  EXPECT_EQ(q.Push(Ramp(1, room + 50)), room);
+  EXPECT_EQ(q.room(), 0u);
+  EXPECT_EQ(q.Push(Ramp(1, 5)), 0u);
+  std::vector<float> all(room + 30 + 10);
+  EXPECT_EQ(q.Pull(all), room + 30);
+  for (std::size_t i = 0; i < 30; ++i) EXPECT_EQ(all[i], 0.0f);
+  for (std::size_t i = 0; i < room; ++i) EXPECT_EQ(all[30 + i], static_cast<float>(i + 1));
+  for (std::size_t i = room + 30; i < all.size(); ++i) EXPECT_EQ(all[i], 0.0f);
+  // A queue without delay plays what it is given at once.
+  VoiceQueue none(10, 0);
+  EXPECT_EQ(none.Push(Ramp(7, 3)), 3u);
+  std::vector<float> three(3);
+  EXPECT_EQ(none.Pull(three), 3u);
+  EXPECT_EQ(three, Ramp(7, 3));
+}
+
+// A producer thread and a consumer thread (the helper's reader and its audio callback): every sample
+// pushed is played once, in order, and only delays (zeros) come between them.
+TEST(VoiceQueue, AProducerAndAConsumerThreadLoseNothing) {
+  VoiceQueue q(256, 64);
+  constexpr std::size_t kTotal = 200000;
+  std::thread producer([&] {
+    std::size_t next = 1;
+    while (next <= kTotal) {
+      const std::size_t n = std::min<std::size_t>(1 + next % 97, kTotal + 1 - next);
+      const std::size_t took = q.Push(Ramp(static_cast<float>(next), n));
+      next += took;
+      if (took == 0) std::this_thread::yield();
+    }
+  });
+  std::vector<float> nonzero;
+  std::vector<float> block(37);
+  while (nonzero.size() < kTotal) {
+    q.Pull(block);
+    for (float v : block)
+      if (v != 0.0f) nonzero.push_back(v);
+  }
+  producer.join();
+  ASSERT_EQ(nonzero.size(), kTotal);
+  for (std::size_t i = 0; i < kTotal; ++i) ASSERT_EQ(nonzero[i], static_cast<float>(i + 1)) << i;
 }
 
 }  // namespace
