@@ -21,6 +21,9 @@ step "release build and tests" bash scripts/test.sh
 step "asan + ubsan" bash scripts/sanitize.sh asan
 # The soak runs a minute of media per stream under TSan (5 in the release run).
 export SPEECHMESH_SOAK_MINUTES=1
+# Only the programs those tests need are built.
+export SANITIZE_TARGETS="daemon_test daemon_config_test fault_test soak_test stream_synth_test forest_test
+  realtime_alloc_test audio_device_test capture_test speechmeshd speechmesh fake_capture"
 step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|AudioDevice|VoiceQueue'
 step "fuzz ${FUZZ_SECONDS:-30} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-30}"
 echo "=== ci: all passed in $SECONDS s"

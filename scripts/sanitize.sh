@@ -2,7 +2,8 @@
 # The test suite under a sanitizer, in its own build directory:
 #   scripts/sanitize.sh asan   AddressSanitizer + UndefinedBehaviorSanitizer (-fno-sanitize-recover=all), build-asan
 #   scripts/sanitize.sh tsan   ThreadSanitizer, build-tsan
-# Extra arguments go to ctest (e.g. -R Daemon). Libraries that are not instrumented (libzmq, spdlog,
+# Extra arguments go to ctest (e.g. -R Daemon). SANITIZE_TARGETS, if set, names the only targets to build
+# (the test programs the ctest arguments select; a test whose program is not built is not run). Libraries that are not instrumented (libzmq, spdlog,
 # PortAudio, JACK, espeak-ng) are named in tests/sanitizers/tsan.supp; a report anywhere else fails the run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,7 +17,12 @@ esac
 dir=build-$kind
 cmake -S . -B $dir -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS="$flags" \
   -DCMAKE_EXE_LINKER_FLAGS="$flags" -DSPEECHMESH_BUILD_BENCH=OFF -DSPEECHMESH_WERROR=ON > $dir.log
-cmake --build $dir -j"$(nproc)" >> $dir.log
+if [[ -n "${SANITIZE_TARGETS:-}" ]]; then
+  # shellcheck disable=SC2086  # a list of target names
+  cmake --build $dir -j"$(nproc)" --target $SANITIZE_TARGETS >> $dir.log
+else
+  cmake --build $dir -j"$(nproc)" >> $dir.log
+fi
 supp="$PWD/tests/sanitizers"
 export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1"
 export LSAN_OPTIONS="suppressions=$supp/lsan.supp"
