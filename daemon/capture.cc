@@ -120,36 +120,46 @@ int FindAudioDevice(const std::string& name, bool input) {
   return paNoDevice;
 }
 
-int RunCaptureHelper(const CaptureOptions& o, int fd) {
-  auto fail = [&](const std::string& message, int status) {
-    WriteCaptureText(fd, CaptureRecord::kError, message);
-    // No Pa_Terminate: with a dead server it may never return, and the process ends anyway.
-    std::_Exit(status);
-    return status;
-  };
+void HelperFail(int fd, const std::string& message, int status) {
+  WriteCaptureText(fd, CaptureRecord::kError, message);
+  std::_Exit(status);
+}
+
+PaStream* OpenHelperStream(bool input, const std::string& device, int sample_rate, int block_frames,
+                           PaStreamCallback* callback, void* user, int fd, std::string* name) {
   if (const PaError e = Pa_Initialize(); e != paNoError)
-    return fail(std::string("PortAudio: ") + Pa_GetErrorText(e), 2);
+    HelperFail(fd, std::string("PortAudio: ") + Pa_GetErrorText(e), 2);
+  const char* what = input ? "input" : "output";
   PaStreamParameters p{};
-  p.device = FindAudioDevice(o.device, true);
+  p.device = FindAudioDevice(device, input);
   if (p.device == paNoDevice)
-    return fail(o.device.empty() ? "no audio input device (PortAudio found none)"
-                                 : "no audio input device matching '" + o.device + "'",
-                2);
-  const std::string name = Pa_GetDeviceInfo(p.device)->name;
+    HelperFail(fd,
+               device.empty() || device == "default"
+                   ? std::string("no audio ") + what + " device (PortAudio found none)"
+                   : std::string("no audio ") + what + " device matching '" + device + "'",
+               2);
+  *name = Pa_GetDeviceInfo(p.device)->name;
   p.channelCount = 1;
   p.sampleFormat = paFloat32;
-  p.suggestedLatency = Pa_GetDeviceInfo(p.device)->defaultLowInputLatency;
-  Shared shared(static_cast<std::size_t>(o.sample_rate) * 2);
+  p.suggestedLatency = input ? Pa_GetDeviceInfo(p.device)->defaultLowInputLatency
+                             : Pa_GetDeviceInfo(p.device)->defaultLowOutputLatency;
   PaStream* pa = nullptr;
-  if (const PaError e =
-          Pa_OpenStream(&pa, &p, nullptr, o.sample_rate, static_cast<unsigned long>(o.block_frames), paNoFlag,
-                        Callback, &shared);
+  if (const PaError e = Pa_OpenStream(&pa, input ? &p : nullptr, input ? nullptr : &p, sample_rate,
+                                      static_cast<unsigned long>(block_frames), paNoFlag, callback, user);
       e != paNoError)
-    return fail("cannot open '" + name + "': " + Pa_GetErrorText(e), 2);
-  shared.last_callback_ns.store(MonotonicNs());
+    HelperFail(fd, "cannot open '" + *name + "': " + Pa_GetErrorText(e), 2);
   if (const PaError e = Pa_StartStream(pa); e != paNoError)
-    return fail("cannot start '" + name + "': " + Pa_GetErrorText(e), 2);
-  if (!WriteCaptureText(fd, CaptureRecord::kOpened, name)) std::_Exit(0);
+    HelperFail(fd, "cannot start '" + *name + "': " + Pa_GetErrorText(e), 2);
+  if (!WriteCaptureText(fd, CaptureRecord::kOpened, *name)) std::_Exit(0);  // the daemon is gone
+  return pa;
+}
+
+int RunCaptureHelper(const CaptureOptions& o, int fd) {
+  Shared shared(static_cast<std::size_t>(o.sample_rate) * 2);
+  shared.last_callback_ns.store(MonotonicNs());
+  std::string name;
+  PaStream* pa =
+      OpenHelperStream(true, o.device, o.sample_rate, o.block_frames, Callback, &shared, fd, &name);
   // Audio records: the capture time, then what the ring holds, at most 100 ms of samples (about 5 ms per
   // record at this loop's pace; more only after the helper was held up).
   const std::size_t most = static_cast<std::size_t>(o.sample_rate) / 10;
@@ -181,7 +191,7 @@ int RunCaptureHelper(const CaptureOptions& o, int fd) {
       char text[160];
       std::snprintf(text, sizeof text, "'%s' stopped delivering audio (%.0f ms without a callback)",
                     name.c_str(), silent_ms);
-      return fail(text, 3);
+      HelperFail(fd, text, 3);
     }
   }
 }

@@ -11,6 +11,8 @@
 //   'E' error:    a message (text); the helper exits after it
 #pragma once
 
+#include <portaudio.h>
+
 #include <cstddef>
 #include <cstdint>
 #include <span>
@@ -48,6 +50,16 @@ class CaptureReader {
 // PortAudio's device index for a name or part of one ("" or "default": the default device), or
 // paNoDevice. PortAudio must be initialised.
 int FindAudioDevice(const std::string& name, bool input);
+
+// For a helper process: writes an 'E' record to `fd` and ends the process with `status` (no
+// Pa_Terminate: with a dead server it may never return).
+[[noreturn]] void HelperFail(int fd, const std::string& message, int status);
+
+// For a helper process: initialises PortAudio, opens and starts a mono float32 stream on the named
+// device (an input or an output) with `callback`, and writes the 'O' record with the device's name to
+// `fd`. When no device opens, HelperFail (status 2).
+PaStream* OpenHelperStream(bool input, const std::string& device, int sample_rate, int block_frames,
+                           PaStreamCallback* callback, void* user, int fd, std::string* name);
 
 struct CaptureOptions {
   std::string device;  // a name or part of one; "" = the default input

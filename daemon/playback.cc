@@ -80,36 +80,12 @@ std::size_t VoiceQueue::Pull(std::span<float> out) {
 }
 
 int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
-  auto fail = [&](const std::string& message, int status) {
-    WriteCaptureText(out_fd, CaptureRecord::kError, message);
-    std::_Exit(status);  // no Pa_Terminate: with a dead server it may never return
-    return status;
-  };
-  if (const PaError e = Pa_Initialize(); e != paNoError)
-    return fail(std::string("PortAudio: ") + Pa_GetErrorText(e), 2);
-  PaStreamParameters p{};
-  p.device = FindAudioDevice(o.device, false);
-  if (p.device == paNoDevice)
-    return fail(o.device.empty() || o.device == "default"
-                    ? "no audio output device (PortAudio found none)"
-                    : "no audio output device matching '" + o.device + "'",
-                2);
-  const std::string name = Pa_GetDeviceInfo(p.device)->name;
-  p.channelCount = 1;
-  p.sampleFormat = paFloat32;
-  p.suggestedLatency = Pa_GetDeviceInfo(p.device)->defaultLowOutputLatency;
   Shared shared(static_cast<std::size_t>(o.sample_rate) * 2,
                 static_cast<std::size_t>(o.delay_ms * static_cast<double>(o.sample_rate) / 1000.0));
-  PaStream* pa = nullptr;
-  if (const PaError e =
-          Pa_OpenStream(&pa, nullptr, &p, o.sample_rate, static_cast<unsigned long>(o.block_frames), paNoFlag,
-                        Callback, &shared);
-      e != paNoError)
-    return fail("cannot open '" + name + "': " + Pa_GetErrorText(e), 2);
   shared.last_callback_ns.store(MonotonicNs());
-  if (const PaError e = Pa_StartStream(pa); e != paNoError)
-    return fail("cannot start '" + name + "': " + Pa_GetErrorText(e), 2);
-  if (!WriteCaptureText(out_fd, CaptureRecord::kOpened, name)) std::_Exit(0);
+  std::string name;
+  PaStream* pa =
+      OpenHelperStream(false, o.device, o.sample_rate, o.block_frames, Callback, &shared, out_fd, &name);
   std::vector<std::byte> bytes(64 * 1024);
   std::vector<float> samples(bytes.size() / sizeof(float));
   std::size_t carry = 0;  // bytes of an incomplete sample
@@ -149,7 +125,7 @@ int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
       char text[160];
       std::snprintf(text, sizeof text, "'%s' stopped asking for audio (%.0f ms without a callback)",
                     name.c_str(), silent_ms);
-      return fail(text, 3);
+      HelperFail(out_fd, text, 3);
     }
   }
 }

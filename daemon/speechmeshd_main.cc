@@ -16,17 +16,26 @@ namespace {
 using speechmesh::daemon::ConfigRecipe;
 using speechmesh::daemon::DaemonConfigSchema;
 
-// `speechmeshd --capture-helper ...`: the microphone's child process (daemon/capture.h), started by the
-// daemon itself; its records go to stdout.
-int CaptureHelperMain(int argc, char** argv) {
-  CLI::App app{"speechmeshd's capture helper (started by the daemon for source.type = \"mic\")"};
-  speechmesh::daemon::CaptureOptions o;
+// `speechmeshd --capture-helper ...`: the microphone's child process (daemon/capture.h), its records go to
+// stdout; `speechmeshd --playback-helper ...`: the tts voice's (daemon/playback.h), samples come on stdin.
+// Both are started by the daemon itself.
+int HelperMain(int argc, char** argv, bool playback) {
+  CLI::App app{playback ? "speechmeshd's playback helper (started by the daemon for tts.output_device)"
+                        : "speechmeshd's capture helper (started by the daemon for source.type = \"mic\")"};
+  std::string device;
+  int rate = 16000, block = 320;
+  double stall_ms = 500.0, delay_ms = 0.0;
   bool helper = true;
-  app.add_flag("--capture-helper", helper, "run as the capture helper");
-  app.add_option("--device", o.device, "input device name or part of one; empty = the default");
-  app.add_option("--rate", o.sample_rate, "sample rate in Hz")->check(CLI::Range(8000, 192000));
-  app.add_option("--block", o.block_frames, "samples per callback")->check(CLI::Range(16, 16384));
-  app.add_option("--stall-ms", o.stall_ms, "no callback for this long: the device is gone");
+  app.add_flag(playback ? "--playback-helper" : "--capture-helper", helper, "run as the helper");
+  app.add_option(
+      "--device", device,
+      std::string(playback ? "output" : "input") + " device name or part of one; empty = the default");
+  app.add_option("--rate", rate, "sample rate in Hz")->check(CLI::Range(8000, 192000));
+  app.add_option("--block", block, "samples per callback")->check(CLI::Range(16, 16384));
+  app.add_option("--stall-ms", stall_ms, "no callback for this long: the device is gone");
+  if (playback)
+    app.add_option("--delay-ms", delay_ms, "silence before the samples that follow a pause")
+        ->check(CLI::Range(0.0, 1000.0));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -36,37 +45,15 @@ int CaptureHelperMain(int argc, char** argv) {
   // with EPIPE instead of a signal).
   prctl(PR_SET_PDEATHSIG, SIGKILL);
   std::signal(SIGPIPE, SIG_IGN);
-  return speechmesh::daemon::RunCaptureHelper(o, 1);
-}
-
-// `speechmeshd --playback-helper ...`: the tts voice's child process (daemon/playback.h); samples come on
-// stdin, records go to stdout.
-int PlaybackHelperMain(int argc, char** argv) {
-  CLI::App app{"speechmeshd's playback helper (started by the daemon for tts.output_device)"};
-  speechmesh::daemon::PlaybackOptions o;
-  bool helper = true;
-  app.add_flag("--playback-helper", helper, "run as the playback helper");
-  app.add_option("--device", o.device, "output device name or part of one; empty or default = the default");
-  app.add_option("--rate", o.sample_rate, "sample rate in Hz")->check(CLI::Range(8000, 192000));
-  app.add_option("--block", o.block_frames, "samples per callback")->check(CLI::Range(16, 16384));
-  app.add_option("--stall-ms", o.stall_ms, "no callback for this long: the device is gone");
-  app.add_option("--delay-ms", o.delay_ms, "silence before the samples that follow a pause")
-      ->check(CLI::Range(0.0, 1000.0));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
-  prctl(PR_SET_PDEATHSIG, SIGKILL);
-  std::signal(SIGPIPE, SIG_IGN);
-  return speechmesh::daemon::RunPlaybackHelper(o, 0, 1);
+  if (playback) return speechmesh::daemon::RunPlaybackHelper({device, rate, block, stall_ms, delay_ms}, 0, 1);
+  return speechmesh::daemon::RunCaptureHelper({device, rate, block, stall_ms}, 1);
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc > 1 && std::strcmp(argv[1], "--capture-helper") == 0) return CaptureHelperMain(argc, argv);
-  if (argc > 1 && std::strcmp(argv[1], "--playback-helper") == 0) return PlaybackHelperMain(argc, argv);
+  if (argc > 1 && std::strcmp(argv[1], "--capture-helper") == 0) return HelperMain(argc, argv, false);
+  if (argc > 1 && std::strcmp(argv[1], "--playback-helper") == 0) return HelperMain(argc, argv, true);
   CLI::App app{
       "speechmeshd: drives a face live from speech. Reads audio (microphone, file, text-to-speech or a "
       "network feed) and phoneme events, and publishes the face model's coefficients over ZeroMQ at 50 fps."};

@@ -261,6 +261,14 @@ TEST(AudioDevice, NoDeviceIsReportedTheFaceStaysNeutralAndADeviceThatAppearsIsTa
   EXPECT_EQ(back.gaps, 0);
 }
 
+// The pids of the fake backend's launches, in order (its state file: a line "<pid> <item>" per launch).
+std::vector<long> Launches(const std::string& state) {
+  std::vector<long> pids;
+  std::istringstream in(test::ReadText(state));
+  for (std::string line; std::getline(in, line);) pids.push_back(std::stol(line));
+  return pids;
+}
+
 // The fake backend (tests/fake_capture.cc) in place of the capture helper: every way a device can fail.
 TEST(AudioDevice, FakeBackendAbsentVanishingHangingCrashingGarbledEachReportedAndRecovered) {
   const auto& t = test::SharedTrainedModel();
@@ -276,10 +284,7 @@ TEST(AudioDevice, FakeBackendAbsentVanishingHangingCrashingGarbledEachReportedAn
                       std::to_string(stall_ms) + "\ncapture_command = \"" +
                       std::string(SPEECHMESH_FAKE_CAPTURE) + "\"\n");
   // Until the seventh launch ('run') has streamed for a second.
-  auto launches = [&] {
-    const std::string s = test::ReadText(state);
-    return static_cast<int>(std::count(s.begin(), s.end(), '\n'));
-  };
+  auto launches = [&] { return static_cast<int>(Launches(state).size()); };
   std::int64_t frames = 0, gaps = 0, neutral = 0, moving = 0;
   bool finite = true;
   for (int round = 0; round < 40 && launches() < 7; ++round) {
@@ -312,11 +317,7 @@ TEST(AudioDevice, FakeBackendAbsentVanishingHangingCrashingGarbledEachReportedAn
         "capture helper: unknown record kind 127"})
     EXPECT_NE(log.find(said), std::string::npos) << said << "\n" << log;
   // Every helper but the running one is gone (the hung one was killed), and that one goes with the daemon.
-  std::vector<long> pids;
-  {
-    std::istringstream in(test::ReadText(state));
-    for (std::string line; std::getline(in, line);) pids.push_back(std::stol(line));
-  }
+  const std::vector<long> pids = Launches(state);
   for (std::size_t i = 0; i + 1 < pids.size(); ++i)
     EXPECT_NE(::kill(static_cast<pid_t>(pids[i]), 0), 0) << "helper " << pids[i] << " still there";
   EXPECT_EQ(::kill(static_cast<pid_t>(pids.back()), 0), 0);
@@ -356,10 +357,7 @@ TEST(AudioDevice, VoiceOutputAbsentHangingCrashingReportedTheFaceGoesOnAndTheVoi
                   "output_stall_ms = " +
                       std::to_string(stall_ms) + "\nplayback_command = \"" +
                       std::string(SPEECHMESH_FAKE_CAPTURE) + "\"\n");
-  auto launches = [&] {
-    const std::string s = test::ReadText(state);
-    return static_cast<int>(std::count(s.begin(), s.end(), '\n'));
-  };
+  auto launches = [&] { return static_cast<int>(Launches(state).size()); };
   auto say = [&](const char* text) {
     const auto reply = clients::Request(d.control, protocol::EncodeSay(text));
     EXPECT_EQ(protocol::DecodeReplyHeader(protocol::Bytes(reply)).type, "ok");
@@ -427,11 +425,7 @@ TEST(AudioDevice, VoiceOutputAbsentHangingCrashingReportedTheFaceGoesOnAndTheVoi
               lookahead_ms);
   EXPECT_LT(std::abs(offset_ms), 60.0 * test::TimeScale());
   // Every helper but the playing one is gone, and that one goes with the daemon.
-  std::vector<long> pids;
-  {
-    std::istringstream in(test::ReadText(state));
-    for (std::string line; std::getline(in, line);) pids.push_back(std::stol(line));
-  }
+  const std::vector<long> pids = Launches(state);
   for (std::size_t i = 0; i + 1 < pids.size(); ++i)
     EXPECT_NE(::kill(static_cast<pid_t>(pids[i]), 0), 0) << "helper " << pids[i] << " still there";
   const auto [code, seconds] = d.Stop();
