@@ -178,6 +178,14 @@ class ConfigSchema {
   }
 
   // The effective configuration as TOML, each key with its documentation and range.
+  // The keys whose values differ between `a` and `b`, in declaration order.
+  std::vector<std::string> Changed(const C& a, const C& b) const {
+    std::vector<std::string> out;
+    for (const auto& binding : bindings_)
+      if (binding.get(a) != binding.get(b)) out.push_back(binding.spec.key);
+    return out;
+  }
+
   std::string ToToml(const C& config) const {
     std::ostringstream out;
     out.precision(10);

@@ -4,6 +4,7 @@
 #include <sched.h>
 #include <zmq.h>
 
+#include <algorithm>
 #include <cstring>
 
 #include "core/error.h"
@@ -140,9 +141,19 @@ void Daemon::Stop() {
 std::string Daemon::Reload() {
   try {
     DaemonConfig next = recipe_.Build();
-    if (next.publish != config_.publish || next.ingest != config_.ingest || next.control != config_.control ||
-        next.source != config_.source || next.stream != config_.stream) {
-      spdlog::warn("reload: endpoint and source changes take effect at the next start");
+    // A reload applies the model, the stream options it runs with, and the log level; every other key
+    // (endpoints, sources, devices, queue sizes) is read at start only.
+    static const char* const kLive[] = {"daemon.model",
+                                        "daemon.inventory",
+                                        "daemon.log_level",
+                                        "stream.post",
+                                        "stream.bilabial_delay_frames",
+                                        "stream.max_label_wait_ms",
+                                        "stream.label_capacity"};
+    std::string later;
+    for (const std::string& key : DaemonConfigSchema().Changed(config_, next)) {
+      if (std::find(std::begin(kLive), std::end(kLive), key) == std::end(kLive))
+        later += (later.empty() ? "" : ", ") + key;
     }
     auto model = LoadServingModel(next);
     const auto current = engine_->model();
@@ -155,7 +166,9 @@ std::string Daemon::Reload() {
     }
     engine_->SetModel(model);
     engine_->reloads.fetch_add(1);
+    spdlog::set_level(spdlog::level::from_str(next.log_level));
     spdlog::info("reload: model '{}' (sha256 {}) takes over", next.model, model->sha256.substr(0, 16));
+    if (!later.empty()) spdlog::warn("reload: changes to {} take effect at the next start", later);
     return "";
   } catch (const std::exception& e) {
     engine_->reload_failures.fetch_add(1);

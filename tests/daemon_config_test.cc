@@ -25,6 +25,21 @@ TEST(DaemonConfig, ShippedFileIsTheSchemaWithItsDefaults) {
   }
 }
 
+TEST(DaemonConfig, ChangedNamesExactlyTheKeysThatDiffer) {
+  const auto& schema = DaemonConfigSchema();
+  DaemonConfig a, b;
+  EXPECT_TRUE(schema.Changed(a, b).empty());
+  schema.ApplyToml(
+      "[tts]\noutput_delay_ms = 100.0\n[daemon]\nlog_level = \"debug\"\n[stream]\npost = false\n", "changes",
+      &b);
+  // Declaration order: daemon, stream, ..., tts.
+  EXPECT_EQ(schema.Changed(a, b),
+            (std::vector<std::string>{"daemon.log_level", "stream.post", "tts.output_delay_ms"}));
+  // The same value set again is no change.
+  schema.ApplySetting("stream.post=true", &b);
+  EXPECT_EQ(schema.Changed(a, b), (std::vector<std::string>{"daemon.log_level", "tts.output_delay_ms"}));
+}
+
 TEST(DaemonConfig, BadValuesNameTheKeyAndTheLine) {
   DaemonConfig c;
   EXPECT_NE(ErrorOf([&] {

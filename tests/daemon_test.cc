@@ -295,8 +295,12 @@ TEST(Daemon, SighupReloadsAGoodModelWithoutAGapAndKeepsServingOnABadOne) {
     test::WriteText(live, bytes.substr(0, bytes.size() / 2));
     d.Signal(SIGHUP);
     std::this_thread::sleep_for(std::chrono::milliseconds(600));
-    // A good one: takes over between frames.
+    // A good one: takes over between frames. With it, the configuration: its new log level applies at
+    // once, a key read only at start is named as such.
     test::WriteText(live, bytes);
+    std::string config = test::ReadText(d.config);
+    config.replace(config.find("log_level = \"warn\""), 18, "log_level = \"info\"");
+    test::WriteText(d.config, config + "[ingest]\nmax_chunk_samples = 4800\n");
     d.Signal(SIGHUP);
     feed.join();
   });
@@ -307,13 +311,17 @@ TEST(Daemon, SighupReloadsAGoodModelWithoutAGapAndKeepsServingOnABadOne) {
   const auto st = d.Status();
   EXPECT_EQ(st.reload_failures, 1);
   EXPECT_EQ(st.reloads, 1);
-  // The log is written by an asynchronous logger: give it a moment.
-  bool logged = false;
-  for (int i = 0; i < 50 && !logged; ++i) {
-    logged = test::ReadText(d.log).find("reload rejected") != std::string::npos;
-    if (!logged) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  // The log is written by an asynchronous logger: give it a moment. The info line is there only if the
+  // reloaded log level took effect (the daemon started at warn).
+  for (const char* said : {"reload rejected", "reload: model '",
+                           "reload: changes to ingest.max_chunk_samples take effect at the next start"}) {
+    bool logged = false;
+    for (int i = 0; i < 50 && !logged; ++i) {
+      logged = test::ReadText(d.log).find(said) != std::string::npos;
+      if (!logged) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    EXPECT_TRUE(logged) << said << "\n" << test::ReadText(d.log);
   }
-  EXPECT_TRUE(logged) << test::ReadText(d.log);
 }
 
 TEST(Daemon, StopsWithinASecondWithAStalledSubscriber) {
