@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <thread>
 
@@ -125,8 +126,7 @@ void HelperFail(int fd, const std::string& message, int status) {
   std::_Exit(status);
 }
 
-PaStream* OpenHelperStream(bool input, const std::string& device, int sample_rate, int block_frames,
-                           PaStreamCallback* callback, void* user, int fd, std::string* name) {
+PaStreamParameters HelperDevice(bool input, const std::string& device, int fd, std::string* name) {
   if (const PaError e = Pa_Initialize(); e != paNoError)
     HelperFail(fd, std::string("PortAudio: ") + Pa_GetErrorText(e), 2);
   const char* what = input ? "input" : "output";
@@ -143,14 +143,26 @@ PaStream* OpenHelperStream(bool input, const std::string& device, int sample_rat
   p.sampleFormat = paFloat32;
   p.suggestedLatency = input ? Pa_GetDeviceInfo(p.device)->defaultLowInputLatency
                              : Pa_GetDeviceInfo(p.device)->defaultLowOutputLatency;
+  return p;
+}
+
+int HelperRate(bool input, const PaStreamParameters& p, int wanted) {
+  if (Pa_IsFormatSupported(input ? &p : nullptr, input ? nullptr : &p, wanted) == paFormatIsSupported)
+    return wanted;
+  return static_cast<int>(std::lround(Pa_GetDeviceInfo(p.device)->defaultSampleRate));
+}
+
+PaStream* OpenHelperStream(bool input, const PaStreamParameters& p, const std::string& name, int sample_rate,
+                           int block_frames, PaStreamCallback* callback, void* user, int fd) {
   PaStream* pa = nullptr;
   if (const PaError e = Pa_OpenStream(&pa, input ? &p : nullptr, input ? nullptr : &p, sample_rate,
                                       static_cast<unsigned long>(block_frames), paNoFlag, callback, user);
       e != paNoError)
-    HelperFail(fd, "cannot open '" + *name + "': " + Pa_GetErrorText(e), 2);
+    HelperFail(
+        fd, "cannot open '" + name + "' at " + std::to_string(sample_rate) + " Hz: " + Pa_GetErrorText(e), 2);
   if (const PaError e = Pa_StartStream(pa); e != paNoError)
-    HelperFail(fd, "cannot start '" + *name + "': " + Pa_GetErrorText(e), 2);
-  if (!WriteCaptureText(fd, CaptureRecord::kOpened, *name)) std::_Exit(0);  // the daemon is gone
+    HelperFail(fd, "cannot start '" + name + "': " + Pa_GetErrorText(e), 2);
+  if (!WriteCaptureText(fd, CaptureRecord::kOpened, name)) std::_Exit(0);  // the daemon is gone
   return pa;
 }
 
@@ -158,8 +170,8 @@ int RunCaptureHelper(const CaptureOptions& o, int fd) {
   Shared shared(static_cast<std::size_t>(o.sample_rate) * 2);
   shared.last_callback_ns.store(MonotonicNs());
   std::string name;
-  PaStream* pa =
-      OpenHelperStream(true, o.device, o.sample_rate, o.block_frames, Callback, &shared, fd, &name);
+  const PaStreamParameters device = HelperDevice(true, o.device, fd, &name);
+  PaStream* pa = OpenHelperStream(true, device, name, o.sample_rate, o.block_frames, Callback, &shared, fd);
   // Audio records: the capture time, then what the ring holds, at most 100 ms of samples (about 5 ms per
   // record at this loop's pace; more only after the helper was held up).
   const std::size_t most = static_cast<std::size_t>(o.sample_rate) / 10;

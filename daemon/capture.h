@@ -55,11 +55,18 @@ int FindAudioDevice(const std::string& name, bool input);
 // Pa_Terminate: with a dead server it may never return).
 [[noreturn]] void HelperFail(int fd, const std::string& message, int status);
 
-// For a helper process: initialises PortAudio, opens and starts a mono float32 stream on the named
-// device (an input or an output) with `callback`, and writes the 'O' record with the device's name to
-// `fd`. When no device opens, HelperFail (status 2).
-PaStream* OpenHelperStream(bool input, const std::string& device, int sample_rate, int block_frames,
-                           PaStreamCallback* callback, void* user, int fd, std::string* name);
+// For a helper process: initialises PortAudio and finds the named device (an input or an output): the
+// parameters of a mono float32 stream on it at low latency, and its name. HelperFail (status 2) when
+// there is none.
+PaStreamParameters HelperDevice(bool input, const std::string& device, int fd, std::string* name);
+
+// `wanted` if the device takes that rate, else the device's own default rate.
+int HelperRate(bool input, const PaStreamParameters& device, int wanted);
+
+// For a helper process: opens and starts the stream with `callback`, and writes the 'O' record with
+// `name` to `fd`. HelperFail (status 2) when it does not open.
+PaStream* OpenHelperStream(bool input, const PaStreamParameters& device, const std::string& name,
+                           int sample_rate, int block_frames, PaStreamCallback* callback, void* user, int fd);
 
 struct CaptureOptions {
   std::string device;  // a name or part of one; "" = the default input

@@ -10,9 +10,12 @@
 #include <atomic>
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstring>
+#include <memory>
 #include <thread>
 
+#include "core/audio.h"
 #include "core/error.h"
 #include "daemon/child_process.h"
 #include "daemon/spsc_ring.h"
@@ -80,22 +83,32 @@ std::size_t VoiceQueue::Pull(std::span<float> out) {
 }
 
 int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
-  Shared shared(static_cast<std::size_t>(o.sample_rate) * 2,
-                static_cast<std::size_t>(o.delay_ms * static_cast<double>(o.sample_rate) / 1000.0));
-  shared.last_callback_ns.store(MonotonicNs());
   std::string name;
-  PaStream* pa =
-      OpenHelperStream(false, o.device, o.sample_rate, o.block_frames, Callback, &shared, out_fd, &name);
+  const PaStreamParameters device = HelperDevice(false, o.device, out_fd, &name);
+  // A device that does not take the voice's rate (a JACK server at 48 kHz, say) gets it resampled.
+  const int rate = HelperRate(false, device, o.sample_rate);
+  const double ratio = static_cast<double>(rate) / static_cast<double>(o.sample_rate);
+  std::unique_ptr<Resampler> resampler;
+  if (rate != o.sample_rate) resampler = std::make_unique<Resampler>(o.sample_rate, rate);
+  Shared shared(static_cast<std::size_t>(rate) * 2,
+                static_cast<std::size_t>(o.delay_ms * static_cast<double>(rate) / 1000.0));
+  shared.last_callback_ns.store(MonotonicNs());
+  const int block = std::max(16, static_cast<int>(std::lround(o.block_frames * ratio)));
+  PaStream* pa = OpenHelperStream(false, device, name + " at " + std::to_string(rate) + " Hz", rate, block,
+                                  Callback, &shared, out_fd);
   std::vector<std::byte> bytes(64 * 1024);
   std::vector<float> samples(bytes.size() / sizeof(float));
+  std::vector<float> converted(static_cast<std::size_t>(static_cast<double>(samples.size()) * ratio) + 256);
   std::size_t carry = 0;  // bytes of an incomplete sample
   bool input_over = false;
   const std::int64_t drain_ns = 2'000'000'000;
   std::int64_t over_at = 0;
   for (;;) {
-    // Takes from the pipe only what the ring has room for: a full ring holds the daemon back, and the
-    // daemon drops (and counts) what the pipe then refuses.
-    const std::size_t room = shared.queue.room() * sizeof(float);
+    // Takes from the pipe only what the queue has room for (in the voice's samples, with a margin for
+    // the resampler): a full queue holds the daemon back, and the daemon drops (and counts) what the
+    // pipe then refuses.
+    const double room_samples = static_cast<double>(shared.queue.room()) / ratio - (resampler ? 64.0 : 0.0);
+    const std::size_t room = room_samples > 0 ? static_cast<std::size_t>(room_samples) * sizeof(float) : 0;
     if (!input_over && room > carry + sizeof(float)) {
       pollfd pfd{in_fd, POLLIN, 0};
       ::poll(&pfd, 1, 5);
@@ -109,7 +122,19 @@ int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
           const std::size_t have = carry + static_cast<std::size_t>(n);
           const std::size_t whole = have / sizeof(float);
           std::memcpy(samples.data(), bytes.data(), whole * sizeof(float));
-          shared.queue.Push(std::span<const float>(samples.data(), whole));
+          std::span<const float> in(samples.data(), whole);
+          if (resampler) {
+            std::size_t consumed = 0, produced = 0;
+            while (consumed < in.size() && produced < converted.size()) {
+              const auto r = resampler->Process(in.subspan(consumed),
+                                                std::span<float>(converted).subspan(produced), false);
+              consumed += r.consumed;
+              produced += r.produced;
+              if (r.consumed == 0 && r.produced == 0) break;
+            }
+            in = std::span<const float>(converted.data(), produced);
+          }
+          shared.queue.Push(in);
           carry = have - whole * sizeof(float);
           std::memmove(bytes.data(), bytes.data() + whole * sizeof(float), carry);
         }

@@ -25,18 +25,21 @@ bool Have(const char* tool) {
   return std::system((std::string("command -v ") + tool + " > /dev/null 2>&1").c_str()) == 0;
 }
 
-// A private JACK server on the dummy driver at 16 kHz, named after this process.
+// A private JACK server on the dummy driver (16 kHz unless told), named after this process and itself.
 class JackServer {
  public:
-  JackServer() {
-    name_ = "speechmesh-test-" + std::to_string(getpid());
+  explicit JackServer(int rate = 16000) : rate_(rate) {
+    // Unique per server: one that was stopped may take seconds to go (waiting for its clients).
+    static int count = 0;
+    name_ = "speechmesh-test-" + std::to_string(getpid()) + "-" + std::to_string(++count);
     setenv("JACK_DEFAULT_SERVER", name_.c_str(), 1);
     setenv("JACK_NO_START_SERVER", "1", 1);
   }
   ~JackServer() { Stop(); }
   void Start() {
-    const std::string cmd = "jackd -n " + name_ + " --no-realtime -d dummy -r 16000 -p 320 > " + log_ +
-                            " 2>&1 & echo $! > " + pidfile_;
+    const std::string cmd = "jackd -n " + name_ + " --no-realtime -d dummy -r " + std::to_string(rate_) +
+                            " -p " + std::to_string(rate_ / 50) + " > " + log_ + " 2>&1 & echo $! > " +
+                            pidfile_;
     ASSERT_EQ(std::system(cmd.c_str()), 0);
     pid_ = std::stol(test::ReadText(pidfile_));
     for (int i = 0; i < 50; ++i) {
@@ -65,6 +68,7 @@ class JackServer {
   }
 
  private:
+  int rate_;
   std::string name_;
   long pid_ = -1;
   std::string log_ = "/tmp/speechmesh-jackd-" + std::to_string(getpid()) + ".log";
@@ -150,8 +154,9 @@ TEST(AudioDevice, JackDummyServerIntoTheDaemonsPortAudioInput) {
   EXPECT_EQ(st.streams[0].device_errors, 0);
 }
 
-// The tts voice on a real output: the daemon's playback helper plays into JACK's dummy server, jack-record
-// records it from the helper's port. The recording is the sentence (as long as its animated frames, and
+// The tts voice on a real output: the daemon's playback helper plays into JACK's dummy server, which
+// runs at 48 kHz as JACK usually does (the helper resamples the 16 kHz voice), and jack-record records it
+// from the helper's port. The recording is the sentence (as long as its animated frames, and
 // the mouth follows its loudness); with the server killed the face goes on and the failure is reported;
 // when the server is back, so is the voice.
 TEST(AudioDevice, JackDummyServerPlaysTheVoiceAndTheVoiceComesBackWithTheServer) {
@@ -174,7 +179,7 @@ TEST(AudioDevice, JackDummyServerPlaysTheVoiceAndTheVoiceComesBackWithTheServer)
   });
   ASSERT_EQ(r.frames.size(), 250u);
   EXPECT_EQ(r.gaps, 0);
-  for (int i = 0; i < 50 && test::ReadText(wav).size() < 16000 * 4 * 4; ++i)
+  for (int i = 0; i < 50 && test::ReadText(wav).size() < 48000 * 4 * 4; ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(100));  // jack-record stops after 5 s
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   const std::vector<float> voice = ReadAudioFile(wav).samples;
