@@ -166,6 +166,27 @@ PaStream* OpenHelperStream(bool input, const PaStreamParameters& p, const std::s
   return pa;
 }
 
+void HelperCheckAlive(PaStream* pa, std::int64_t last_callback_ns, double stall_ms, const std::string& name,
+                      const char* what, int fd) {
+  const double silent_ms = static_cast<double>(MonotonicNs() - last_callback_ns) / 1e6;
+  if (Pa_IsStreamActive(pa) == 1 && silent_ms <= stall_ms) return;
+  char text[200];
+  std::snprintf(text, sizeof text, "'%s' stopped %s (%.0f ms without a callback)", name.c_str(), what,
+                silent_ms);
+  HelperFail(fd, text, 3);
+}
+
+std::span<const float> ResampleChunk(Resampler& resampler, std::span<const float> in, std::span<float> out) {
+  std::size_t consumed = 0, produced = 0;
+  while (consumed < in.size() && produced < out.size()) {
+    const auto r = resampler.Process(in.subspan(consumed), out.subspan(produced), false);
+    consumed += r.consumed;
+    produced += r.produced;
+    if (r.consumed == 0 && r.produced == 0) break;
+  }
+  return out.first(produced);
+}
+
 int RunCaptureHelper(const CaptureOptions& o, int fd) {
   Shared shared(static_cast<std::size_t>(o.sample_rate) * 2);
   shared.last_callback_ns.store(MonotonicNs());
@@ -198,13 +219,7 @@ int RunCaptureHelper(const CaptureOptions& o, int fd) {
       reported_overflows = ov;
       reported_dropped = dr;
     }
-    const double silent_ms = static_cast<double>(MonotonicNs() - at) / 1e6;
-    if (Pa_IsStreamActive(pa) != 1 || silent_ms > o.stall_ms) {
-      char text[160];
-      std::snprintf(text, sizeof text, "'%s' stopped delivering audio (%.0f ms without a callback)",
-                    name.c_str(), silent_ms);
-      HelperFail(fd, text, 3);
-    }
+    HelperCheckAlive(pa, at, o.stall_ms, name, "delivering audio", fd);
   }
 }
 

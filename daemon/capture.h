@@ -20,6 +20,8 @@
 #include <string_view>
 #include <vector>
 
+#include "core/audio.h"
+
 namespace speechmesh::daemon {
 
 enum class CaptureRecord : std::uint8_t { kOpened = 'O', kAudio = 'A', kOverflow = 'V', kError = 'E' };
@@ -62,6 +64,15 @@ PaStreamParameters HelperDevice(bool input, const std::string& device, int fd, s
 
 // `wanted` if the device takes that rate, else the device's own default rate.
 int HelperRate(bool input, const PaStreamParameters& device, int wanted);
+
+// For a helper process: HelperFail (status 3) when the stream has stopped, or its callback has not run
+// for `stall_ms`; `what` says what it stopped doing ("delivering audio").
+void HelperCheckAlive(PaStream* stream, std::int64_t last_callback_ns, double stall_ms,
+                      const std::string& name, const char* what, int fd);
+
+// Resamples one chunk of a stream through `resampler` into `out` (as much as it holds); returns the
+// samples written.
+std::span<const float> ResampleChunk(Resampler& resampler, std::span<const float> in, std::span<float> out);
 
 // For a helper process: opens and starts the stream with `callback`, and writes the 'O' record with
 // `name` to `fd`. HelperFail (status 2) when it does not open.

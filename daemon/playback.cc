@@ -123,17 +123,7 @@ int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
           const std::size_t whole = have / sizeof(float);
           std::memcpy(samples.data(), bytes.data(), whole * sizeof(float));
           std::span<const float> in(samples.data(), whole);
-          if (resampler) {
-            std::size_t consumed = 0, produced = 0;
-            while (consumed < in.size() && produced < converted.size()) {
-              const auto r = resampler->Process(in.subspan(consumed),
-                                                std::span<float>(converted).subspan(produced), false);
-              consumed += r.consumed;
-              produced += r.produced;
-              if (r.consumed == 0 && r.produced == 0) break;
-            }
-            in = std::span<const float>(converted.data(), produced);
-          }
+          if (resampler) in = ResampleChunk(*resampler, in, converted);
           shared.queue.Push(in);
           carry = have - whole * sizeof(float);
           std::memmove(bytes.data(), bytes.data() + whole * sizeof(float), carry);
@@ -144,14 +134,8 @@ int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
     }
     // The daemon is done with us: play what is queued (at most 2 s), then go.
     if (input_over && (shared.queue.empty() || MonotonicNs() - over_at > drain_ns)) std::_Exit(0);
-    const std::int64_t at = shared.last_callback_ns.load(std::memory_order_acquire);
-    const double silent_ms = static_cast<double>(MonotonicNs() - at) / 1e6;
-    if (Pa_IsStreamActive(pa) != 1 || silent_ms > o.stall_ms) {
-      char text[160];
-      std::snprintf(text, sizeof text, "'%s' stopped asking for audio (%.0f ms without a callback)",
-                    name.c_str(), silent_ms);
-      HelperFail(out_fd, text, 3);
-    }
+    HelperCheckAlive(pa, shared.last_callback_ns.load(std::memory_order_acquire), o.stall_ms, name,
+                     "asking for audio", out_fd);
   }
 }
 

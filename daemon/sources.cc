@@ -373,17 +373,7 @@ void MicSource::Run() {
               std::memcpy(samples.data(), payload.data() + sizeof captured_ns, count * sizeof(float));
               last_audio = now;
               std::span<const float> in(samples.data(), count), feed = in;
-              if (resampler) {
-                std::size_t consumed = 0, produced = 0;
-                while (consumed < in.size()) {
-                  const auto r = resampler->Process(in.subspan(consumed),
-                                                    std::span<float>(out).subspan(produced), false);
-                  consumed += r.consumed;
-                  produced += r.produced;
-                  if (r.consumed == 0 && r.produced == 0) break;
-                }
-                feed = std::span<const float>(out.data(), produced);
-              }
+              if (resampler) feed = ResampleChunk(*resampler, in, out);
               stream_->PushAudio(
                   feed, captured_ns);  // a live device is not held back: a full queue counts overruns
               engine_->Wake();
