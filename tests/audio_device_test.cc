@@ -163,7 +163,7 @@ TEST(AudioDevice, JackDummyServerPlaysTheVoiceAndTheVoiceComesBackWithTheServer)
   if (!Have("jackd") || !Have("jack-record") || !Have("jack_lsp"))
     GTEST_SKIP() << "jackd2 / jack-tools not installed";
   const auto& t = test::SharedTrainedModel();
-  JackServer jack;
+  JackServer jack(48000);
   jack.Start();
   PrivateDaemon d(t.model_path,
                   "[source]\ntype = \"tts\"\n[tts]\noutput_device = \"default\"\n"
