@@ -78,8 +78,6 @@ class VoiceOutput {
 
   // Reads the helper's records, notices its failure, starts a new one when the retry time has come.
   void Poll();
-  // True while a helper has opened its device.
-  bool playing() const { return opened_; }
   // Queues `samples` (16 kHz) for playing; what the helper cannot take now is dropped and counted.
   void Write(std::span<const float> samples);
 
