@@ -26,9 +26,9 @@
 
 #include "clients/clients.h"
 #include "clients/daemon_process.h"
-#include "core/audio.h"
-#include "core/labels.h"
-#include "tools/cli/config_paths.h"
+#include "core/speech/audio.h"
+#include "core/speech/labels.h"
+#include "platform/config_paths.h"
 
 namespace {
 
@@ -189,7 +189,7 @@ int main(int argc, char** argv) {
   app.add_option("--seconds", seconds, "media seconds per run");
   app.add_option("--daemon", daemon, "speechmeshd binary");
   CLI11_PARSE(app, argc, argv);
-  const auto inv = cli::LoadInventory("");
+  const auto inv = LoadInventory("");
   const std::vector<float> audio = ReadAudioFile(audio_path).samples;
   const LabelSequence labels = ReadLabelFile(labels_path, inv);
   std::printf(

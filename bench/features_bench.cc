@@ -13,9 +13,9 @@
 #include <string>
 #include <vector>
 
-#include "core/demo_signal.h"
-#include "core/features.h"
-#include "core/mfcc.h"
+#include "core/speech/features.h"
+#include "core/speech/mfcc.h"
+#include "demo/demo_signal.h"
 
 namespace speechmesh {
 namespace {

@@ -10,13 +10,13 @@
 #include <string>
 #include <vector>
 
-#include "core/corpus.h"
-#include "core/features.h"
-#include "core/mesh.h"
-#include "core/pca.h"
-#include "core/regressor.h"
-#include "core/visual.h"
-#include "tools/parallel.h"
+#include "core/face/corpus.h"
+#include "core/face/mesh.h"
+#include "core/face/pca.h"
+#include "core/face/visual.h"
+#include "core/model/regressor.h"
+#include "core/speech/features.h"
+#include "platform/thread_pool.h"
 
 using namespace speechmesh;
 

@@ -1,3 +1,4 @@
-add_library(speechmesh_clients STATIC clients.cc commands.cc)
+add_library(speechmesh_clients STATIC clients.cc)
 target_include_directories(speechmesh_clients PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(speechmesh_clients PUBLIC speechmesh_protocol speechmesh_cli cppzmq PkgConfig::ZMQ)
+target_link_libraries(speechmesh_clients PUBLIC speechmesh_protocol cppzmq PkgConfig::ZMQ
+                      PRIVATE speechmesh_speech speechmesh_platform)

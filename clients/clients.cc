@@ -11,11 +11,11 @@
 #include <thread>
 #include <zmq.hpp>
 
-#include "core/atomic_file.h"
-#include "core/audio.h"
-#include "core/error.h"
-#include "core/labels.h"
-#include "tools/cli/config_paths.h"
+#include "core/base/atomic_file.h"
+#include "core/base/error.h"
+#include "core/speech/audio.h"
+#include "core/speech/labels.h"
+#include "platform/config_paths.h"
 
 namespace speechmesh::clients {
 namespace {
@@ -219,7 +219,7 @@ ReplayResult Replay(const ReplayOptions& o) {
     throw Error("replay: --chunk must be within 1..48000 samples");
   const Audio audio = ReadAudioFile(o.audio);
   std::optional<LabelSequence> labels;
-  PhonemeInventory inv = cli::LoadInventory(o.inventory);
+  PhonemeInventory inv = LoadInventory(o.inventory);
   if (!o.labels.empty()) labels = ReadLabelFile(o.labels, inv);
   zmq::context_t ctx(1);
   zmq::socket_t push(ctx, zmq::socket_type::push);

@@ -10,7 +10,7 @@
 #include <cstring>
 #include <thread>
 
-#include "core/error.h"
+#include "core/base/error.h"
 #include "daemon/spsc_ring.h"
 #include "daemon/stream.h"
 

@@ -20,7 +20,7 @@
 #include <string_view>
 #include <vector>
 
-#include "core/audio.h"
+#include "core/speech/audio.h"
 
 namespace speechmesh::daemon {
 

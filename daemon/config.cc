@@ -1,6 +1,6 @@
 #include "daemon/config.h"
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh::daemon {
 namespace {

@@ -1,4 +1,4 @@
-// speechmeshd's configuration: every key declared once (core/config_schema.h) with its default, range and
+// speechmeshd's configuration: every key declared once (core/base/config_schema.h) with its default, range and
 // meaning; config/speechmeshd.toml is generated from this table (`speechmeshd --print-config`).
 #pragma once
 
@@ -6,7 +6,7 @@
 #include <string_view>
 #include <vector>
 
-#include "core/config_schema.h"
+#include "core/base/config_schema.h"
 
 namespace speechmesh::daemon {
 

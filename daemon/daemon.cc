@@ -7,8 +7,8 @@
 #include <algorithm>
 #include <cstring>
 
-#include "core/error.h"
-#include "core/text.h"
+#include "core/base/error.h"
+#include "core/base/text.h"
 
 namespace speechmesh::daemon {
 

@@ -2,15 +2,15 @@
 
 #include <algorithm>
 
-#include "core/error.h"
-#include "core/model_io.h"
-#include "tools/cli/config_paths.h"
+#include "core/base/error.h"
+#include "core/model/model_io.h"
+#include "platform/config_paths.h"
 
 namespace speechmesh::daemon {
 
 std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) {
   if (config.model.empty()) throw Error("no model: set daemon.model in the config or pass --model PATH");
-  auto m = std::make_shared<LoadedModel>(cli::LoadInventory(config.inventory));
+  auto m = std::make_shared<LoadedModel>(LoadInventory(config.inventory));
   m->path = config.model;
   m->model = LoadModel(config.model);
   CheckInventory(m->model, m->inventory);

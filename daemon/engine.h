@@ -15,8 +15,8 @@
 #include <vector>
 #include <zmq.hpp>
 
-#include "core/face_model.h"
-#include "core/stream_synth.h"
+#include "core/model/face_model.h"
+#include "core/model/stream_synth.h"
 #include "daemon/config.h"
 #include "daemon/stream.h"
 #include "protocol/messages.h"

@@ -14,7 +14,7 @@
 #include <unordered_map>
 #include <zmq.hpp>
 
-#include "core/audio.h"
+#include "core/speech/audio.h"
 #include "daemon/engine.h"
 #include "daemon/log.h"
 

@@ -3,7 +3,7 @@
 #include <spdlog/async.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 
-#include "core/error.h"
+#include "core/base/error.h"
 #include "daemon/stream.h"
 
 namespace speechmesh::daemon {

@@ -15,8 +15,8 @@
 #include <memory>
 #include <thread>
 
-#include "core/audio.h"
-#include "core/error.h"
+#include "core/base/error.h"
+#include "core/speech/audio.h"
 #include "daemon/child_process.h"
 #include "daemon/spsc_ring.h"
 

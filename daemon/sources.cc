@@ -11,13 +11,13 @@
 #include <cstring>
 #include <sstream>
 
-#include "core/audio.h"
-#include "core/error.h"
-#include "core/labels.h"
+#include "core/base/error.h"
+#include "core/speech/audio.h"
+#include "core/speech/labels.h"
 #include "daemon/capture.h"
 #include "daemon/child_process.h"
 #include "daemon/playback.h"
-#include "tools/tts/espeak_tts.h"
+#include "voices/espeak_tts.h"
 
 namespace speechmesh::daemon {
 namespace {

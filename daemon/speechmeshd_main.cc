@@ -6,7 +6,7 @@
 #include <cstring>
 #include <iostream>
 
-#include "core/error.h"
+#include "core/base/error.h"
 #include "daemon/capture.h"
 #include "daemon/daemon.h"
 #include "daemon/playback.h"

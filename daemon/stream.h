@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "core/stream_synth.h"
+#include "core/model/stream_synth.h"
 #include "daemon/spsc_ring.h"
 #include "protocol/messages.h"
 

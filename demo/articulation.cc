@@ -1,11 +1,11 @@
-#include "core/articulation.h"
+#include "demo/articulation.h"
 
 #include <algorithm>
 #include <cmath>
 #include <map>
 #include <numbers>
 
-#include "core/random.h"
+#include "core/base/random.h"
 
 namespace speechmesh {
 namespace {

@@ -16,9 +16,9 @@
 #include <span>
 #include <vector>
 
-#include "core/face_rig.h"
-#include "core/labels.h"
-#include "core/phonemes.h"
+#include "core/speech/labels.h"
+#include "core/speech/phonemes.h"
+#include "demo/face_rig.h"
 
 namespace speechmesh {
 

@@ -1,19 +1,19 @@
-#include "tools/cli/corpus_synth.h"
+#include "demo/corpus_synth.h"
 
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
 
-#include "core/articulation.h"
-#include "core/corpus.h"
-#include "core/error.h"
-#include "core/face_rig.h"
-#include "core/random.h"
-#include "tools/cli/config_paths.h"
-#include "tools/tts/espeak_tts.h"
+#include "core/base/error.h"
+#include "core/base/random.h"
+#include "core/face/corpus.h"
+#include "demo/articulation.h"
+#include "demo/face_rig.h"
+#include "platform/config_paths.h"
+#include "voices/espeak_tts.h"
 
-namespace speechmesh::cli {
+namespace speechmesh {
 namespace {
 
 std::vector<std::string> ReadSentences(const std::string& path) {
@@ -155,4 +155,4 @@ DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& o,
   return sum;
 }
 
-}  // namespace speechmesh::cli
+}  // namespace speechmesh

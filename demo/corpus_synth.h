@@ -7,7 +7,7 @@
 #include <functional>
 #include <string>
 
-namespace speechmesh::cli {
+namespace speechmesh {
 
 struct DemoCorpusOptions {
   std::string out;
@@ -37,4 +37,4 @@ struct DemoCorpusSummary {
 DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& options,
                                        const std::function<void(const std::string&)>& progress);
 
-}  // namespace speechmesh::cli
+}  // namespace speechmesh

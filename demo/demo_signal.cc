@@ -1,9 +1,9 @@
-#include "core/demo_signal.h"
+#include "demo/demo_signal.h"
 
 #include <cmath>
 #include <numbers>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 namespace {

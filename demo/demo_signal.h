@@ -6,8 +6,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "core/labels.h"
-#include "core/phonemes.h"
+#include "core/speech/labels.h"
+#include "core/speech/phonemes.h"
 
 namespace speechmesh {
 

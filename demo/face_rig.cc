@@ -1,9 +1,9 @@
-#include "core/face_rig.h"
+#include "demo/face_rig.h"
 
 #include <algorithm>
 #include <cmath>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 namespace {

@@ -16,8 +16,8 @@
 #include <string>
 #include <vector>
 
-#include "core/corpus.h"
-#include "core/mesh.h"
+#include "core/face/corpus.h"
+#include "core/face/mesh.h"
 
 namespace speechmesh {
 

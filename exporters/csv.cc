@@ -1,10 +1,10 @@
-#include "tools/cli/csv.h"
+#include "exporters/csv.h"
 
 #include <cstdio>
 
-#include "core/atomic_file.h"
+#include "core/base/atomic_file.h"
 
-namespace speechmesh::cli {
+namespace speechmesh {
 
 void WriteFeatureCsv(const std::string& path, const std::vector<std::string>& names, const FeatureMatrix& m,
                      double period_s) {
@@ -24,4 +24,4 @@ void WriteFeatureCsv(const std::string& path, const std::vector<std::string>& na
   WriteFileAtomically(path, out);
 }
 
-}  // namespace speechmesh::cli
+}  // namespace speechmesh

@@ -4,13 +4,13 @@
 #include <string>
 #include <vector>
 
-#include "core/matrix.h"
+#include "core/base/matrix.h"
 
-namespace speechmesh::cli {
+namespace speechmesh {
 
 // Header "t,<names...>", then one row per frame: t = first_time_s + row * period_s, values with 7
 // significant digits. Written atomically to `path`.
 void WriteFeatureCsv(const std::string& path, const std::vector<std::string>& names, const FeatureMatrix& m,
                      double period_s);
 
-}  // namespace speechmesh::cli
+}  // namespace speechmesh

@@ -1,13 +1,13 @@
-#include "tools/cli/gltf_export.h"
+#include "exporters/gltf.h"
 
 #include <tiny_gltf.h>
 
 #include <cstring>
 
-#include "core/atomic_file.h"
-#include "core/error.h"
+#include "core/base/atomic_file.h"
+#include "core/base/error.h"
 
-namespace speechmesh::cli {
+namespace speechmesh {
 namespace {
 
 int AddView(tinygltf::Model& g, const void* data, std::size_t bytes, int target) {
@@ -139,4 +139,4 @@ void WriteGlb(const std::string& path, const FaceModel& model, const Tracks& par
   });
 }
 
-}  // namespace speechmesh::cli
+}  // namespace speechmesh

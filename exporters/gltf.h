@@ -5,10 +5,10 @@
 
 #include <string>
 
-#include "core/face_model.h"
+#include "core/model/face_model.h"
 
-namespace speechmesh::cli {
+namespace speechmesh {
 
 void WriteGlb(const std::string& path, const FaceModel& model, const Tracks& params, double fps);
 
-}  // namespace speechmesh::cli
+}  // namespace speechmesh

@@ -1,4 +1,4 @@
-#include "tools/cli/biwi_import.h"
+#include "importers/biwi.h"
 
 #include <archive.h>
 #include <archive_entry.h>
@@ -8,11 +8,11 @@
 #include <cstdio>
 #include <filesystem>
 
-#include "core/corpus.h"
-#include "core/error.h"
-#include "tools/cli/config_paths.h"
+#include "core/base/error.h"
+#include "core/face/corpus.h"
+#include "platform/config_paths.h"
 
-namespace speechmesh::cli {
+namespace speechmesh {
 namespace fs = std::filesystem;
 namespace {
 
@@ -230,4 +230,4 @@ BiwiImportResult ImportBiwi(const BiwiImportOptions& o,
   return res;
 }
 
-}  // namespace speechmesh::cli
+}  // namespace speechmesh

@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-namespace speechmesh::cli {
+namespace speechmesh {
 
 struct BiwiImportOptions {
   std::string root;
@@ -35,4 +35,4 @@ struct BiwiImportResult {
 BiwiImportResult ImportBiwi(const BiwiImportOptions& options,
                             const std::function<void(const std::string&)>& progress);
 
-}  // namespace speechmesh::cli
+}  // namespace speechmesh

@@ -1,11 +1,11 @@
-#include "tools/cli/config_paths.h"
+#include "platform/config_paths.h"
 
 #include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
 
-namespace speechmesh::cli {
+namespace speechmesh {
 
 std::string ConfigDir() {
   namespace fs = std::filesystem;
@@ -31,4 +31,4 @@ PhonemeInventory LoadInventory(const std::string& path) {
   return PhonemeInventory::Load(p, SymbolMapDir(p));
 }
 
-}  // namespace speechmesh::cli
+}  // namespace speechmesh

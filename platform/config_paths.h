@@ -3,9 +3,9 @@
 
 #include <string>
 
-#include "core/phonemes.h"
+#include "core/speech/phonemes.h"
 
-namespace speechmesh::cli {
+namespace speechmesh {
 
 // The configuration directory: $SPEECHMESH_CONFIG_DIR if set, else the source tree's config/ (a build
 // tree works without installing), else <prefix>/share/speechmesh/config next to the executable.
@@ -15,4 +15,4 @@ std::string SymbolMapDir(const std::string& inventory_path);
 // The default inventory with its symbol maps (or the one at `path`).
 PhonemeInventory LoadInventory(const std::string& path = "");
 
-}  // namespace speechmesh::cli
+}  // namespace speechmesh

@@ -1,3 +1,3 @@
 add_library(speechmesh_protocol STATIC messages.cc)
 target_include_directories(speechmesh_protocol PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(speechmesh_protocol PUBLIC speechmesh_core)
+target_link_libraries(speechmesh_protocol PUBLIC speechmesh_base)

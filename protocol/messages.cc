@@ -5,8 +5,8 @@
 #include <cstring>
 #include <msgpack.hpp>
 
-#include "core/error.h"
-#include "core/msgpack_map.h"
+#include "core/base/error.h"
+#include "core/base/msgpack_map.h"
 
 namespace speechmesh::protocol {
 namespace {

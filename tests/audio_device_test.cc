@@ -11,10 +11,10 @@
 #include <cstring>
 #include <sstream>
 
-#include "core/audio.h"
+#include "core/speech/audio.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
-#include "tools/tts/espeak_tts.h"
+#include "voices/espeak_tts.h"
 
 namespace speechmesh {
 namespace {

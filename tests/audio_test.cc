@@ -1,4 +1,4 @@
-#include "core/audio.h"
+#include "core/speech/audio.h"
 
 #include <gtest/gtest.h>
 #include <sndfile.h>
@@ -8,7 +8,7 @@
 #include <cmath>
 #include <numbers>
 
-#include "core/error.h"
+#include "core/base/error.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {

@@ -1,5 +1,7 @@
 // Biwi import on fixtures written in the corpus's own binary layout: per-sequence tars of .vl frames (both
 // count widths), a template OBJ, 44.1 kHz audio and labels; plus a truncated frame and a wrong count.
+#include "importers/biwi.h"
+
 #include <archive.h>
 #include <archive_entry.h>
 #include <gtest/gtest.h>
@@ -9,9 +11,8 @@
 #include <cstring>
 #include <filesystem>
 
-#include "core/corpus.h"
+#include "core/face/corpus.h"
 #include "tests/test_util.h"
-#include "tools/cli/biwi_import.h"
 
 namespace speechmesh {
 namespace {
@@ -102,14 +103,14 @@ TEST(BiwiImport, ReadsTheRealLayoutAndReportsBrokenSequences) {
   BiwiFixture fx;
   const std::string region = test::SharedData("biwi-regions/lve_mouth_region_indices.txt");
   SPEECHMESH_REQUIRE_DATA(region);
-  cli::BiwiImportOptions o;
+  BiwiImportOptions o;
   o.root = fx.root.path().string();
   o.subject = "M1";
   o.out = fx.root / "corpus";
   o.mouth_region = region;
   o.sequences = {"01", "02", "03", "04"};
   std::vector<std::string> lines;
-  const auto r = cli::ImportBiwi(o, [&](const std::string& l) { lines.push_back(l); });
+  const auto r = ImportBiwi(o, [&](const std::string& l) { lines.push_back(l); });
   EXPECT_EQ(r.imported, 2);
   ASSERT_EQ(r.errors.size(), 2u);
   EXPECT_NE(r.errors[0].find("sentence 'M1_03'"), std::string::npos) << r.errors[0];
@@ -136,11 +137,11 @@ TEST(BiwiImport, ReadsTheRealLayoutAndReportsBrokenSequences) {
 
 TEST(BiwiImport, MissingPiecesAreClearErrors) {
   BiwiFixture fx;
-  cli::BiwiImportOptions o;
+  BiwiImportOptions o;
   o.root = fx.root.path().string();
   o.subject = "F9";
   o.out = fx.root / "c1";
-  EXPECT_NE(test::ErrorOf([&] { cli::ImportBiwi(o, {}); }).find("rigid_scans/F9.obj': no such file"),
+  EXPECT_NE(test::ErrorOf([&] { ImportBiwi(o, {}); }).find("rigid_scans/F9.obj': no such file"),
             std::string::npos);
   o.subject = "M1";
   o.landmarks = fx.root / "lm.toml";
@@ -148,7 +149,7 @@ TEST(BiwiImport, MissingPiecesAreClearErrors) {
                   "upper_lip = 10\nlower_lip = 11\nmouth_left = 12\nmouth_right = 13\nchin = 14\n");
   o.sequences = {"01", "07"};
   fs::remove(fx.root.path() / "phonemes" / "M1_01.lab");
-  const auto r = cli::ImportBiwi(o, {});
+  const auto r = ImportBiwi(o, {});
   EXPECT_EQ(r.imported, 0);
   ASSERT_EQ(r.errors.size(), 2u);
   EXPECT_NE(r.errors[0].find("no labels 'M1_01.*'"), std::string::npos) << r.errors[0];

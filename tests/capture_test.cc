@@ -10,7 +10,7 @@
 #include <random>
 #include <thread>
 
-#include "core/error.h"
+#include "core/base/error.h"
 #include "daemon/playback.h"
 
 namespace speechmesh::daemon {

@@ -6,9 +6,9 @@
 #include <cstdio>
 #include <sstream>
 
-#include "core/audio.h"
-#include "core/corpus.h"
-#include "core/mfcc.h"
+#include "core/face/corpus.h"
+#include "core/speech/audio.h"
+#include "core/speech/mfcc.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {

@@ -1,7 +1,7 @@
 #include <gtest/gtest.h>
 
-#include "core/error.h"
-#include "core/feature_config.h"
+#include "core/base/error.h"
+#include "core/speech/feature_config.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {

@@ -1,12 +1,12 @@
-#include "core/corpus.h"
+#include "core/face/corpus.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <filesystem>
 
-#include "core/error.h"
-#include "core/face_rig.h"
+#include "core/base/error.h"
+#include "demo/face_rig.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {

@@ -1,7 +1,7 @@
 // speechmeshd's configuration and its security rules.
 #include <gtest/gtest.h>
 
-#include "core/error.h"
+#include "core/base/error.h"
 #include "daemon/config.h"
 #include "daemon/daemon.h"
 #include "tests/test_util.h"

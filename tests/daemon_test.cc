@@ -7,11 +7,11 @@
 #include <fstream>
 #include <zmq.hpp>
 
-#include "core/audio.h"
-#include "core/labels.h"
-#include "core/mesh.h"
-#include "core/model_io.h"
-#include "core/stream_synth.h"
+#include "core/face/mesh.h"
+#include "core/model/model_io.h"
+#include "core/model/stream_synth.h"
+#include "core/speech/audio.h"
+#include "core/speech/labels.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
 

@@ -8,10 +8,10 @@
 #include <filesystem>
 #include <sstream>
 
-#include "core/articulation.h"
-#include "core/corpus.h"
+#include "core/face/corpus.h"
+#include "demo/articulation.h"
+#include "demo/corpus_synth.h"
 #include "tests/test_util.h"
-#include "tools/cli/corpus_synth.h"
 
 namespace speechmesh {
 namespace {
@@ -90,11 +90,11 @@ Stats Measure(const Corpus& c, double tolerance) {
 
 TEST(DemoCorpus, BehavesLikeThePapersData) {
   test::TempDir dir;
-  cli::DemoCorpusOptions o;
+  DemoCorpusOptions o;
   o.out = dir / "demo";
   o.sentences = 20;
   std::vector<std::string> progress;
-  const auto sum = cli::SynthesizeDemoCorpus(o, [&](const std::string& l) { progress.push_back(l); });
+  const auto sum = SynthesizeDemoCorpus(o, [&](const std::string& l) { progress.push_back(l); });
   EXPECT_EQ(sum.sentences, 20);
   EXPECT_EQ(progress.size(), 20u);
   EXPECT_GE(sum.vertices, 2000);
@@ -146,12 +146,12 @@ TEST(DemoCorpus, WorksOnTheRealMediapipeFace) {
   test::TempDir dir;
   test::WriteText(dir / "lm.toml",
                   "upper_lip = 13\nlower_lip = 14\nmouth_left = 61\nmouth_right = 291\nchin = 152\n");
-  cli::DemoCorpusOptions o;
+  DemoCorpusOptions o;
   o.out = dir / "mp";
   o.sentences = 4;
   o.mesh = obj;
   o.landmarks = dir / "lm.toml";
-  cli::SynthesizeDemoCorpus(o, {});
+  SynthesizeDemoCorpus(o, {});
   const Corpus c = Corpus::Open(o.out);
   EXPECT_EQ(c.num_vertices(), 468);
   const CorpusReport r = c.Check(test::DefaultInventory());

@@ -1,4 +1,4 @@
-#include "core/evaluation.h"
+#include "core/eval/evaluation.h"
 
 #include <gtest/gtest.h>
 
@@ -6,8 +6,8 @@
 #include <cstdlib>
 #include <nlohmann/json.hpp>
 
+#include "demo/corpus_synth.h"
 #include "tests/test_util.h"
-#include "tools/cli/corpus_synth.h"
 
 namespace speechmesh {
 namespace {
@@ -103,10 +103,10 @@ TEST(Metrics, HandComputedValuesOnATinyFace) {
 
 TEST(Evaluation, LeaveOneOutOnATinyCorpus) {
   test::TempDir dir;
-  cli::DemoCorpusOptions d;
+  DemoCorpusOptions d;
   d.out = dir / "c";
   d.sentences = 5;
-  cli::SynthesizeDemoCorpus(d, {});
+  SynthesizeDemoCorpus(d, {});
   const Corpus c = Corpus::Open(d.out);
   EvalOptions o;
   o.test_sentences = 2;

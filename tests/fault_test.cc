@@ -11,8 +11,8 @@
 #include <random>
 #include <zmq.hpp>
 
-#include "core/labels.h"
-#include "core/model_io.h"
+#include "core/model/model_io.h"
+#include "core/speech/labels.h"
 #include "daemon/daemon.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"

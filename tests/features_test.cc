@@ -1,11 +1,11 @@
-#include "core/features.h"
+#include "core/speech/features.h"
 
 #include <gtest/gtest.h>
 
 #include <random>
 
-#include "core/audio.h"
-#include "core/error.h"
+#include "core/base/error.h"
+#include "core/speech/audio.h"
 #include "tests/naive_mfcc.h"
 #include "tests/test_util.h"
 

@@ -4,9 +4,9 @@
 #include <numeric>
 #include <random>
 
-#include "core/error.h"
-#include "core/regressor.h"
-#include "tools/parallel.h"
+#include "core/base/error.h"
+#include "core/model/regressor.h"
+#include "platform/thread_pool.h"
 
 namespace speechmesh {
 namespace {

@@ -1,10 +1,10 @@
-#include "core/labels.h"
+#include "core/speech/labels.h"
 
 #include <gtest/gtest.h>
 
 #include <sstream>
 
-#include "core/error.h"
+#include "core/base/error.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {

@@ -1,11 +1,11 @@
-#include "core/mesh.h"
+#include "core/face/mesh.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstring>
 
-#include "core/error.h"
+#include "core/base/error.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {

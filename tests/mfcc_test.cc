@@ -1,4 +1,4 @@
-#include "core/mfcc.h"
+#include "core/speech/mfcc.h"
 
 #include <gtest/gtest.h>
 #include <sndfile.h>
@@ -7,8 +7,8 @@
 #include <numbers>
 #include <random>
 
-#include "core/audio.h"
-#include "core/error.h"
+#include "core/base/error.h"
+#include "core/speech/audio.h"
 #include "tests/naive_mfcc.h"
 #include "tests/test_util.h"
 

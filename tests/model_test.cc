@@ -8,12 +8,12 @@
 #include <cstdlib>
 #include <filesystem>
 
-#include "core/error.h"
-#include "core/model_io.h"
+#include "core/base/error.h"
+#include "core/model/model_io.h"
+#include "demo/corpus_synth.h"
+#include "platform/thread_pool.h"
 #include "tests/test_util.h"
 #include "tests/trained_model.h"
-#include "tools/cli/corpus_synth.h"
-#include "tools/parallel.h"
 
 namespace speechmesh {
 namespace {

@@ -1,4 +1,4 @@
-// A deliberately naive MFCC reference, written from the definition and sharing no code with core/mfcc:
+// A deliberately naive MFCC reference, written from the definition and sharing no code with core/speech/mfcc:
 // double precision, a direct O(N^2) DFT, the filterbank evaluated per bin from the mel formula.
 #pragma once
 

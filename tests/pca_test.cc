@@ -1,11 +1,11 @@
-#include "core/pca.h"
+#include "core/face/pca.h"
 
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
 #include <random>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 namespace {

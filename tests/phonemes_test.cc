@@ -1,8 +1,8 @@
-#include "core/phonemes.h"
+#include "core/speech/phonemes.h"
 
 #include <gtest/gtest.h>
 
-#include "core/error.h"
+#include "core/base/error.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {

@@ -9,11 +9,11 @@
 #include <new>
 #include <random>
 
-#include "core/features.h"
-#include "core/mfcc.h"
-#include "core/regressor.h"
-#include "core/stream_synth.h"
-#include "core/visual.h"
+#include "core/face/visual.h"
+#include "core/model/regressor.h"
+#include "core/model/stream_synth.h"
+#include "core/speech/features.h"
+#include "core/speech/mfcc.h"
 #include "tests/test_util.h"
 #include "tests/trained_model.h"
 

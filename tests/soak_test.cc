@@ -11,8 +11,8 @@
 #include <map>
 #include <zmq.hpp>
 
-#include "core/audio.h"
-#include "core/labels.h"
+#include "core/speech/audio.h"
+#include "core/speech/labels.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
 

@@ -3,8 +3,8 @@
 #include <cmath>
 #include <random>
 
-#include "core/features.h"
-#include "core/label_stream.h"
+#include "core/speech/features.h"
+#include "core/speech/label_stream.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {

@@ -1,7 +1,7 @@
 // The streaming synthesizer against independent references: the offline chain (batch prediction, the
 // causal filter over the whole track, the bilabial constraint with every frame known), chunking
 // invariance, the label-wait policy, and a finite face for hostile audio.
-#include "core/stream_synth.h"
+#include "core/model/stream_synth.h"
 
 #include <gtest/gtest.h>
 

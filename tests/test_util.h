@@ -12,8 +12,8 @@
 #include <sstream>
 #include <string>
 
-#include "core/error.h"
-#include "core/phonemes.h"
+#include "core/base/error.h"
+#include "core/speech/phonemes.h"
 
 namespace speechmesh::test {
 

@@ -4,12 +4,12 @@
 
 #include <string>
 
-#include "core/corpus.h"
-#include "core/face_model.h"
-#include "core/model_io.h"
+#include "core/face/corpus.h"
+#include "core/model/face_model.h"
+#include "core/model/model_io.h"
+#include "demo/corpus_synth.h"
+#include "platform/thread_pool.h"
 #include "tests/test_util.h"
-#include "tools/cli/corpus_synth.h"
-#include "tools/parallel.h"
 
 namespace speechmesh::test {
 
@@ -19,10 +19,10 @@ struct TrainedModel {
   FaceModel model;
   std::string model_path;
   TrainedModel() {
-    cli::DemoCorpusOptions o;
+    DemoCorpusOptions o;
     o.out = dir / "corpus";
     o.sentences = 8;
-    cli::SynthesizeDemoCorpus(o, {});
+    SynthesizeDemoCorpus(o, {});
     corpus = o.out;
     TrainOptions t;
     t.forest.n_trees = 20;

@@ -1,11 +1,11 @@
-#include "core/visual.h"
+#include "core/face/visual.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <numbers>
 
-#include "core/error.h"
+#include "core/base/error.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {

@@ -3,8 +3,8 @@
 #include <csignal>
 #include <iostream>
 
-#include "clients/commands.h"
-#include "core/error.h"
+#include "core/base/error.h"
+#include "tools/cli/client_commands.h"
 #include "tools/cli/commands.h"
 
 int main(int argc, char** argv) {
@@ -14,11 +14,11 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", "speechmesh 0.1.0");
   std::vector<speechmesh::cli::Runner> runners = {
-      speechmesh::cli::AddFeaturesCommand(app),   speechmesh::cli::AddDemoCommand(app),
-      speechmesh::cli::AddCorpusCommand(app),     speechmesh::cli::AddModelCommands(app),
-      speechmesh::cli::AddEvalCommand(app),       speechmesh::clients::AddSubCommand(app),
-      speechmesh::clients::AddReplayCommand(app), speechmesh::clients::AddSayCommand(app),
-      speechmesh::clients::AddStatusCommand(app),
+      speechmesh::cli::AddFeaturesCommand(app), speechmesh::cli::AddDemoCommand(app),
+      speechmesh::cli::AddCorpusCommand(app),   speechmesh::cli::AddModelCommands(app),
+      speechmesh::cli::AddEvalCommand(app),     speechmesh::cli::AddSubCommand(app),
+      speechmesh::cli::AddReplayCommand(app),   speechmesh::cli::AddSayCommand(app),
+      speechmesh::cli::AddStatusCommand(app),
   };
   try {
     app.parse(argc, argv);

@@ -1,4 +1,4 @@
-#include "tools/tts/espeak_tts.h"
+#include "voices/espeak_tts.h"
 
 #include <espeak-ng/speak_lib.h>
 
@@ -6,7 +6,7 @@
 #include <cmath>
 #include <mutex>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 namespace {

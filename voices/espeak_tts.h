@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include "core/labels.h"
-#include "core/phonemes.h"
+#include "core/speech/labels.h"
+#include "core/speech/phonemes.h"
 
 namespace speechmesh {
 

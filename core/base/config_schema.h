@@ -19,7 +19,7 @@
 #include <type_traits>
 #include <vector>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 

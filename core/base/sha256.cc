@@ -1,8 +1,8 @@
-#include "core/sha256.h"
+#include "core/base/sha256.h"
 
 #include <openssl/evp.h>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 

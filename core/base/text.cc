@@ -1,11 +1,11 @@
-#include "core/text.h"
+#include "core/base/text.h"
 
 #include <cctype>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 

@@ -1,4 +1,4 @@
-#include "core/evaluation.h"
+#include "core/eval/evaluation.h"
 
 #include <algorithm>
 #include <chrono>
@@ -7,7 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 namespace {

@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include "core/face_model.h"
-#include "core/random.h"
+#include "core/base/random.h"
+#include "core/model/face_model.h"
 
 namespace speechmesh {
 

@@ -1,4 +1,4 @@
-#include "core/corpus.h"
+#include "core/face/corpus.h"
 
 #include <fnmatch.h>
 #include <toml++/toml.h>
@@ -9,8 +9,8 @@
 #include <filesystem>
 #include <sstream>
 
-#include "core/atomic_file.h"
-#include "core/error.h"
+#include "core/base/atomic_file.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 namespace fs = std::filesystem;

@@ -12,10 +12,10 @@
 #include <string>
 #include <vector>
 
-#include "core/audio.h"
-#include "core/labels.h"
-#include "core/mesh.h"
-#include "core/phonemes.h"
+#include "core/face/mesh.h"
+#include "core/speech/audio.h"
+#include "core/speech/labels.h"
+#include "core/speech/phonemes.h"
 
 namespace speechmesh {
 

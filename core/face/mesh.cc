@@ -1,4 +1,4 @@
-#include "core/mesh.h"
+#include "core/face/mesh.h"
 
 #include <algorithm>
 #include <charconv>
@@ -7,9 +7,9 @@
 #include <filesystem>
 #include <sstream>
 
-#include "core/atomic_file.h"
-#include "core/error.h"
-#include "core/text.h"
+#include "core/base/atomic_file.h"
+#include "core/base/error.h"
+#include "core/base/text.h"
 
 namespace speechmesh {
 namespace {

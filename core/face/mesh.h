@@ -13,8 +13,8 @@
 #include <string_view>
 #include <vector>
 
-#include "core/matrix.h"
-#include "core/text.h"
+#include "core/base/matrix.h"
+#include "core/base/text.h"
 
 namespace speechmesh {
 

@@ -1,12 +1,12 @@
-#include "core/pca.h"
+#include "core/face/pca.h"
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
 
-#include "core/error.h"
-#include "core/random.h"
+#include "core/base/error.h"
+#include "core/base/random.h"
 
 namespace speechmesh {
 namespace {

@@ -1,4 +1,4 @@
-#include "core/visual.h"
+#include "core/face/visual.h"
 
 #include <Eigen/Cholesky>
 #include <algorithm>
@@ -6,7 +6,7 @@
 #include <complex>
 #include <numbers>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 

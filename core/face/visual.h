@@ -14,9 +14,9 @@
 #include <span>
 #include <vector>
 
-#include "core/labels.h"
-#include "core/pca.h"
-#include "core/phonemes.h"
+#include "core/face/pca.h"
+#include "core/speech/labels.h"
+#include "core/speech/phonemes.h"
 
 namespace speechmesh {
 

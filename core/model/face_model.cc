@@ -1,12 +1,12 @@
-#include "core/face_model.h"
+#include "core/model/face_model.h"
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 
-#include "core/error.h"
-#include "core/sha256.h"
-#include "core/stream_synth.h"
+#include "core/base/error.h"
+#include "core/base/sha256.h"
+#include "core/model/stream_synth.h"
 
 namespace speechmesh {
 

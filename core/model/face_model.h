@@ -17,11 +17,11 @@
 #include <string>
 #include <vector>
 
-#include "core/corpus.h"
-#include "core/features.h"
-#include "core/pca.h"
-#include "core/regressor.h"
-#include "core/visual.h"
+#include "core/face/corpus.h"
+#include "core/face/pca.h"
+#include "core/face/visual.h"
+#include "core/model/regressor.h"
+#include "core/speech/features.h"
 
 namespace speechmesh {
 

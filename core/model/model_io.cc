@@ -1,16 +1,16 @@
-#include "core/model_io.h"
+#include "core/model/model_io.h"
 
 #include <algorithm>
 #include <cstring>
 #include <msgpack.hpp>
 #include <sstream>
 
-#include "core/atomic_file.h"
-#include "core/error.h"
-#include "core/feature_config.h"
-#include "core/mesh.h"
-#include "core/msgpack_map.h"
-#include "core/sha256.h"
+#include "core/base/atomic_file.h"
+#include "core/base/error.h"
+#include "core/base/msgpack_map.h"
+#include "core/base/sha256.h"
+#include "core/face/mesh.h"
+#include "core/speech/feature_config.h"
 
 namespace speechmesh {
 namespace {

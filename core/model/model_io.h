@@ -12,7 +12,7 @@
 #include <string>
 #include <string_view>
 
-#include "core/face_model.h"
+#include "core/model/face_model.h"
 
 namespace speechmesh {
 

@@ -1,4 +1,4 @@
-#include "core/regressor.h"
+#include "core/model/regressor.h"
 
 #include <Eigen/Cholesky>
 #include <algorithm>
@@ -6,8 +6,8 @@
 #include <cstring>
 #include <numeric>
 
-#include "core/error.h"
-#include "core/random.h"
+#include "core/base/error.h"
+#include "core/base/random.h"
 
 #if defined(__SANITIZE_THREAD__)
 #define SPEECHMESH_SWEEP_CLONES

@@ -1,9 +1,9 @@
-#include "core/stream_synth.h"
+#include "core/model/stream_synth.h"
 
 #include <algorithm>
 #include <cmath>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 

@@ -20,7 +20,7 @@
 #include <span>
 #include <vector>
 
-#include "core/face_model.h"
+#include "core/model/face_model.h"
 
 namespace speechmesh {
 

@@ -1,4 +1,4 @@
-#include "core/audio.h"
+#include "core/speech/audio.h"
 
 #include <samplerate.h>
 #include <sndfile.h>
@@ -10,9 +10,9 @@
 #include <cstring>
 #include <filesystem>
 
-#include "core/atomic_file.h"
-#include "core/error.h"
-#include "core/text.h"
+#include "core/base/atomic_file.h"
+#include "core/base/error.h"
+#include "core/base/text.h"
 
 namespace speechmesh {
 namespace {

@@ -1,4 +1,4 @@
-#include "core/feature_config.h"
+#include "core/speech/feature_config.h"
 
 namespace speechmesh {
 

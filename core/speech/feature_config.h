@@ -9,8 +9,8 @@
 #include <string_view>
 #include <vector>
 
-#include "core/config_schema.h"
-#include "core/features.h"
+#include "core/base/config_schema.h"
+#include "core/speech/features.h"
 
 namespace speechmesh {
 

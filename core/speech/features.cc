@@ -1,10 +1,10 @@
-#include "core/features.h"
+#include "core/speech/features.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 namespace {

@@ -16,11 +16,11 @@
 #include <string_view>
 #include <vector>
 
-#include "core/error.h"
-#include "core/label_stream.h"
-#include "core/labels.h"
-#include "core/matrix.h"
-#include "core/mfcc.h"
+#include "core/base/error.h"
+#include "core/base/matrix.h"
+#include "core/speech/label_stream.h"
+#include "core/speech/labels.h"
+#include "core/speech/mfcc.h"
 
 namespace speechmesh {
 

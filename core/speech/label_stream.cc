@@ -1,9 +1,9 @@
-#include "core/label_stream.h"
+#include "core/speech/label_stream.h"
 
 #include <algorithm>
 #include <cmath>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 

@@ -21,8 +21,8 @@
 #include <span>
 #include <vector>
 
-#include "core/phonemes.h"
-#include "core/time.h"
+#include "core/base/time.h"
+#include "core/speech/phonemes.h"
 
 namespace speechmesh {
 

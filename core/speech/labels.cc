@@ -1,4 +1,4 @@
-#include "core/labels.h"
+#include "core/speech/labels.h"
 
 #include <algorithm>
 #include <cctype>
@@ -7,8 +7,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "core/error.h"
-#include "core/text.h"
+#include "core/base/error.h"
+#include "core/base/text.h"
 
 namespace speechmesh {
 namespace {

@@ -13,8 +13,8 @@
 #include <string_view>
 #include <vector>
 
-#include "core/phonemes.h"
-#include "core/time.h"
+#include "core/base/time.h"
+#include "core/speech/phonemes.h"
 
 namespace speechmesh {
 

@@ -1,4 +1,4 @@
-#include "core/mfcc.h"
+#include "core/speech/mfcc.h"
 
 #include <kiss_fftr.h>
 
@@ -8,7 +8,7 @@
 #include <numbers>
 #include <stdexcept>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 namespace {

@@ -1,4 +1,4 @@
-#include "core/phonemes.h"
+#include "core/speech/phonemes.h"
 
 #include <toml++/toml.h>
 
@@ -6,7 +6,7 @@
 #include <filesystem>
 #include <sstream>
 
-#include "core/error.h"
+#include "core/base/error.h"
 
 namespace speechmesh {
 namespace {

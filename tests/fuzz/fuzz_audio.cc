@@ -7,8 +7,8 @@
 #include <cstdint>
 #include <string>
 
-#include "core/audio.h"
-#include "core/error.h"
+#include "core/base/error.h"
+#include "core/speech/audio.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const int fd = memfd_create("fuzz-audio", 0);

@@ -3,8 +3,8 @@
 #include <cstdint>
 #include <string>
 
-#include "core/error.h"
-#include "core/feature_config.h"
+#include "core/base/error.h"
+#include "core/speech/feature_config.h"
 #include "daemon/config.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {

@@ -4,10 +4,10 @@
 #include <cstdint>
 #include <string_view>
 
-#include "core/error.h"
-#include "core/features.h"
-#include "core/labels.h"
-#include "core/phonemes.h"
+#include "core/base/error.h"
+#include "core/speech/features.h"
+#include "core/speech/labels.h"
+#include "core/speech/phonemes.h"
 
 namespace {
 const speechmesh::PhonemeInventory& Inventory() {

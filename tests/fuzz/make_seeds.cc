@@ -7,12 +7,12 @@
 #include <string>
 #include <vector>
 
-#include "core/audio.h"
-#include "core/face_model.h"
-#include "core/feature_config.h"
-#include "core/mesh.h"
-#include "core/model_io.h"
-#include "core/text.h"
+#include "core/base/text.h"
+#include "core/face/mesh.h"
+#include "core/model/face_model.h"
+#include "core/model/model_io.h"
+#include "core/speech/audio.h"
+#include "core/speech/feature_config.h"
 #include "daemon/config.h"
 #include "protocol/messages.h"
 

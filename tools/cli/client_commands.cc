@@ -1,18 +1,18 @@
-#include "clients/commands.h"
+#include "tools/cli/client_commands.h"
 
 #include <cstdio>
 #include <iostream>
 #include <memory>
 
 #include "clients/clients.h"
-#include "core/error.h"
-#include "core/model_io.h"
-#include "tools/cli/gltf_export.h"
+#include "core/base/error.h"
+#include "core/model/model_io.h"
+#include "exporters/gltf.h"
 
-namespace speechmesh::clients {
+namespace speechmesh::cli {
 
-cli::Runner AddSubCommand(CLI::App& app) {
-  auto o = std::make_shared<SubscribeOptions>();
+Runner AddSubCommand(CLI::App& app) {
+  auto o = std::make_shared<clients::SubscribeOptions>();
   auto model = std::make_shared<std::string>();
   CLI::App* cmd = app.add_subcommand("sub", "Record frames from speechmeshd and show live statistics");
   cmd->add_option("--endpoint", o->endpoint, "PUB endpoint of the daemon")->capture_default_str();
@@ -35,12 +35,12 @@ cli::Runner AddSubCommand(CLI::App& app) {
                   "The daemon's CURVE public key (Z85), if CURVE is on");
   return [cmd, o, model] {
     if (!cmd->parsed()) return;
-    SubscribeOptions opt = *o;
+    clients::SubscribeOptions opt = *o;
     const bool glb = opt.out.size() > 4 && opt.out.substr(opt.out.size() - 4) == ".glb";
     if (glb && model->empty()) throw Error("sub: --out FILE.glb needs --model MODEL");
     const std::string glb_path = glb ? opt.out : "";
     if (glb) opt.out.clear();
-    const SubscribeResult r = Subscribe(opt);
+    const clients::SubscribeResult r = clients::Subscribe(opt);
     std::printf(
         "frames %zu, gaps %lld, duplicates %lld, latency (t_publish - t_capture) p50 %.1f us, p99 %.1f us, "
         "max %.1f us; delivery p50 %.1f us, p99 %.1f us\n",
@@ -58,14 +58,14 @@ cli::Runner AddSubCommand(CLI::App& app) {
         for (int d = 0; d < m.pca.dim(); ++d)
           y(static_cast<Eigen::Index>(i), d) = r.frames[i].coeffs[static_cast<std::size_t>(d)];
       }
-      cli::WriteGlb(glb_path, m, y, m.visual_fps);
+      WriteGlb(glb_path, m, y, m.visual_fps);
       std::printf("wrote %s (%zu frames)\n", glb_path.c_str(), r.frames.size());
     }
   };
 }
 
-cli::Runner AddReplayCommand(CLI::App& app) {
-  auto o = std::make_shared<ReplayOptions>();
+Runner AddReplayCommand(CLI::App& app) {
+  auto o = std::make_shared<clients::ReplayOptions>();
   CLI::App* cmd = app.add_subcommand(
       "replay", "Feed a recording to speechmeshd's network source, paced like live speech");
   cmd->add_option("--audio", o->audio, "Audio file (WAV, FLAC, OGG; resampled to 16 kHz)")->required();
@@ -82,14 +82,14 @@ cli::Runner AddReplayCommand(CLI::App& app) {
                   "The daemon's CURVE public key (Z85), if CURVE is on");
   return [cmd, o] {
     if (!cmd->parsed()) return;
-    const ReplayResult r = Replay(*o);
+    const clients::ReplayResult r = clients::Replay(*o);
     std::printf("sent %lld chunks (%.2f s of audio) and %lld phoneme events to %s as stream '%s' in %.2f s\n",
                 static_cast<long long>(r.chunks), static_cast<double>(r.samples) / 16000.0,
                 static_cast<long long>(r.events), o->to.c_str(), o->stream.c_str(), r.seconds);
   };
 }
 
-cli::Runner AddSayCommand(CLI::App& app) {
+Runner AddSayCommand(CLI::App& app) {
   auto text = std::make_shared<std::string>();
   auto to = std::make_shared<std::string>("tcp://127.0.0.1:5572");
   auto voice = std::make_shared<std::string>();
@@ -101,23 +101,23 @@ cli::Runner AddSayCommand(CLI::App& app) {
   cmd->add_option("--server-key", *key, "The daemon's CURVE public key (Z85), if CURVE is on");
   return [cmd, text, to, voice, key] {
     if (!cmd->parsed()) return;
-    const std::string reply = Request(*to, protocol::EncodeSay(*text, *voice), 5.0, {*key});
+    const std::string reply = clients::Request(*to, protocol::EncodeSay(*text, *voice), 5.0, {*key});
     const protocol::ReplyHeader h = protocol::DecodeReplyHeader(protocol::Bytes(reply));
     if (h.type == "error") throw Error("say: the daemon refused: " + h.error);
     std::printf("queued\n");
   };
 }
 
-cli::Runner AddStatusCommand(CLI::App& app) {
+Runner AddStatusCommand(CLI::App& app) {
   auto to = std::make_shared<std::string>("tcp://127.0.0.1:5572");
   CLI::App* cmd = app.add_subcommand("status", "Print speechmeshd's counters and latency per stream");
   cmd->add_option("--to", *to, "The daemon's control endpoint")->capture_default_str();
   return [cmd, to] {
     if (!cmd->parsed()) return;
     const protocol::DaemonStatus s =
-        protocol::DecodeDaemonStatus(protocol::Bytes(Request(*to, protocol::EncodeStatusRequest())));
+        protocol::DecodeDaemonStatus(protocol::Bytes(clients::Request(*to, protocol::EncodeStatusRequest())));
     const protocol::ModelInfo m =
-        protocol::DecodeModelReply(protocol::Bytes(Request(*to, protocol::EncodeModelRequest())));
+        protocol::DecodeModelReply(protocol::Bytes(clients::Request(*to, protocol::EncodeModelRequest())));
     std::printf("model: %s, D = %d, %d vertices, %.0f fps, look-ahead %.0f ms\n", m.feature_set.c_str(),
                 m.dim, m.vertices, m.fps, m.lookahead_ms);
     std::printf("speechmeshd %s, up %.1f s, model %s, protocol errors %lld, reloads %lld (%lld rejected)\n",
@@ -137,4 +137,4 @@ cli::Runner AddStatusCommand(CLI::App& app) {
   };
 }
 
-}  // namespace speechmesh::clients
+}  // namespace speechmesh::cli

@@ -3,11 +3,11 @@
 
 #include "tools/cli/commands.h"
 
-namespace speechmesh::clients {
+namespace speechmesh::cli {
 
-cli::Runner AddSubCommand(CLI::App& app);
-cli::Runner AddReplayCommand(CLI::App& app);
-cli::Runner AddSayCommand(CLI::App& app);
-cli::Runner AddStatusCommand(CLI::App& app);
+Runner AddSubCommand(CLI::App& app);
+Runner AddReplayCommand(CLI::App& app);
+Runner AddSayCommand(CLI::App& app);
+Runner AddStatusCommand(CLI::App& app);
 
-}  // namespace speechmesh::clients
+}  // namespace speechmesh::cli

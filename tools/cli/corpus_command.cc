@@ -3,12 +3,12 @@
 #include <iostream>
 #include <memory>
 
-#include "core/corpus.h"
-#include "core/error.h"
-#include "tools/cli/biwi_import.h"
+#include "core/base/error.h"
+#include "core/face/corpus.h"
+#include "demo/corpus_synth.h"
+#include "importers/biwi.h"
+#include "platform/config_paths.h"
 #include "tools/cli/commands.h"
-#include "tools/cli/config_paths.h"
-#include "tools/cli/corpus_synth.h"
 
 namespace speechmesh::cli {
 namespace {

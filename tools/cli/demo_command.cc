@@ -2,12 +2,12 @@
 #include <iostream>
 #include <memory>
 
-#include "core/atomic_file.h"
-#include "core/audio.h"
-#include "core/demo_signal.h"
-#include "core/error.h"
+#include "core/base/atomic_file.h"
+#include "core/base/error.h"
+#include "core/speech/audio.h"
+#include "demo/demo_signal.h"
+#include "platform/config_paths.h"
 #include "tools/cli/commands.h"
-#include "tools/cli/config_paths.h"
 
 namespace speechmesh::cli {
 namespace {

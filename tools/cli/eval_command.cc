@@ -2,13 +2,13 @@
 #include <filesystem>
 #include <memory>
 
-#include "core/atomic_file.h"
-#include "core/error.h"
-#include "core/evaluation.h"
+#include "core/base/atomic_file.h"
+#include "core/base/error.h"
+#include "core/eval/evaluation.h"
+#include "platform/config_paths.h"
+#include "platform/thread_pool.h"
 #include "tools/cli/commands.h"
-#include "tools/cli/config_paths.h"
 #include "tools/cli/progress.h"
-#include "tools/parallel.h"
 
 namespace speechmesh::cli {
 namespace {

@@ -1,16 +1,16 @@
 #include <iostream>
 #include <memory>
 
-#include "core/audio.h"
-#include "core/error.h"
-#include "core/feature_config.h"
-#include "core/features.h"
-#include "core/labels.h"
-#include "core/mfcc.h"
-#include "core/text.h"
+#include "core/base/error.h"
+#include "core/base/text.h"
+#include "core/speech/audio.h"
+#include "core/speech/feature_config.h"
+#include "core/speech/features.h"
+#include "core/speech/labels.h"
+#include "core/speech/mfcc.h"
+#include "exporters/csv.h"
+#include "platform/config_paths.h"
 #include "tools/cli/commands.h"
-#include "tools/cli/config_paths.h"
-#include "tools/cli/csv.h"
 
 namespace speechmesh::cli {
 namespace {

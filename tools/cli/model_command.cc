@@ -5,16 +5,15 @@
 #include <memory>
 #include <sstream>
 
-#include "core/audio.h"
-#include "core/error.h"
-#include "core/feature_config.h"
-#include "core/model_io.h"
+#include "core/base/error.h"
+#include "core/model/model_io.h"
+#include "core/speech/audio.h"
+#include "core/speech/feature_config.h"
+#include "exporters/tracks.h"
+#include "platform/config_paths.h"
+#include "platform/thread_pool.h"
 #include "tools/cli/commands.h"
-#include "tools/cli/config_paths.h"
-#include "tools/cli/csv.h"
-#include "tools/cli/gltf_export.h"
 #include "tools/cli/progress.h"
-#include "tools/parallel.h"
 
 namespace speechmesh::cli {
 namespace {
@@ -86,34 +85,10 @@ void RunSynth(const SynthCliOptions& c) {
   so.post = !c.no_post;
   so.causal = c.causal;
   const Tracks y = Synthesize(m, audio.samples, c.labels.empty() ? nullptr : &labels, inv, so);
-  namespace fs = std::filesystem;
-  const std::string ext = fs::path(c.out).extension().string();
-  if (ext == ".csv") {
-    std::vector<std::string> names;
-    for (int k = 0; k < m.pca.dim(); ++k) names.push_back("y" + std::to_string(k + 1));
-    const FeatureMatrix fm = y;
-    WriteFeatureCsv(c.out, names, fm, 1.0 / m.visual_fps);
-  } else if (ext == ".npy") {
-    const FeatureMatrix fm = y;
-    const std::int64_t shape[] = {fm.rows(), fm.cols()};
-    WriteNpy(c.out, shape, {fm.data(), static_cast<std::size_t>(fm.size())});
-  } else if (ext == ".glb") {
-    WriteGlb(c.out, m, y, m.visual_fps);
-  } else if (ext.empty()) {
-    std::error_code ec;
-    fs::create_directories(c.out, ec);
-    if (ec) throw Error("synth: cannot create '" + c.out + "': " + ec.message());
-    const FeatureMatrix verts = m.pca.Reconstruct(y);
-    Mesh mesh;
-    mesh.faces = m.faces;
-    for (Eigen::Index f = 0; f < verts.rows(); ++f) {
-      mesh.vertices = Eigen::Map<const Vertices>(verts.row(f).data(), verts.cols() / 3, 3);
-      char name[32];
-      std::snprintf(name, sizeof(name), "frame_%05d.obj", static_cast<int>(f));
-      WriteObj((fs::path(c.out) / name).string(), mesh);
-    }
-  } else {
-    throw Error("synth: output '" + c.out + "': use .csv, .npy, .glb or a directory (no extension)");
+  try {
+    WriteTracks(c.out, m, y);
+  } catch (const Error& e) {
+    throw Error(std::string("synth: ") + e.what());
   }
   std::printf("synth: wrote %s: %d frames at %.0f fps (%s%s)\n", c.out.c_str(), static_cast<int>(y.rows()),
               m.visual_fps,

@@ -1,0 +1,3 @@
+# Readers of other corpora's layouts into a speechmesh corpus: the Biwi 3D Audiovisual Corpus.
+add_library(speechmesh_importers STATIC biwi.cc)
+target_link_libraries(speechmesh_importers PUBLIC speechmesh_face PRIVATE speechmesh_platform PkgConfig::LIBARCHIVE)

@@ -1,0 +1,167 @@
+// The tree's rule for what may include what (docs/CONTRIBUTING.md), checked on every source file: each room
+// includes only itself and the rooms below it, nothing outside tools/ includes tools/, core/ has no source
+// file at its top and no threads or sockets, and every project include names a file that exists.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <regex>
+#include <set>
+#include <string>
+#include <vector>
+
+namespace speechmesh::test {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Each room and the rooms it may include besides itself (the same table as docs/CONTRIBUTING.md).
+const std::map<std::string, std::set<std::string>>& Rules() {
+  static const std::map<std::string, std::set<std::string>> rules = [] {
+    const std::set<std::string> core_all = {"core/base", "core/speech", "core/face", "core/model",
+                                            "core/eval"};
+    std::set<std::string> anything = core_all;
+    for (const char* r :
+         {"protocol", "platform", "voices", "exporters", "importers", "demo", "clients", "daemon", "tools"})
+      anything.insert(r);
+    std::map<std::string, std::set<std::string>> m = {
+        {"core/base", {}},
+        {"core/speech", {"core/base"}},
+        {"core/face", {"core/base", "core/speech"}},
+        {"core/model", {"core/base", "core/speech", "core/face"}},
+        {"core/eval", {"core/base", "core/speech", "core/face", "core/model"}},
+        {"protocol", {"core/base"}},
+        {"platform", {"core/base", "core/speech"}},
+        {"voices", {"core/base", "core/speech"}},
+        {"exporters", {"core/base", "core/speech", "core/face", "core/model"}},
+        {"importers", {"core/base", "core/speech", "core/face", "platform"}},
+        {"demo", {"core/base", "core/speech", "core/face", "platform", "voices"}},
+        {"clients", {"core/base", "core/speech", "core/face", "core/model", "protocol", "platform"}},
+        {"daemon", {"core/base", "core/speech", "core/face", "core/model", "protocol", "platform", "voices"}},
+        {"tools", anything},
+    };
+    // Tests and benchmarks may use every library (and tests their own helpers).
+    std::set<std::string> tests = anything;
+    tests.insert("tests");
+    m["tests"] = tests;
+    m["bench"] = anything;
+    return m;
+  }();
+  return rules;
+}
+
+// The room a repository path belongs to ("core/speech/mfcc.h" -> "core/speech"), or "" if none.
+std::string RoomOf(const std::string& path) {
+  std::string best;
+  for (const auto& [room, allowed] : Rules()) {
+    if (path.rfind(room + "/", 0) == 0 && room.size() > best.size()) best = room;
+  }
+  return best;
+}
+
+bool MayInclude(const std::string& from_room, const std::string& to_room) {
+  if (from_room == to_room) return true;
+  const auto it = Rules().find(from_room);
+  return it != Rules().end() && it->second.count(to_room) > 0;
+}
+
+struct Include {
+  std::string file;  // repository path of the including file
+  int line = 0;
+  std::string target;  // the quoted path
+};
+
+std::vector<std::string> SourceFiles() {
+  std::vector<std::string> out;
+  const fs::path root(SPEECHMESH_SOURCE_DIR);
+  for (const auto& [room, allowed] : Rules()) {
+    if (room.find('/') != std::string::npos) continue;  // core/* are walked through their own top rooms below
+    for (const auto& e : fs::recursive_directory_iterator(root / room)) {
+      const std::string ext = e.path().extension().string();
+      if (e.is_regular_file() && (ext == ".h" || ext == ".cc"))
+        out.push_back(fs::relative(e.path(), root).string());
+    }
+  }
+  for (const auto& e : fs::recursive_directory_iterator(root / "core")) {
+    const std::string ext = e.path().extension().string();
+    if (e.is_regular_file() && (ext == ".h" || ext == ".cc"))
+      out.push_back(fs::relative(e.path(), root).string());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+std::vector<Include> ProjectIncludes(const std::string& file) {
+  std::ifstream in(fs::path(SPEECHMESH_SOURCE_DIR) / file);
+  static const std::regex include_re(R"re(^\s*#\s*include\s*"([^"]+)")re");
+  std::vector<Include> out;
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    std::smatch m;
+    if (std::regex_search(line, m, include_re)) out.push_back({file, n, m[1].str()});
+  }
+  return out;
+}
+
+TEST(Layout, TheRuleTableSaysWhatMayIncludeWhat) {
+  // The classifier and the table, on hand-picked cases, so that the tree test below can fail.
+  EXPECT_EQ(RoomOf("core/speech/mfcc.h"), "core/speech");
+  EXPECT_EQ(RoomOf("core/mfcc.h"), "");  // a file at core/'s top belongs to no room
+  EXPECT_EQ(RoomOf("tools/cli/commands.h"), "tools");
+  EXPECT_EQ(RoomOf("tests/fuzz/fuzz_mesh.cc"), "tests");
+  EXPECT_TRUE(MayInclude("core/model", "core/speech"));
+  EXPECT_FALSE(MayInclude("core/speech", "core/model"));  // upwards
+  EXPECT_FALSE(MayInclude("core/face", "demo"));          // the product's core never needs the demo
+  EXPECT_FALSE(MayInclude("daemon", "tools"));
+  EXPECT_FALSE(MayInclude("clients", "tools"));
+  EXPECT_FALSE(MayInclude("protocol", "core/speech"));
+  EXPECT_TRUE(MayInclude("tools", "clients"));
+}
+
+TEST(Layout, EveryIncludeRunsDownwardsAndNamesAFileThatExists) {
+  const std::vector<std::string> files = SourceFiles();
+  ASSERT_GT(files.size(), 100u);
+  int checked = 0;
+  for (const std::string& file : files) {
+    const std::string from = RoomOf(file);
+    EXPECT_FALSE(from.empty()) << file << ": not in any room (core/ has no source file at its top)";
+    for (const Include& inc : ProjectIncludes(file)) {
+      if (inc.target.find('/') == std::string::npos) {
+        ADD_FAILURE() << file << ":" << inc.line << ": include \"" << inc.target
+                      << "\" is relative; includes are rooted at the repository";
+        continue;
+      }
+      EXPECT_TRUE(fs::exists(fs::path(SPEECHMESH_SOURCE_DIR) / inc.target))
+          << file << ":" << inc.line << ": \"" << inc.target << "\" does not exist";
+      const std::string to = RoomOf(inc.target);
+      EXPECT_FALSE(to.empty()) << file << ":" << inc.line << ": \"" << inc.target << "\" is in no room";
+      EXPECT_TRUE(MayInclude(from, to)) << file << ":" << inc.line << ": " << from << " may not include "
+                                        << to << " (\"" << inc.target << "\")";
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 300);
+}
+
+TEST(Layout, CoreStartsNoThreadsAndOpensNoSockets) {
+  static const std::regex forbidden(
+      R"re(^\s*#\s*include\s*<(thread|mutex|shared_mutex|condition_variable|future|zmq\.h|zmq\.hpp|sys/socket\.h|portaudio\.h|spdlog/.*)>)re");
+  int files = 0;
+  for (const std::string& file : SourceFiles()) {
+    if (file.rfind("core/", 0) != 0) continue;
+    ++files;
+    std::ifstream in(fs::path(SPEECHMESH_SOURCE_DIR) / file);
+    std::string line;
+    for (int n = 1; std::getline(in, line); ++n) {
+      EXPECT_FALSE(std::regex_search(line, forbidden)) << file << ":" << n << ": " << line;
+    }
+  }
+  EXPECT_GT(files, 40);
+}
+
+}  // namespace
+}  // namespace speechmesh::test
