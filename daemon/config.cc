@@ -46,11 +46,13 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         "source.stream", "stream id of the mic, file or tts source (network streams name themselves)", {},
         [](C & c) -> auto& { return c.stream; });
     s.Bool(
-        "stream.post", "post-processing: causal low-pass and bilabial constraint",
+        "stream.post", "post-processing: the linear-phase low-pass and the bilabial constraint",
         [](C & c) -> auto& { return c.post; });
     s.Number(
-        "stream.bilabial_delay_frames", "frames held after the low-pass so the bilabial constraint can act",
-        0, 100, [](C & c) -> auto& { return c.bilabial_delay_frames; });
+        "stream.smoother_frames",
+        "half-length L of the linear-phase low-pass: frames of look-ahead it takes (the bilabial constraint "
+        "one more)",
+        0, 50, [](C & c) -> auto& { return c.smoother_frames; });
     s.Number(
         "stream.max_label_wait_ms",
         "media time the audio may run ahead of the phoneme labels before a frame is computed without them "

@@ -147,7 +147,7 @@ std::string Daemon::Reload() {
                                         "daemon.inventory",
                                         "daemon.log_level",
                                         "stream.post",
-                                        "stream.bilabial_delay_frames",
+                                        "stream.smoother_frames",
                                         "stream.max_label_wait_ms",
                                         "stream.label_capacity"};
     std::string later;

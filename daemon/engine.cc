@@ -16,7 +16,7 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
   CheckInventory(m->model, m->inventory);
   m->sha256 = ModelChecksum(config.model);
   m->options.post = config.post;
-  m->options.bilabial_delay_frames = config.bilabial_delay_frames;
+  m->options.smoother_frames = config.smoother_frames;
   m->options.max_label_wait_ms = config.max_label_wait_ms;
   m->options.label_capacity = static_cast<std::size_t>(config.label_capacity);
   m->options.Validate();

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <nlohmann/json.hpp>
+#include <numbers>
 
 #include "demo/corpus_synth.h"
 #include "tests/test_util.h"
@@ -99,6 +100,57 @@ TEST(Metrics, HandComputedValuesOnATinyFace) {
   LabelSequence no_bilabial;
   no_bilabial.labels = {{0, 420000, Ph("aa"), "", 0}};
   EXPECT_TRUE(std::isnan(ComputeMetrics(pred, truth, cap, no_bilabial, DefaultInventory(), in).closure));
+}
+
+TEST(Metrics, ClosureHeldAndLateCountedByHand) {
+  // 50 fps, an m over frames 10..16 (200-340 ms) and a p over 25..29 (500-600 ms: closure to 580 ms,
+  // frames 25..28). Closed (<= 0.1) at frames 12..16 and 26..27; the threshold is inclusive.
+  std::vector<double> opening(40, 1.0);
+  for (int k = 12; k <= 16; ++k) opening[static_cast<std::size_t>(k)] = 0.05;
+  opening[26] = 0.1;
+  opening[27] = 0.0;
+  LabelSequence labels;
+  labels.labels = {{0, 200000, Ph("aa"), "", 0},
+                   {200000, 340000, Ph("m"), "", 0},
+                   {340000, 500000, Ph("aa"), "", 0},
+                   {500000, 600000, Ph("p"), "", 0},
+                   {600000, 800000, Ph("aa"), "", 0}};
+  const ClosureMetrics m = MeasureClosure(opening, labels, DefaultInventory(), 0.1, 50.0);
+  EXPECT_EQ(m.bilabials, 2);
+  // Centres: the m's at 270 ms -> frame 14 (closed), the p's at 550 ms -> frame 28 (open).
+  EXPECT_NEAR(m.closed_pct, 50.0, 1e-9);
+  // The m holds 5 of its 7 frames, the p 2 of its 4.
+  EXPECT_NEAR(m.closure_hold_pct, 100.0 * (5.0 / 7.0 + 2.0 / 4.0) / 2.0, 1e-9);
+  // First closed frames: 12 (240 ms, 40 ms after the m's start) and 26 (520 ms, 20 ms after the p's).
+  EXPECT_NEAR(m.closure_lag_ms, 30.0, 1e-9);
+  // No bilabial: everything NaN.
+  LabelSequence none;
+  none.labels = {{0, 800000, Ph("aa"), "", 0}};
+  const ClosureMetrics n = MeasureClosure(opening, none, DefaultInventory(), 0.1, 50.0);
+  EXPECT_EQ(n.bilabials, 0);
+  EXPECT_TRUE(std::isnan(n.closed_pct));
+  EXPECT_TRUE(std::isnan(n.closure_lag_ms));
+}
+
+TEST(Metrics, CrossCorrelationLagAndLoudnessByHand) {
+  // b is a copy of a, 3 frames (60 ms at 50 fps) late.
+  std::vector<double> a(200), b(200);
+  for (int k = 0; k < 200; ++k) a[static_cast<std::size_t>(k)] = std::sin(0.05 * k * k / 20.0);
+  for (int k = 0; k < 200; ++k)
+    b[static_cast<std::size_t>(k)] = k >= 3 ? a[static_cast<std::size_t>(k - 3)] : 0.0;
+  EXPECT_DOUBLE_EQ(CrossCorrelationLagMs(a, b, 50.0), 60.0);
+  EXPECT_DOUBLE_EQ(CrossCorrelationLagMs(b, a, 50.0), -60.0);
+  EXPECT_DOUBLE_EQ(CrossCorrelationLagMs(a, a, 50.0), 0.0);
+  // A 0.5-amplitude sine has RMS 0.5 / sqrt(2): -9.03 dB; silence is floored at -100 dB.
+  std::vector<float> audio(16000, 0.0f);
+  for (int i = 0; i < 8000; ++i)
+    audio[static_cast<std::size_t>(i)] =
+        0.5f * static_cast<float>(std::sin(2 * std::numbers::pi * 500.0 * i / 16000.0));
+  const std::vector<double> db = LoudnessDb(audio, 16000, 50.0, 50);
+  ASSERT_EQ(db.size(), 50u);
+  EXPECT_NEAR(db[10], 20.0 * std::log10(0.5 / std::sqrt(2.0)), 0.01);
+  EXPECT_DOUBLE_EQ(db[40], -100.0);
+  EXPECT_NEAR(Pearson(std::vector<double>{1, 2, 3}, std::vector<double>{2, 4, 6}), 1.0, 1e-12);
 }
 
 TEST(Evaluation, LeaveOneOutOnATinyCorpus) {

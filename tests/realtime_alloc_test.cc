@@ -92,7 +92,7 @@ TEST(RealtimeAllocation, FeatureFramesAllocateNothing) {
   EXPECT_GT(next, 400);
 }
 
-TEST(RealtimeAllocation, ForestPredictionAndCausalFilterAllocateNothing) {
+TEST(RealtimeAllocation, ForestPredictionAndTheLinearPhaseSmootherAllocateNothing) {
   std::mt19937 rng(2);
   std::uniform_real_distribution<float> u(-1.0f, 1.0f);
   FeatureMatrix x(300, 20), y(300, 17);
@@ -101,21 +101,21 @@ TEST(RealtimeAllocation, ForestPredictionAndCausalFilterAllocateNothing) {
   ForestOptions o;
   o.n_trees = 10;
   const RandomForest forest = RandomForest::Train(x, y, o);
-  const LowPassBank lp(std::vector<double>(17, 4.0), 50.0);
-  LowPassBank::Causal causal(lp);
-  std::vector<float> out(17);
-  causal.Process(out);  // primes the state
+  const FirSmoother fir(std::vector<double>(17, 4.0), 50.0, 3);
+  std::vector<float> pred(300 * 17), out(17);
   const long before = g_allocations.load();
   for (Eigen::Index r = 0; r < x.rows(); ++r) {
-    forest.Predict({x.row(r).data(), 20}, out);
-    causal.Process(out);
+    forest.Predict({x.row(r).data(), 20}, {pred.data() + r * 17, 17});
+    if (r >= 6)
+      fir.Apply(
+          r - 3, [&](std::int64_t j) { return pred.data() + j * 17; }, out.data());
   }
   EXPECT_EQ(g_allocations.load() - before, 0);
   EXPECT_TRUE(std::all_of(out.begin(), out.end(), [](float v) { return std::isfinite(v); }));
 }
 
 TEST(RealtimeAllocation, TheWholeFrameChainAllocatesNothing) {
-  // A trained model on a real sentence: MFCC hop, S, forest, causal low-pass, bilabial constraint.
+  // A trained model on a real sentence: MFCC hop, S, forest, linear-phase low-pass, bilabial constraint.
   const auto& t = test::SharedTrainedModel();
   const Corpus c = Corpus::Open(t.corpus);
   const CorpusSentence s = c.Load(c.IndexOf("s008"), test::DefaultInventory(), 16000);

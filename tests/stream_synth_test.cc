@@ -1,6 +1,7 @@
-// The streaming synthesizer against independent references: the offline chain (batch prediction, the
-// causal filter over the whole track, the bilabial constraint with every frame known), chunking
-// invariance, the label-wait policy, and a finite face for hostile audio.
+// The streaming synthesizer against independent references: the whole-track chain (batch prediction, the
+// linear-phase low-pass over the whole track, the bilabial constraint with every frame known), chunking
+// invariance, closure held through every occlusion, the label-wait policy, and a finite face for hostile
+// audio.
 #include "core/model/stream_synth.h"
 
 #include <gtest/gtest.h>
@@ -77,26 +78,32 @@ Tracks Stream(const FaceModel& m, const Sentence& s, std::size_t chunk, double l
   return y;
 }
 
-TEST(StreamSynth, EqualsTheOfflineCausalChainWhenTheDelayCoversEveryLabel) {
+TEST(StreamSynth, EqualsTheWholeTrackChainWithItsBoundedLookahead) {
   const FaceModel& m = test::SharedTrainedModel().model;
   const Sentence& s = HeldOut();
-  // The reference, written independently of the streaming code: batch features and prediction, the
-  // causal filter over the whole track, then the constraint with every frame known.
-  Tracks ref = m.regressor->PredictBatch(ComputeFeatures(s.audio, &s.labels, m.features, DefaultInventory()));
-  ref = m.lowpass.CausalFilter(ref);
-  const BilabialReport rep = ApplyBilabialConstraint(&ref, s.labels, DefaultInventory(), m.pca, m.lips(),
-                                                     m.closed_lip, m.rest_lip, m.visual_fps, m.bilabial);
-  ASSERT_GT(rep.bilabials, 0);
-  StreamOptions o;
-  o.bilabial_delay_frames = 40;  // 800 ms: longer than any label here plus its search and spread
-  StreamCounters c;
-  const Tracks y = Stream(m, s, 320, 500.0, o, nullptr, &c);
-  ASSERT_EQ(y.rows(), ref.rows());
-  EXPECT_LT((y - ref).cwiseAbs().maxCoeff(), 1e-4);
-  EXPECT_EQ(c.bilabials, rep.bilabials);
-  EXPECT_EQ(c.bilabials_truncated, 0);
-  EXPECT_EQ(c.degraded, 0);
-  EXPECT_EQ(c.frames, ref.rows());
+  ASSERT_EQ(m.bilabial.rule, ClosureRule::kHold);
+  for (int half : {3, 1, 0, 6}) {
+    // The reference, written independently of the ring buffers: batch features and prediction, the FIR
+    // over the whole track, then the constraint with every frame known.
+    Tracks ref =
+        m.regressor->PredictBatch(ComputeFeatures(s.audio, &s.labels, m.features, DefaultInventory()));
+    ref = FirSmoother(m.lowpass.cutoff_hz(), m.visual_fps, half).Smooth(ref);
+    const BilabialReport rep = ApplyBilabialConstraint(&ref, s.labels, DefaultInventory(), m.pca, m.lips(),
+                                                       m.closed_lip, m.rest_lip, m.visual_fps, m.bilabial);
+    ASSERT_GT(rep.bilabials, 0);
+    StreamOptions o;
+    o.smoother_frames = half;
+    StreamCounters c;
+    const Tracks y = Stream(m, s, 320, 500.0, o, nullptr, &c);
+    ASSERT_EQ(y.rows(), ref.rows());
+    EXPECT_LT((y - ref).cwiseAbs().maxCoeff(), 1e-4) << "L = " << half;
+    EXPECT_EQ(c.bilabials, rep.bilabials);
+    EXPECT_EQ(c.bilabials_late, 0);
+    EXPECT_EQ(c.degraded, 0);
+    EXPECT_EQ(c.frames, ref.rows());
+    // The post-processing holds L + 1 frames: the 160 ms of audio context plus (L + 1) x 20 ms.
+    EXPECT_EQ(FrameSynthesizer(m, DefaultInventory(), o).lookahead_us(), 160000 + (half + 1) * 20000);
+  }
 }
 
 TEST(StreamSynth, AnyChunkingGivesIdenticalFramesAndSynthCausalIsTheSameObject) {
@@ -110,39 +117,41 @@ TEST(StreamSynth, AnyChunkingGivesIdenticalFramesAndSynthCausalIsTheSameObject) 
   }
   SynthOptions so;
   so.causal = true;
-  const Tracks offline = Synthesize(m, s.audio, &s.labels, DefaultInventory(), so);
-  ASSERT_EQ(offline.rows(), a.rows());
-  EXPECT_LT((offline - a).cwiseAbs().maxCoeff(), 1e-5);
+  const Tracks causal = Synthesize(m, s.audio, &s.labels, DefaultInventory(), so);
+  ASSERT_EQ(causal.rows(), a.rows());
+  EXPECT_LT((causal - a).cwiseAbs().maxCoeff(), 1e-5);
   EXPECT_EQ(a.rows(), 1 + static_cast<Eigen::Index>(s.audio.size()) / 320);
+  // The offline path (whole-track code) gives the live frames: no lag, no difference.
+  const Tracks offline = Synthesize(m, s.audio, &s.labels, DefaultInventory(), {});
+  ASSERT_EQ(offline.rows(), a.rows());
+  EXPECT_LT((offline - a).cwiseAbs().maxCoeff(), 1e-4);
 }
 
-TEST(StreamSynth, TheDefaultDelayStillClosesTheLips) {
+TEST(StreamSynth, HoldsTheLipsClosedThroughEveryOcclusion) {
   const FaceModel& m = test::SharedTrainedModel().model;
   const Sentence& s = HeldOut();
   const Tracks y = Stream(m, s, 320, 500.0, {});
-  const Tracks raw = Stream(m, s, 320, 500.0, [] {
-    StreamOptions o;
-    o.post = false;
-    return o;
-  }());
-  // At each p/b/m: the most closed frame within the label +- 1 frame, with and without post-processing.
-  int better = 0, total = 0;
+  const double target = m.closed_lip + m.bilabial.tolerance * (m.rest_lip - m.closed_lip);
+  int labels = 0, frames = 0;
   for (const auto& l : s.labels.labels) {
     if (!DefaultInventory().IsBilabial(l.phone)) continue;
-    ++total;
-    double best_post = 1e9, best_raw = 1e9;
-    for (auto k = static_cast<int>(l.start / 20000) - 1; k <= static_cast<int>(l.end / 20000) + 1; ++k) {
-      if (k < 0 || k >= y.rows()) continue;
-      const Eigen::VectorXf a = y.row(k).transpose(), b = raw.row(k).transpose();
-      best_post = std::min(best_post, LipDistance(m.pca, {a.data(), 17}, m.lips()));
-      best_raw = std::min(best_raw, LipDistance(m.pca, {b.data(), 17}, m.lips()));
+    ++labels;
+    // The occlusion, from the label's timing: a nasal's whole label, a stop's without its last 20 ms
+    // (at most half of it); frames whose times fall inside.
+    const bool stop = DefaultInventory().Name(l.phone) != "m";
+    const Micros close_end = stop ? l.end - std::min<Micros>(20000, (l.end - l.start) / 2) : l.end;
+    for (Eigen::Index k = 0; k < y.rows(); ++k) {
+      const Micros t = k * 20000;
+      if (t < l.start || t >= close_end) continue;
+      ++frames;
+      const Eigen::VectorXf row = y.row(k).transpose();
+      EXPECT_LE(LipDistance(m.pca, {row.data(), static_cast<std::size_t>(row.size())}, m.lips()),
+                target + 1e-4)
+          << DefaultInventory().Name(l.phone) << " at " << l.start << " us, frame " << k;
     }
-    const double target = m.closed_lip + 0.05 * (m.rest_lip - m.closed_lip);
-    EXPECT_LE(best_post, target + 1e-3) << "label at " << l.start;
-    better += best_post <= best_raw + 1e-6;
   }
-  ASSERT_GT(total, 0);
-  EXPECT_EQ(better, total);
+  ASSERT_GT(labels, 0);
+  EXPECT_GT(frames, labels);  // most occlusions span several frames
 }
 
 TEST(StreamSynth, LabelsThatNeverArriveDegradeFramesButNeverStallThem) {

@@ -16,9 +16,9 @@ int main(int argc, char** argv) {
   std::vector<speechmesh::cli::Runner> runners = {
       speechmesh::cli::AddFeaturesCommand(app), speechmesh::cli::AddDemoCommand(app),
       speechmesh::cli::AddCorpusCommand(app),   speechmesh::cli::AddModelCommands(app),
-      speechmesh::cli::AddEvalCommand(app),     speechmesh::cli::AddSubCommand(app),
-      speechmesh::cli::AddReplayCommand(app),   speechmesh::cli::AddSayCommand(app),
-      speechmesh::cli::AddStatusCommand(app),
+      speechmesh::cli::AddEvalCommand(app),     speechmesh::cli::AddCheckSyncCommand(app),
+      speechmesh::cli::AddSubCommand(app),      speechmesh::cli::AddReplayCommand(app),
+      speechmesh::cli::AddSayCommand(app),      speechmesh::cli::AddStatusCommand(app),
   };
   try {
     app.parse(argc, argv);

@@ -18,23 +18,6 @@ std::string Key(double v) {
   return s.str();
 }
 
-double Pearson(const std::vector<double>& a, const std::vector<double>& b) {
-  const std::size_t n = std::min(a.size(), b.size());
-  if (n < 2) return 0.0;
-  double ma = 0, mb = 0;
-  for (std::size_t i = 0; i < n; ++i) ma += a[i], mb += b[i];
-  ma /= static_cast<double>(n);
-  mb /= static_cast<double>(n);
-  double sab = 0, saa = 0, sbb = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    sab += (a[i] - ma) * (b[i] - mb);
-    saa += (a[i] - ma) * (a[i] - ma);
-    sbb += (b[i] - mb) * (b[i] - mb);
-  }
-  if (!(saa > 0.0 && sbb > 0.0)) return 0.0;
-  return sab / std::sqrt(saa * sbb);
-}
-
 Eigen::Vector3f CapturedVertex(const MeshSequence& m, int f, int v) {
   const auto r = m.frames.row(f);
   return {r[3 * v], r[3 * v + 1], r[3 * v + 2]};
@@ -59,22 +42,140 @@ MetricSummary Summarise(const std::vector<double>& v) {
 }
 
 MetricTable Table(const std::vector<SentenceMetrics>& m) {
-  std::vector<double> a, b, c, d, e;
+  std::vector<double> a, b, c, d, e, f, g, h, i;
   for (const auto& x : m) {
     a.push_back(x.param_mse);
     b.push_back(x.lve);
     c.push_back(x.closure);
     d.push_back(x.open_corr);
     e.push_back(x.jitter);
+    f.push_back(x.closed_pct);
+    g.push_back(x.closure_hold_pct);
+    h.push_back(x.closure_lag_ms);
+    i.push_back(x.lag_ms);
   }
-  return {{"param_mse", Summarise(a)},
-          {"lve_mm", Summarise(b)},
-          {"closure_mm", Summarise(c)},
-          {"open_corr", Summarise(d)},
-          {"jitter", Summarise(e)}};
+  return {{"param_mse", Summarise(a)},        {"lve_mm", Summarise(b)},         {"closure_mm", Summarise(c)},
+          {"open_corr", Summarise(d)},        {"jitter", Summarise(e)},         {"closed_pct", Summarise(f)},
+          {"closure_hold_pct", Summarise(g)}, {"closure_lag_ms", Summarise(h)}, {"lag_ms", Summarise(i)}};
 }
 
 }  // namespace
+
+double Pearson(std::span<const double> a, std::span<const double> b) {
+  const std::size_t n = std::min(a.size(), b.size());
+  if (n < 2) return 0.0;
+  double ma = 0, mb = 0;
+  for (std::size_t i = 0; i < n; ++i) ma += a[i], mb += b[i];
+  ma /= static_cast<double>(n);
+  mb /= static_cast<double>(n);
+  double sab = 0, saa = 0, sbb = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    sab += (a[i] - ma) * (b[i] - mb);
+    saa += (a[i] - ma) * (a[i] - ma);
+    sbb += (b[i] - mb) * (b[i] - mb);
+  }
+  if (!(saa > 0.0 && sbb > 0.0)) return 0.0;
+  return sab / std::sqrt(saa * sbb);
+}
+
+ClosureMetrics MeasureClosure(std::span<const double> opening, const LabelSequence& labels,
+                              const PhonemeInventory& inventory, double threshold, double fps,
+                              const BilabialOptions& o) {
+  ClosureMetrics m;
+  const auto n = static_cast<std::int64_t>(opening.size());
+  const Micros hop = static_cast<Micros>(std::llround(1e6 / fps));
+  int centred = 0, lagged = 0;
+  double hold = 0.0, lag = 0.0;
+  auto closed = [&](std::int64_t k) { return opening[static_cast<std::size_t>(k)] <= threshold; };
+  for (const auto& l : labels.labels) {
+    if (!inventory.IsBilabial(l.phone)) continue;
+    const std::int64_t centre = std::llround(MicrosToSeconds((l.start + l.end) / 2) * fps);
+    if (centre < 0 || centre >= n) continue;
+    ++m.bilabials;
+    centred += closed(centre);
+    const ClosureSpan span = HoldSpan(l.start, l.end, IsBilabialStop(inventory, l.phone), hop, o);
+    int in = 0, shut = 0;
+    for (std::int64_t k = std::max<std::int64_t>(0, span.first); k <= std::min(span.last, n - 1); ++k) {
+      ++in;
+      shut += closed(k);
+    }
+    hold += in > 0 ? static_cast<double>(shut) / in : 0.0;
+    // The first closed frame near the label.
+    const Micros window = MillisToMicros(100.0);
+    for (std::int64_t k = std::max<std::int64_t>(0, (l.start - window + hop - 1) / hop);
+         k < n && k * hop <= l.end + window; ++k) {
+      if (closed(k)) {
+        lag += MicrosToSeconds(k * hop - l.start) * 1000.0;
+        ++lagged;
+        break;
+      }
+    }
+  }
+  if (m.bilabials > 0) {
+    m.closed_pct = 100.0 * centred / m.bilabials;
+    m.closure_hold_pct = 100.0 * hold / m.bilabials;
+  }
+  if (lagged > 0) m.closure_lag_ms = lag / lagged;
+  return m;
+}
+
+double CrossCorrelationLagMs(std::span<const double> a, std::span<const double> b, double fps,
+                             double max_lag_ms) {
+  const auto n = static_cast<std::int64_t>(std::min(a.size(), b.size()));
+  const auto max_lag = static_cast<std::int64_t>(std::floor(max_lag_ms / 1000.0 * fps));
+  std::int64_t best_lag = 0;
+  double best = -2.0;
+  for (std::int64_t lag = -max_lag; lag <= max_lag; ++lag) {
+    // a[k] against b[k + lag] over the frames where both exist.
+    const std::int64_t lo = std::max<std::int64_t>(0, -lag), hi = std::min(n, n - lag);
+    if (hi - lo < 2) continue;
+    const double r =
+        Pearson(a.subspan(static_cast<std::size_t>(lo), static_cast<std::size_t>(hi - lo)),
+                b.subspan(static_cast<std::size_t>(lo + lag), static_cast<std::size_t>(hi - lo)));
+    // Ties go to the smaller |lag| (the loop visits -max..max; prefer strictly better, then closer to 0).
+    if (r > best + 1e-12 || (std::abs(r - best) <= 1e-12 && std::abs(lag) < std::abs(best_lag))) {
+      best = r;
+      best_lag = lag;
+    }
+  }
+  return static_cast<double>(best_lag) * 1000.0 / fps;
+}
+
+std::vector<double> MouthOpening(const PcaModel& pca, LipVertices lips, const Tracks& y) {
+  std::vector<double> out;
+  out.reserve(static_cast<std::size_t>(y.rows()));
+  for (Eigen::Index k = 0; k < y.rows(); ++k) {
+    const Eigen::VectorXf r = y.row(k).transpose();
+    out.push_back(LipDistance(pca, {r.data(), static_cast<std::size_t>(r.size())}, lips));
+  }
+  return out;
+}
+
+double ClosedThreshold(const FaceModel& m, double share) {
+  const std::span<const float> neutral(m.neutral.data(), static_cast<std::size_t>(m.neutral.size()));
+  if (m.landmarks.mouth_left < 0 || m.landmarks.mouth_right < 0 || neutral.empty())
+    throw Error("closure threshold: the model has no mouth corners or no neutral face");
+  const double width =
+      (m.pca.Vertex(neutral, m.landmarks.mouth_left) - m.pca.Vertex(neutral, m.landmarks.mouth_right)).norm();
+  return share * width;
+}
+
+std::vector<double> LoudnessDb(std::span<const float> audio, int rate, double fps, int frames) {
+  std::vector<double> out(static_cast<std::size_t>(std::max(frames, 0)), -100.0);
+  const auto half = static_cast<std::int64_t>(rate / fps / 2.0);
+  for (int k = 0; k < frames; ++k) {
+    const auto c = static_cast<std::int64_t>(std::llround(k * rate / fps));
+    const std::int64_t lo = std::max<std::int64_t>(0, c - half);
+    const std::int64_t hi = std::min<std::int64_t>(static_cast<std::int64_t>(audio.size()), c + half);
+    if (hi <= lo) continue;
+    double e = 0.0;
+    for (std::int64_t i = lo; i < hi; ++i)
+      e += static_cast<double>(audio[static_cast<std::size_t>(i)]) * audio[static_cast<std::size_t>(i)];
+    const double rms = std::sqrt(e / static_cast<double>(hi - lo));
+    out[static_cast<std::size_t>(k)] = std::max(-100.0, 20.0 * std::log10(std::max(rms, 1e-10)));
+  }
+  return out;
+}
 
 LabelSequence JitterLabels(const LabelSequence& labels, double sigma_ms, Rng& rng, double min_ms) {
   LabelSequence out = labels;
@@ -150,6 +251,14 @@ SentenceMetrics ComputeMetrics(const Tracks& pred, const Tracks& truth, const Me
     ++bilabials;
   }
   m.closure = bilabials ? closure / bilabials : std::numeric_limits<double>::quiet_NaN();
+  // Closure and timing over every 50 fps frame.
+  const std::vector<double> open_pred = MouthOpening(pca, in.lips, pred),
+                            open_truth = MouthOpening(pca, in.lips, truth);
+  const ClosureMetrics cm = MeasureClosure(open_pred, labels, inventory, in.closed_threshold, in.visual_fps);
+  m.closed_pct = cm.closed_pct;
+  m.closure_hold_pct = cm.closure_hold_pct;
+  m.closure_lag_ms = cm.closure_lag_ms;
+  m.lag_ms = CrossCorrelationLagMs(open_truth, open_pred, in.visual_fps);
   // Jitter: mean norm of the second difference of the mouth vertices.
   double jitter = 0.0;
   long count = 0;
@@ -188,17 +297,19 @@ std::vector<std::size_t> ChooseTestSentences(std::size_t size, int n) {
 EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, const EvalOptions& o,
                     const EvalProgress& progress, const RandomForest::ParallelFor& parallel) {
   const auto t0 = std::chrono::steady_clock::now();
-  static const std::vector<std::string> kKnown = {"gt", "xpost", "x", "ppost", "conly", "ridge"};
+  static const std::vector<std::string> kKnown = {"gt", "xpost", "xzero", "xpaper",
+                                                  "x",  "ppost", "conly", "ridge"};
   for (const auto& s : o.setups) {
     if (std::find(kKnown.begin(), kKnown.end(), s) == kKnown.end()) {
-      throw Error("eval: unknown setup '" + s + "' (gt, xpost, x, ppost, conly, ridge)");
+      throw Error("eval: unknown setup '" + s + "' (gt, xpost, xzero, xpaper, x, ppost, conly, ridge)");
     }
   }
   if (o.future_ms.empty() || o.jitter_ms.empty()) throw Error("eval: empty --future-ms or --label-jitter-ms");
   auto wants = [&](const char* s) {
     return std::find(o.setups.begin(), o.setups.end(), s) != o.setups.end();
   };
-  const bool need_x = wants("xpost") || wants("x"), need_p = wants("ppost"), need_c = wants("conly");
+  const bool need_x = wants("xpost") || wants("xzero") || wants("xpaper") || wants("x"),
+             need_p = wants("ppost"), need_c = wants("conly");
   const bool need_ridge = wants("ridge");
   const int forests_per = (need_x ? 1 : 0) + (need_p ? 1 : 0) + (need_c ? 1 : 0);
   EvalResult res;
@@ -249,16 +360,22 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
       const int frames = 1 + static_cast<int>(s.audio.samples.size()) / o.train.features.mfcc.hop_samples();
       const Tracks truth =
           UpsampleCubic(any.pca.Project(s.mesh.frames), corpus.manifest().mesh_fps, any.visual_fps, frames);
-      MetricInput in{&any.pca, any.lips(), mouth, any.visual_fps, corpus.manifest().mesh_fps};
+      MetricInput in{
+          &any.pca, any.lips(), mouth, any.visual_fps, corpus.manifest().mesh_fps, ClosedThreshold(any)};
       const std::vector<double> jitters = fi == 0 ? o.jitter_ms : std::vector<double>{0.0};
       for (double sigma : jitters) {
         Rng rng(o.seed * 7919ULL + idx * 131ULL + static_cast<std::uint64_t>(sigma * 10.0));
         const LabelSequence lab = sigma > 0.0 ? JitterLabels(s.labels, sigma, rng) : s.labels;
         for (const auto& setup : o.setups) {
           Tracks pred;
-          SynthOptions post{true, false}, raw{false, false};
+          SynthOptions post, raw, zero, paper;
+          raw.post = false;
+          zero.smoother = "zero-phase";
+          paper.closure = ClosureRule::kPaper;
           if (setup == "gt") pred = truth;
           if (setup == "xpost") pred = Synthesize(models.at("x"), s.audio.samples, &lab, inventory, post);
+          if (setup == "xzero") pred = Synthesize(models.at("x"), s.audio.samples, &lab, inventory, zero);
+          if (setup == "xpaper") pred = Synthesize(models.at("x"), s.audio.samples, &lab, inventory, paper);
           if (setup == "x") pred = Synthesize(models.at("x"), s.audio.samples, &lab, inventory, raw);
           if (setup == "ppost") pred = Synthesize(models.at("p"), s.audio.samples, &lab, inventory, post);
           if (setup == "conly") pred = Synthesize(models.at("c"), s.audio.samples, nullptr, inventory, raw);
@@ -341,13 +458,17 @@ std::string EvalResultMarkdown(const EvalResult& r, const Corpus& corpus, const 
     std::ostringstream k;
     k << sigma;
     md << "## Label jitter " << k.str() << " ms (future " << Key(o.future_ms.front()) << " ms)\n\n";
-    md << "| setup | param_mse | lve | closure | open_corr | jitter |\n|---|---|---|---|---|---|\n";
+    md << "| setup | param_mse | lve | closure | closed % | hold % | closure lag ms | lag ms | open_corr | "
+          "jitter "
+          "|\n|---|---|---|---|---|---|---|---|---|---|\n";
     for (const auto& setup : o.setups) {
       const auto it = r.by_jitter.find(setup);
       if (it == r.by_jitter.end() || !it->second.count(k.str())) continue;
       const MetricTable& t = it->second.at(k.str());
       md << "| " << setup << " | " << cell(t, "param_mse", 3) << " | " << cell(t, "lve_mm", 4) << " | "
-         << cell(t, "closure_mm", 4) << " | " << cell(t, "open_corr", 3) << " | " << cell(t, "jitter", 5)
+         << cell(t, "closure_mm", 4) << " | " << cell(t, "closed_pct", 0) << " | "
+         << cell(t, "closure_hold_pct", 0) << " | " << cell(t, "closure_lag_ms", 0) << " | "
+         << cell(t, "lag_ms", 0) << " | " << cell(t, "open_corr", 3) << " | " << cell(t, "jitter", 5)
          << " |\n";
     }
     md << "\n";

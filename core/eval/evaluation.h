@@ -1,19 +1,25 @@
 // Evaluation of the paper's comparison (§4) with objective metrics: leave-one-out synthesis of test
 // sentences for several setups, under label errors and cut look-ahead.
 //
-// Setups: gt (the ground truth projected into the truncated PCA space), xpost (X with post-processing), x
-// (X without), ppost (P with post-processing), conly (C alone, no post-processing), ridge (X with the
-// linear model and post-processing). Metrics per sentence: param_mse (the paper's loss (2) per frame on
-// the PCA parameters against gt), lve (lip vertex error: per captured frame the largest vertex error over
-// the mouth region against the captured mesh, averaged), closure (lip distance at the centre of every
-// p/b/m, mean), open_corr (correlation of the predicted and the captured mouth opening over time), jitter
-// (mean absolute second difference of the mouth-region vertices at 50 fps).
+// Setups: gt (the ground truth projected into the truncated PCA space), xpost (X with post-processing: the
+// linear-phase low-pass and the hold rule, what live synthesis gives), xzero (X with the unbounded
+// zero-phase Butterworth instead: what the bounded low-pass costs), xpaper (X with the paper's one-frame
+// closure rule), x (X without post-processing), ppost (P with post-processing), conly (C alone, no
+// post-processing), ridge (X with the linear model and post-processing). Metrics per sentence: param_mse
+// (the paper's loss (2) per frame on the PCA parameters against gt), lve (lip vertex error: per captured
+// frame the largest vertex error over the mouth region against the captured mesh, averaged), closure (lip
+// distance at the centre of every p/b/m, mean), closed_pct, closure_hold_pct and closure_lag_ms
+// (MeasureClosure below), lag_ms (the cross-correlation lag of the mouth opening against gt's), open_corr
+// (correlation of the predicted and the captured mouth opening over time), jitter (mean absolute second
+// difference of the mouth-region vertices at 50 fps).
 //
 // Pure computation over a corpus; training goes through the ParallelFor handed in.
 #pragma once
 
 #include <functional>
+#include <limits>
 #include <map>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -27,10 +33,43 @@ namespace speechmesh {
 // length); the first start and the last end stay. Deterministic for the Rng.
 LabelSequence JitterLabels(const LabelSequence& labels, double sigma_ms, Rng& rng, double min_ms = 10.0);
 
+// Lip closure at the p/b/m labels of a mouth-opening track (lip-centre distance per frame at `fps`); a
+// frame is closed when its distance is at most `closed_threshold`.
+struct ClosureMetrics {
+  int bilabials = 0;                                             // labels inside the track
+  double closed_pct = std::numeric_limits<double>::quiet_NaN();  // % of labels closed at their centre frame
+  // Per label, the % of its occlusion's frames (HoldSpan: a nasal's whole label, a stop's without its
+  // release) that are closed, averaged over the labels.
+  double closure_hold_pct = std::numeric_limits<double>::quiet_NaN();
+  // Signed time from a label's start to its first closed frame within the label +- 100 ms, averaged over
+  // the labels that close there (NaN when none does).
+  double closure_lag_ms = std::numeric_limits<double>::quiet_NaN();
+};
+ClosureMetrics MeasureClosure(std::span<const double> opening, const LabelSequence& labels,
+                              const PhonemeInventory& inventory, double closed_threshold, double fps,
+                              const BilabialOptions& options = {});
+// The lag in ms (a multiple of the frame period) at which b best follows a: the argmax over |lag| <=
+// max_lag_ms of the correlation of a[k] with b[k + lag]; positive when b is late.
+double CrossCorrelationLagMs(std::span<const double> a, std::span<const double> b, double fps,
+                             double max_lag_ms = 200.0);
+// Pearson correlation over the common length (0 when either is constant or shorter than 2).
+double Pearson(std::span<const double> a, std::span<const double> b);
+// The lip-centre distance of every frame of `y`.
+std::vector<double> MouthOpening(const PcaModel& pca, LipVertices lips, const Tracks& y);
+// The closed-lip threshold of a model: `share` of its mouth width (the corners' distance on the neutral
+// face), 2 % by default (about 0.1 cm on the demo face).
+double ClosedThreshold(const FaceModel& model, double share = 0.02);
+// Loudness of `audio` in dB (RMS over 20 ms frames centred on the frame times k / fps), floored at -100.
+std::vector<double> LoudnessDb(std::span<const float> audio, int sample_rate, double fps, int frames);
+
 struct SentenceMetrics {
   double param_mse = 0.0;
   double lve = 0.0;
   double closure = 0.0;  // NaN when the sentence has no p/b/m
+  double closed_pct = 0.0;
+  double closure_hold_pct = 0.0;
+  double closure_lag_ms = 0.0;
+  double lag_ms = 0.0;
   double open_corr = 0.0;
   double jitter = 0.0;
 };
@@ -41,6 +80,7 @@ struct MetricInput {
   std::vector<int> mouth;  // mouth-region vertices (all vertices when empty)
   double visual_fps = 50.0;
   double mesh_fps = 25.0;
+  double closed_threshold = 0.0;  // for the closure metrics (ClosedThreshold)
 };
 // Metrics of predicted parameters (50 fps) against the ground-truth parameters (50 fps) and the captured
 // mesh frames (mesh_fps); `labels` for the p/b/m centres.
@@ -50,7 +90,7 @@ SentenceMetrics ComputeMetrics(const Tracks& predicted, const Tracks& truth, con
 
 struct EvalOptions {
   int test_sentences = 10;
-  std::vector<std::string> setups = {"gt", "xpost", "x", "ppost", "conly", "ridge"};
+  std::vector<std::string> setups = {"gt", "xpost", "xzero", "xpaper", "x", "ppost", "conly", "ridge"};
   std::vector<double> jitter_ms = {0.0, 20.0, 40.0};
   std::vector<double> future_ms = {160.0};
   TrainOptions train;  // features.set is chosen per setup; exclude is set per test sentence

@@ -7,6 +7,7 @@
 #include <numbers>
 
 #include "core/base/error.h"
+#include "core/speech/label_stream.h"
 
 namespace speechmesh {
 
@@ -147,15 +148,132 @@ bool LipCloser::FindDelta(const Eigen::VectorXf& base, const Eigen::VectorXf& g)
   return false;
 }
 
+const char* ClosureRuleName(ClosureRule rule) { return rule == ClosureRule::kHold ? "hold" : "paper"; }
+
+ClosureRule ParseClosureRule(const std::string& name) {
+  if (name == "hold") return ClosureRule::kHold;
+  if (name == "paper") return ClosureRule::kPaper;
+  throw Error("closure rule '" + name + "': use hold or paper");
+}
+
+bool IsBilabialStop(const PhonemeInventory& inventory, PhoneId id) {
+  if (!inventory.IsBilabial(id)) return false;
+  const std::string& n = inventory.Name(id);
+  return n == "p" || n == "b";
+}
+
+namespace {
+
+// floor(a / b) and ceil(a / b) for b > 0, without overflow near kForever.
+std::int64_t FloorDiv(std::int64_t a, std::int64_t b) { return a / b - ((a % b != 0) && (a < 0)); }
+std::int64_t CeilDiv(std::int64_t a, std::int64_t b) { return a / b + ((a % b != 0) && (a > 0)); }
+
+}  // namespace
+
+ClosureSpan HoldSpan(Micros start, Micros end, bool stop, Micros hop_us, const BilabialOptions& o) {
+  ClosureSpan s;
+  if (end == kUnknownEnd || end >= kForever) {
+    s.first = CeilDiv(start, hop_us);
+    s.last = kForever / hop_us;
+    return s;
+  }
+  Micros close_end = end;
+  if (stop) close_end = end - std::min(MillisToMicros(o.stop_release_ms), (end - start) / 2);
+  // Frames with start <= t_k < close_end.
+  s.first = CeilDiv(start, hop_us);
+  s.last = CeilDiv(close_end, hop_us) - 1;
+  if (s.first > s.last) {
+    const Micros mid = start + (close_end - start) / 2;
+    s.first = s.last = std::max<std::int64_t>(0, FloorDiv(mid + hop_us / 2, hop_us));
+  }
+  return s;
+}
+
+float HoldWeight(std::int64_t k, const ClosureSpan& s, int ramp) {
+  if (k >= s.first && k <= s.last) return 1.0f;
+  const std::int64_t j = k < s.first ? s.first - k : k - s.last;
+  if (j > ramp) return 0.0f;
+  return static_cast<float>(0.5 + 0.5 * std::cos(std::numbers::pi * static_cast<double>(j) / (ramp + 1)));
+}
+
+BilabialOutcome LipCloser::CloseFrame(const Eigen::Ref<const Eigen::VectorXf>& prev,
+                                      const Eigen::Ref<const Eigen::VectorXf>& cur,
+                                      const Eigen::Ref<const Eigen::VectorXf>& next, float w,
+                                      Eigen::Ref<Eigen::VectorXf> out) {
+  out = cur;
+  if (!(w > 0.0f)) return BilabialOutcome::kSkipped;
+  if (Distance(cur) <= target_) return BilabialOutcome::kAlreadyClosed;
+  base_ = cur;
+  g_ = cur - 0.5f * (prev + next);
+  const bool by_gradient = FindDelta(base_, g_);
+  out.noalias() += w * delta_;
+  cand_ = cur + delta_;
+  if (Distance(cand_) > target_) return BilabialOutcome::kNotReached;
+  return by_gradient ? BilabialOutcome::kClosedByGradient : BilabialOutcome::kClosed;
+}
+
+namespace {
+
+BilabialReport ApplyHold(Tracks* y, const LabelSequence& labels, const PhonemeInventory& inventory,
+                         LipCloser& closer, double fps, const BilabialOptions& o) {
+  BilabialReport rep;
+  Tracks& Y = *y;
+  const std::int64_t n = Y.rows();
+  const Micros hop = static_cast<Micros>(std::llround(1e6 / fps));
+  std::vector<ClosureSpan> spans;
+  for (const auto& l : labels.labels) {
+    if (!inventory.IsBilabial(l.phone)) continue;
+    spans.push_back(HoldSpan(l.start, l.end, IsBilabialStop(inventory, l.phone), hop, o));
+  }
+  rep.bilabials = static_cast<int>(spans.size());
+  if (n == 0 || spans.empty()) return rep;
+  const Eigen::MatrixXf base = Y.transpose();  // frames as columns
+  Eigen::MatrixXf out = base;
+  std::vector<BilabialOutcome> outcome(static_cast<std::size_t>(n), BilabialOutcome::kSkipped);
+  for (std::int64_t k = 0; k < n; ++k) {
+    float w = 0.0f;
+    for (const ClosureSpan& s : spans) w = std::max(w, HoldWeight(k, s, o.spread_frames));
+    if (w == 0.0f) continue;
+    const auto prev = base.col(std::max<std::int64_t>(k - 1, 0));
+    const auto next = base.col(std::min<std::int64_t>(k + 1, n - 1));
+    outcome[static_cast<std::size_t>(k)] = closer.CloseFrame(prev, base.col(k), next, w, out.col(k));
+  }
+  for (const ClosureSpan& s : spans) {
+    bool all_closed_before = true, reached = true, gradient = false;
+    const std::int64_t lo = std::max<std::int64_t>(0, s.first), hi = std::min<std::int64_t>(n - 1, s.last);
+    for (std::int64_t k = lo; k <= hi; ++k) {
+      const BilabialOutcome oc = outcome[static_cast<std::size_t>(k)];
+      if (oc != BilabialOutcome::kAlreadyClosed) all_closed_before = false;
+      if (oc == BilabialOutcome::kNotReached) reached = false;
+      if (oc == BilabialOutcome::kClosedByGradient) gradient = true;
+    }
+    if (lo > hi) continue;
+    if (all_closed_before) {
+      ++rep.already_closed;
+    } else if (!reached) {
+      ++rep.not_reached;
+    } else if (gradient) {
+      ++rep.closed_by_gradient;
+    } else {
+      ++rep.closed;
+    }
+  }
+  Y = out.transpose();
+  return rep;
+}
+
+}  // namespace
+
 BilabialReport ApplyBilabialConstraint(Tracks* y, const LabelSequence& labels,
                                        const PhonemeInventory& inventory, const PcaModel& pca,
                                        LipVertices lips, double closed, double rest, double fps,
                                        const BilabialOptions& o) {
+  LipCloser closer(pca, lips, closed, rest, o);
+  if (o.rule == ClosureRule::kHold) return ApplyHold(y, labels, inventory, closer, fps, o);
   BilabialReport rep;
   Tracks& Y = *y;
   const int n = static_cast<int>(Y.rows());
   const int d = static_cast<int>(Y.cols());
-  LipCloser closer(pca, lips, closed, rest, o);
   // Frames as columns, so that a frame is contiguous.
   Eigen::MatrixXf cols = Y.transpose();
   auto row = [&](int t) { return Eigen::Map<Eigen::VectorXf>(cols.col(t).data(), d); };
@@ -267,6 +385,43 @@ void FilterColumn(const LowPassBank::Biquad& f, std::vector<double>& x) {
 
 }  // namespace
 
+FirSmoother::FirSmoother(const std::vector<double>& cutoff_hz, double fps, int half_frames)
+    : dim_(static_cast<int>(cutoff_hz.size())), half_(half_frames) {
+  if (half_frames < 0 || half_frames > 100)
+    throw Error("smoother: half-length " + std::to_string(half_frames) + " frames is outside 0..100");
+  if (!(fps > 0.0)) throw Error("smoother: the frame rate must be positive");
+  const int width = 2 * half_ + 1;
+  taps_.assign(static_cast<std::size_t>(dim_ * width), 0.0);
+  for (int d = 0; d < dim_; ++d) {
+    const double fc = cutoff_hz[static_cast<std::size_t>(d)];
+    if (!(fc > 0.0 && fc < fps / 2.0))
+      throw Error("smoother: cut-off " + std::to_string(fc) + " Hz is outside (0, fps/2)");
+    const double wc = 2.0 * fc / fps;  // the cut-off as a share of Nyquist
+    double sum = 0.0;
+    for (int n = -half_; n <= half_; ++n) {
+      const double x = std::numbers::pi * wc * n;
+      const double sinc = n == 0 ? 1.0 : std::sin(x) / x;
+      const double hann = 0.5 + 0.5 * std::cos(std::numbers::pi * n / (half_ + 1));
+      const double h = wc * sinc * hann;
+      taps_[static_cast<std::size_t>(d * width + n + half_)] = h;
+      sum += h;
+    }
+    for (int n = 0; n < width; ++n) taps_[static_cast<std::size_t>(d * width + n)] /= sum;
+  }
+}
+
+Tracks FirSmoother::Smooth(const Tracks& y) const {
+  if (y.cols() != dim_)
+    throw Error("smoother: " + std::to_string(y.cols()) + " parameters, the filters have " +
+                std::to_string(dim_));
+  const Eigen::Index n = y.rows();
+  const Eigen::MatrixXf cols = y.transpose();
+  Eigen::MatrixXf out(dim_, n);
+  auto row = [&](std::int64_t j) { return cols.col(std::clamp<std::int64_t>(j, 0, n - 1)).data(); };
+  for (Eigen::Index k = 0; k < n; ++k) Apply(k, row, out.col(k).data());
+  return out.transpose();
+}
+
 LowPassBank::LowPassBank(std::vector<double> cutoff_hz, double fps)
     : cutoff_hz_(std::move(cutoff_hz)), fps_(fps) {
   if (!(fps > 0.0)) throw Error("low-pass: the frame rate must be positive");
@@ -341,61 +496,6 @@ Tracks LowPassBank::ZeroPhase(const Tracks& y) const {
     std::reverse(col.begin(), col.end());
     for (Eigen::Index i = 0; i < n; ++i)
       out(i, p) = static_cast<float>(col[static_cast<std::size_t>(pad + i)]);
-  }
-  return out;
-}
-
-double LowPassBank::GroupDelayFrames(int d) const {
-  const Biquad& f = filters_.at(static_cast<std::size_t>(d));
-  auto phase = [&](double w) {
-    const std::complex<double> z1 = std::polar(1.0, -w), z2 = std::polar(1.0, -2.0 * w);
-    return std::arg((f.b0 + f.b1 * z1 + f.b2 * z2) / (1.0 + f.a1 * z1 + f.a2 * z2));
-  };
-  const double w = 1e-4;
-  return -(phase(w) - phase(-w)) / (2.0 * w);
-}
-
-double LowPassBank::MaxGroupDelayMs() const {
-  double m = 0.0;
-  for (int d = 0; d < dim(); ++d) m = std::max(m, GroupDelayFrames(d));
-  return m * 1000.0 / fps_;
-}
-
-LowPassBank::Causal::Causal(const LowPassBank& bank)
-    : bank_(&bank),
-      z1_(static_cast<std::size_t>(bank.dim()), 0.0),
-      z2_(static_cast<std::size_t>(bank.dim()), 0.0) {}
-
-void LowPassBank::Causal::Reset(std::span<const float> first) {
-  for (int p = 0; p < bank_->dim(); ++p) {
-    const Biquad& f = bank_->filters_[static_cast<std::size_t>(p)];
-    const double x0 = first[static_cast<std::size_t>(p)];
-    z1_[static_cast<std::size_t>(p)] = x0 * (1.0 - f.b0);
-    z2_[static_cast<std::size_t>(p)] = x0 * (f.b2 - f.a2);
-  }
-  primed_ = true;
-}
-
-void LowPassBank::Causal::Process(std::span<float> y) {
-  if (!primed_) Reset(y);
-  for (int p = 0; p < bank_->dim(); ++p) {
-    const Biquad& f = bank_->filters_[static_cast<std::size_t>(p)];
-    const double in = y[static_cast<std::size_t>(p)];
-    const double out = f.b0 * in + z1_[static_cast<std::size_t>(p)];
-    z1_[static_cast<std::size_t>(p)] = f.b1 * in - f.a1 * out + z2_[static_cast<std::size_t>(p)];
-    z2_[static_cast<std::size_t>(p)] = f.b2 * in - f.a2 * out;
-    y[static_cast<std::size_t>(p)] = static_cast<float>(out);
-  }
-}
-
-Tracks LowPassBank::CausalFilter(const Tracks& y) const {
-  Tracks out = y;
-  Causal c(*this);
-  std::vector<float> row(static_cast<std::size_t>(y.cols()));
-  for (Eigen::Index i = 0; i < y.rows(); ++i) {
-    for (Eigen::Index p = 0; p < y.cols(); ++p) row[static_cast<std::size_t>(p)] = y(i, p);
-    c.Process(row);
-    for (Eigen::Index p = 0; p < y.cols(); ++p) out(i, p) = row[static_cast<std::size_t>(p)];
   }
   return out;
 }

@@ -1,17 +1,19 @@
 // Visual data preparation (paper §3.3) and post-processing (§3.6) of face-parameter tracks Y (frames x D):
 // cubic-spline upsampling from the capture rate to 50 fps, the bilabial constraint that restores lip
 // closure at p/b/m, replacement of long silences by the neutral face, and a per-parameter low-pass
-// filter whose cut-offs are learned from the training tracks (zero-phase offline, causal for streaming,
-// with its group delay reported).
+// whose cut-offs are learned from the training tracks: a linear-phase FIR with a bounded look-ahead
+// (FirSmoother, the same sum offline and live) and, for comparison, the zero-phase Butterworth.
 //
-// Functions are pure and allocate; LowPassBank::Causal::Process() does not allocate.
+// Functions are pure and allocate; FirSmoother::Apply() and LipCloser::CloseFrame() do not allocate.
 #pragma once
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
 #include <span>
+#include <string>
 #include <vector>
 
 #include "core/face/pca.h"
@@ -34,12 +36,40 @@ double LipDistance(const PcaModel& pca, std::span<const float> y, LipVertices li
 // The closed-lip distance of a set of tracks: the mean of the most closed 1 % of frames.
 double ClosedLipDistance(const PcaModel& pca, const std::vector<Tracks>& tracks, LipVertices lips);
 
+// How the lips are closed at a p/b/m label.
+//   kHold (the default): every frame of the occlusion is closed, with a smooth approach and release. The
+//     occlusion of a nasal (any bilabial but p and b) is its whole label; that of a stop (p, b) is its
+//     label without its release burst (the last stop_release_ms, at most half the label). The frames of
+//     the occlusion are those whose times fall in it (the frame nearest its middle if none does); each
+//     is moved all the way to closure, and the spread_frames frames before and after it part of the way
+//     (Hann weights). Each frame t is closed along the paper's G at t, Y[t] - (Y[t-1] + Y[t+1]) / 2, or
+//     by the least-norm change where G cannot close it; frames already closed are left alone.
+//   kPaper (the paper's form, for comparison): one frame t_m, the most closed within the label +-
+//     search_frames, is closed along its G and the change spread over t_m +- spread_frames.
+enum class ClosureRule { kHold, kPaper };
+const char* ClosureRuleName(ClosureRule rule);          // "hold", "paper"
+ClosureRule ParseClosureRule(const std::string& name);  // throws Error naming the value
+
 struct BilabialOptions {
-  int search_frames = 1;    // t_m is searched within the label +- this many frames
-  int spread_frames = 3;    // alpha G is spread over t_m +- this many frames (Hann window)
+  int search_frames = 1;    // paper rule: t_m is searched within the label +- this many frames
+  int spread_frames = 3;    // paper rule: the change is spread over t_m +- this; hold rule: the ramps
   double tolerance = 0.05;  // closed when within closed + tolerance * (rest - closed)
   double max_alpha = 8.0;
+  ClosureRule rule = ClosureRule::kHold;
+  double stop_release_ms = 20.0;  // hold rule: the release burst at the end of a stop's label
 };
+
+// The hold rule's frames for one label: [first, last] closed, the ramps outside them.
+struct ClosureSpan {
+  std::int64_t first = 0;
+  std::int64_t last = -1;
+};
+// `end` may be kUnknownEnd (the label runs on): the span then runs on too. `hop_us` is the frame period.
+ClosureSpan HoldSpan(Micros start, Micros end, bool stop, Micros hop_us, const BilabialOptions& options);
+// The weight of frame k under one span: 1 inside, Hann ramps of `ramp` frames outside, else 0.
+float HoldWeight(std::int64_t k, const ClosureSpan& span, int ramp);
+// Whether a bilabial is a stop (p, b: closure then release) rather than a nasal (held through its label).
+bool IsBilabialStop(const PhonemeInventory& inventory, PhoneId id);
 struct BilabialReport {
   int bilabials = 0;
   int already_closed = 0;
@@ -65,6 +95,13 @@ class LipCloser {
   // `add(t, weight, delta)` (the store decides what to do with frames it does not hold).
   template <class Row, class Add>
   BilabialOutcome Close(int first, int last, const Row& row, const Add& add);
+  // The hold rule at one frame: out = cur + w * (the change that closes cur, along G = cur - (prev +
+  // next) / 2 or else by least norm). `out` may not alias the inputs. Frames already closed, or w = 0:
+  // out = cur (kAlreadyClosed / kSkipped).
+  BilabialOutcome CloseFrame(const Eigen::Ref<const Eigen::VectorXf>& prev,
+                             const Eigen::Ref<const Eigen::VectorXf>& cur,
+                             const Eigen::Ref<const Eigen::VectorXf>& next, float w,
+                             Eigen::Ref<Eigen::VectorXf> out);
 
  private:
   // The change that closes the lips from `base` (into delta_); whether it came from the gradient fallback.
@@ -106,7 +143,10 @@ BilabialOutcome LipCloser::Close(int first, int last, const Row& row, const Add&
   return by_gradient ? BilabialOutcome::kClosedByGradient : BilabialOutcome::kClosed;
 }
 
-// Applies the constraint at every p/b/m label: t_m the frame of maximal closure near the label,
+// Applies the constraint at every p/b/m label by options.rule. The hold rule: every frame gets the
+// largest weight of the spans it falls under, and is closed by LipCloser::CloseFrame from the track as it
+// was (its first and last frames held beyond its ends); a label counts as closed when every frame of its
+// span is. The paper's rule: t_m the frame of maximal closure near the label,
 // G = Y[t_m] - (Y[t_m - 1] + Y[t_m + 1]) / 2, alpha found by 1-D search so that Y[t_m] + alpha G reaches the
 // closed-lip distance, alpha G spread smoothly over the neighbouring frames. `rest` is the lip distance of
 // the neutral face. Frames whose lips are closed already are left alone. Where the track is smooth (after a
@@ -128,7 +168,40 @@ std::vector<bool> LongSilenceFrames(const LabelSequence& labels, const PhonemeIn
 void ReplaceSilence(Tracks* y, const LabelSequence& labels, const PhonemeInventory& inventory,
                     const Eigen::VectorXf& neutral, double fps, const SilenceOptions& options = {});
 
-// A second-order Butterworth low-pass per parameter.
+// The low-pass of synthesis, offline and live: per parameter a linear-phase FIR of 2L + 1 taps, a
+// Hann-windowed sinc at the learned cut-off normalised to unit gain at DC. Output frame k is
+// sum_{n=-L..L} h[n] y[k + n], the track's first and last frames held beyond its ends; it is symmetric, so
+// it does not delay the motion, and it needs only L frames of look-ahead. L = 0 passes the track through.
+// Immutable after construction; Apply() does not allocate.
+class FirSmoother {
+ public:
+  FirSmoother() = default;
+  FirSmoother(const std::vector<double>& cutoff_hz, double fps, int half_frames);
+  int half_frames() const { return half_; }
+  int dim() const { return dim_; }
+  double tap(int d, int n) const { return taps_[static_cast<std::size_t>(d * (2 * half_ + 1) + n + half_)]; }
+  // Output frame k into `out` (dim() values); `row(j)` gives frame j (a pointer to dim() floats) for
+  // j in [k - L, k + L], already held at the ends by the caller.
+  template <class Row>
+  void Apply(std::int64_t k, const Row& row, float* out) const {
+    const int width = 2 * half_ + 1;
+    for (int d = 0; d < dim_; ++d) {
+      const double* h = taps_.data() + static_cast<std::size_t>(d * width);
+      double acc = 0.0;
+      for (int n = -half_; n <= half_; ++n) acc += h[n + half_] * static_cast<double>(row(k + n)[d]);
+      out[d] = static_cast<float>(acc);
+    }
+  }
+  Tracks Smooth(const Tracks& y) const;
+
+ private:
+  int dim_ = 0;
+  int half_ = 0;
+  std::vector<double> taps_;  // dim x (2L + 1)
+};
+
+// A second-order Butterworth low-pass per parameter: holds the learned cut-offs; ZeroPhase() is the
+// unbounded (whole-track) smoother the evaluation compares the FIR with.
 class LowPassBank {
  public:
   struct Biquad {
@@ -146,23 +219,6 @@ class LowPassBank {
   int dim() const { return static_cast<int>(cutoff_hz_.size()); }
   // Forward and backward (zero phase), with reflected padding at both ends.
   Tracks ZeroPhase(const Tracks& y) const;
-  // Group delay at low frequencies of the causal filter of parameter d, in frames.
-  double GroupDelayFrames(int d) const;
-  double MaxGroupDelayMs() const;
-
-  // Streaming form: one frame at a time, in place.
-  class Causal {
-   public:
-    explicit Causal(const LowPassBank& bank);
-    void Reset(std::span<const float> first);  // state as if `first` had been held forever
-    void Process(std::span<float> y);
-
-   private:
-    const LowPassBank* bank_;
-    std::vector<double> z1_, z2_;
-    bool primed_ = false;
-  };
-  Tracks CausalFilter(const Tracks& y) const;
 
  private:
   std::vector<double> cutoff_hz_;

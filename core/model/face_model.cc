@@ -175,20 +175,28 @@ Tracks Synthesize(const FaceModel& model, std::span<const float> audio, const La
     throw Error("synth: this is an '" + model.feature_set +
                 "' model: it needs phoneme labels (--labels FILE)");
   }
+  if (o.smoother != "fir" && o.smoother != "zero-phase")
+    throw Error("synth: smoother '" + o.smoother + "': use fir or zero-phase");
   if (o.post && o.causal) {
+    if (o.smoother != "fir" || o.closure != ClosureRule::kHold)
+      throw Error("synth: the streaming path runs the fir smoother and the hold rule only");
     StreamOptions so;
-    so.bilabial_delay_frames = o.bilabial_delay_frames;
+    so.smoother_frames = o.smoother_frames;
     return SynthesizeStreaming(model, audio, labels, inventory, so);
   }
   const FeatureMatrix x =
       ComputeFeatures(audio, model.needs_labels() ? labels : nullptr, model.features, inventory);
   Tracks y = model.regressor->PredictBatch(x);
   if (o.post) {
-    y = model.lowpass.ZeroPhase(y);
-    // After the filter, which otherwise reopens the lips.
-    if (labels != nullptr) {
+    y = o.smoother == "fir"
+            ? FirSmoother(model.lowpass.cutoff_hz(), model.visual_fps, o.smoother_frames).Smooth(y)
+            : model.lowpass.ZeroPhase(y);
+    // After the filter, which otherwise reopens the lips; as live, only for a model that uses labels.
+    if (labels != nullptr && model.needs_labels()) {
+      BilabialOptions bo = model.bilabial;
+      bo.rule = o.closure;
       ApplyBilabialConstraint(&y, *labels, inventory, model.pca, model.lips(), model.closed_lip,
-                              model.rest_lip, model.visual_fps, model.bilabial);
+                              model.rest_lip, model.visual_fps, bo);
     }
   }
   return y;

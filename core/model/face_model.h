@@ -88,10 +88,13 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
 
 struct SynthOptions {
   bool post = true;  // low-pass and bilabial constraint
-  // The streaming form (core/stream_synth.h): causal low-pass, then the constraint within a delay of
-  // bilabial_delay_frames; exactly what the daemon publishes for the same input.
+  // The streaming form (core/model/stream_synth.h), exactly what the daemon publishes for the same input.
+  // With the FIR smoother and the hold rule (the defaults) the whole-track path computes the same frames.
   bool causal = false;
-  int bilabial_delay_frames = 4;
+  int smoother_frames = 3;  // L, the FIR's half-length: frames of look-ahead of the low-pass
+  // fir (the default, offline and live) | zero-phase (the unbounded Butterworth; offline only, to compare)
+  std::string smoother = "fir";
+  ClosureRule closure = ClosureRule::kHold;  // kPaper: offline only, to compare
 };
 
 // Face parameters (frames x D, 50 fps) for an utterance. `labels` may be null for a "c" model; an "x" or

@@ -8,9 +8,9 @@
 namespace speechmesh {
 
 void StreamOptions::Validate() const {
-  if (bilabial_delay_frames < 0 || bilabial_delay_frames > 100) {
-    throw Error("stream option bilabial_delay_frames = " + std::to_string(bilabial_delay_frames) +
-                ": must be within 0..100");
+  if (smoother_frames < 0 || smoother_frames > 50) {
+    throw Error("stream option smoother_frames = " + std::to_string(smoother_frames) +
+                ": must be within 0..50");
   }
   if (!std::isfinite(max_label_wait_ms) || max_label_wait_ms > 60000.0) {
     throw Error("stream option max_label_wait_ms = " + std::to_string(max_label_wait_ms) +
@@ -20,31 +20,41 @@ void StreamOptions::Validate() const {
   if (mfcc_retain_frames < 64) throw Error("stream option mfcc_retain_frames: must be at least 64");
 }
 
+namespace {
+
+const StreamOptions& Validated(const StreamOptions& o) {
+  o.Validate();
+  return o;
+}
+
+}  // namespace
+
 FrameSynthesizer::FrameSynthesizer(const FaceModel& model, const PhonemeInventory& inventory,
                                    const StreamOptions& options)
     : model_(&model),
       inventory_(&inventory),
-      options_(options),
+      options_(Validated(options)),
       uses_labels_(model.needs_labels()),
       bilabial_(options.post && model.needs_labels()),
       dim_(model.pca.dim()),
-      delay_(bilabial_ ? options.bilabial_delay_frames : 0),
-      window_(delay_ + std::max(0, model.bilabial.spread_frames) + 2),
+      half_(options.post ? options.smoother_frames : 0),
+      close_ctx_(bilabial_ ? 1 : 0),
+      raw_frames_(2 * static_cast<std::int64_t>(half_) + 4),
+      base_frames_(5),
       wait_frames_(
           options.max_label_wait_ms < 0.0
               ? -1
               : static_cast<std::int64_t>(std::ceil(options.max_label_wait_ms / model.features.mfcc.hop_ms))),
+      hop_us_(MillisToMicros(model.features.mfcc.hop_ms)),
       features_(model.features, inventory.size(), inventory.silence(), options.mfcc_retain_frames,
                 options.label_capacity),
-      lowpass_(model.lowpass),
       closer_(model.pca, model.lips(), model.closed_lip, model.rest_lip, model.bilabial),
       x_(static_cast<std::size_t>(features_.dim()), 0.0f),
-      y_(static_cast<std::size_t>(dim_), 0.0f),
-      ring_(static_cast<std::size_t>(window_ * dim_), 0.0f),
-      degraded_(static_cast<std::size_t>(window_), 0),
+      raw_(static_cast<std::size_t>(raw_frames_ * dim_), 0.0f),
+      base_(static_cast<std::size_t>(base_frames_ * dim_), 0.0f),
+      degraded_(static_cast<std::size_t>(raw_frames_), 0),
       out_(static_cast<std::size_t>(dim_), 0.0f),
       pending_(options.label_capacity) {
-  options_.Validate();
   CheckInventory(model, inventory);
   if (model.regressor == nullptr) throw Error("stream: the model has no regressor");
   if (model.regressor->input_dim() != features_.dim() || model.regressor->output_dim() != dim_) {
@@ -56,15 +66,16 @@ FrameSynthesizer::FrameSynthesizer(const FaceModel& model, const PhonemeInventor
     throw Error("stream: the model's low-pass has " + std::to_string(model.lowpass.dim()) +
                 " parameters, not " + std::to_string(dim_));
   }
+  if (options.post) smoother_ = FirSmoother(model.lowpass.cutoff_hz(), model.visual_fps, half_);
 }
 
 void FrameSynthesizer::Reset() {
   features_.Reset();
-  lowpass_ = LowPassBank::Causal(model_->lowpass);
-  std::fill(ring_.begin(), ring_.end(), 0.0f);
+  std::fill(raw_.begin(), raw_.end(), 0.0f);
+  std::fill(base_.begin(), base_.end(), 0.0f);
   std::fill(degraded_.begin(), degraded_.end(), 0);
   pending_head_ = pending_count_ = 0;
-  next_feature_ = next_out_ = 0;
+  next_feature_ = next_filtered_ = next_out_ = 0;
   audio_done_ = labels_done_ = false;
   counters_ = {};
 }
@@ -83,7 +94,11 @@ void FrameSynthesizer::PushBilabial(const PhonemeEvent& e) {
     ++counters_.labels_rejected;
     return;
   }
-  pending_[(pending_head_ + pending_count_) % pending_.size()] = {e.start, e.end};
+  const PendingBilabial p{e.start, e.end, IsBilabialStop(*inventory_, e.phone)};
+  const ClosureSpan span = HoldSpan(p.start, p.end, p.stop, hop_us_, model_->bilabial);
+  ++counters_.bilabials;
+  if (span.first - model_->bilabial.spread_frames < next_out_) ++counters_.bilabials_late;
+  pending_[(pending_head_ + pending_count_) % pending_.size()] = p;
   ++pending_count_;
 }
 
@@ -117,14 +132,17 @@ void FrameSynthesizer::LabelsFinished() {
 }
 
 Micros FrameSynthesizer::audio_lookahead_us() const {
-  const Micros hop = MillisToMicros(model_->features.mfcc.hop_ms);
-  return std::max<Micros>(0, features_.layout().audio_lookahead_us) + delay_ * hop;
+  return std::max<Micros>(0, features_.layout().audio_lookahead_us) + (half_ + close_ctx_) * hop_us_;
 }
 
-Micros FrameSynthesizer::lookahead_us() const {
-  const Lookahead la = FeatureLookahead(model_->features);
-  const Micros hop = MillisToMicros(model_->features.mfcc.hop_ms);
-  return std::max(la.audio_us, uses_labels_ ? la.labels_us : 0) + delay_ * hop;
+Micros FrameSynthesizer::lookahead_us() const { return StreamLookahead(*model_, options_); }
+
+Micros StreamLookahead(const FaceModel& model, const StreamOptions& options) {
+  const Lookahead la = FeatureLookahead(model.features);
+  const bool labels = model.needs_labels();
+  const int post_frames = options.post ? options.smoother_frames + (labels ? 1 : 0) : 0;
+  return std::max(la.audio_us, labels ? la.labels_us : 0) +
+         post_frames * MillisToMicros(model.features.mfcc.hop_ms);
 }
 
 bool FrameSynthesizer::Done() const {
@@ -151,70 +169,80 @@ bool FrameSynthesizer::ComputeNext() {
     ++counters_.lost;
     degraded = true;
   }
-  model_->regressor->Predict(x_, y_);
-  if (options_.post) lowpass_.Process(y_);
-  float* slot = Slot(k);
-  for (int d = 0; d < dim_; ++d) slot[d] += y_[static_cast<std::size_t>(d)];
-  degraded_[static_cast<std::size_t>(k % window_)] = degraded ? 1 : 0;
+  model_->regressor->Predict(x_, {Raw(k), static_cast<std::size_t>(dim_)});
+  degraded_[Index(k, raw_frames_)] = degraded ? 1 : 0;
   if (degraded) ++counters_.degraded;
   ++next_feature_;
   return true;
 }
 
-void FrameSynthesizer::CloseBilabials(bool before_release) {
-  const double fps = model_->visual_fps;
-  const int search = model_->bilabial.search_frames;
-  const int spread = model_->bilabial.spread_frames;
-  const std::int64_t total = features_.total_frames();
-  const bool all_in = total >= 0 && next_feature_ >= total;
-  auto row = [&](int t) { return Eigen::Map<Eigen::VectorXf>(Slot(t), dim_); };
-  auto add = [&](int t, float w, const Eigen::VectorXf& delta) {
-    if (t < next_out_ || t >= next_out_ + window_ || (total >= 0 && t >= total)) return;
-    Eigen::Map<Eigen::VectorXf>(Slot(t), dim_) += w * delta;
-  };
-  while (pending_count_ > 0) {
-    const PendingBilabial& p = pending_[pending_head_];
-    const std::int64_t first = std::max<std::int64_t>(
-        1, static_cast<std::int64_t>(std::floor(MicrosToSeconds(p.start) * fps)) - search);
-    std::int64_t last = p.end == kUnknownEnd
-                            ? next_feature_ - 2
-                            : static_cast<std::int64_t>(std::ceil(MicrosToSeconds(p.end) * fps)) + search;
-    if (total >= 0) last = std::min(last, total - 2);
-    if (std::max<std::int64_t>(0, first - spread) < next_out_) {
-      ++counters_.bilabials_late;
-    } else {
-      const bool complete = p.end != kUnknownEnd && last <= next_feature_ - 2;
-      const bool due = before_release && first - spread <= next_out_;
-      if (!complete && !due && !all_in) break;
-      const std::int64_t lo = std::max(first, next_out_ + 1);
-      const std::int64_t hi = std::min(last, next_feature_ - 2);
-      if (hi < last) ++counters_.bilabials_truncated;
-      ++counters_.bilabials;
-      closer_.Close(static_cast<int>(lo), static_cast<int>(hi), row, add);
+void FrameSynthesizer::FilterNext() {
+  const std::int64_t j = next_filtered_;
+  if (half_ == 0) {
+    std::copy(Raw(j), Raw(j) + dim_, Base(j));
+  } else {
+    // Held ends: frames before 0 are frame 0; past the end (known once all are in), the last frame.
+    const std::int64_t last = next_feature_ - 1;
+    auto row = [&](std::int64_t i) {
+      return static_cast<const float*>(Raw(std::clamp<std::int64_t>(i, 0, last)));
+    };
+    smoother_.Apply(j, row, Base(j));
+  }
+  ++next_filtered_;
+}
+
+float FrameSynthesizer::ClosureWeight(std::int64_t k) {
+  const int ramp = model_->bilabial.spread_frames;
+  float w = 0.0f;
+  for (std::size_t i = 0; i < pending_count_; ++i) {
+    const PendingBilabial& p = pending_[(pending_head_ + i) % pending_.size()];
+    const ClosureSpan span = HoldSpan(p.start, p.end, p.stop, hop_us_, model_->bilabial);
+    if (i == 0 && p.end != kUnknownEnd && span.last + ramp < k) {
+      // Passed: no later frame falls under it.
+      pending_head_ = (pending_head_ + 1) % pending_.size();
+      --pending_count_;
+      --i;
+      continue;
     }
-    pending_head_ = (pending_head_ + 1) % pending_.size();
-    --pending_count_;
+    if (span.first - ramp > k) break;  // labels come in time order: the rest start later still
+    w = std::max(w, HoldWeight(k, span, ramp));
+  }
+  return w;
+}
+
+void FrameSynthesizer::Release(std::int64_t k) {
+  const float* cur = Base(k);
+  const float w = bilabial_ ? ClosureWeight(k) : 0.0f;
+  if (w > 0.0f) {
+    const std::int64_t last = next_filtered_ - 1;
+    const Eigen::Map<const Eigen::VectorXf> prev(Base(std::max<std::int64_t>(k - 1, 0)), dim_);
+    const Eigen::Map<const Eigen::VectorXf> next(Base(std::min<std::int64_t>(k + 1, last)), dim_);
+    closer_.CloseFrame(prev, Eigen::Map<const Eigen::VectorXf>(cur, dim_), next, w,
+                       Eigen::Map<Eigen::VectorXf>(out_.data(), dim_));
+  } else {
+    std::copy(cur, cur + dim_, out_.begin());
   }
 }
 
 bool FrameSynthesizer::Next(SynthFrame* frame) {
   for (;;) {
     const std::int64_t total = features_.total_frames();
-    const bool all_in = total >= 0 && next_feature_ >= total;
-    if (next_feature_ - next_out_ > delay_ || (all_in && next_out_ < next_feature_)) {
-      if (bilabial_) CloseBilabials(/*before_release=*/true);
-      float* slot = Slot(next_out_);
-      std::copy(slot, slot + dim_, out_.begin());
-      std::fill(slot, slot + dim_, 0.0f);
+    const bool all_computed = total >= 0 && next_feature_ >= total;
+    const bool all_filtered = all_computed && next_filtered_ >= next_feature_;
+    if (next_out_ < next_filtered_ && (next_filtered_ > next_out_ + close_ctx_ || all_filtered)) {
+      Release(next_out_);
       frame->index = next_out_;
       frame->coeffs = out_;
-      frame->degraded = degraded_[static_cast<std::size_t>(next_out_ % window_)] != 0;
+      frame->degraded = degraded_[Index(next_out_, raw_frames_)] != 0;
       ++next_out_;
       ++counters_.frames;
       return true;
     }
+    if (next_filtered_ < next_feature_ && (next_feature_ > next_filtered_ + half_ || all_computed)) {
+      FilterNext();
+      continue;
+    }
     if (!ComputeNext()) return false;
-    if (bilabial_) CloseBilabials(/*before_release=*/false);
   }
 }
 

@@ -1,11 +1,13 @@
 // Streaming synthesis: audio and phoneme events in, face parameters out, one 50 fps frame at a time.
-// The chain of the paper's synthesis in its causal form: features (core/features.h) -> the regressor
-// -> the causal low-pass with the model's cut-offs -> the bilabial constraint within a bounded delay.
+// The chain of the paper's synthesis with a bounded look-ahead: features (core/speech/features.h) -> the
+// regressor -> the linear-phase FIR low-pass (FirSmoother, half-length L = smoother_frames) -> the
+// bilabial constraint by the hold rule (core/face/visual.h), the same sums the whole-track path computes.
 //
-// The constraint needs frames around each p/b/m label, so output frame j is released once frame
-// j + bilabial_delay_frames has been filtered (the delay is added to the latency and reported by
-// lookahead_us()). A label whose frames are not all in by its deadline is closed within the frames that
-// are; one that arrives after its frames were released is counted as late and skipped.
+// Frame j is filtered once the regressor has given frame j + L, and closed (which needs its neighbours
+// j - 1 and j + 1 filtered) and released once frame j + L + 1 is in: the post-processing delays every
+// frame by L + 1 frames (L for a "c" model, which is not closed), counted in lookahead_us(). It does not
+// delay the motion: the FIR is symmetric. A p/b/m label whose frames were already released when it
+// arrived is counted as late and closes only the frames still held.
 //
 // Labels may lag the audio: once the audio runs `max_label_wait_ms` (media time) past what a frame
 // needs, the frame is computed from the labels known and flagged degraded; the output never stalls on
@@ -25,8 +27,8 @@
 namespace speechmesh {
 
 struct StreamOptions {
-  bool post = true;  // causal low-pass and bilabial constraint
-  int bilabial_delay_frames = SynthOptions{}.bilabial_delay_frames;  // frames held for the constraint (>= 0)
+  bool post = true;                                      // FIR low-pass and bilabial constraint
+  int smoother_frames = SynthOptions{}.smoother_frames;  // L, the FIR's half-length (0..50)
   double max_label_wait_ms = 200;  // media time the audio may run ahead of the labels; < 0: wait forever
   std::size_t label_capacity = 1024;
   std::size_t mfcc_retain_frames = 512;
@@ -44,8 +46,7 @@ struct StreamCounters {
   std::int64_t degraded = 0;
   std::int64_t lost = 0;  // frames whose audio left the MFCC history before they were computed
   std::int64_t bilabials = 0;
-  std::int64_t bilabials_truncated = 0;  // closed within fewer frames than the label spans
-  std::int64_t bilabials_late = 0;       // arrived after their frames were released
+  std::int64_t bilabials_late = 0;  // arrived after some of their frames were released
   std::int64_t labels_rejected = 0;
 };
 
@@ -80,10 +81,15 @@ class FrameSynthesizer {
   struct PendingBilabial {
     Micros start;
     Micros end;  // kUnknownEnd until the next event
+    bool stop;
   };
-  float* Slot(std::int64_t k) { return ring_.data() + static_cast<std::size_t>(k % window_) * dim_; }
+  static std::size_t Index(std::int64_t k, std::int64_t size) { return static_cast<std::size_t>(k % size); }
+  float* Raw(std::int64_t k) { return raw_.data() + Index(k, raw_frames_) * dim_; }
+  float* Base(std::int64_t k) { return base_.data() + Index(k, base_frames_) * dim_; }
   bool ComputeNext();
-  void CloseBilabials(bool before_release);
+  void FilterNext();
+  void Release(std::int64_t k);
+  float ClosureWeight(std::int64_t k);
   void PushBilabial(const PhonemeEvent& e);
 
   const FaceModel* model_;
@@ -92,25 +98,33 @@ class FrameSynthesizer {
   bool uses_labels_;
   bool bilabial_;
   int dim_;
-  int delay_;
-  std::int64_t window_;
+  int half_;       // L: the FIR's half-length (0 without post-processing)
+  int close_ctx_;  // 1 when frames are closed (they need their next neighbour), else 0
+  std::int64_t raw_frames_;
+  std::int64_t base_frames_;
   std::int64_t wait_frames_;
+  Micros hop_us_;
   FeatureStream features_;
-  LowPassBank::Causal lowpass_;
+  FirSmoother smoother_;
   LipCloser closer_;
   std::vector<float> x_;
-  std::vector<float> y_;
-  std::vector<float> ring_;     // window_ frames: filtered values plus pending corrections
-  std::vector<char> degraded_;  // per ring slot
+  std::vector<float> raw_;      // raw_frames_ regressor outputs
+  std::vector<float> base_;     // base_frames_ filtered frames
+  std::vector<char> degraded_;  // per raw ring slot
   std::vector<float> out_;
-  std::vector<PendingBilabial> pending_;  // ring of bilabial labels not yet applied
+  std::vector<PendingBilabial> pending_;  // ring of bilabial labels not yet passed
   std::size_t pending_head_ = 0, pending_count_ = 0;
-  std::int64_t next_feature_ = 0;  // next frame to compute
-  std::int64_t next_out_ = 0;      // next frame to release
+  std::int64_t next_feature_ = 0;   // next frame to compute
+  std::int64_t next_filtered_ = 0;  // next frame to filter
+  std::int64_t next_out_ = 0;       // next frame to release
   bool audio_done_ = false;
   bool labels_done_ = false;
   StreamCounters counters_;
 };
+
+// What FrameSynthesizer::lookahead_us() is for this model and these options: the features' look-ahead
+// (audio, and labels for a model that uses them) plus the post-processing's frames.
+Micros StreamLookahead(const FaceModel& model, const StreamOptions& options);
 
 // A whole utterance through one FrameSynthesizer, every label known (never degraded): what the daemon
 // publishes for the same input. `labels` may be null for a "c" model.

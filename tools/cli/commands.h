@@ -14,5 +14,6 @@ Runner AddDemoCommand(CLI::App& app);
 Runner AddCorpusCommand(CLI::App& app);
 Runner AddModelCommands(CLI::App& app);
 Runner AddEvalCommand(CLI::App& app);
+Runner AddCheckSyncCommand(CLI::App& app);
 
 }  // namespace speechmesh::cli

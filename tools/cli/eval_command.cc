@@ -1,10 +1,14 @@
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <nlohmann/json.hpp>
 
 #include "core/base/atomic_file.h"
 #include "core/base/error.h"
 #include "core/eval/evaluation.h"
+#include "core/model/model_io.h"
+#include "core/speech/audio.h"
 #include "platform/config_paths.h"
 #include "platform/thread_pool.h"
 #include "tools/cli/commands.h"
@@ -16,7 +20,7 @@ namespace {
 struct EvalCliOptions {
   std::string corpus, out;
   int test = 10, trees = 100, threads = 0;
-  std::vector<std::string> setups = {"gt", "xpost", "x", "ppost", "conly", "ridge"};
+  std::vector<std::string> setups = EvalOptions{}.setups;
   std::vector<double> jitter = {0.0, 20.0, 40.0};
   std::vector<double> future = {160.0};
   std::uint64_t seed = 1;
@@ -48,7 +52,69 @@ void RunEval(const EvalCliOptions& c) {
               c.out.c_str(), r.forests_trained, r.seconds);
 }
 
+struct CheckSyncOptions {
+  std::string model, audio, labels;
+  std::string smoother = "fir", closure = "hold";
+  bool json = false;
+};
+
+void RunCheckSync(const CheckSyncOptions& c) {
+  const FaceModel m = LoadModel(c.model);
+  const PhonemeInventory inv = LoadInventory();
+  AudioReadOptions ao;
+  ao.target_rate = m.features.mfcc.sample_rate;
+  ao.min_samples = static_cast<std::size_t>(m.features.mfcc.window_samples());
+  const Audio audio = ReadAudioFile(c.audio, ao);
+  const LabelSequence labels = ReadLabelFile(c.labels, inv);
+  SynthOptions so;
+  so.smoother = c.smoother;
+  so.closure = ParseClosureRule(c.closure);
+  const Tracks y = Synthesize(m, audio.samples, &labels, inv, so);
+  const std::vector<double> opening = MouthOpening(m.pca, m.lips(), y);
+  const double threshold = ClosedThreshold(m);
+  const ClosureMetrics cm = MeasureClosure(opening, labels, inv, threshold, m.visual_fps, m.bilabial);
+  const std::vector<double> loud =
+      LoudnessDb(audio.samples, audio.sample_rate, m.visual_fps, static_cast<int>(y.rows()));
+  const double r = Pearson(opening, loud);
+  auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  if (c.json) {
+    nlohmann::json j = {{"audio", c.audio},
+                        {"labels", c.labels},
+                        {"model", c.model},
+                        {"frames", y.rows()},
+                        {"bilabials", cm.bilabials},
+                        {"closed_threshold", threshold},
+                        {"closed_pct", num(cm.closed_pct)},
+                        {"closure_hold_pct", num(cm.closure_hold_pct)},
+                        {"closure_lag_ms", num(cm.closure_lag_ms)},
+                        {"loudness_corr", num(r)}};
+    std::printf("%s\n", j.dump().c_str());
+    return;
+  }
+  std::printf(
+      "check-sync: %s: %d frames, %d p/b/m; closed_pct %.0f %%, closure_hold_pct %.0f %%, closure_lag_ms "
+      "%.0f "
+      "(closed: lips within %.4g); mouth opening against loudness r = %.2f\n",
+      c.audio.c_str(), static_cast<int>(y.rows()), cm.bilabials, cm.closed_pct, cm.closure_hold_pct,
+      cm.closure_lag_ms, threshold, r);
+}
+
 }  // namespace
+
+Runner AddCheckSyncCommand(CLI::App& app) {
+  auto o = std::make_shared<CheckSyncOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "check-sync", "Judge a synthesis of a recording without ground truth: lip closure at p/b/m, loudness");
+  cmd->add_option("--model", o->model, "Model file")->required();
+  cmd->add_option("--audio", o->audio, "Audio file")->required();
+  cmd->add_option("--labels", o->labels, "Its phoneme labels")->required();
+  cmd->add_option("--smoother", o->smoother, "fir or zero-phase (as synth)")->capture_default_str();
+  cmd->add_option("--closure", o->closure, "hold or paper (as synth)")->capture_default_str();
+  cmd->add_flag("--json", o->json, "Print one JSON object");
+  return [cmd, o] {
+    if (cmd->parsed()) RunCheckSync(*o);
+  };
+}
 
 Runner AddEvalCommand(CLI::App& app) {
   auto o = std::make_shared<EvalCliOptions>();
@@ -57,7 +123,7 @@ Runner AddEvalCommand(CLI::App& app) {
   cmd->add_option("--corpus", o->corpus, "Corpus directory")->required();
   cmd->add_option("--out", o->out, "Output directory (results.json, results.md, closure.svg)")->required();
   cmd->add_option("--test", o->test, "Test sentences, spread evenly over the corpus")->capture_default_str();
-  cmd->add_option("--setups", o->setups, "gt, xpost, x, ppost, conly, ridge")
+  cmd->add_option("--setups", o->setups, "gt, xpost, xzero, xpaper, x, ppost, conly, ridge")
       ->delimiter(',')
       ->capture_default_str();
   cmd->add_option("--label-jitter-ms", o->jitter, "Sigma of the test labels' boundary noise, ms")

@@ -7,6 +7,7 @@
 
 #include "core/base/error.h"
 #include "core/model/model_io.h"
+#include "core/model/stream_synth.h"
 #include "core/speech/audio.h"
 #include "core/speech/feature_config.h"
 #include "exporters/tracks.h"
@@ -70,6 +71,8 @@ void RunTrain(const TrainCliOptions& c) {
 struct SynthCliOptions {
   std::string model, audio, labels, out;
   bool no_post = false, causal = false;
+  int smoother_frames = SynthOptions{}.smoother_frames;
+  std::string smoother = "fir", closure = "hold";
 };
 
 void RunSynth(const SynthCliOptions& c) {
@@ -84,16 +87,26 @@ void RunSynth(const SynthCliOptions& c) {
   SynthOptions so;
   so.post = !c.no_post;
   so.causal = c.causal;
+  so.smoother_frames = c.smoother_frames;
+  so.smoother = c.smoother;
+  so.closure = ParseClosureRule(c.closure);
   const Tracks y = Synthesize(m, audio.samples, c.labels.empty() ? nullptr : &labels, inv, so);
   try {
     WriteTracks(c.out, m, y);
   } catch (const Error& e) {
     throw Error(std::string("synth: ") + e.what());
   }
-  std::printf("synth: wrote %s: %d frames at %.0f fps (%s%s)\n", c.out.c_str(), static_cast<int>(y.rows()),
-              m.visual_fps,
-              so.post ? (so.causal ? "causal low-pass" : "zero-phase low-pass") : "no post-processing",
-              so.post && !c.labels.empty() ? ", bilabial constraint" : "");
+  std::string post = "no post-processing";
+  if (so.post) {
+    post = so.smoother == "fir"
+               ? "linear-phase low-pass of " + std::to_string(2 * so.smoother_frames + 1) + " taps"
+               : std::string("zero-phase Butterworth low-pass");
+    if (so.causal) post += ", streaming path";
+    if (!c.labels.empty() && m.needs_labels())
+      post += std::string(", bilabial constraint (") + ClosureRuleName(so.closure) + ")";
+  }
+  std::printf("synth: wrote %s: %d frames at %.0f fps (%s)\n", c.out.c_str(), static_cast<int>(y.rows()),
+              m.visual_fps, post.c_str());
 }
 
 void RunInfo(const std::string& path) {
@@ -105,9 +118,16 @@ void RunInfo(const std::string& path) {
               m.feature_set.c_str(), m.regressor->input_dim(), m.visual_fps, m.features.context.past_ms,
               m.features.context.future_ms);
   const Lookahead la = FeatureLookahead(m.features);
-  std::printf("  look-ahead: audio %lld ms, labels %lld ms; causal low-pass group delay up to %.1f ms\n",
-              static_cast<long long>(la.audio_us / 1000), static_cast<long long>(la.labels_us / 1000),
-              m.lowpass.MaxGroupDelayMs());
+  {
+    const StreamOptions live;
+    const int post_frames = live.smoother_frames + (m.needs_labels() ? 1 : 0);
+    std::printf(
+        "  look-ahead: audio %lld ms, labels %lld ms; post-processing %d frames (low-pass L = %d%s); total "
+        "%lld ms\n",
+        static_cast<long long>(la.audio_us / 1000), static_cast<long long>(la.labels_us / 1000), post_frames,
+        live.smoother_frames, m.needs_labels() ? ", closure 1" : "",
+        static_cast<long long>(StreamLookahead(m, live) / 1000));
+  }
   std::printf("  inventory: %s (%zu phonemes)\n", m.inventory_name.c_str(), m.inventory.size());
   std::printf("  PCA: %d components of %d vertices, explaining", m.pca.dim(), m.pca.size() / 3);
   double acc = 0;
@@ -165,7 +185,19 @@ Runner AddModelCommands(CLI::App& app) {
   synth->add_option("--audio", s->audio, "Audio file")->required();
   synth->add_option("--labels", s->labels, "Phoneme labels (required for x and p models)");
   synth->add_flag("--no-post", s->no_post, "Skip the low-pass and the bilabial constraint");
-  synth->add_flag("--causal", s->causal, "Use the causal low-pass of the streaming path");
+  synth->add_flag("--causal", s->causal,
+                  "Run the streaming path (what speechmeshd publishes); gives the same frames as without");
+  synth->add_option("--smoother-frames", s->smoother_frames, "Half-length L of the linear-phase low-pass")
+      ->capture_default_str();
+  synth
+      ->add_option(
+          "--smoother", s->smoother,
+          "fir (linear phase, L frames of look-ahead, as live) or zero-phase (whole-track Butterworth)")
+      ->capture_default_str();
+  synth
+      ->add_option("--closure", s->closure,
+                   "Bilabial rule: hold (closed through the occlusion) or paper (one frame, as the paper)")
+      ->capture_default_str();
   synth
       ->add_option("--out", s->out,
                    ".csv (t,y1..yD), .npy, .glb (glTF with morph targets), or a directory of OBJ")
