@@ -51,8 +51,8 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.Number(
         "stream.smoother_frames",
         "half-length L of the linear-phase low-pass: frames of look-ahead it takes (the bilabial constraint "
-        "one more)",
-        0, 50, [](C & c) -> auto& { return c.smoother_frames; });
+        "one more); -1: the model's",
+        -1, 50, [](C & c) -> auto& { return c.smoother_frames; });
     s.Number(
         "stream.max_label_wait_ms",
         "media time the audio may run ahead of the phoneme labels before a frame is computed without them "

@@ -22,7 +22,7 @@ struct DaemonConfig {
   std::string stream = "default";  // the stream id of the mic, file and tts sources
   // [stream]
   bool post = true;
-  int smoother_frames = 3;
+  int smoother_frames = -1;
   double max_label_wait_ms = 200.0;
   double ring_seconds = 4.0;
   int label_capacity = 1024;

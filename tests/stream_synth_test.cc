@@ -9,6 +9,7 @@
 #include <cmath>
 #include <limits>
 
+#include "core/base/error.h"
 #include "tests/trained_model.h"
 
 namespace speechmesh {
@@ -137,12 +138,13 @@ TEST(StreamSynth, HoldsTheLipsClosedThroughEveryOcclusion) {
     if (!DefaultInventory().IsBilabial(l.phone)) continue;
     ++labels;
     // The occlusion, from the label's timing: a nasal's whole label, a stop's without its last 20 ms
-    // (at most half of it); frames whose times fall inside.
+    // (at most half of it); frames whose times fall inside, and the frame nearest the label's centre.
     const bool stop = DefaultInventory().Name(l.phone) != "m";
     const Micros close_end = stop ? l.end - std::min<Micros>(20000, (l.end - l.start) / 2) : l.end;
+    const auto centre = static_cast<Eigen::Index>(std::llround(((l.start + l.end) / 2) / 20000.0));
     for (Eigen::Index k = 0; k < y.rows(); ++k) {
       const Micros t = k * 20000;
-      if (t < l.start || t >= close_end) continue;
+      if ((t < l.start || t >= close_end) && k != centre) continue;
       ++frames;
       const Eigen::VectorXf row = y.row(k).transpose();
       EXPECT_LE(LipDistance(m.pca, {row.data(), static_cast<std::size_t>(row.size())}, m.lips()),
@@ -152,6 +154,37 @@ TEST(StreamSynth, HoldsTheLipsClosedThroughEveryOcclusion) {
   }
   ASSERT_GT(labels, 0);
   EXPECT_GT(frames, labels);  // most occlusions span several frames
+}
+
+TEST(LatencyBudget, SplitsTheBudgetBetweenContextLowPassAndClosure) {
+  // budget (ms) -> audio and label look-ahead A (ms), the low-pass's L, the ramps: hand-computed from
+  // B = budget / 20 ms, L = min(3, (B - 2) / 3), A = min(8 frames, B - L - 1), ramps min(3, A + L).
+  struct Case {
+    double budget, future;
+    int half, ramp;
+    Micros total;
+  };
+  for (const Case c :
+       {Case{240, 160, 3, 3, 240000}, Case{120, 80, 1, 3, 120000}, Case{60, 40, 0, 2, 60000},
+        Case{40, 20, 0, 1, 40000}, Case{400, 160, 3, 3, 240000}, Case{130, 80, 1, 3, 120000}}) {
+    TrainOptions o;
+    ApplyLatencyBudget(c.budget, &o);
+    EXPECT_DOUBLE_EQ(o.features.context.future_ms, c.future) << c.budget;
+    EXPECT_DOUBLE_EQ(o.features.spv.future_ms, c.future) << c.budget;
+    EXPECT_EQ(o.smoother_frames, c.half) << c.budget;
+    EXPECT_EQ(o.bilabial.spread_frames, c.ramp) << c.budget;
+    // The live total, as the stream computes it: the features' look-ahead plus L + 1 frames.
+    const Lookahead la = FeatureLookahead(o.features);
+    EXPECT_EQ(std::max(la.audio_us, la.labels_us) + (c.half + 1) * 20000, c.total) << c.budget;
+  }
+  TrainOptions o;
+  EXPECT_THROW(ApplyLatencyBudget(30.0, &o), Error);
+  EXPECT_DOUBLE_EQ(LatencyBudgetMs("paper"), 240.0);
+  EXPECT_DOUBLE_EQ(LatencyBudgetMs("medium"), 120.0);
+  EXPECT_DOUBLE_EQ(LatencyBudgetMs("low"), 60.0);
+  EXPECT_DOUBLE_EQ(LatencyBudgetMs("90"), 90.0);
+  EXPECT_THROW(LatencyBudgetMs("fast"), Error);
+  EXPECT_THROW(LatencyBudgetMs("-5"), Error);
 }
 
 TEST(StreamSynth, LabelsThatNeverArriveDegradeFramesButNeverStallThem) {

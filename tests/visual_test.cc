@@ -103,10 +103,15 @@ TEST(Bilabial, HoldSpanFollowsTheLabelsTiming) {
   s = HoldSpan(400000, 410000, true, hop, o);
   EXPECT_EQ(s.first, 20);
   EXPECT_EQ(s.last, 20);
-  // No frame time inside [405, 410) ms: the frame nearest its middle (407.5 ms), 20.
+  // No frame time inside [405, 410) ms: the frame nearest its middle (407.5 ms), 20, and the one nearest
+  // the label's centre (410 ms), 21.
   s = HoldSpan(405000, 415000, true, hop, o);
   EXPECT_EQ(s.first, 20);
-  EXPECT_EQ(s.last, 20);
+  EXPECT_EQ(s.last, 21);
+  // A 40 ms p from 400 ms closes until 420 ms (frame 20), and its centre, 420 ms, is frame 21.
+  s = HoldSpan(400000, 440000, true, hop, o);
+  EXPECT_EQ(s.first, 20);
+  EXPECT_EQ(s.last, 21);
   // A label that runs on holds on.
   s = HoldSpan(380000, kUnknownEnd, true, hop, o);
   EXPECT_EQ(s.first, 19);

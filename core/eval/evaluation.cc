@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "core/base/error.h"
+#include "core/model/stream_synth.h"
 
 namespace speechmesh {
 namespace {
@@ -315,22 +316,35 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
   EvalResult res;
   const auto tests = ChooseTestSentences(corpus.size(), o.test_sentences);
   for (auto i : tests) res.test_names.push_back(corpus.manifest().sentences[i].name);
-  const int total = static_cast<int>(o.future_ms.size() * tests.size()) * std::max(1, forests_per);
+  // The conditions: each future extent (the first also under label jitter), then each latency budget.
+  struct Condition {
+    bool latency;
+    double value;
+  };
+  std::vector<Condition> conditions;
+  for (double f : o.future_ms) conditions.push_back({false, f});
+  for (double l : o.latency_ms) conditions.push_back({true, l});
+  const int total = static_cast<int>(conditions.size() * tests.size()) * std::max(1, forests_per);
   std::vector<int> mouth = corpus.MouthRegion();
   const double default_future = TrainOptions{}.features.context.future_ms;
 
   // setup -> condition -> per-sentence metrics
-  std::map<std::string, std::map<std::string, std::vector<SentenceMetrics>>> by_jitter, by_future;
-  for (std::size_t fi = 0; fi < o.future_ms.size(); ++fi) {
-    const double future = o.future_ms[fi];
+  std::map<std::string, std::map<std::string, std::vector<SentenceMetrics>>> by_jitter, by_future, by_latency;
+  for (std::size_t fi = 0; fi < conditions.size(); ++fi) {
+    const Condition cond = conditions[fi];
+    const double future = cond.value;
     for (std::size_t ti = 0; ti < tests.size(); ++ti) {
       const std::size_t idx = tests[ti];
       const std::string name = corpus.manifest().sentences[idx].name;
       const CorpusSentence s = corpus.Load(idx, inventory, o.train.features.mfcc.sample_rate);
       TrainOptions base = o.train;
       base.exclude = {name};  // leave-one-out: never trained on the test sentence
-      base.features.context.future_ms = future;
-      base.features.spv.future_ms = future < default_future ? future : -1.0;
+      if (cond.latency) {
+        ApplyLatencyBudget(cond.value, &base);
+      } else {
+        base.features.context.future_ms = future;
+        base.features.spv.future_ms = future < default_future ? future : -1.0;
+      }
       auto train = [&](FeatureSet set, const std::string& regressor) {
         TrainOptions t = base;
         t.features.set = set;
@@ -356,6 +370,8 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
         }
       }
       res.trained_on[name] = any.summary.sentence_names;
+      if (cond.latency)
+        res.latency_total_ms[Key(future)] = static_cast<double>(StreamLookahead(any, {})) / 1000.0;
       // Every model of this sentence shares the PCA (same frames): the ground truth in its space.
       const int frames = 1 + static_cast<int>(s.audio.samples.size()) / o.train.features.mfcc.hop_samples();
       const Tracks truth =
@@ -382,7 +398,7 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
           if (setup == "ridge") pred = Synthesize(models.at("ridge"), s.audio.samples, &lab, inventory, post);
           const SentenceMetrics m = ComputeMetrics(pred, truth, s.mesh, s.labels, inventory, in);
           if (fi == 0) by_jitter[setup][Key(sigma)].push_back(m);
-          if (sigma == 0.0) by_future[setup][Key(future)].push_back(m);
+          if (sigma == 0.0) (cond.latency ? by_latency : by_future)[setup][Key(future)].push_back(m);
           if (fi == 0 && ti == 0 && sigma == 0.0) {
             std::vector<double> lip;
             for (Eigen::Index k = 0; k < pred.rows(); ++k) {
@@ -399,6 +415,9 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
   }
   for (const auto& [setup, conds] : by_jitter) {
     for (const auto& [c, v] : conds) res.by_jitter[setup][c] = Table(v);
+  }
+  for (const auto& [setup, conds] : by_latency) {
+    for (const auto& [c, v] : conds) res.by_latency[setup][c] = Table(v);
   }
   for (const auto& [setup, conds] : by_future) {
     for (const auto& [c, v] : conds) res.by_future[setup][c] = Table(v);
@@ -421,6 +440,12 @@ std::string EvalResultJson(const EvalResult& r, const Corpus& corpus, const Eval
   json root;
   for (const auto& [setup, conds] : r.by_jitter) {
     for (const auto& [c, t] : conds) root["setups"][setup]["jitter_ms"][c] = table(t);
+  }
+  for (const auto& [setup, conds] : r.by_latency) {
+    for (const auto& [c, t] : conds) {
+      root["latency_ms"][setup][c] = table(t);
+      root["latency_ms"][setup][c]["total_ms"] = r.latency_total_ms.count(c) ? r.latency_total_ms.at(c) : 0.0;
+    }
   }
   for (const auto& [setup, conds] : r.by_future) {
     for (const auto& [c, t] : conds) root["future_ms"][setup][c] = table(t);
@@ -490,6 +515,26 @@ std::string EvalResultMarkdown(const EvalResult& r, const Corpus& corpus, const 
            << " |";
       }
       md << "\n";
+    }
+    md << "\n";
+  }
+  if (!o.latency_ms.empty()) {
+    md << "## Latency budgets (no label jitter): live total look-ahead and fidelity\n\n"
+          "| setup | budget | total ms | param_mse | closed % | hold % | lag ms | jitter |\n"
+          "|---|---|---|---|---|---|---|---|\n";
+    for (const auto& setup : o.setups) {
+      const auto it = r.by_latency.find(setup);
+      if (it == r.by_latency.end()) continue;
+      for (double l : o.latency_ms) {
+        const std::string k = Key(l);
+        if (!it->second.count(k)) continue;
+        const MetricTable& t = it->second.at(k);
+        md << "| " << setup << " | " << k << " ms | "
+           << (r.latency_total_ms.count(k) ? Key(r.latency_total_ms.at(k)) : std::string("n/a")) << " | "
+           << cell(t, "param_mse", 3) << " | " << cell(t, "closed_pct", 0) << " | "
+           << cell(t, "closure_hold_pct", 0) << " | " << cell(t, "lag_ms", 0) << " | " << cell(t, "jitter", 5)
+           << " |\n";
+      }
     }
     md << "\n";
   }

@@ -93,6 +93,8 @@ struct EvalOptions {
   std::vector<std::string> setups = {"gt", "xpost", "xzero", "xpaper", "x", "ppost", "conly", "ridge"};
   std::vector<double> jitter_ms = {0.0, 20.0, 40.0};
   std::vector<double> future_ms = {160.0};
+  std::vector<double>
+      latency_ms;      // latency budgets (ApplyLatencyBudget), each trained and tested at jitter 0
   TrainOptions train;  // features.set is chosen per setup; exclude is set per test sentence
   std::uint64_t seed = 1;
 };
@@ -110,6 +112,9 @@ struct EvalResult {
   std::map<std::string, std::map<std::string, MetricTable>> by_jitter;
   // setup -> future (ms, as text) -> metrics, at jitter 0
   std::map<std::string, std::map<std::string, MetricTable>> by_future;
+  // setup -> latency budget (ms, as text) -> metrics, at jitter 0; and each budget's live total look-ahead
+  std::map<std::string, std::map<std::string, MetricTable>> by_latency;
+  std::map<std::string, double> latency_total_ms;
   // For the figure: the first test sentence's lip distance over time (50 fps) per setup, and its labels.
   std::map<std::string, std::vector<double>> figure_closure;
   LabelSequence figure_labels;

@@ -186,6 +186,11 @@ ClosureSpan HoldSpan(Micros start, Micros end, bool stop, Micros hop_us, const B
     const Micros mid = start + (close_end - start) / 2;
     s.first = s.last = std::max<std::int64_t>(0, FloorDiv(mid + hop_us / 2, hop_us));
   }
+  // Always the frame nearest the label's centre (a short stop's centre can fall in its release).
+  const std::int64_t centre =
+      std::max<std::int64_t>(0, FloorDiv(start + (end - start) / 2 + hop_us / 2, hop_us));
+  s.first = std::min(s.first, centre);
+  s.last = std::max(s.last, centre);
   return s;
 }
 

@@ -40,7 +40,8 @@ double ClosedLipDistance(const PcaModel& pca, const std::vector<Tracks>& tracks,
 //   kHold (the default): every frame of the occlusion is closed, with a smooth approach and release. The
 //     occlusion of a nasal (any bilabial but p and b) is its whole label; that of a stop (p, b) is its
 //     label without its release burst (the last stop_release_ms, at most half the label). The frames of
-//     the occlusion are those whose times fall in it (the frame nearest its middle if none does); each
+//     the occlusion are those whose times fall in it (the frame nearest its middle if none does), and
+//     always the frame nearest the label's centre (a short stop's centre can fall in its release); each
 //     is moved all the way to closure, and the spread_frames frames before and after it part of the way
 //     (Hann weights). Each frame t is closed along the paper's G at t, Y[t] - (Y[t-1] + Y[t+1]) / 2, or
 //     by the least-norm change where G cannot close it; frames already closed are left alone.

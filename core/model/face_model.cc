@@ -1,6 +1,7 @@
 #include "core/model/face_model.h"
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 
@@ -154,6 +155,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
     m.regressor = std::make_unique<RidgeRegression>(RidgeRegression::Train(x, y, o.ridge));
   }
   m.lowpass = LowPassBank::Learn(tracks, o.visual_fps, o.lowpass_share);
+  m.smoother_frames = o.smoother_frames;
 
   const FeatureMatrix pred = m.regressor->PredictBatch(x);
   m.summary.corpus_name = corpus.manifest().name;
@@ -188,9 +190,9 @@ Tracks Synthesize(const FaceModel& model, std::span<const float> audio, const La
       ComputeFeatures(audio, model.needs_labels() ? labels : nullptr, model.features, inventory);
   Tracks y = model.regressor->PredictBatch(x);
   if (o.post) {
-    y = o.smoother == "fir"
-            ? FirSmoother(model.lowpass.cutoff_hz(), model.visual_fps, o.smoother_frames).Smooth(y)
-            : model.lowpass.ZeroPhase(y);
+    const int half = o.smoother_frames >= 0 ? o.smoother_frames : model.smoother_frames;
+    y = o.smoother == "fir" ? FirSmoother(model.lowpass.cutoff_hz(), model.visual_fps, half).Smooth(y)
+                            : model.lowpass.ZeroPhase(y);
     // After the filter, which otherwise reopens the lips; as live, only for a model that uses labels.
     if (labels != nullptr && model.needs_labels()) {
       BilabialOptions bo = model.bilabial;
@@ -200,6 +202,33 @@ Tracks Synthesize(const FaceModel& model, std::span<const float> audio, const La
     }
   }
   return y;
+}
+
+void ApplyLatencyBudget(double total_ms, TrainOptions* o) {
+  const double hop = o->features.mfcc.hop_ms;
+  const int budget = std::isfinite(total_ms) ? static_cast<int>(std::floor(total_ms / hop + 1e-9)) : 0;
+  if (budget < 2) {
+    throw Error("latency budget " + std::to_string(total_ms) + " ms: at least " + std::to_string(2 * hop) +
+                " ms (one frame of audio look-ahead and one for the bilabial constraint)");
+  }
+  const int half = std::min(3, std::max(0, (budget - 2) / 3));
+  const int audio = std::min(8, budget - half - 1);
+  o->smoother_frames = half;
+  o->features.context.future_ms = audio * hop;
+  o->features.spv.future_ms = audio * hop;
+  o->bilabial.spread_frames = std::min(o->bilabial.spread_frames, audio + half);
+}
+
+double LatencyBudgetMs(const std::string& s) {
+  if (s == "paper") return 240.0;
+  if (s == "medium") return 120.0;
+  if (s == "low") return 60.0;
+  double v = 0.0;
+  const char* end = s.data() + s.size();
+  const auto [ptr, ec] = std::from_chars(s.data(), end, v);
+  if (ec != std::errc() || ptr != end || !(v > 0.0))
+    throw Error("latency '" + s + "': use paper, medium, low or a number of milliseconds");
+  return v;
 }
 
 }  // namespace speechmesh

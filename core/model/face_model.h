@@ -36,8 +36,20 @@ struct TrainOptions {
   BilabialOptions bilabial;
   SilenceOptions silence;
   double lowpass_share = 0.95;
+  int smoother_frames = 3;           // L of the low-pass synthesis runs (stored in the model)
   std::vector<std::string> exclude;  // sentences left out (held-out tests)
 };
+
+// A latency budget for live synthesis: the total look-ahead, max(audio, labels) + (L + 1) frames, that
+// a model trained with these options asks for. Of the budget's B = floor(total / hop) frames, L =
+// min(3, (B - 2) / 3) go to the low-pass, one to the bilabial constraint and A = B - L - 1 (at most
+// 8, the paper's 160 ms) to the future extent of the MFCC context and of the SPV's label look-ahead; the
+// constraint's ramps shrink to at most A + L frames so that the labels they need are in. 240 ms is the
+// paper's window (A = 8, L = 3), 120 ms gives A = 4, L = 1, and 60 ms A = 2, L = 0. Throws Error below
+// 2 frames (40 ms at 50 fps: A = 1, L = 0).
+void ApplyLatencyBudget(double total_ms, TrainOptions* options);
+// Named budgets: paper (240 ms), medium (120 ms), low (60 ms); a number is taken as milliseconds.
+double LatencyBudgetMs(const std::string& name_or_ms);
 
 struct TrainingSummary {
   std::string corpus_name;
@@ -67,6 +79,7 @@ struct FaceModel {
   double rest_lip = 0.0;
   double visual_fps = 50.0;
   BilabialOptions bilabial;
+  int smoother_frames = 3;  // L of the linear-phase low-pass (FirSmoother) the model was made for
   TrainingSummary summary;
   bool needs_labels() const { return feature_set != "c"; }
   LipVertices lips() const { return {landmarks.upper_lip, landmarks.lower_lip}; }
@@ -91,7 +104,8 @@ struct SynthOptions {
   // The streaming form (core/model/stream_synth.h), exactly what the daemon publishes for the same input.
   // With the FIR smoother and the hold rule (the defaults) the whole-track path computes the same frames.
   bool causal = false;
-  int smoother_frames = 3;  // L, the FIR's half-length: frames of look-ahead of the low-pass
+  int smoother_frames =
+      -1;  // L, the FIR's half-length (frames of look-ahead of the low-pass); -1: the model's
   // fir (the default, offline and live) | zero-phase (the unbounded Butterworth; offline only, to compare)
   std::string smoother = "fir";
   ClosureRule closure = ClosureRule::kHold;  // kPaper: offline only, to compare

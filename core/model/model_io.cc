@@ -24,7 +24,7 @@ using Reader = msgpack_map::Reader;
 std::string PackPayload(const FaceModel& m) {
   msgpack::sbuffer buf;
   Packer p(buf);
-  p.pack_map(15);
+  p.pack_map(16);
   Key(p, "kind");
   p.pack(m.regressor->kind());
   Key(p, "feature_set");
@@ -101,6 +101,8 @@ std::string PackPayload(const FaceModel& m) {
   p.pack(std::vector<double>{static_cast<double>(m.bilabial.search_frames),
                              static_cast<double>(m.bilabial.spread_frames), m.bilabial.tolerance,
                              m.bilabial.max_alpha});
+  Key(p, "smoother_frames");
+  p.pack(m.smoother_frames);
   Key(p, "summary");
   const TrainingSummary& s = m.summary;
   p.pack_map(9);
@@ -229,6 +231,12 @@ FaceModel UnpackPayload(std::string_view payload, const std::string& name) {
   const auto bl = r.Convert<std::vector<double>>("bilabial");
   if (bl.size() != 4) r.Fail("'bilabial' must hold four values");
   m.bilabial = {static_cast<int>(bl[0]), static_cast<int>(bl[1]), bl[2], bl[3]};
+  // Absent from models written before latency profiles: the default.
+  if (r.Has("smoother_frames")) {
+    const std::int64_t l = r.Int("smoother_frames");
+    if (l < 0 || l > 50) r.Fail("'smoother_frames' must be within 0..50");
+    m.smoother_frames = static_cast<int>(l);
+  }
   const Reader s = r.Sub("summary");
   m.summary.corpus_name = s.Str("corpus_name");
   m.summary.corpus_hash = s.Str("corpus_hash");

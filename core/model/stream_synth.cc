@@ -8,9 +8,9 @@
 namespace speechmesh {
 
 void StreamOptions::Validate() const {
-  if (smoother_frames < 0 || smoother_frames > 50) {
+  if (smoother_frames < -1 || smoother_frames > 50) {
     throw Error("stream option smoother_frames = " + std::to_string(smoother_frames) +
-                ": must be within 0..50");
+                ": must be within 0..50 (-1: the model's)");
   }
   if (!std::isfinite(max_label_wait_ms) || max_label_wait_ms > 60000.0) {
     throw Error("stream option max_label_wait_ms = " + std::to_string(max_label_wait_ms) +
@@ -37,7 +37,8 @@ FrameSynthesizer::FrameSynthesizer(const FaceModel& model, const PhonemeInventor
       uses_labels_(model.needs_labels()),
       bilabial_(options.post && model.needs_labels()),
       dim_(model.pca.dim()),
-      half_(options.post ? options.smoother_frames : 0),
+      half_(options.post ? (options.smoother_frames >= 0 ? options.smoother_frames : model.smoother_frames)
+                         : 0),
       close_ctx_(bilabial_ ? 1 : 0),
       raw_frames_(2 * static_cast<std::int64_t>(half_) + 4),
       base_frames_(5),
@@ -140,7 +141,8 @@ Micros FrameSynthesizer::lookahead_us() const { return StreamLookahead(*model_, 
 Micros StreamLookahead(const FaceModel& model, const StreamOptions& options) {
   const Lookahead la = FeatureLookahead(model.features);
   const bool labels = model.needs_labels();
-  const int post_frames = options.post ? options.smoother_frames + (labels ? 1 : 0) : 0;
+  const int half = options.smoother_frames >= 0 ? options.smoother_frames : model.smoother_frames;
+  const int post_frames = options.post ? half + (labels ? 1 : 0) : 0;
   return std::max(la.audio_us, labels ? la.labels_us : 0) +
          post_frames * MillisToMicros(model.features.mfcc.hop_ms);
 }

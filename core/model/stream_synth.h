@@ -27,8 +27,8 @@
 namespace speechmesh {
 
 struct StreamOptions {
-  bool post = true;                                      // FIR low-pass and bilabial constraint
-  int smoother_frames = SynthOptions{}.smoother_frames;  // L, the FIR's half-length (0..50)
+  bool post = true;          // FIR low-pass and bilabial constraint
+  int smoother_frames = -1;  // L, the FIR's half-length (0..50); -1: the model's (FaceModel::smoother_frames)
   double max_label_wait_ms = 200;  // media time the audio may run ahead of the labels; < 0: wait forever
   std::size_t label_capacity = 1024;
   std::size_t mfcc_retain_frames = 512;
@@ -75,6 +75,7 @@ class FrameSynthesizer {
   Micros lookahead_us() const;
   Micros audio_lookahead_us() const;
   const StreamOptions& options() const { return options_; }
+  int smoother_frames() const { return half_; }  // the L in use
   bool uses_labels() const { return uses_labels_; }
 
  private:

@@ -23,6 +23,7 @@ struct EvalCliOptions {
   std::vector<std::string> setups = EvalOptions{}.setups;
   std::vector<double> jitter = {0.0, 20.0, 40.0};
   std::vector<double> future = {160.0};
+  std::vector<double> latency;
   std::uint64_t seed = 1;
 };
 
@@ -34,6 +35,7 @@ void RunEval(const EvalCliOptions& c) {
   o.setups = c.setups;
   o.jitter_ms = c.jitter;
   o.future_ms = c.future;
+  o.latency_ms = c.latency;
   o.seed = c.seed;
   o.train.forest.n_trees = c.trees;
   std::error_code ec;
@@ -129,6 +131,9 @@ Runner AddEvalCommand(CLI::App& app) {
   cmd->add_option("--label-jitter-ms", o->jitter, "Sigma of the test labels' boundary noise, ms")
       ->delimiter(',')
       ->capture_default_str();
+  cmd->add_option("--latency-ms", o->latency,
+                  "Latency budgets (train --latency) to train and test at, ms, e.g. 240,120,60")
+      ->delimiter(',');
   cmd->add_option("--future-ms", o->future, "Future extent of the context window (and S), ms")
       ->delimiter(',')
       ->capture_default_str();

@@ -40,6 +40,7 @@ struct TrainCliOptions {
   double max_features = 1.0 / 3.0;
   std::uint64_t seed = 1;
   std::vector<std::string> exclude, settings;
+  std::string latency;
 };
 
 void RunTrain(const TrainCliOptions& c) {
@@ -47,6 +48,8 @@ void RunTrain(const TrainCliOptions& c) {
   if (!c.config.empty()) {
     ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.features);
   }
+  // The budget sets the context's and the SPV's future extents and L; --set keys still override.
+  if (!c.latency.empty()) ApplyLatencyBudget(LatencyBudgetMs(c.latency), &o);
   for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.features);
   o.features.set = ParseFeatureSet(c.features);
   o.regressor = c.regressor;
@@ -63,15 +66,16 @@ void RunTrain(const TrainCliOptions& c) {
   SaveModel(c.out, m);
   std::printf(
       "train: wrote %s: %s model on '%s', %d sentences, %d frames x %d features -> %d parameters; training "
-      "MSE %.4g; %.1f s\n",
+      "MSE %.4g; live latency %lld ms; %.1f s\n",
       c.out.c_str(), c.features.c_str(), corpus.manifest().name.c_str(), m.summary.sentences,
-      m.summary.frames, m.summary.features, m.pca.dim(), m.summary.train_mse, m.summary.seconds);
+      m.summary.frames, m.summary.features, m.pca.dim(), m.summary.train_mse,
+      static_cast<long long>(StreamLookahead(m, {}) / 1000), m.summary.seconds);
 }
 
 struct SynthCliOptions {
   std::string model, audio, labels, out;
   bool no_post = false, causal = false;
-  int smoother_frames = SynthOptions{}.smoother_frames;
+  int smoother_frames = -1;
   std::string smoother = "fir", closure = "hold";
 };
 
@@ -98,9 +102,9 @@ void RunSynth(const SynthCliOptions& c) {
   }
   std::string post = "no post-processing";
   if (so.post) {
-    post = so.smoother == "fir"
-               ? "linear-phase low-pass of " + std::to_string(2 * so.smoother_frames + 1) + " taps"
-               : std::string("zero-phase Butterworth low-pass");
+    const int half = so.smoother_frames >= 0 ? so.smoother_frames : m.smoother_frames;
+    post = so.smoother == "fir" ? "linear-phase low-pass of " + std::to_string(2 * half + 1) + " taps"
+                                : std::string("zero-phase Butterworth low-pass");
     if (so.causal) post += ", streaming path";
     if (!c.labels.empty() && m.needs_labels())
       post += std::string(", bilabial constraint (") + ClosureRuleName(so.closure) + ")";
@@ -120,12 +124,12 @@ void RunInfo(const std::string& path) {
   const Lookahead la = FeatureLookahead(m.features);
   {
     const StreamOptions live;
-    const int post_frames = live.smoother_frames + (m.needs_labels() ? 1 : 0);
+    const int post_frames = m.smoother_frames + (m.needs_labels() ? 1 : 0);
     std::printf(
         "  look-ahead: audio %lld ms, labels %lld ms; post-processing %d frames (low-pass L = %d%s); total "
         "%lld ms\n",
         static_cast<long long>(la.audio_us / 1000), static_cast<long long>(la.labels_us / 1000), post_frames,
-        live.smoother_frames, m.needs_labels() ? ", closure 1" : "",
+        m.smoother_frames, m.needs_labels() ? ", closure 1" : "",
         static_cast<long long>(StreamLookahead(m, live) / 1000));
   }
   std::printf("  inventory: %s (%zu phonemes)\n", m.inventory_name.c_str(), m.inventory.size());
@@ -176,6 +180,9 @@ Runner AddModelCommands(CLI::App& app) {
   train->add_option("--seed", t->seed, "Seed of the forest")->capture_default_str();
   train->add_option("--threads", t->threads, "Training threads (0: all cores)")->capture_default_str();
   train->add_option("--exclude", t->exclude, "Sentences to leave out (held-out tests)")->delimiter(',');
+  train->add_option("--latency", t->latency,
+                    "Live latency budget: paper (240 ms), medium (120), low (60) or milliseconds; sets the "
+                    "context's and the labels' look-ahead and the low-pass's L (default: the paper's)");
   train->add_option("--config", t->config, "TOML feature configuration");
   train->add_option("--set", t->settings, "Override one feature configuration key");
 
@@ -187,7 +194,9 @@ Runner AddModelCommands(CLI::App& app) {
   synth->add_flag("--no-post", s->no_post, "Skip the low-pass and the bilabial constraint");
   synth->add_flag("--causal", s->causal,
                   "Run the streaming path (what speechmeshd publishes); gives the same frames as without");
-  synth->add_option("--smoother-frames", s->smoother_frames, "Half-length L of the linear-phase low-pass")
+  synth
+      ->add_option("--smoother-frames", s->smoother_frames,
+                   "Half-length L of the linear-phase low-pass (-1: the model's, set by train --latency)")
       ->capture_default_str();
   synth
       ->add_option(
