@@ -238,6 +238,7 @@ ReplayResult Replay(const ReplayOptions& o) {
   };
   ReplayResult r;
   const auto t0 = std::chrono::steady_clock::now();
+  r.start_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(t0.time_since_epoch()).count();
   std::size_t next_label = 0;
   const std::size_t n_labels = labels ? labels->labels.size() : 0;
   const auto lead = MillisToMicros(o.label_lead_ms);

@@ -64,6 +64,9 @@ struct ReplayOptions {
   int send_timeout_ms = 30000;  // a send that cannot go out for this long is an error (no daemon there)
 };
 struct ReplayResult {
+  // CLOCK_MONOTONIC (steady_clock) ns when the first chunk went out: at speed s, chunk i (media
+  // [i, i + 1) x chunk) goes out no earlier than start_ns + i x chunk / s.
+  std::int64_t start_ns = 0;
   std::int64_t chunks = 0;
   std::int64_t samples = 0;
   std::int64_t events = 0;

@@ -2,11 +2,14 @@
 // what a subscriber receives checked against the offline path (`synth --causal`, the same core code).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <zmq.hpp>
 
+#include "core/eval/evaluation.h"
+#include "core/face/corpus.h"
 #include "core/face/mesh.h"
 #include "core/model/model_io.h"
 #include "core/model/stream_synth.h"
@@ -106,6 +109,102 @@ TEST(Daemon, ReplayedSpeechEqualsSynthCausalAndTheMouthFollowsTheAudio) {
   const auto [code, seconds] = d.Stop();
   EXPECT_EQ(code, 0);
   EXPECT_LT(seconds, 1.0 * test::TimeScale());  // 1 s; more under a sanitizer
+}
+
+// A recording with known events: 600 ms of silence, a 200 ms tone burst, 400 ms of silence, then the
+// held-out sentence, replayed at real-time pace into a daemon serving the default model (240 ms) and one
+// trained for the low-latency budget (60 ms). From each frame's publication time and the replay's
+// schedule: the audio that had been sent when frame k went out reaches at most D_k past t_k; D_k is never
+// below the model's reported total (no frame before its look-ahead is in) and its median is within one
+// frame of it. The burst moves the face, and the content does not lag the offline synthesis.
+TEST(Daemon, RecordedStreamLatencyIsTheReportedTotalForEachProfile) {
+  const auto& t = test::SharedTrainedModel();
+  test::TempDir dir;
+  const Input& sentence = HeldOutSentence();
+  std::vector<float> audio(9600, 0.0f);
+  for (int i = 0; i < 3200; ++i)
+    audio.push_back(0.3f * static_cast<float>(std::sin(2.0 * 3.14159265 * 220.0 * i / 16000.0)));
+  audio.insert(audio.end(), 6400, 0.0f);
+  audio.insert(audio.end(), sentence.samples.begin(), sentence.samples.end());
+  const std::string wav = dir / "events.wav", lab = dir / "events.lab";
+  WriteWavFile(wav, audio, 16000);
+  audio = ReadAudioFile(wav).samples;  // as 16-bit PCM, what the replay sends
+  {
+    // HTK labels (100 ns units): silence, "aa" over the burst, silence, then the sentence's shifted by 1.2 s.
+    const LabelSequence l = ReadLabelFile(sentence.labels, test::DefaultInventory());
+    std::string text = "0 6000000 sil\n6000000 8000000 aa\n8000000 12000000 sil\n";
+    for (const auto& p : l.labels) {
+      text += std::to_string((p.start + 1200000) * 10) + " " + std::to_string((p.end + 1200000) * 10) + " " +
+              test::DefaultInventory().Name(p.phone) + "\n";
+    }
+    test::WriteText(lab, text);
+  }
+  const std::string low_path = dir / "low.smm";
+  {
+    TrainOptions o;
+    o.forest.n_trees = 20;
+    o.exclude = {"s008"};
+    ApplyLatencyBudget(60.0, &o);
+    SaveModel(low_path,
+              TrainFaceModel(Corpus::Open(t.corpus), test::DefaultInventory(), o, {}, ThreadPoolFor(2)));
+  }
+  const LabelSequence labels = ReadLabelFile(lab, test::DefaultInventory());
+  for (const auto& [path, expected_ms] :
+       {std::pair<std::string, double>{t.model_path, 240.0}, {low_path, 60.0}}) {
+    const FaceModel m = LoadModel(path);
+    const Tracks offline = Synthesize(m, audio, &labels, test::DefaultInventory(), {});
+    PrivateDaemon d(path);
+    const protocol::ModelInfo info = protocol::DecodeModelReply(
+        protocol::Bytes(clients::Request(d.control, protocol::EncodeModelRequest())));
+    EXPECT_DOUBLE_EQ(info.lookahead_ms, expected_ms) << path;
+    clients::ReplayOptions ro;
+    ro.audio = wav;
+    ro.labels = lab;
+    ro.to = d.ingest;
+    ro.stream = "events";
+    ro.speed = 1.0;
+    clients::ReplayResult replay;
+    const std::int64_t frames = 1 + static_cast<std::int64_t>(audio.size()) / 320;
+    const auto r = Record(d, "events", frames, [&] { replay = clients::Replay(ro); });
+    ASSERT_EQ(static_cast<std::int64_t>(r.frames.size()), frames) << path;
+    std::vector<double> delays_ms;
+    double worst = 0.0;
+    for (std::size_t i = 0; i < r.frames.size(); ++i) {
+      const auto& f = r.frames[i];
+      // Chunks out by t_publish: those whose send time start + j x 20 ms had come.
+      const std::int64_t sent = (f.t_publish_ns - replay.start_ns) / 20000000 + 1;
+      const double sent_until_ms = std::min<double>(static_cast<double>(sent) * 20.0, audio.size() / 16.0);
+      if (sent_until_ms >= audio.size() / 16.0) break;  // the end: frames follow the last chunk at once
+      delays_ms.push_back(sent_until_ms - f.t_media * 1000.0);
+      for (int k = 0; k < offline.cols(); ++k) {
+        worst = std::max(worst, std::abs(static_cast<double>(f.coeffs[static_cast<std::size_t>(k)]) -
+                                         offline(static_cast<Eigen::Index>(i), k)));
+      }
+    }
+    ASSERT_GT(delays_ms.size(), 100u);
+    std::vector<double> sorted = delays_ms;
+    std::sort(sorted.begin(), sorted.end());
+    const double median = sorted[sorted.size() / 2];
+    std::printf("%s: reported %.0f ms; measured delay min %.0f, median %.0f, max %.0f ms over %zu frames\n",
+                path.c_str(), info.lookahead_ms, sorted.front(), median, sorted.back(), sorted.size());
+    EXPECT_GE(sorted.front(), expected_ms) << path;
+    EXPECT_LE(median, expected_ms + 20.0 + 5.0 * test::TimeScale()) << path;
+    // The live face is the offline face: equal, so no lag either.
+    EXPECT_LE(worst, 1e-4) << path;
+    std::vector<double> live_open, offline_open;
+    for (std::size_t i = 0; i < r.frames.size(); ++i) {
+      live_open.push_back(LipDistance(m.pca, r.frames[i].coeffs, m.lips()));
+      const Eigen::VectorXf row = offline.row(static_cast<Eigen::Index>(i)).transpose();
+      offline_open.push_back(
+          LipDistance(m.pca, {row.data(), static_cast<std::size_t>(row.size())}, m.lips()));
+    }
+    EXPECT_EQ(CrossCorrelationLagMs(offline_open, live_open, 50.0), 0.0) << path;
+    // The burst (600-800 ms) opens the mouth beyond what the silence before it shows.
+    double before = 0.0, during = 0.0;
+    for (int k = 5; k < 25; ++k) before = std::max(before, live_open[static_cast<std::size_t>(k)]);
+    for (int k = 30; k < 40; ++k) during = std::max(during, live_open[static_cast<std::size_t>(k)]);
+    EXPECT_GT(during, before) << path;
+  }
 }
 
 TEST(Daemon, ARealRecordingFromSharedData) {

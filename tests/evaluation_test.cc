@@ -123,6 +123,19 @@ TEST(Metrics, ClosureHeldAndLateCountedByHand) {
   EXPECT_NEAR(m.closure_hold_pct, 100.0 * (5.0 / 7.0 + 2.0 / 4.0) / 2.0, 1e-9);
   // First closed frames: 12 (240 ms, 40 ms after the m's start) and 26 (520 ms, 20 ms after the p's).
   EXPECT_NEAR(m.closure_lag_ms, 30.0, 1e-9);
+  // "m-a-m": the second m's closure is found after the first m ended, not in the first m's closure.
+  std::vector<double> mam(40, 1.0);
+  for (int k = 10; k <= 14; ++k) mam[static_cast<std::size_t>(k)] = 0.0;
+  for (int k = 17; k <= 21; ++k) mam[static_cast<std::size_t>(k)] = 0.0;
+  LabelSequence mam_labels;
+  mam_labels.labels = {{0, 200000, Ph("aa"), "", 0},
+                       {200000, 300000, Ph("m"), "", 0},
+                       {300000, 340000, Ph("aa"), "", 0},
+                       {340000, 440000, Ph("m"), "", 0},
+                       {440000, 800000, Ph("aa"), "", 0}};
+  const ClosureMetrics two = MeasureClosure(mam, mam_labels, DefaultInventory(), 0.1, 50.0);
+  EXPECT_NEAR(two.closure_lag_ms, 0.0, 1e-9);  // both close at their first frame: 200 and 340 ms
+  EXPECT_NEAR(two.closure_hold_pct, 100.0, 1e-9);
   // No bilabial: everything NaN.
   LabelSequence none;
   none.labels = {{0, 800000, Ph("aa"), "", 0}};

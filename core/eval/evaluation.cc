@@ -86,6 +86,7 @@ ClosureMetrics MeasureClosure(std::span<const double> opening, const LabelSequen
   const auto n = static_cast<std::int64_t>(opening.size());
   const Micros hop = static_cast<Micros>(std::llround(1e6 / fps));
   int centred = 0, lagged = 0;
+  Micros previous_end = std::numeric_limits<Micros>::min() / 2;
   double hold = 0.0, lag = 0.0;
   auto closed = [&](std::int64_t k) { return opening[static_cast<std::size_t>(k)] <= threshold; };
   for (const auto& l : labels.labels) {
@@ -101,9 +102,12 @@ ClosureMetrics MeasureClosure(std::span<const double> opening, const LabelSequen
       shut += closed(k);
     }
     hold += in > 0 ? static_cast<double>(shut) / in : 0.0;
-    // The first closed frame near the label.
+    // The first closed frame near the label: from 100 ms before it, but not before the previous p/b/m
+    // ended (whose closure is not this one's).
+    const Micros from = std::max(l.start - MillisToMicros(100.0), previous_end);
     const Micros window = MillisToMicros(100.0);
-    for (std::int64_t k = std::max<std::int64_t>(0, (l.start - window + hop - 1) / hop);
+    previous_end = l.end;
+    for (std::int64_t k = std::max<std::int64_t>(0, (from + hop - 1) / hop);
          k < n && k * hop <= l.end + window; ++k) {
       if (closed(k)) {
         lag += MicrosToSeconds(k * hop - l.start) * 1000.0;

@@ -41,8 +41,8 @@ struct ClosureMetrics {
   // Per label, the % of its occlusion's frames (HoldSpan: a nasal's whole label, a stop's without its
   // release) that are closed, averaged over the labels.
   double closure_hold_pct = std::numeric_limits<double>::quiet_NaN();
-  // Signed time from a label's start to its first closed frame within the label +- 100 ms, averaged over
-  // the labels that close there (NaN when none does).
+  // Signed time from a label's start to its first closed frame within the label +- 100 ms (but not before
+  // the previous p/b/m's end), averaged over the labels that close there (NaN when none does).
   double closure_lag_ms = std::numeric_limits<double>::quiet_NaN();
 };
 ClosureMetrics MeasureClosure(std::span<const double> opening, const LabelSequence& labels,
