@@ -9,7 +9,7 @@ add_library(speechmesh_cli STATIC
 )
 target_include_directories(speechmesh_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(speechmesh_cli
-  PUBLIC CLI11::CLI11
+  PUBLIC CLI11::CLI11 speechmesh_speech
   PRIVATE nlohmann_json::nlohmann_json
   PRIVATE speechmesh_eval speechmesh_demo speechmesh_exporters speechmesh_importers speechmesh_platform
           speechmesh_clients)

@@ -63,10 +63,7 @@ struct CheckSyncOptions {
 void RunCheckSync(const CheckSyncOptions& c) {
   const FaceModel m = LoadModel(c.model);
   const PhonemeInventory inv = LoadInventory();
-  AudioReadOptions ao;
-  ao.target_rate = m.features.mfcc.sample_rate;
-  ao.min_samples = static_cast<std::size_t>(m.features.mfcc.window_samples());
-  const Audio audio = ReadAudioFile(c.audio, ao);
+  const Audio audio = ReadAudioFile(c.audio, AudioOptionsFor(m.features.mfcc));
   const LabelSequence labels = ReadLabelFile(c.labels, inv);
   SynthOptions so;
   so.smoother = c.smoother;

@@ -48,10 +48,8 @@ void RunFeatures(const FeaturesOptions& o) {
     throw Error("features: --what " + o.what + " needs phoneme labels (--labels FILE)");
   }
 
-  AudioReadOptions ao;
-  ao.target_rate = config.mfcc.sample_rate;
+  AudioReadOptions ao = AudioOptionsFor(config.mfcc);
   ao.raw_rate = o.raw_rate;
-  ao.min_samples = static_cast<std::size_t>(config.mfcc.window_samples());
   const Audio audio = ReadAudioFile(o.audio, ao);
 
   if (o.what == "mfcc") {

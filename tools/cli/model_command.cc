@@ -82,10 +82,7 @@ struct SynthCliOptions {
 void RunSynth(const SynthCliOptions& c) {
   const FaceModel m = LoadModel(c.model);
   const PhonemeInventory inv = LoadInventory();
-  AudioReadOptions ao;
-  ao.target_rate = m.features.mfcc.sample_rate;
-  ao.min_samples = static_cast<std::size_t>(m.features.mfcc.window_samples());
-  const Audio audio = ReadAudioFile(c.audio, ao);
+  const Audio audio = ReadAudioFile(c.audio, AudioOptionsFor(m.features.mfcc));
   LabelSequence labels;
   if (!c.labels.empty()) labels = ReadLabelFile(c.labels, inv);
   SynthOptions so;
