@@ -195,17 +195,18 @@ void FrameSynthesizer::FilterNext() {
 
 float FrameSynthesizer::ClosureWeight(std::int64_t k) {
   const int ramp = model_->bilabial.spread_frames;
+  // Drop the labels this and every later frame are past.
+  while (pending_count_ > 0) {
+    const PendingBilabial& p = pending_[pending_head_];
+    if (p.end == kUnknownEnd || HoldSpan(p.start, p.end, p.stop, hop_us_, model_->bilabial).last + ramp >= k)
+      break;
+    pending_head_ = (pending_head_ + 1) % pending_.size();
+    --pending_count_;
+  }
   float w = 0.0f;
   for (std::size_t i = 0; i < pending_count_; ++i) {
     const PendingBilabial& p = pending_[(pending_head_ + i) % pending_.size()];
     const ClosureSpan span = HoldSpan(p.start, p.end, p.stop, hop_us_, model_->bilabial);
-    if (i == 0 && p.end != kUnknownEnd && span.last + ramp < k) {
-      // Passed: no later frame falls under it.
-      pending_head_ = (pending_head_ + 1) % pending_.size();
-      --pending_count_;
-      --i;
-      continue;
-    }
     if (span.first - ramp > k) break;  // labels come in time order: the rest start later still
     w = std::max(w, HoldWeight(k, span, ramp));
   }
