@@ -413,12 +413,15 @@ TEST(AudioDevice, VoiceOutputAbsentHangingCrashingReportedTheFaceGoesOnAndTheVoi
   EXPECT_NEAR(voice_s, static_cast<double>(moving) * 0.02, 0.1) << "voice and animated frames";
   // In sync: the device starts playing the utterance's first sample when the utterance's first frame
   // is published (both the look-ahead after its audio went in), within a block or two.
+  // The device plays 20 ms blocks; the utterance's first sample plays inside the block that holds it, at
+  // the block's start plus its offset in the block (16 samples per ms).
   std::int64_t first_sample_ns = 0;
   {
     std::istringstream in(test::ReadText(played + ".times"));
     long long ns = 0, at = 0;
+    const auto target = static_cast<long long>(before + delay);
     while (first_sample_ns == 0 && in >> ns >> at)
-      if (static_cast<std::size_t>(at) >= before + delay) first_sample_ns = ns;
+      if (at + 320 > target) first_sample_ns = ns + std::max(0LL, target - at) * 1000000 / 16;
   }
   std::int64_t first_frame_ns = 0;
   for (const auto& f : second.frames)
