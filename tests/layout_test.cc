@@ -7,7 +7,6 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
-#include <regex>
 #include <set>
 #include <string>
 #include <vector>
@@ -93,16 +92,28 @@ std::vector<std::string> SourceFiles() {
   return out;
 }
 
+// The target of an #include line ("..." or <...>, by `open`), or "" when the line is no such include.
+// (Parsed by hand: GCC 12 warns falsely inside std::regex under the sanitizers.)
+std::string IncludeTarget(const std::string& line, char open) {
+  std::size_t i = line.find_first_not_of(" \t");
+  if (i == std::string::npos || line[i] != '#') return "";
+  i = line.find_first_not_of(" \t", i + 1);
+  if (i == std::string::npos || line.compare(i, 7, "include") != 0) return "";
+  i = line.find_first_not_of(" \t", i + 7);
+  if (i == std::string::npos || line[i] != open) return "";
+  const std::size_t end = line.find(open == '"' ? '"' : '>', i + 1);
+  return end == std::string::npos ? "" : line.substr(i + 1, end - i - 1);
+}
+
 std::vector<Include> ProjectIncludes(const std::string& file) {
   std::ifstream in(fs::path(SPEECHMESH_SOURCE_DIR) / file);
-  static const std::regex include_re(R"re(^\s*#\s*include\s*"([^"]+)")re");
   std::vector<Include> out;
   std::string line;
   int n = 0;
   while (std::getline(in, line)) {
     ++n;
-    std::smatch m;
-    if (std::regex_search(line, m, include_re)) out.push_back({file, n, m[1].str()});
+    const std::string target = IncludeTarget(line, '"');
+    if (!target.empty()) out.push_back({file, n, target});
   }
   return out;
 }
@@ -120,6 +131,10 @@ TEST(Layout, TheRuleTableSaysWhatMayIncludeWhat) {
   EXPECT_FALSE(MayInclude("clients", "tools"));
   EXPECT_FALSE(MayInclude("protocol", "core/speech"));
   EXPECT_TRUE(MayInclude("tools", "clients"));
+  EXPECT_EQ(IncludeTarget("#include \"core/base/error.h\"", '"'), "core/base/error.h");
+  EXPECT_EQ(IncludeTarget("  #  include <thread>  // pool", '<'), "thread");
+  EXPECT_EQ(IncludeTarget("// #include \"tools/x.h\"", '"'), "");
+  EXPECT_EQ(IncludeTarget("#include <thread>", '"'), "");
 }
 
 TEST(Layout, EveryIncludeRunsDownwardsAndNamesAFileThatExists) {
@@ -148,8 +163,9 @@ TEST(Layout, EveryIncludeRunsDownwardsAndNamesAFileThatExists) {
 }
 
 TEST(Layout, CoreStartsNoThreadsAndOpensNoSockets) {
-  static const std::regex forbidden(
-      R"re(^\s*#\s*include\s*<(thread|mutex|shared_mutex|condition_variable|future|zmq\.h|zmq\.hpp|sys/socket\.h|portaudio\.h|spdlog/.*)>)re");
+  static const std::set<std::string> forbidden = {"thread",     "mutex", "shared_mutex", "condition_variable",
+                                                  "future",     "zmq.h", "zmq.hpp",      "sys/socket.h",
+                                                  "portaudio.h"};
   int files = 0;
   for (const std::string& file : SourceFiles()) {
     if (file.rfind("core/", 0) != 0) continue;
@@ -157,7 +173,9 @@ TEST(Layout, CoreStartsNoThreadsAndOpensNoSockets) {
     std::ifstream in(fs::path(SPEECHMESH_SOURCE_DIR) / file);
     std::string line;
     for (int n = 1; std::getline(in, line); ++n) {
-      EXPECT_FALSE(std::regex_search(line, forbidden)) << file << ":" << n << ": " << line;
+      const std::string target = IncludeTarget(line, '<');
+      EXPECT_FALSE(forbidden.count(target) > 0 || target.rfind("spdlog/", 0) == 0)
+          << file << ":" << n << ": " << line;
     }
   }
   EXPECT_GT(files, 40);
