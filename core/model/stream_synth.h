@@ -75,7 +75,6 @@ class FrameSynthesizer {
   Micros lookahead_us() const;
   Micros audio_lookahead_us() const;
   const StreamOptions& options() const { return options_; }
-  int smoother_frames() const { return half_; }  // the L in use
   bool uses_labels() const { return uses_labels_; }
 
  private:
