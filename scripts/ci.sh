@@ -3,12 +3,14 @@
 #   1. the test suite on the Release build (NDEBUG, -Werror): scripts/test.sh
 #   2. the test suite under AddressSanitizer + UndefinedBehaviorSanitizer: scripts/sanitize.sh asan
 #   3. the threaded tests under ThreadSanitizer (the daemon, faults, soak, streaming, the forest's pool,
-#      the audio devices and the playback queue):
-#      scripts/sanitize.sh tsan -R '...'
+#      the playback queue): scripts/sanitize.sh tsan -R '...'
 #   4. every fuzz target for FUZZ_SECONDS (default 30) under libFuzzer: scripts/fuzz.sh
+# The audio-device tests (JACK, the fake capture helper) and the end-to-end latency test run once, in the
+# release step: they measure devices and wall-clock timing, which a sanitizer's slowdown only blurs.
 # Each step prints its time; the script stops at the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+release_only="AudioDevice|RecordedStreamLatency"
 step() {
   local name=$1
   shift
@@ -18,12 +20,12 @@ step() {
   echo "=== ci: $name passed in $((SECONDS - t0)) s"
 }
 step "release build and tests" bash scripts/test.sh
-step "asan + ubsan" bash scripts/sanitize.sh asan
+step "asan + ubsan" bash scripts/sanitize.sh asan -E "$release_only"
 # The soak runs a minute of media per stream under TSan (5 in the release run).
 export SPEECHMESH_SOAK_MINUTES=1
 # Only the programs those tests need are built.
 export SANITIZE_TARGETS="daemon_test daemon_config_test fault_test soak_test stream_synth_test forest_test
-  realtime_alloc_test audio_device_test capture_test speechmeshd speechmesh fake_capture"
-step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|AudioDevice|VoiceQueue'
+  realtime_alloc_test capture_test speechmeshd speechmesh"
+step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|VoiceQueue' -E "$release_only"
 step "fuzz ${FUZZ_SECONDS:-30} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-30}"
 echo "=== ci: all passed in $SECONDS s"
