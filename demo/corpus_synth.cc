@@ -11,7 +11,7 @@
 #include "demo/articulation.h"
 #include "demo/face_rig.h"
 #include "platform/config_paths.h"
-#include "voices/espeak_tts.h"
+#include "voices/tts.h"
 
 namespace speechmesh {
 namespace {
@@ -79,34 +79,44 @@ DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& o,
   m.landmarks = landmarks;
   m.info["generator"] = "speechmesh corpus synth";
   m.info["seed"] = std::to_string(o.seed);
-  m.info["voice"] = o.voice;
+  const std::vector<VoiceSpec> voices =
+      o.voices.empty() ? std::vector<VoiceSpec>{VoiceSpec::Parse(o.voice)} : ParseVoiceList(o.voices);
+  std::string voice_list;
+  for (const auto& v : voices) voice_list += (voice_list.empty() ? "" : ",") + v.ToString();
+  m.info["voice"] = voice_list;
   m.info["face"] = o.mesh.empty() ? "procedural" : o.mesh;
   CorpusWriter writer(o.out, m, face);
   writer.SetMouthRegion(rig.MouthRegion());
 
-  EspeakTts tts(o.voice);
+  std::vector<TtsVoiceEngine> engines;
+  for (const auto& v : voices) engines.emplace_back(v);
   DemoCorpusSummary sum;
   sum.vertices = face.num_vertices();
+  sum.voices = static_cast<int>(voices.size());
   const double track_fps = 200.0;  // the "true" motion, finer than any capture
-  for (int i = 0; i < o.sentences; ++i) {
-    Rng rng(o.seed * 1000003ULL + static_cast<std::uint64_t>(i));
+  const int total = o.sentences * static_cast<int>(voices.size());
+  for (int item = 0; item < total; ++item) {
+    const int i = item / static_cast<int>(voices.size());
+    const std::size_t vi = static_cast<std::size_t>(item) % voices.size();
+    // The first voice draws what a one-voice corpus draws; the others their own.
+    Rng rng(o.seed * 1000003ULL + static_cast<std::uint64_t>(i) + 100000ULL * vi);
     const std::string& text = texts[static_cast<std::size_t>(i) % texts.size()];
     TtsVoice voice;
-    voice.name = o.voice;
     voice.rate_wpm = static_cast<int>(rng.Uniform(140.0, 205.0));
     voice.pitch = static_cast<int>(rng.Uniform(30.0, 70.0));
     voice.range = static_cast<int>(rng.Uniform(35.0, 75.0));
     voice.volume = static_cast<int>(rng.Uniform(60.0, 140.0));
-    TtsResult r = tts.Synthesize(text, voice);
+    TtsResult r = engines[vi].Synthesize(text, voice);
     // Pad with silence: espeak-ng's audio starts and ends with the speech.
     const long lead = std::lround(o.lead_silence_s * r.sample_rate);
     const long trail = std::lround(o.trail_silence_s * r.sample_rate);
     r.samples.insert(r.samples.begin(), static_cast<std::size_t>(lead), 0.0f);
     r.samples.insert(r.samples.end(), static_cast<std::size_t>(trail), 0.0f);
     for (auto& e : r.phonemes) e.sample += lead;
-    char name[32];
-    std::snprintf(name, sizeof(name), "s%03d", i + 1);
-    const LabelSequence labels = LabelsFromTts(r, inventory, {}, std::string(name));
+    char number[16];
+    std::snprintf(number, sizeof(number), "s%03d", i + 1);
+    const std::string name = o.voices.empty() ? std::string(number) : number + ("-" + voices[vi].Tag());
+    const LabelSequence labels = LabelsFromTts(r, inventory, {}, name);
 
     const double duration = static_cast<double>(r.samples.size()) / r.sample_rate;
     MotionConfig mc;
@@ -142,14 +152,14 @@ DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& o,
       std::memcpy(seq.frames.row(f).data(), v.data(), sizeof(float) * static_cast<std::size_t>(v.size()));
     }
     writer.AddSentence(name, r.samples, r.sample_rate, labels, inventory, seq,
-                       TracksCsv(truth50, lip50, 50.0), text);
+                       TracksCsv(truth50, lip50, 50.0), text, voices[vi].ToString());
     ++sum.sentences;
     sum.frames += frames;
     sum.seconds += duration;
     char line[256];
     std::snprintf(line, sizeof(line),
-                  "corpus synth: sentence %d/%d %s: %.2f s, %zu labels, %d frames: \"%s\"", i + 1,
-                  o.sentences, name, duration, labels.labels.size(), frames, text.c_str());
+                  "corpus synth: sentence %d/%d %s: %.2f s, %zu labels, %d frames: \"%s\"", item + 1, total,
+                  name.c_str(), duration, labels.labels.size(), frames, text.c_str());
     if (progress) progress(line);
   }
   return sum;

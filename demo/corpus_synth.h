@@ -1,6 +1,6 @@
 // The demo corpus: a synthetic performance capture built to behave like the paper's data (speech from
-// espeak-ng, a face, an articulatory rig driven by coarticulated phoneme targets and loudness, captured at
-// 25 fps with noise, temporal smoothing and jitter), deterministic for a seed.
+// espeak-ng or flite, a face, an articulatory rig driven by coarticulated phoneme targets and loudness,
+// captured at 25 fps with noise, temporal smoothing and jitter), deterministic for a seed.
 #pragma once
 
 #include <cstdint>
@@ -13,7 +13,10 @@ struct DemoCorpusOptions {
   std::string out;
   int sentences = 40;
   std::uint64_t seed = 1;
-  std::string voice = "en-us";
+  std::string voice = "en-us";  // the one voice when `voices` is empty (voices/tts.h names; bare = espeak-ng)
+  // Speak every sentence with each of these voices ("espeak:en-us,flite:slt"): sentence names then carry
+  // the voice (s001-flite-slt), each utterance with its own timing, prosody and so face motion.
+  std::string voices;
   std::string mesh;       // an OBJ face; empty builds the procedural head
   std::string landmarks;  // TOML landmarks of `mesh`
   std::string text_file;  // one sentence per line; empty: config/harvard-sentences.txt
@@ -31,6 +34,7 @@ struct DemoCorpusSummary {
   int frames = 0;
   double seconds = 0.0;
   int vertices = 0;
+  int voices = 0;
 };
 
 // Builds the corpus in options.out (which must not hold one). `progress` gets one line per sentence.

@@ -217,7 +217,7 @@ BiwiImportResult ImportBiwi(const BiwiImportOptions& o,
       const Audio audio = ReadAudioFile(audio_path, ao);
       const LabelSequence labels = ReadLabelFile(labels_path, inventory);
       for (const auto& w : labels.warnings) res.warnings.push_back(w);
-      writer.AddSentence(name, audio.samples, audio.sample_rate, labels, inventory, mesh);
+      writer.AddSentence(name, audio.samples, audio.sample_rate, labels, inventory, mesh, "", "", o.subject);
       ++res.imported;
       if (progress) {
         progress("corpus import-biwi: " + name + ": " + std::to_string(mesh.num_frames()) + " frames, " +

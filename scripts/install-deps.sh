@@ -10,7 +10,7 @@ packages=(
   libcli11-dev libtomlplusplus-dev nlohmann-json3-dev
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libespeak-ng-dev espeak-ng-data libarchive-dev
+  libespeak-ng-dev espeak-ng-data flite1-dev libarchive-dev
   libmsgpack-cxx-dev libtinygltf-dev libssl-dev
   portaudio19-dev libzmq3-dev cppzmq-dev jackd2 jack-tools
   python3 python3-zmq python3-msgpack python3-numpy

@@ -75,8 +75,10 @@ TtsResult EspeakTts::Synthesize(const std::string& text, const TtsVoice& voice) 
 
 LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& inventory,
                             const TtsLabelOptions& options, const std::string& source) {
-  const SymbolSet* set = inventory.FindSet("espeak");
-  if (set == nullptr) throw Error("text-to-speech: the phoneme inventory has no 'espeak' symbol set");
+  const SymbolSet* set = inventory.FindSet(tts.symbol_set);
+  if (set == nullptr) {
+    throw Error("text-to-speech: the phoneme inventory has no '" + tts.symbol_set + "' symbol set");
+  }
   const long n = static_cast<long>(tts.samples.size());
   struct Ev {
     long start;
@@ -98,8 +100,8 @@ LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& invent
   if (!unknown.empty()) {
     std::string list;
     for (const auto& u : unknown) list += (list.empty() ? "'" : ", '") + u + "'";
-    throw Error("labels '" + source +
-                "': espeak-ng phonemes without a mapping in config/phone-maps/espeak.tsv: " + list);
+    throw Error("labels '" + source + "': phonemes without a mapping in config/phone-maps/" + tts.symbol_set +
+                ".tsv: " + list);
   }
   std::stable_sort(evs.begin(), evs.end(), [](const Ev& a, const Ev& b) { return a.start < b.start; });
 
@@ -119,7 +121,7 @@ LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& invent
   }
   const float quiet = peak * static_cast<float>(std::pow(10.0, options.silence_db / 20.0));
   const long max_shift = static_cast<long>(options.max_closure_shift_ms * tts.sample_rate / 1000.0);
-  for (std::size_t i = 1; i < evs.size() && max_shift > 0; ++i) {
+  for (std::size_t i = 1; i < evs.size() && max_shift > 0 && tts.stops_at_release; ++i) {
     const std::string& s = evs[i].symbol;
     if (s != "p" && s != "t" && s != "k" && s != "tS") continue;
     long f = evs[i].start / hop - 1;
@@ -135,7 +137,7 @@ LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& invent
   LabelSequence seq;
   seq.source = source;
   seq.format = LabelFormat::kPlain;
-  seq.symbol_set = "espeak";
+  seq.symbol_set = tts.symbol_set;
   const double us_per_sample = 1e6 / tts.sample_rate;
   Micros prev_end = 0;
   for (std::size_t i = 0; i < evs.size(); ++i) {

@@ -32,6 +32,10 @@ struct TtsResult {
   std::vector<float> samples;
   int sample_rate = 0;
   std::vector<TtsPhonemeEvent> phonemes;
+  std::string symbol_set = "espeak";  // the phone-map (config/phone-maps/<name>.tsv) the mnemonics use
+  // espeak-ng puts a voiceless stop's event at its release burst (its closure counted in the phoneme
+  // before); flite's segments include the closure.
+  bool stops_at_release = true;
 };
 
 class EspeakTts {
@@ -46,16 +50,17 @@ class EspeakTts {
 };
 
 struct TtsLabelOptions {
-  // Voiceless stops and the affricate (p t k tS): espeak-ng places their event at the release burst, with
-  // the closure silence counted in the previous phoneme. Move their start back to the start of that silent
-  // gap, by at most this much (0 disables).
+  // Voiceless stops and the affricate (espeak-ng's p t k tS): espeak-ng places their event at the release
+  // burst, with the closure silence counted in the previous phoneme. Move their start back to the start of
+  // that silent gap, by at most this much (0 disables).
   double max_closure_shift_ms = 80.0;
   double silence_db = -35.0;  // frames this far below the utterance's peak RMS count as the silent gap
 };
 
 // Turns phoneme events into a label sequence over [0, samples): each event lasts until the next; "_"
-// markers and zero-length events are dropped; mnemonics map through the inventory's "espeak" symbol set.
-// Unknown mnemonics are an error naming them.
+// markers and zero-length events are dropped; mnemonics map through the inventory's symbol set named by
+// tts.symbol_set. The closure shift applies only where tts.stops_at_release. Unknown mnemonics are an
+// error naming them.
 LabelSequence LabelsFromTts(const TtsResult& tts, const PhonemeInventory& inventory,
                             const TtsLabelOptions& options, const std::string& source);
 

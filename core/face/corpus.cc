@@ -228,6 +228,7 @@ CorpusManifest CorpusManifest::Parse(std::string_view text, const std::string& s
       e.frames = (*st)["frames"].value_or(std::string());
       e.tracks = (*st)["tracks"].value_or(std::string());
       e.text = (*st)["text"].value_or(std::string());
+      e.voice = (*st)["voice"].value_or(std::string());
       if (e.name.empty()) throw Error(where + ": a sentence has no name");
       for (const auto& other : m.sentences) {
         if (other.name == e.name) throw Error(where + ": sentence '" + e.name + "' is listed twice");
@@ -261,6 +262,7 @@ std::string CorpusManifest::ToToml() const {
          "\nlabels = " + Quote(s.labels) + "\nframes = " + Quote(s.frames) + "\n";
     if (!s.tracks.empty()) o += "tracks = " + Quote(s.tracks) + "\n";
     if (!s.text.empty()) o += "text = " + Quote(s.text) + "\n";
+    if (!s.voice.empty()) o += "voice = " + Quote(s.voice) + "\n";
   }
   return o;
 }
@@ -513,7 +515,7 @@ void CorpusWriter::SetInfo(const std::string& key, const std::string& value) {
 void CorpusWriter::AddSentence(const std::string& name, std::span<const float> audio, int audio_rate,
                                const LabelSequence& labels, const PhonemeInventory& inventory,
                                const MeshSequence& mesh, const std::string& tracks_csv,
-                               const std::string& text) {
+                               const std::string& text, const std::string& voice) {
   ValidateName(name);
   for (const auto& s : manifest_.sentences) {
     if (s.name == name) throw Error("corpus '" + dir_ + "': sentence '" + name + "' exists already");
@@ -539,6 +541,7 @@ void CorpusWriter::AddSentence(const std::string& name, std::span<const float> a
   e.labels = (rel / "labels.lab").string();
   e.frames = (rel / "frames.npy").string();
   e.text = text;
+  e.voice = voice;
   WriteWavFile((fs::path(dir_) / e.audio).string(), resampled, manifest_.audio_rate);
   WriteFileAtomically((fs::path(dir_) / e.labels).string(), FormatPlainLabels(labels, inventory));
   WriteSequenceNpy((fs::path(dir_) / e.frames).string(), mesh);

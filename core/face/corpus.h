@@ -44,6 +44,7 @@ struct SentenceEntry {
   std::string frames;  // a .npy file or a folder of frames
   std::string tracks;  // optional CSV of true articulator tracks
   std::string text;    // optional transcript
+  std::string voice;   // optional: who speaks it (a speaker, or a TTS voice such as "flite:slt")
 };
 
 struct CorpusManifest {
@@ -139,7 +140,8 @@ class CorpusWriter {
   // Writes sentences/<name>/{audio.wav, labels.lab, frames.npy[, tracks.csv]} and records it.
   void AddSentence(const std::string& name, std::span<const float> audio, int audio_rate,
                    const LabelSequence& labels, const PhonemeInventory& inventory, const MeshSequence& mesh,
-                   const std::string& tracks_csv = "", const std::string& text = "");
+                   const std::string& tracks_csv = "", const std::string& text = "",
+                   const std::string& voice = "");
   void SetMouthRegion(const std::vector<int>& indices);
   void SetInfo(const std::string& key, const std::string& value);
   const CorpusManifest& manifest() const { return manifest_; }

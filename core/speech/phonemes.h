@@ -3,7 +3,8 @@
 //
 // The default inventory (config/phonemes.toml) is the 39 ARPAbet phonemes of CMUdict plus silence.
 // Symbol sets with a table in config/phone-maps/: arpabet (stress digits stripped, any case), timit,
-// mrpa, ipa (UTF-8; stress and length marks ignored), sampa, espeak (espeak-ng's mnemonics).
+// mrpa, ipa (UTF-8; stress and length marks ignored), sampa, espeak (espeak-ng's mnemonics), festival
+// (flite's and CMU ARCTIC's phones).
 //
 // Immutable after construction: safe to share between threads.
 #pragma once

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -32,9 +33,25 @@ void RunInfo(const InfoOptions& o) {
   for (const auto& [k, v] : m.landmarks.extra) std::printf(", %s %d", k.c_str(), v);
   std::printf("\n");
   std::printf("  mouth region: %s\n", m.mouth_region.empty() ? "none" : m.mouth_region.c_str());
-  for (const auto& s : r.sentences) {
-    std::printf("  %-16s %5d frames %7.2f s %4d labels\n", s.name.c_str(), s.frames, s.audio_seconds,
-                s.labels);
+  // Voices (speakers), in order of first appearance, with their sentence counts.
+  std::vector<std::pair<std::string, int>> voices;
+  for (const auto& e : m.sentences) {
+    const std::string v = e.voice.empty() ? "(not recorded)" : e.voice;
+    auto it = std::find_if(voices.begin(), voices.end(), [&](const auto& p) { return p.first == v; });
+    if (it == voices.end()) {
+      voices.emplace_back(v, 1);
+    } else {
+      ++it->second;
+    }
+  }
+  std::printf("  voices: %zu:", voices.size());
+  for (const auto& [v, n] : voices) std::printf(" %s (%d)", v.c_str(), n);
+  std::printf("\n");
+  for (std::size_t i = 0; i < r.sentences.size(); ++i) {
+    const auto& s = r.sentences[i];
+    const std::string voice = i < m.sentences.size() ? m.sentences[i].voice : "";
+    std::printf("  %-24s %5d frames %7.2f s %4d labels  %s\n", s.name.c_str(), s.frames, s.audio_seconds,
+                s.labels, voice.c_str());
   }
   if (r.problems.empty()) {
     std::printf("problems: none\n");
@@ -47,6 +64,7 @@ void RunInfo(const InfoOptions& o) {
 
 struct ImportOptions {
   std::string corpus, name, frames, audio, labels, topology, landmarks, label_format = "auto", symbol_set;
+  std::string voice;
   double fps = 25.0;
   int audio_rate = 16000;
   bool lenient = false;
@@ -89,7 +107,7 @@ void RunImport(const ImportOptions& o) {
   lo.lenient = o.lenient;
   const LabelSequence labels = ReadLabelFile(o.labels, inventory, lo);
   for (const auto& warn : labels.warnings) std::cerr << "warning: " << warn << "\n";
-  w.AddSentence(name, audio.samples, audio.sample_rate, labels, inventory, mesh);
+  w.AddSentence(name, audio.samples, audio.sample_rate, labels, inventory, mesh, "", "", o.voice);
   std::printf("corpus import: added '%s' to %s: %d frames of %d vertices, %.2f s of audio, %zu labels\n",
               name.c_str(), o.corpus.c_str(), mesh.num_frames(), mesh.num_vertices,
               static_cast<double>(audio.samples.size()) / audio.sample_rate, labels.labels.size());
@@ -127,6 +145,7 @@ Runner AddCorpusCommand(CLI::App& app) {
       ->capture_default_str();
   cm->add_option("--symbol-set", imp->symbol_set, "Symbol set of the labels (default: detected)");
   cm->add_flag("--lenient", imp->lenient, "Map unknown phoneme symbols to silence, with a warning");
+  cm->add_option("--voice", imp->voice, "Who speaks it (a speaker's name), for `eval --test-voices`");
 
   auto biwi = std::make_shared<BiwiImportOptions>();
   auto emotional_flag = std::make_shared<bool>(false);
@@ -152,7 +171,13 @@ Runner AddCorpusCommand(CLI::App& app) {
   cs->add_option("--out", syn->out, "Output corpus directory")->required();
   cs->add_option("--sentences", syn->sentences, "Number of sentences")->capture_default_str();
   cs->add_option("--seed", syn->seed, "Seed (the same seed gives the same bytes)")->capture_default_str();
-  cs->add_option("--voice", syn->voice, "espeak-ng voice")->capture_default_str();
+  cs->add_option("--voice", syn->voice, "The one voice: espeak-ng's name, or engine:voice (flite:slt)")
+      ->capture_default_str();
+  cs->add_option(
+      "--voices", syn->voices,
+      "Speak every sentence with each voice of this comma-separated list (espeak:en-us, "
+      "espeak:en-us+f3, espeak:en+m3 (British), flite:slt, flite:rms, flite:awb, flite:kal16, flite:kal); "
+      "names then carry the voice (s001-flite-slt)");
   cs->add_option("--mesh", syn->mesh, "An OBJ face to animate instead of the procedural head");
   cs->add_option("--landmarks", syn->landmarks, "TOML landmarks of --mesh");
   cs->add_option("--text", syn->text_file, "Sentences, one per line (default: config/harvard-sentences.txt)");
@@ -181,8 +206,9 @@ Runner AddCorpusCommand(CLI::App& app) {
         std::printf("%s\n", line.c_str());
         std::fflush(stdout);
       });
-      std::printf("corpus synth: wrote %d sentences (%.1f s, %d frames of %d vertices) to %s\n", s.sentences,
-                  s.seconds, s.frames, s.vertices, syn->out.c_str());
+      std::printf(
+          "corpus synth: wrote %d sentences in %d voice(s) (%.1f s, %d frames of %d vertices) to %s\n",
+          s.sentences, s.voices, s.seconds, s.frames, s.vertices, syn->out.c_str());
     }
   };
 }
