@@ -430,6 +430,195 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
   return res;
 }
 
+namespace {
+
+// A sentence's text, for leave-voice-out: its transcript, or its name before the first '-'.
+std::string TextOf(const SentenceEntry& e) {
+  if (!e.text.empty()) return e.text;
+  return e.name.substr(0, e.name.find('-'));
+}
+
+std::string Cell(const MetricTable& t, const char* metric, int prec) {
+  const auto it = t.find(metric);
+  if (it == t.end() || !std::isfinite(it->second.mean)) return "n/a";
+  std::ostringstream c;
+  c.setf(std::ios::fixed);
+  c.precision(prec);
+  c << it->second.mean << " ± " << it->second.sd;
+  return c.str();
+}
+
+}  // namespace
+
+VoiceEvalResult EvaluateVoices(const Corpus& corpus, const PhonemeInventory& inventory, const EvalOptions& o,
+                               const std::vector<std::string>& test_voices, const EvalProgress& progress,
+                               const RandomForest::ParallelFor& parallel) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto& entries = corpus.manifest().sentences;
+  VoiceEvalResult res;
+  std::vector<std::string> texts;
+  for (const auto& e : entries) {
+    if (!e.voice.empty() && std::find(res.voices.begin(), res.voices.end(), e.voice) == res.voices.end())
+      res.voices.push_back(e.voice);
+    const std::string t = TextOf(e);
+    if (std::find(texts.begin(), texts.end(), t) == texts.end()) texts.push_back(t);
+  }
+  if (res.voices.size() < 2) {
+    throw Error(
+        "eval --test-voices: corpus '" + corpus.dir() + "' records " + std::to_string(res.voices.size()) +
+        " voice(s); leave-voice-out needs two or more (corpus synth --voices, corpus import --voice)");
+  }
+  std::vector<std::string> tests = test_voices.empty() ? res.voices : test_voices;
+  for (const auto& v : tests) {
+    if (std::find(res.voices.begin(), res.voices.end(), v) == res.voices.end()) {
+      std::string list;
+      for (const auto& x : res.voices) list += (list.empty() ? "" : ", ") + x;
+      throw Error("eval --test-voices: corpus '" + corpus.dir() + "' has no voice '" + v +
+                  "' (voices: " + list + ")");
+    }
+  }
+  for (const std::size_t i : ChooseTestSentences(texts.size(), o.test_sentences))
+    res.test_texts.push_back(texts[i]);
+  auto is_test_text = [&](const SentenceEntry& e) {
+    return std::find(res.test_texts.begin(), res.test_texts.end(), TextOf(e)) != res.test_texts.end();
+  };
+  auto wants = [&](const char* s) {
+    return std::find(o.setups.begin(), o.setups.end(), s) != o.setups.end();
+  };
+  for (const auto& s : o.setups) {
+    if (s != "gt" && s != "xpost" && s != "x" && s != "ppost" && s != "conly")
+      throw Error("eval --test-voices: setup '" + s +
+                  "' is not evaluated per voice (gt, xpost, x, ppost, conly)");
+  }
+  const bool need_x = wants("xpost") || wants("x"), need_p = wants("ppost"), need_c = wants("conly");
+  const int per_voice = (need_x ? 1 : 0) + (need_p ? 1 : 0) + (need_c ? 1 : 0);
+  const int total = per_voice * static_cast<int>(tests.size());
+  const std::vector<int> mouth = corpus.MouthRegion();
+  for (const auto& voice : tests) {
+    TrainOptions base = o.train;
+    base.features.context.future_ms =
+        o.future_ms.empty() ? base.features.context.future_ms : o.future_ms.front();
+    base.exclude.clear();
+    for (const auto& e : entries) {
+      if (e.voice == voice || is_test_text(e)) base.exclude.push_back(e.name);
+    }
+    auto train = [&](FeatureSet set) {
+      TrainOptions t = base;
+      t.features.set = set;
+      FaceModel m = TrainFaceModel(corpus, inventory, t, {}, parallel);
+      ++res.forests_trained;
+      if (progress) progress(res.forests_trained, total);
+      return m;
+    };
+    std::map<std::string, FaceModel> models;
+    if (need_x) models.emplace("x", train(FeatureSet::kX));
+    if (need_p) models.emplace("p", train(FeatureSet::kP));
+    if (need_c) models.emplace("c", train(FeatureSet::kC));
+    if (models.empty()) {
+      TrainOptions t = base;
+      t.regressor = "ridge";
+      models.emplace("x", TrainFaceModel(corpus, inventory, t, {}, parallel));
+    }
+    const FaceModel& any = models.begin()->second;
+    res.trained_on[voice] = any.summary.sentence_names;
+    std::map<std::string, std::map<std::string, std::vector<SentenceMetrics>>> metrics;
+    for (std::size_t i = 0; i < entries.size(); ++i) {
+      const SentenceEntry& e = entries[i];
+      if (e.voice.empty() || !is_test_text(e)) continue;
+      for (const auto& [k, m] : models) {
+        const auto& names = m.summary.sentence_names;
+        if (std::find(names.begin(), names.end(), e.name) != names.end())
+          throw Error("eval: the model for voice '" + voice + "' was trained on test sentence '" + e.name +
+                      "'");
+      }
+      const CorpusSentence s = corpus.Load(i, inventory, base.features.mfcc.sample_rate);
+      const int frames = 1 + static_cast<int>(s.audio.samples.size()) / base.features.mfcc.hop_samples();
+      const Tracks truth =
+          UpsampleCubic(any.pca.Project(s.mesh.frames), corpus.manifest().mesh_fps, any.visual_fps, frames);
+      const MetricInput in{
+          &any.pca, any.lips(), mouth, any.visual_fps, corpus.manifest().mesh_fps, ClosedThreshold(any)};
+      const std::string group = e.voice == voice ? "held_out_voice" : "training_voices";
+      for (const auto& setup : o.setups) {
+        SynthOptions post, raw;
+        raw.post = false;
+        Tracks pred;
+        if (setup == "gt") pred = truth;
+        if (setup == "xpost") pred = Synthesize(models.at("x"), s.audio.samples, &s.labels, inventory, post);
+        if (setup == "x") pred = Synthesize(models.at("x"), s.audio.samples, &s.labels, inventory, raw);
+        if (setup == "ppost") pred = Synthesize(models.at("p"), s.audio.samples, &s.labels, inventory, post);
+        if (setup == "conly") pred = Synthesize(models.at("c"), s.audio.samples, nullptr, inventory, raw);
+        metrics[setup][group].push_back(ComputeMetrics(pred, truth, s.mesh, s.labels, inventory, in));
+      }
+    }
+    for (const auto& [setup, groups] : metrics) {
+      for (const auto& [g, v] : groups) res.by_voice[voice][setup][g] = Table(v);
+    }
+  }
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+std::string VoiceEvalJson(const VoiceEvalResult& r, const Corpus& corpus, const EvalOptions& o) {
+  using nlohmann::json;
+  json j;
+  j["corpus"] = corpus.manifest().name;
+  j["voices"] = r.voices;
+  j["test_texts"] = r.test_texts;
+  j["trees"] = o.train.forest.n_trees;
+  j["norm"] = std::string(NormModeName(o.train.features.norm.mode));
+  j["forests_trained"] = r.forests_trained;
+  j["seconds"] = r.seconds;
+  for (const auto& [voice, setups] : r.by_voice) {
+    for (const auto& [setup, groups] : setups) {
+      for (const auto& [g, t] : groups) {
+        for (const auto& [k, v] : t) {
+          j["by_voice"][voice][setup][g][k] = std::isfinite(v.mean) ? json(v.mean) : json(nullptr);
+          j["by_voice"][voice][setup][g][k + "_sd"] = std::isfinite(v.sd) ? json(v.sd) : json(nullptr);
+          j["by_voice"][voice][setup][g][k + "_n"] = v.n;
+        }
+      }
+    }
+    j["trained_on"][voice] = r.trained_on.at(voice);
+  }
+  return j.dump(2) + "\n";
+}
+
+std::string VoiceEvalMarkdown(const VoiceEvalResult& r, const Corpus& corpus, const EvalOptions& o) {
+  std::ostringstream md;
+  md << "# Leave-voice-out evaluation of '" << corpus.manifest().name << "'\n\n";
+  md << r.test_texts.size() << " test texts held out of every model; per test voice, models trained on the "
+     << "other voices (" << o.train.forest.n_trees << " trees, norm "
+     << NormModeName(o.train.features.norm.mode) << "; " << r.forests_trained << " forests, "
+     << static_cast<int>(r.seconds)
+     << " s) synthesise the test texts in the held-out voice and in the training voices. Mean ± standard "
+     << "deviation over sentences; lengths in " << corpus.manifest().units << ".\n\n";
+  md << "| test voice | setup | lve (held-out voice) | lve (training voices) | ratio | param_mse (held-out / "
+        "training) | closed % | hold % | closure lag ms |\n|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& [voice, setups] : r.by_voice) {
+    for (const auto& setup : o.setups) {
+      const auto it = setups.find(setup);
+      if (it == setups.end()) continue;
+      const auto& g = it->second;
+      const MetricTable empty;
+      const MetricTable& h = g.count("held_out_voice") ? g.at("held_out_voice") : empty;
+      const MetricTable& t = g.count("training_voices") ? g.at("training_voices") : empty;
+      std::ostringstream ratio;
+      ratio.setf(std::ios::fixed);
+      ratio.precision(2);
+      if (h.count("lve_mm") && t.count("lve_mm") && t.at("lve_mm").mean > 0.0)
+        ratio << h.at("lve_mm").mean / t.at("lve_mm").mean;
+      else
+        ratio << "n/a";
+      md << "| " << voice << " | " << setup << " | " << Cell(h, "lve_mm", 4) << " | " << Cell(t, "lve_mm", 4)
+         << " | " << ratio.str() << " | " << Cell(h, "param_mse", 2) << " / " << Cell(t, "param_mse", 2)
+         << " | " << Cell(h, "closed_pct", 0) << " | " << Cell(h, "closure_hold_pct", 0) << " | "
+         << Cell(h, "closure_lag_ms", 0) << " |\n";
+    }
+  }
+  md << "\n";
+  return md.str();
+}
+
 std::string EvalResultJson(const EvalResult& r, const Corpus& corpus, const EvalOptions& o) {
   using nlohmann::json;
   auto table = [](const MetricTable& t) {

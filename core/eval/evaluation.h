@@ -133,6 +133,30 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
                     const EvalProgress& progress = {},
                     const RandomForest::ParallelFor& parallel = RandomForest::SequentialFor);
 
+// Leave-voice-out (`eval --test-voices`): for each test voice V, one model per feature set is trained on
+// every other voice's sentences except those of the test texts (a text is a sentence's transcript, or its
+// name before the first '-' when it has none); it then synthesises the test texts in V (the held-out voice)
+// and in every training voice (held-out sentences of voices it was trained on). The ratio of the two lip
+// vertex errors says what an unheard voice costs. Sentences without a recorded voice are never tested and
+// train every model.
+struct VoiceEvalResult {
+  std::vector<std::string> voices;      // every voice in the corpus, in order of appearance
+  std::vector<std::string> test_texts;  // the held-out texts
+  // test voice -> setup -> "held_out_voice" | "training_voices" -> metrics
+  std::map<std::string, std::map<std::string, std::map<std::string, MetricTable>>> by_voice;
+  std::map<std::string, std::vector<std::string>> trained_on;  // test voice -> training sentences
+  int forests_trained = 0;
+  double seconds = 0.0;
+};
+// `test_voices` empty: every voice in turn. options.test_sentences is the number of test texts; its
+// setups, the first future extent and options.train apply (jitter and latency budgets do not).
+VoiceEvalResult EvaluateVoices(const Corpus& corpus, const PhonemeInventory& inventory,
+                               const EvalOptions& options, const std::vector<std::string>& test_voices,
+                               const EvalProgress& progress = {},
+                               const RandomForest::ParallelFor& parallel = RandomForest::SequentialFor);
+std::string VoiceEvalJson(const VoiceEvalResult& r, const Corpus& corpus, const EvalOptions& options);
+std::string VoiceEvalMarkdown(const VoiceEvalResult& r, const Corpus& corpus, const EvalOptions& options);
+
 // results.json and results.md of an evaluation.
 std::string EvalResultJson(const EvalResult& r, const Corpus& corpus, const EvalOptions& options);
 std::string EvalResultMarkdown(const EvalResult& r, const Corpus& corpus, const EvalOptions& options);

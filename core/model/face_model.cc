@@ -73,6 +73,15 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
   if (progress) progress("pca", 1, 1);
   m.feature_set = std::string(FeatureSetName(o.features.set));
   m.features = o.features;
+  if (m.features.norm.mode != NormMode::kNone && m.features.norm.prior_mean.empty()) {
+    // The normalisation starts from the training speech's own statistics (raw MFCC).
+    std::vector<FeatureMatrix> raw;
+    std::vector<std::vector<float>> energy(sents.size());
+    raw.reserve(sents.size());
+    for (std::size_t i = 0; i < sents.size(); ++i)
+      raw.push_back(ComputeMfcc(sents[i].audio.samples, m.features.mfcc, nullptr, &energy[i]));
+    LearnNormPrior(raw, energy, m.features.mfcc, &m.features.norm);
+  }
   for (int i = 0; i < inventory.size(); ++i) m.inventory.push_back(inventory.Name(i));
   m.inventory_name = inventory.name();
   m.landmarks = corpus.manifest().landmarks;
@@ -131,7 +140,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
   std::vector<FeatureMatrix> xs;
   Eigen::Index rows = 0;
   for (std::size_t i = 0; i < sents.size(); ++i) {
-    xs.push_back(ComputeFeatures(sents[i].audio.samples, &sents[i].labels, o.features, inventory));
+    xs.push_back(ComputeFeatures(sents[i].audio.samples, &sents[i].labels, m.features, inventory));
     rows += xs.back().rows();
     if (progress) progress("features", static_cast<int>(i + 1), static_cast<int>(sents.size()));
   }

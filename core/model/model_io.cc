@@ -1,6 +1,7 @@
 #include "core/model/model_io.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <msgpack.hpp>
 #include <sstream>
@@ -24,7 +25,8 @@ using Reader = msgpack_map::Reader;
 std::string PackPayload(const FaceModel& m) {
   msgpack::sbuffer buf;
   Packer p(buf);
-  p.pack_map(16);
+  const bool prior = !m.features.norm.prior_mean.empty();
+  p.pack_map(prior ? 17 : 16);
   Key(p, "kind");
   p.pack(m.regressor->kind());
   Key(p, "feature_set");
@@ -103,6 +105,15 @@ std::string PackPayload(const FaceModel& m) {
                              m.bilabial.max_alpha});
   Key(p, "smoother_frames");
   p.pack(m.smoother_frames);
+  if (prior) {
+    // The normalisation's prior (learned speech statistics); its settings are in features_toml.
+    Key(p, "norm_prior");
+    p.pack_map(2);
+    Key(p, "mean");
+    Bin(p, m.features.norm.prior_mean.data(), m.features.norm.prior_mean.size());
+    Key(p, "var");
+    Bin(p, m.features.norm.prior_var.data(), m.features.norm.prior_var.size());
+  }
   Key(p, "summary");
   const TrainingSummary& s = m.summary;
   p.pack_map(9);
@@ -236,6 +247,17 @@ FaceModel UnpackPayload(std::string_view payload, const std::string& name) {
     const std::int64_t l = r.Int("smoother_frames");
     if (l < 0 || l > 50) r.Fail("'smoother_frames' must be within 0..50");
     m.smoother_frames = static_cast<int>(l);
+  }
+  if (r.Has("norm_prior")) {
+    const Reader np = r.Sub("norm_prior");
+    const auto n = static_cast<std::size_t>(m.features.mfcc.num_ceps);
+    m.features.norm.prior_mean = np.BinVec<float>("mean", n);
+    m.features.norm.prior_var = np.BinVec<float>("var", n);
+  }
+  try {
+    m.features.Validate();
+  } catch (const Error& e) {
+    r.Fail(e.what());
   }
   const Reader s = r.Sub("summary");
   m.summary.corpus_name = s.Str("corpus_name");

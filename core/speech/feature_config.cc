@@ -4,7 +4,7 @@ namespace speechmesh {
 
 const ConfigSchema<FeatureConfig>& FeatureConfigSchema() {
   static const ConfigSchema<FeatureConfig> kSchema = [] {
-    ConfigSchema<FeatureConfig> s({"mfcc", "context", "spv", "features"},
+    ConfigSchema<FeatureConfig> s({"mfcc", "norm", "context", "spv", "features"},
                                   [](const FeatureConfig& c) { c.Validate(); });
     s.Number(
         "mfcc.sample_rate", "model sample rate in Hz; audio is resampled to it", 1000, 384000,
@@ -36,6 +36,23 @@ const ConfigSchema<FeatureConfig>& FeatureConfigSchema() {
     s.Number(
         "mfcc.num_ceps", "cepstral coefficients kept (c0 included), after an orthonormal DCT-II", 1, 512,
         [](FeatureConfig & c) -> auto& { return c.mfcc.num_ceps; });
+    s.Custom(
+        "norm.mode",
+        "cepstral normalisation of the MFCC frames, causal: none, cmn (mean) or mvn (mean and variance)",
+        {"none", "cmn", "mvn"}, [](const FeatureConfig& c) { return std::string(NormModeName(c.norm.mode)); },
+        [](FeatureConfig& c, const std::string& v) { c.norm.mode = ParseNormMode(v); });
+    s.Number(
+        "norm.window_ms", "time constant of the running mean and variance (speech frames only)", 20.0,
+        600000.0, [](FeatureConfig & c) -> auto& { return c.norm.window_ms; });
+    s.Number(
+        "norm.gate_db", "a frame is speech (updates the estimate) this many dB above the noise floor", 1.0,
+        120.0, [](FeatureConfig & c) -> auto& { return c.norm.gate_db; });
+    s.Number(
+        "norm.floor_window_ms", "the noise floor is the lowest frame energy over this long", 20.0, 600000.0,
+        [](FeatureConfig & c) -> auto& { return c.norm.floor_window_ms; });
+    s.Bool(
+        "norm.c0", "normalise c0 too (false: loudness stays absolute)",
+        [](FeatureConfig & c) -> auto& { return c.norm.c0; });
     s.Number(
         "context.past_ms", "context window extent before the frame time", 0.0, 5000.0,
         [](FeatureConfig & c) -> auto& { return c.context.past_ms; });

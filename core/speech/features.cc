@@ -69,6 +69,7 @@ bool NeedsLabels(FeatureSet set) { return set != FeatureSet::kC; }
 
 void FeatureConfig::Validate() const {
   mfcc.Validate();
+  norm.Validate(mfcc.num_ceps);
   spv.Validate();
   MakeContextLayout(context, mfcc);
 }
@@ -141,7 +142,8 @@ FeatureStream::FeatureStream(const FeatureConfig& config, int num_phones, PhoneI
       dim_(FeatureDim(config, num_phones)),
       hop_us_(MillisToMicros(config.mfcc.hop_ms)),
       mfcc_(config.mfcc, std::min(0, layout_.first_offset),
-            std::max<std::size_t>(mfcc_retain_frames, static_cast<std::size_t>(layout_.frames()) + 1)),
+            std::max<std::size_t>(mfcc_retain_frames, static_cast<std::size_t>(layout_.frames()) + 1),
+            &config.norm),
       labels_(config.spv, num_phones, silence, label_capacity) {
   config_.Validate();
   const Micros hop_samples_us = static_cast<Micros>(config.mfcc.hop_samples()) * kMicrosPerSecond;

@@ -1,7 +1,8 @@
 // The speech features of the paper, per 50 fps visual frame k at t_k = k * hop (20 ms):
 //  - C: the MFCC frames whose windows lie inside the context window around t_k (default 320 ms, i.e.
 //    frames centred at t_k + 20 i ms, i = -7..+7: 15 x 13 values), flattened in time order. Frames
-//    before the start and after the end of the audio are computed on zero padding.
+//    before the start and after the end of the audio are computed on zero padding. With norm.mode set,
+//    each MFCC frame is normalised causally as it is computed (core/speech/cmvn.h).
 //  - S: the smoothed phoneme vector at t_k (core/label_stream.h).
 //  - P: the one-hot phoneme at each of the context's frame times (15 x inventory size).
 //  - X = [C, S].
@@ -18,6 +19,7 @@
 
 #include "core/base/error.h"
 #include "core/base/matrix.h"
+#include "core/speech/cmvn.h"
 #include "core/speech/label_stream.h"
 #include "core/speech/labels.h"
 #include "core/speech/mfcc.h"
@@ -50,6 +52,7 @@ bool NeedsLabels(FeatureSet set);
 
 struct FeatureConfig {
   MfccConfig mfcc;
+  NormConfig norm;  // applied to C's MFCC frames as they are computed (core/speech/cmvn.h)
   ContextConfig context;
   SpvConfig spv;
   FeatureSet set = FeatureSet::kX;

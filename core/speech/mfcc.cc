@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "core/base/error.h"
+#include "core/speech/cmvn.h"
 
 namespace speechmesh {
 namespace {
@@ -161,9 +162,12 @@ void MfccComputer::Compute(std::span<const float> frame, std::span<float> out) {
   }
 }
 
-MfccStream::MfccStream(const MfccConfig& config, std::int64_t first_frame, std::size_t retain_frames)
+MfccStream::MfccStream(const MfccConfig& config, std::int64_t first_frame, std::size_t retain_frames,
+                       const NormConfig* norm)
     : config_(config),
       computer_(config),
+      cmvn_(norm != nullptr && norm->mode != NormMode::kNone ? std::make_unique<RunningCmvn>(*norm, config)
+                                                             : nullptr),
       first_frame_(first_frame),
       retain_(std::max<std::size_t>(retain_frames, 1)),
       window_(config_.window_samples()),
@@ -173,10 +177,14 @@ MfccStream::MfccStream(const MfccConfig& config, std::int64_t first_frame, std::
   frame_buf_.assign(static_cast<std::size_t>(window_), 0.0f);
   emph_buf_.assign(4096, 0.0f);
   frames_.assign(retain_ * static_cast<std::size_t>(config_.num_ceps), 0.0f);
+  energy_.assign(retain_, 0.0f);
   Reset();
 }
 
+MfccStream::~MfccStream() = default;
+
 void MfccStream::Reset() {
+  if (cmvn_) cmvn_->Reset();
   std::fill(ring_.begin(), ring_.end(), 0.0f);
   padded_total_ = 0;
   frames_done_ = 0;
@@ -261,7 +269,10 @@ void MfccStream::ComputeReadyFrames() {
     std::memcpy(frame_buf_.data() + first, ring_.data(), pos * sizeof(float));
     const auto slot = static_cast<std::size_t>(frames_done_ % static_cast<std::int64_t>(retain_));
     const auto dim = static_cast<std::size_t>(config_.num_ceps);
-    computer_.Compute(frame_buf_, std::span<float>(frames_.data() + slot * dim, dim));
+    const std::span<float> out(frames_.data() + slot * dim, dim);
+    computer_.Compute(frame_buf_, out);
+    energy_[slot] = FrameEnergyDb(computer_.last_log_mel());
+    if (cmvn_) cmvn_->Apply(out, energy_[slot]);
     ++frames_done_;
   }
 }
@@ -281,8 +292,15 @@ std::span<const float> MfccStream::Frame(std::int64_t j) const {
   return {frames_.data() + slot * dim, dim};
 }
 
-FeatureMatrix ComputeMfcc(std::span<const float> signal, const MfccConfig& config) {
-  MfccStream stream(config, 0, 256);
+float MfccStream::EnergyDb(std::int64_t j) const {
+  (void)Frame(j);  // throws when not retained
+  return energy_[static_cast<std::size_t>((j - first_frame_) % static_cast<std::int64_t>(retain_))];
+}
+
+FeatureMatrix ComputeMfcc(std::span<const float> signal, const MfccConfig& config, const NormConfig* norm,
+                          std::vector<float>* energy_db) {
+  MfccStream stream(config, 0, 256, norm);
+  if (energy_db != nullptr) energy_db->clear();
   const std::int64_t total = 1 + static_cast<std::int64_t>(signal.size()) / config.hop_samples();
   FeatureMatrix out(total, config.num_ceps);
   std::int64_t read = 0;
@@ -290,6 +308,7 @@ FeatureMatrix ComputeMfcc(std::span<const float> signal, const MfccConfig& confi
     for (; read < stream.end_frame(); ++read) {
       const auto f = stream.Frame(read);
       std::copy(f.begin(), f.end(), out.row(read).data());
+      if (energy_db != nullptr) energy_db->push_back(stream.EnergyDb(read));
     }
   };
   const std::size_t chunk = 128 * static_cast<std::size_t>(config.hop_samples());

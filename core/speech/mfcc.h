@@ -20,6 +20,9 @@
 
 namespace speechmesh {
 
+struct NormConfig;
+class RunningCmvn;
+
 struct MfccConfig {
   int sample_rate = 16000;
   double preemphasis = 0.97;
@@ -88,8 +91,10 @@ class MfccComputer {
 // construction.
 class MfccStream {
  public:
-  explicit MfccStream(const MfccConfig& config, std::int64_t first_frame = 0,
-                      std::size_t retain_frames = 512);
+  // With `norm` (and norm->mode not none), every frame is normalised as it is computed (core/speech/cmvn.h).
+  explicit MfccStream(const MfccConfig& config, std::int64_t first_frame = 0, std::size_t retain_frames = 512,
+                      const NormConfig* norm = nullptr);
+  ~MfccStream();
 
   void AcceptWaveform(std::span<const float> samples);
   // Pads with zeros so that the last frame, index floor(samples / hop), and `extra_frames` beyond it (on
@@ -104,6 +109,8 @@ class MfccStream {
   std::int64_t NumFramesReady() const { return frames_done_; }
   std::int64_t oldest_retained_frame() const;
   std::span<const float> Frame(std::int64_t j) const;
+  // Frame j's energy in dB (FrameEnergyDb of its log mel energies), retained like the frames.
+  float EnergyDb(std::int64_t j) const;
 
   bool finished() const { return finished_; }
   std::int64_t samples_accepted() const { return samples_accepted_; }
@@ -117,6 +124,7 @@ class MfccStream {
 
   MfccConfig config_;
   MfccComputer computer_;
+  std::unique_ptr<RunningCmvn> cmvn_;  // null: raw cepstra
   std::int64_t first_frame_;
   std::size_t retain_;
   int window_, hop_;
@@ -124,6 +132,7 @@ class MfccStream {
   std::vector<float> frame_buf_;   // one window, unrolled from the ring
   std::vector<float> emph_buf_;    // pre-emphasis scratch
   std::vector<float> frames_;      // retain_ x num_ceps
+  std::vector<float> energy_;      // retain_
   std::int64_t padded_total_ = 0;  // samples of the padded signal written so far
   std::int64_t frames_done_ = 0;
   std::int64_t samples_accepted_ = 0;
@@ -131,7 +140,10 @@ class MfccStream {
   bool finished_ = false;
 };
 
-// Offline MFCC of a whole signal: rows are frames 0 .. floor(n / hop), columns the coefficients.
-FeatureMatrix ComputeMfcc(std::span<const float> signal, const MfccConfig& config);
+// Offline MFCC of a whole signal: rows are frames 0 .. floor(n / hop), columns the coefficients; normalised
+// as the feature stream normalises them when `norm` is given.
+// `energy_db`, if given, receives each frame's energy (MfccStream::EnergyDb).
+FeatureMatrix ComputeMfcc(std::span<const float> signal, const MfccConfig& config,
+                          const NormConfig* norm = nullptr, std::vector<float>* energy_db = nullptr);
 
 }  // namespace speechmesh

@@ -9,6 +9,7 @@
 #include "core/eval/evaluation.h"
 #include "core/model/model_io.h"
 #include "core/speech/audio.h"
+#include "core/speech/feature_config.h"
 #include "platform/config_paths.h"
 #include "platform/thread_pool.h"
 #include "tools/cli/commands.h"
@@ -24,6 +25,8 @@ struct EvalCliOptions {
   std::vector<double> jitter = {0.0, 20.0, 40.0};
   std::vector<double> future = {160.0};
   std::vector<double> latency;
+  std::vector<std::string> test_voices, settings;
+  std::string config;
   std::uint64_t seed = 1;
 };
 
@@ -38,13 +41,31 @@ void RunEval(const EvalCliOptions& c) {
   o.latency_ms = c.latency;
   o.seed = c.seed;
   o.train.forest.n_trees = c.trees;
+  if (!c.config.empty()) ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.train.features);
+  for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.train.features);
+  o.train.features.Validate();
   std::error_code ec;
   std::filesystem::create_directories(c.out, ec);
   if (ec) throw Error("eval: cannot create '" + c.out + "': " + ec.message());
   const ProgressBar bar("forests");
+  namespace fs = std::filesystem;
+  if (!c.test_voices.empty()) {
+    std::vector<std::string> voices = c.test_voices;
+    if (voices.size() == 1 && voices.front() == "all") voices.clear();
+    if (c.setups == EvalOptions{}.setups) o.setups = {"gt", "xpost", "conly"};
+    const VoiceEvalResult r = EvaluateVoices(
+        corpus, inv, o, voices, [&](int done, int total) { bar.Update(done, total); },
+        ThreadPoolFor(c.threads));
+    WriteFileAtomically((fs::path(c.out) / "voices.json").string(), VoiceEvalJson(r, corpus, o));
+    const std::string md = VoiceEvalMarkdown(r, corpus, o);
+    WriteFileAtomically((fs::path(c.out) / "voices.md").string(), md);
+    std::printf("%s", md.c_str());
+    std::printf("eval: wrote voices.json and voices.md to %s (%d forests, %.0f s)\n", c.out.c_str(),
+                r.forests_trained, r.seconds);
+    return;
+  }
   const EvalResult r = Evaluate(
       corpus, inv, o, [&](int done, int total) { bar.Update(done, total); }, ThreadPoolFor(c.threads));
-  namespace fs = std::filesystem;
   WriteFileAtomically((fs::path(c.out) / "results.json").string(), EvalResultJson(r, corpus, o));
   const std::string md = EvalResultMarkdown(r, corpus, o);
   WriteFileAtomically((fs::path(c.out) / "results.md").string(), md);
@@ -56,7 +77,7 @@ void RunEval(const EvalCliOptions& c) {
 
 struct CheckSyncOptions {
   std::string model, audio, labels;
-  std::string smoother = "fir", closure = "hold";
+  std::string smoother = "fir", closure = "hold", trace;
   bool json = false;
 };
 
@@ -75,6 +96,16 @@ void RunCheckSync(const CheckSyncOptions& c) {
   const std::vector<double> loud =
       LoudnessDb(audio.samples, audio.sample_rate, m.visual_fps, static_cast<int>(y.rows()));
   const double r = Pearson(opening, loud);
+  if (!c.trace.empty()) {
+    std::string csv = "t,loudness_db,mouth_opening\n";
+    char line[96];
+    for (std::size_t k = 0; k < opening.size(); ++k) {
+      std::snprintf(line, sizeof(line), "%.3f,%.2f,%.5f\n", static_cast<double>(k) / m.visual_fps, loud[k],
+                    opening[k]);
+      csv += line;
+    }
+    WriteFileAtomically(c.trace, csv);
+  }
   auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
   if (c.json) {
     nlohmann::json j = {{"audio", c.audio},
@@ -110,6 +141,7 @@ Runner AddCheckSyncCommand(CLI::App& app) {
   cmd->add_option("--smoother", o->smoother, "fir or zero-phase (as synth)")->capture_default_str();
   cmd->add_option("--closure", o->closure, "hold or paper (as synth)")->capture_default_str();
   cmd->add_flag("--json", o->json, "Print one JSON object");
+  cmd->add_option("--trace", o->trace, "Also write the per-frame loudness (dB) and mouth opening as CSV");
   return [cmd, o] {
     if (cmd->parsed()) RunCheckSync(*o);
   };
@@ -137,6 +169,14 @@ Runner AddEvalCommand(CLI::App& app) {
   cmd->add_option("--trees", o->trees, "Trees per forest")->capture_default_str();
   cmd->add_option("--threads", o->threads, "Training threads (0: all cores)")->capture_default_str();
   cmd->add_option("--seed", o->seed, "Seed of the label jitter")->capture_default_str();
+  cmd->add_option(
+         "--test-voices", o->test_voices,
+         "Leave-voice-out instead: for each voice (as the corpus records it, e.g. flite:slt; 'all' for "
+         "every one) train on the other voices without the test texts, test on the held-out voice and "
+         "on the training voices; writes voices.json and voices.md (setups gt, xpost, conly by default)")
+      ->delimiter(',');
+  cmd->add_option("--config", o->config, "TOML feature configuration for every model (e.g. normalisation)");
+  cmd->add_option("--set", o->settings, "Override one feature configuration key, e.g. --set norm.mode=cmn");
   return [cmd, o] {
     if (cmd->parsed()) RunEval(*o);
   };

@@ -1,8 +1,10 @@
+#include <cstdio>
 #include <iostream>
 #include <memory>
 
 #include "core/base/error.h"
 #include "core/base/text.h"
+#include "core/model/model_io.h"
 #include "core/speech/audio.h"
 #include "core/speech/feature_config.h"
 #include "core/speech/features.h"
@@ -29,16 +31,36 @@ struct FeaturesOptions {
   int raw_rate = 0;
   std::vector<std::string> settings;
   bool print_config = false;
+  std::string model;
 };
+
+std::string PriorToml(const NormConfig& n) {
+  if (n.prior_mean.empty()) return "# norm prior: none (mean 0, variance 1)\n";
+  std::string o = "# norm prior, learned from the training speech (stored in the model):\n# mean = [";
+  char buf[32];
+  for (std::size_t i = 0; i < n.prior_mean.size(); ++i) {
+    std::snprintf(buf, sizeof(buf), "%s%.4g", i ? ", " : "", n.prior_mean[i]);
+    o += buf;
+  }
+  o += "]\n# var = [";
+  for (std::size_t i = 0; i < n.prior_var.size(); ++i) {
+    std::snprintf(buf, sizeof(buf), "%s%.4g", i ? ", " : "", n.prior_var[i]);
+    o += buf;
+  }
+  return o + "]\n";
+}
 
 void RunFeatures(const FeaturesOptions& o) {
   FeatureConfig config;
+  if (!o.model.empty()) config = LoadModel(o.model).features;
   if (!o.config.empty()) ApplyFeatureToml(ReadFileBytes(o.config, "config"), o.config, &config);
   for (const auto& s : o.settings) ApplyFeatureSetting(s, &config);
   if (o.what != "mfcc") config.set = ParseFeatureSet(o.what);
   config.Validate();
   if (o.print_config) {
     std::cout << FeatureConfigToToml(config);
+    if (config.norm.mode != NormMode::kNone || !config.norm.prior_mean.empty())
+      std::cout << PriorToml(config.norm);
     return;
   }
   if (o.audio.empty()) throw Error("features: --audio is required");
@@ -53,7 +75,7 @@ void RunFeatures(const FeaturesOptions& o) {
   const Audio audio = ReadAudioFile(o.audio, ao);
 
   if (o.what == "mfcc") {
-    const FeatureMatrix m = ComputeMfcc(audio.samples, config.mfcc);
+    const FeatureMatrix m = ComputeMfcc(audio.samples, config.mfcc, &config.norm);
     std::vector<std::string> names;
     for (int i = 0; i < config.mfcc.num_ceps; ++i) names.push_back("c" + std::to_string(i));
     WriteFeatureCsv(o.out, names, m, config.mfcc.hop_ms / 1000.0);
@@ -101,7 +123,10 @@ Runner AddFeaturesCommand(CLI::App& app) {
          "p: one-hot phoneme context P; x: [C, S]")
       ->check(CLI::IsMember({"mfcc", "c", "spv", "s", "p", "x"}))
       ->capture_default_str();
-  cmd->add_option("--config", o->config, "TOML feature configuration (see config/features.toml)");
+  cmd->add_option("--model", o->model,
+                  "Take the feature configuration (and the normalisation's learned prior) from this model");
+  cmd->add_option("--config", o->config,
+                  "TOML feature configuration applied on top (see config/features.toml)");
   cmd->add_option("--set", o->settings, "Override one configuration key, e.g. --set context.future_ms=0");
   cmd->add_option("--out", o->out, "Output CSV file (written atomically)");
   cmd->add_option("--inventory", o->inventory, "Phoneme inventory TOML (default: config/phonemes.toml)");
