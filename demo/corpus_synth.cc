@@ -47,7 +47,23 @@ std::string TracksCsv(const std::vector<Articulation>& track, const std::vector<
   return out;
 }
 
+constexpr double kTrackFps = 200.0;  // the "true" motion, finer than any capture
+
 }  // namespace
+
+std::vector<double> RigMouthOpening(const LabelSequence& labels, std::span<const float> audio, int rate,
+                                    const PhonemeInventory& inventory, double fps, int frames) {
+  ProceduralFace pf = MakeProceduralFace();
+  const FaceRig rig(pf.mesh, pf.landmarks);
+  const ArticulationModel model(inventory, MotionConfig{});
+  const double duration = std::max(static_cast<double>(audio.size()) / rate, frames / fps);
+  const int fine = static_cast<int>(std::floor(duration * kTrackFps)) + 1;
+  const auto track = model.Track(labels, audio, rate, kTrackFps, fine);
+  std::vector<double> out(static_cast<std::size_t>(std::max(frames, 0)));
+  for (int k = 0; k < frames; ++k)
+    out[static_cast<std::size_t>(k)] = rig.LipDistance(rig.Pose(SampleTrack(track, kTrackFps, k / fps)));
+  return out;
+}
 
 DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& o,
                                        const std::function<void(const std::string&)>& progress) {
@@ -93,7 +109,7 @@ DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& o,
   DemoCorpusSummary sum;
   sum.vertices = face.num_vertices();
   sum.voices = static_cast<int>(voices.size());
-  const double track_fps = 200.0;  // the "true" motion, finer than any capture
+  const double track_fps = kTrackFps;
   const int total = o.sentences * static_cast<int>(voices.size());
   for (int item = 0; item < total; ++item) {
     const int i = item / static_cast<int>(voices.size());

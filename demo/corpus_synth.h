@@ -5,7 +5,12 @@
 
 #include <cstdint>
 #include <functional>
+#include <span>
 #include <string>
+#include <vector>
+
+#include "core/speech/labels.h"
+#include "core/speech/phonemes.h"
 
 namespace speechmesh {
 
@@ -36,6 +41,13 @@ struct DemoCorpusSummary {
   int vertices = 0;
   int voices = 0;
 };
+
+// The demo generator's own mouth opening for a recording: the lip-centre distance of the procedural face
+// (cm) that the rig, driven by these labels and this audio's loudness as in the demo corpus's true tracks,
+// gives at frames k / fps, k = 0 .. frames - 1. A reference for real speech, which has no captured face:
+// what a model trained on the demo corpus should reproduce.
+std::vector<double> RigMouthOpening(const LabelSequence& labels, std::span<const float> audio, int rate,
+                                    const PhonemeInventory& inventory, double fps, int frames);
 
 // Builds the corpus in options.out (which must not hold one). `progress` gets one line per sentence.
 DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& options,

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <numbers>
 
@@ -224,6 +225,72 @@ TEST(Evaluation, LeaveOneOutOnATinyCorpus) {
                          (dir / "ev2") + " --test 9 > /dev/null 2>&1")
                             .c_str()),
             0);
+}
+
+TEST(Evaluation, LeaveVoiceOutHoldsOutTheVoiceAndTheTestTextsInEveryVoice) {
+  test::TempDir dir;
+  DemoCorpusOptions d;
+  d.out = dir / "c";
+  d.sentences = 4;
+  d.voices = "espeak:en-us,flite:slt,flite:rms";
+  SynthesizeDemoCorpus(d, {});
+  const Corpus c = Corpus::Open(d.out);
+  EvalOptions o;
+  o.test_sentences = 1;
+  o.setups = {"gt", "xpost", "conly"};
+  o.train.forest.n_trees = 3;
+  o.test_gain_db = -10.0;
+  const VoiceEvalResult r = EvaluateVoices(c, DefaultInventory(), o, {"flite:slt"});
+  EXPECT_EQ(r.voices, (std::vector<std::string>{"espeak:en-us", "flite:slt", "flite:rms"}));
+  ASSERT_EQ(r.test_texts.size(), 1u);
+  EXPECT_EQ(r.forests_trained, 2);  // x and c for the one test voice
+  // Trained on the other two voices, without the test text: 2 voices x 3 texts.
+  const auto& used = r.trained_on.at("flite:slt");
+  EXPECT_EQ(used.size(), 6u);
+  for (const auto& n : used) {
+    EXPECT_EQ(n.find("flite-slt"), std::string::npos) << n;
+    EXPECT_NE(c.manifest().sentences[c.IndexOf(n)].text, r.test_texts.front()) << n;
+  }
+  const auto& g = r.by_voice.at("flite:slt");
+  EXPECT_EQ(g.at("xpost").at("held_out_voice").at("lve_mm").n, 1);   // the test text in slt
+  EXPECT_EQ(g.at("xpost").at("training_voices").at("lve_mm").n, 2);  // and in the two others
+  EXPECT_NEAR(g.at("gt").at("held_out_voice").at("param_mse").mean, 0.0, 1e-9);
+  EXPECT_GT(g.at("xpost").at("held_out_voice").at("lve_mm").mean,
+            g.at("gt").at("held_out_voice").at("lve_mm").mean);
+  const std::string md = VoiceEvalMarkdown(r, c, o);
+  EXPECT_NE(md.find("| flite:slt | xpost |"), std::string::npos);
+  EXPECT_NE(md.find("gain -10 dB"), std::string::npos);
+  const auto j = nlohmann::json::parse(VoiceEvalJson(r, c, o));
+  EXPECT_TRUE(j["by_voice"]["flite:slt"]["conly"]["held_out_voice"].contains("lve_mm"));
+  EXPECT_NE(test::ErrorOf([&] {
+              EvaluateVoices(c, DefaultInventory(), o, {"flite:awb"});
+            }).find("no voice 'flite:awb'"),
+            std::string::npos);
+  o.setups = {"xzero"};
+  EXPECT_NE(
+      test::ErrorOf([&] { EvaluateVoices(c, DefaultInventory(), o, {}); }).find("not evaluated per voice"),
+      std::string::npos);
+  // A corpus of one voice cannot be split by voice.
+  DemoCorpusOptions one;
+  one.out = dir / "one";
+  one.sentences = 2;
+  SynthesizeDemoCorpus(one, {});
+  o.setups = {"gt"};
+  EXPECT_NE(test::ErrorOf([&] {
+              EvaluateVoices(Corpus::Open(one.out), DefaultInventory(), o, {});
+            }).find("leave-voice-out needs two or more"),
+            std::string::npos);
+}
+
+TEST(Evaluation, DegradedAudioIsGainedAndNoisyAsAsked) {
+  std::vector<float> x(16000, 0.5f);
+  DegradeAudio(&x, -20.0, -std::numeric_limits<double>::infinity(), 1);
+  EXPECT_FLOAT_EQ(x[100], 0.05f);
+  std::vector<float> z(64000, 0.0f);
+  DegradeAudio(&z, 0.0, -40.0, 2);
+  double e = 0.0;
+  for (float v : z) e += static_cast<double>(v) * v;
+  EXPECT_NEAR(10.0 * std::log10(e / static_cast<double>(z.size())), -40.0, 0.2);
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 
 #include "core/base/error.h"
 #include "core/model/model_io.h"
@@ -200,6 +201,72 @@ TEST(Model, CModelNeedsNoLabelsAndRidgeWorks) {
   EXPECT_TRUE(y.allFinite());
   const FaceModel back = DeserializeModel(SerializeModel(m), "ridge");
   EXPECT_EQ(Synthesize(back, s.audio.samples, nullptr, DefaultInventory()), y);
+}
+
+TEST(Model, ANormalisedModelKeepsItsPriorAndABadPriorIsNamed) {
+  Trained& t = Shared();
+  TrainOptions o;
+  o.regressor = "ridge";
+  o.features.norm.mode = NormMode::kCmn;
+  o.exclude = {"s00*"};  // a prefix: every sentence
+  const Corpus c = Corpus::Open(t.corpus);
+  EXPECT_NE(test::ErrorOf([&] { TrainFaceModel(c, DefaultInventory(), o); }).find("no sentences left"),
+            std::string::npos);
+  o.exclude = {"s008*"};
+  const FaceModel m = TrainFaceModel(c, DefaultInventory(), o);
+  EXPECT_EQ(m.summary.sentences, 7);
+  // The prior is the training speech's statistics: c0's mean is a speech level, far above silence's.
+  ASSERT_EQ(m.features.norm.prior_mean.size(), 13u);
+  const CorpusSentence s = c.Load(7, DefaultInventory(), 16000);
+  std::vector<float> energy;
+  const FeatureMatrix raw = ComputeMfcc(s.audio.samples, m.features.mfcc, nullptr, &energy);
+  EXPECT_GT(m.features.norm.prior_mean[0], raw.col(0).mean());
+  EXPECT_LT(m.features.norm.prior_mean[0], raw.col(0).maxCoeff());
+  const FaceModel back = DeserializeModel(SerializeModel(m), "cmn");
+  EXPECT_EQ(back.features.norm.mode, NormMode::kCmn);
+  EXPECT_EQ(back.features.norm.prior_mean, m.features.norm.prior_mean);
+  EXPECT_EQ(back.features.norm.prior_var, m.features.norm.prior_var);
+  const Tracks y = Synthesize(m, s.audio.samples, &s.labels, DefaultInventory());
+  EXPECT_EQ(Synthesize(back, s.audio.samples, &s.labels, DefaultInventory()), y);
+  // Normalisation changes what the model sees.
+  FaceModel raw_model = DeserializeModel(SerializeModel(m), "cmn");
+  raw_model.features.norm.mode = NormMode::kNone;
+  EXPECT_NE(Synthesize(raw_model, s.audio.samples, &s.labels, DefaultInventory()), y);
+  // A prior of the wrong size is a clear error naming it.
+  FaceModel bad = DeserializeModel(SerializeModel(m), "cmn");
+  bad.features.norm.prior_mean.resize(5);
+  bad.features.norm.prior_var.resize(5);
+  const std::string err = test::ErrorOf([&] { DeserializeModel(SerializeModel(bad), "bad.smm"); });
+  EXPECT_NE(err.find("bad.smm"), std::string::npos) << err;
+  EXPECT_NE(err.find("mean"), std::string::npos) << err;
+  // `features --model` prints the normalisation and its prior.
+  const std::string path = t.dir / "cmn.smm";
+  SaveModel(path, m);
+  const std::string out = t.dir / "cfg.txt";
+  ASSERT_EQ(Speechmesh("features --model " + path + " --print-config > " + out + " 2>&1; exit 0"), 0);
+  const std::string printed = test::ReadText(out);
+  EXPECT_NE(printed.find("mode = \"cmn\""), std::string::npos) << printed;
+  EXPECT_NE(printed.find("# norm prior, learned from the training speech"), std::string::npos) << printed;
+}
+
+TEST(Model, CheckSyncComparesWithTheDemoRigOnRealSpeech) {
+  const std::string wav = test::SharedData("cmu-arctic/arctic_a0009.wav");
+  SPEECHMESH_REQUIRE_DATA(wav);
+  Trained& t = Shared();
+  const std::string out = t.dir / "cs.json";
+  const std::string cmd = std::string(SPEECHMESH_BINARY) + " check-sync --model " + t.model_path +
+                          " --audio " + wav + " --labels " +
+                          test::SharedData("cmu-arctic/arctic_a0009_phone.lab") +
+                          " --json --rig-reference --trace " + (t.dir / "cs.csv") + " > " + out;
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  const auto j = nlohmann::json::parse(test::ReadText(out));
+  // A model of the demo face follows what the demo's own rig does with this human recording.
+  EXPECT_GT(j["rig_opening_corr"].get<double>(), 0.5);
+  EXPECT_GT(j["rig_loudness_corr"].get<double>(), 0.0);
+  EXPECT_LT(j["rig_opening_mae"].get<double>(), 0.5);
+  const std::string csv = test::ReadText(t.dir / "cs.csv");
+  EXPECT_EQ(csv.rfind("t,loudness_db,mouth_opening,rig_opening\n", 0), 0u);
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 1 + j["frames"].get<int>());
 }
 
 }  // namespace

@@ -286,6 +286,17 @@ SentenceMetrics ComputeMetrics(const Tracks& pred, const Tracks& truth, const Me
   return m;
 }
 
+void DegradeAudio(std::vector<float>* audio, double gain_db, double noise_dbfs, std::uint64_t seed) {
+  const auto gain = static_cast<float>(std::pow(10.0, gain_db / 20.0));
+  const bool noise = std::isfinite(noise_dbfs);
+  const double sigma = noise ? std::pow(10.0, noise_dbfs / 20.0) : 0.0;
+  Rng rng(seed);
+  for (float& x : *audio) {
+    x *= gain;
+    if (noise) x += static_cast<float>(sigma * rng.Normal());
+  }
+}
+
 std::vector<std::size_t> ChooseTestSentences(std::size_t size, int n) {
   if (n < 1) throw Error("eval: --test must be at least 1");
   if (static_cast<std::size_t>(n) >= size) {
@@ -340,7 +351,8 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
     for (std::size_t ti = 0; ti < tests.size(); ++ti) {
       const std::size_t idx = tests[ti];
       const std::string name = corpus.manifest().sentences[idx].name;
-      const CorpusSentence s = corpus.Load(idx, inventory, o.train.features.mfcc.sample_rate);
+      CorpusSentence s = corpus.Load(idx, inventory, o.train.features.mfcc.sample_rate);
+      DegradeAudio(&s.audio.samples, o.test_gain_db, o.test_noise_dbfs, o.seed + idx);
       TrainOptions base = o.train;
       base.exclude = {name};  // leave-one-out: never trained on the test sentence
       if (cond.latency) {
@@ -438,6 +450,15 @@ std::string TextOf(const SentenceEntry& e) {
   return e.name.substr(0, e.name.find('-'));
 }
 
+// The test audio's channel, when it is not the corpus's own.
+std::string ChannelNote(const EvalOptions& o) {
+  std::ostringstream n;
+  if (o.test_gain_db != 0.0) n << " Test audio gain " << o.test_gain_db << " dB.";
+  if (std::isfinite(o.test_noise_dbfs))
+    n << " White noise added to the test audio at " << o.test_noise_dbfs << " dBFS.";
+  return n.str();
+}
+
 std::string Cell(const MetricTable& t, const char* metric, int prec) {
   const auto it = t.find(metric);
   if (it == t.end() || !std::isfinite(it->second.mean)) return "n/a";
@@ -531,7 +552,8 @@ VoiceEvalResult EvaluateVoices(const Corpus& corpus, const PhonemeInventory& inv
           throw Error("eval: the model for voice '" + voice + "' was trained on test sentence '" + e.name +
                       "'");
       }
-      const CorpusSentence s = corpus.Load(i, inventory, base.features.mfcc.sample_rate);
+      CorpusSentence s = corpus.Load(i, inventory, base.features.mfcc.sample_rate);
+      DegradeAudio(&s.audio.samples, o.test_gain_db, o.test_noise_dbfs, o.seed + i);
       const int frames = 1 + static_cast<int>(s.audio.samples.size()) / base.features.mfcc.hop_samples();
       const Tracks truth =
           UpsampleCubic(any.pca.Project(s.mesh.frames), corpus.manifest().mesh_fps, any.visual_fps, frames);
@@ -566,6 +588,8 @@ std::string VoiceEvalJson(const VoiceEvalResult& r, const Corpus& corpus, const 
   j["test_texts"] = r.test_texts;
   j["trees"] = o.train.forest.n_trees;
   j["norm"] = std::string(NormModeName(o.train.features.norm.mode));
+  j["test_gain_db"] = o.test_gain_db;
+  j["test_noise_dbfs"] = std::isfinite(o.test_noise_dbfs) ? json(o.test_noise_dbfs) : json(nullptr);
   j["forests_trained"] = r.forests_trained;
   j["seconds"] = r.seconds;
   for (const auto& [voice, setups] : r.by_voice) {
@@ -591,7 +615,7 @@ std::string VoiceEvalMarkdown(const VoiceEvalResult& r, const Corpus& corpus, co
      << NormModeName(o.train.features.norm.mode) << "; " << r.forests_trained << " forests, "
      << static_cast<int>(r.seconds)
      << " s) synthesise the test texts in the held-out voice and in the training voices. Mean ± standard "
-     << "deviation over sentences; lengths in " << corpus.manifest().units << ".\n\n";
+     << "deviation over sentences; lengths in " << corpus.manifest().units << "." << ChannelNote(o) << "\n\n";
   md << "| test voice | setup | lve (held-out voice) | lve (training voices) | ratio | param_mse (held-out / "
         "training) | closed % | hold % | closure lag ms |\n|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& [voice, setups] : r.by_voice) {
@@ -671,7 +695,7 @@ std::string EvalResultMarkdown(const EvalResult& r, const Corpus& corpus, const 
      << o.train.forest.n_trees << " trees; " << r.forests_trained << " forests, "
      << static_cast<int>(r.seconds)
      << " s). Mean ± standard deviation over the test sentences; lengths in the corpus's units ("
-     << corpus.manifest().units << ").\n\n";
+     << corpus.manifest().units << ")." << ChannelNote(o) << "\n\n";
   for (const auto& sigma : o.jitter_ms) {
     std::ostringstream k;
     k << sigma;

@@ -97,7 +97,14 @@ struct EvalOptions {
       latency_ms;      // latency budgets (ApplyLatencyBudget), each trained and tested at jitter 0
   TrainOptions train;  // features.set is chosen per setup; exclude is set per test sentence
   std::uint64_t seed = 1;
+  // The test audio's channel (DegradeAudio): a gain, and white noise at this level (dBFS RMS; -inf: none).
+  double test_gain_db = 0.0;
+  double test_noise_dbfs = -std::numeric_limits<double>::infinity();
 };
+
+// Applies a gain of `gain_db` to `audio` and adds white Gaussian noise of RMS `noise_dbfs` (none when it is
+// -inf), deterministic for `seed`: another microphone's level and noise floor.
+void DegradeAudio(std::vector<float>* audio, double gain_db, double noise_dbfs, std::uint64_t seed);
 
 struct MetricSummary {
   double mean = 0.0;

@@ -33,11 +33,24 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
     throw Error("train: the visual frame rate (" + std::to_string(o.visual_fps) +
                 " fps) must match the MFCC hop (" + std::to_string(o.features.mfcc.hop_ms) + " ms)");
   }
-  for (const auto& ex : o.exclude) corpus.IndexOf(ex);  // unknown names are errors
+  // An entry ending in '*' excludes every sentence whose name starts with the rest (s040-*: s040 in every
+  // voice); an entry that matches nothing is an error.
+  auto matches = [](const std::string& pattern, const std::string& name) {
+    if (!pattern.empty() && pattern.back() == '*')
+      return name.rfind(pattern.substr(0, pattern.size() - 1), 0) == 0;
+    return pattern == name;
+  };
+  for (const auto& ex : o.exclude) {
+    bool any = false;
+    for (const auto& e : corpus.manifest().sentences) any = any || matches(ex, e.name);
+    if (!any) corpus.IndexOf(ex);  // throws, naming it
+  }
   std::vector<std::size_t> use;
   for (std::size_t i = 0; i < corpus.size(); ++i) {
     const std::string& n = corpus.manifest().sentences[i].name;
-    if (std::find(o.exclude.begin(), o.exclude.end(), n) == o.exclude.end()) use.push_back(i);
+    if (std::none_of(o.exclude.begin(), o.exclude.end(),
+                     [&](const std::string& ex) { return matches(ex, n); }))
+      use.push_back(i);
   }
   if (use.empty()) throw Error("train: no sentences left to train on");
   const double mesh_fps = corpus.manifest().mesh_fps;

@@ -37,7 +37,7 @@ struct TrainOptions {
   SilenceOptions silence;
   double lowpass_share = 0.95;
   int smoother_frames = 3;           // L of the low-pass synthesis runs (stored in the model)
-  std::vector<std::string> exclude;  // sentences left out (held-out tests)
+  std::vector<std::string> exclude;  // sentences left out (held-out tests); "s040-*": by name prefix
 };
 
 // A latency budget for live synthesis: the total look-ahead, max(audio, labels) + (L + 1) frames, that

@@ -1,6 +1,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 
@@ -10,6 +11,7 @@
 #include "core/model/model_io.h"
 #include "core/speech/audio.h"
 #include "core/speech/feature_config.h"
+#include "demo/corpus_synth.h"
 #include "platform/config_paths.h"
 #include "platform/thread_pool.h"
 #include "tools/cli/commands.h"
@@ -28,6 +30,7 @@ struct EvalCliOptions {
   std::vector<std::string> test_voices, settings;
   std::string config;
   std::uint64_t seed = 1;
+  double test_gain_db = 0.0, test_noise_dbfs = -1000.0;
 };
 
 void RunEval(const EvalCliOptions& c) {
@@ -41,6 +44,8 @@ void RunEval(const EvalCliOptions& c) {
   o.latency_ms = c.latency;
   o.seed = c.seed;
   o.train.forest.n_trees = c.trees;
+  o.test_gain_db = c.test_gain_db;
+  if (c.test_noise_dbfs > -1000.0) o.test_noise_dbfs = c.test_noise_dbfs;
   if (!c.config.empty()) ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.train.features);
   for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.train.features);
   o.train.features.Validate();
@@ -78,7 +83,7 @@ void RunEval(const EvalCliOptions& c) {
 struct CheckSyncOptions {
   std::string model, audio, labels;
   std::string smoother = "fir", closure = "hold", trace;
-  bool json = false;
+  bool json = false, rig_reference = false;
 };
 
 void RunCheckSync(const CheckSyncOptions& c) {
@@ -96,13 +101,31 @@ void RunCheckSync(const CheckSyncOptions& c) {
   const std::vector<double> loud =
       LoudnessDb(audio.samples, audio.sample_rate, m.visual_fps, static_cast<int>(y.rows()));
   const double r = Pearson(opening, loud);
+  // The demo generator's own face on this recording (a reference for models of the demo face).
+  std::vector<double> rig;
+  double rig_r = std::numeric_limits<double>::quiet_NaN(), rig_mae = rig_r, rig_corr = rig_r;
+  if (c.rig_reference) {
+    rig = RigMouthOpening(labels, audio.samples, audio.sample_rate, inv, m.visual_fps,
+                          static_cast<int>(y.rows()));
+    rig_r = Pearson(rig, loud);
+    rig_corr = Pearson(rig, opening);
+    rig_mae = 0.0;
+    for (std::size_t k = 0; k < rig.size(); ++k) rig_mae += std::abs(rig[k] - opening[k]);
+    rig_mae /= static_cast<double>(std::max<std::size_t>(rig.size(), 1));
+  }
   if (!c.trace.empty()) {
-    std::string csv = "t,loudness_db,mouth_opening\n";
-    char line[96];
+    std::string csv =
+        rig.empty() ? "t,loudness_db,mouth_opening\n" : "t,loudness_db,mouth_opening,rig_opening\n";
+    char line[128];
     for (std::size_t k = 0; k < opening.size(); ++k) {
-      std::snprintf(line, sizeof(line), "%.3f,%.2f,%.5f\n", static_cast<double>(k) / m.visual_fps, loud[k],
+      std::snprintf(line, sizeof(line), "%.3f,%.2f,%.5f", static_cast<double>(k) / m.visual_fps, loud[k],
                     opening[k]);
       csv += line;
+      if (!rig.empty()) {
+        std::snprintf(line, sizeof(line), ",%.5f", rig[k]);
+        csv += line;
+      }
+      csv += "\n";
     }
     WriteFileAtomically(c.trace, csv);
   }
@@ -118,6 +141,11 @@ void RunCheckSync(const CheckSyncOptions& c) {
                         {"closure_hold_pct", num(cm.closure_hold_pct)},
                         {"closure_lag_ms", num(cm.closure_lag_ms)},
                         {"loudness_corr", num(r)}};
+    if (c.rig_reference) {
+      j["rig_loudness_corr"] = num(rig_r);
+      j["rig_opening_corr"] = num(rig_corr);
+      j["rig_opening_mae"] = num(rig_mae);
+    }
     std::printf("%s\n", j.dump().c_str());
     return;
   }
@@ -127,6 +155,12 @@ void RunCheckSync(const CheckSyncOptions& c) {
       "(closed: lips within %.4g); mouth opening against loudness r = %.2f\n",
       c.audio.c_str(), static_cast<int>(y.rows()), cm.bilabials, cm.closed_pct, cm.closure_hold_pct,
       cm.closure_lag_ms, threshold, r);
+  if (c.rig_reference) {
+    std::printf(
+        "check-sync: the demo rig's own face on it: mouth opening against loudness r = %.2f; the model's "
+        "opening against the rig's r = %.2f, mean absolute difference %.4g\n",
+        rig_r, rig_corr, rig_mae);
+  }
 }
 
 }  // namespace
@@ -142,6 +176,10 @@ Runner AddCheckSyncCommand(CLI::App& app) {
   cmd->add_option("--closure", o->closure, "hold or paper (as synth)")->capture_default_str();
   cmd->add_flag("--json", o->json, "Print one JSON object");
   cmd->add_option("--trace", o->trace, "Also write the per-frame loudness (dB) and mouth opening as CSV");
+  cmd->add_flag(
+      "--rig-reference", o->rig_reference,
+      "Also drive the demo corpus's rig with this audio and these labels, and compare (for models of "
+      "the demo face: its opening is in the procedural face's cm)");
   return [cmd, o] {
     if (cmd->parsed()) RunCheckSync(*o);
   };
@@ -175,6 +213,11 @@ Runner AddEvalCommand(CLI::App& app) {
          "every one) train on the other voices without the test texts, test on the held-out voice and "
          "on the training voices; writes voices.json and voices.md (setups gt, xpost, conly by default)")
       ->delimiter(',');
+  cmd->add_option("--test-gain-db", o->test_gain_db,
+                  "Gain applied to the test audio (another microphone's level)")
+      ->capture_default_str();
+  cmd->add_option("--test-noise-dbfs", o->test_noise_dbfs,
+                  "White noise added to the test audio at this RMS level, dBFS (e.g. -50; default none)");
   cmd->add_option("--config", o->config, "TOML feature configuration for every model (e.g. normalisation)");
   cmd->add_option("--set", o->settings, "Override one feature configuration key, e.g. --set norm.mode=cmn");
   return [cmd, o] {

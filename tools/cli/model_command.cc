@@ -176,7 +176,10 @@ Runner AddModelCommands(CLI::App& app) {
   train->add_option("--max-depth", t->max_depth, "Maximum tree depth (0: unlimited)")->capture_default_str();
   train->add_option("--seed", t->seed, "Seed of the forest")->capture_default_str();
   train->add_option("--threads", t->threads, "Training threads (0: all cores)")->capture_default_str();
-  train->add_option("--exclude", t->exclude, "Sentences to leave out (held-out tests)")->delimiter(',');
+  train
+      ->add_option("--exclude", t->exclude,
+                   "Sentences to leave out (held-out tests); a trailing * matches a name prefix (s040-*)")
+      ->delimiter(',');
   train->add_option("--latency", t->latency,
                     "Live latency budget: paper (240 ms), medium (120), low (60) or milliseconds; sets the "
                     "context's and the labels' look-ahead and the low-pass's L (default: the paper's)");
