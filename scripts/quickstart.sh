@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
 # Quick start on a fresh Debian 12 machine: installs the dependencies, builds, and runs the current main
 # job on built-in data, writing to ./demo-out:
-#   1. the demo corpus (40 sentences of espeak-ng speech driving the procedural face, captured at 25 fps),
+#   1. the demo corpus: 40 sentences, each spoken by seven voices (espeak-ng en-us, en-us+f3, en+m3 and
+#      flite's CMU ARCTIC voices slt, rms, awb, kal16), driving the procedural face captured at 25 fps;
 #      built once and kept (delete demo-out/corpus to rebuild it), checked with `corpus info`;
-#   2. a model trained on 39 of its sentences (PCA face model + 100-tree forest on X = [C, S]);
-#   3. an animation of the held-out sentence s040, synthesised from its audio and labels, as glTF
-#      (demo-out/s040.glb: the mean face, 17 morph targets, the weights animated at 50 fps) and as CSV;
+#   2. a model trained on 39 of its sentences in every voice (PCA face model + 100-tree forest on
+#      X = [C, S], cepstral mean normalisation): the best model on real speech measured here
+#      (docs/evaluation.md, "Real voices");
+#   3. an animation of the held-out sentence s040 (espeak-ng's voice), synthesised from its audio and
+#      labels, as glTF (demo-out/s040.glb: the mean face, 17 morph targets, the weights animated at
+#      50 fps) and as CSV;
 #   4. the live demo: speechmeshd with the text-to-speech source, three sentences spoken through it,
 #      what it streamed recorded by `speechmesh sub` as demo-out/live.glb, and a short report
 #      (demo-out/live-report.txt: frames, latency p50/p99, look-ahead).
@@ -15,15 +19,17 @@ cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 bash scripts/build.sh
 mkdir -p demo-out
-if [ ! -f demo-out/corpus/corpus.toml ]; then
+# (A corpus from before the voices lacks s040-espeak-en-us: rebuilt.)
+if [ ! -d demo-out/corpus/sentences/s040-espeak-en-us ]; then
   rm -rf demo-out/corpus
-  ./build/speechmesh corpus synth --out demo-out/corpus
+  ./build/speechmesh corpus synth --out demo-out/corpus \
+    --voices espeak:en-us,espeak:en-us+f3,espeak:en+m3,flite:slt,flite:rms,flite:awb,flite:kal16
 fi
 ./build/speechmesh corpus info demo-out/corpus | tail -n 1
 if [ ! -f demo-out/model.smm ] || [ demo-out/corpus/corpus.toml -nt demo-out/model.smm ]; then
-  ./build/speechmesh train --corpus demo-out/corpus --exclude s040 --out demo-out/model.smm
+  ./build/speechmesh train --corpus demo-out/corpus --exclude 's040-*' --set norm.mode=cmn --out demo-out/model.smm
 fi
-s=demo-out/corpus/sentences/s040
+s=demo-out/corpus/sentences/s040-espeak-en-us
 ./build/speechmesh synth --model demo-out/model.smm --audio $s/audio.wav --labels $s/labels.lab --out demo-out/s040.glb
 ./build/speechmesh synth --model demo-out/model.smm --audio $s/audio.wav --labels $s/labels.lab --out demo-out/s040.csv
 

@@ -60,15 +60,23 @@ TEST(RealtimeAllocation, MfccStreamAllocatesNothingPerChunk) {
   std::vector<float> x(16000 * 2);
   std::mt19937 rng(1);
   for (auto& v : x) v = std::uniform_real_distribution<float>(-0.5f, 0.5f)(rng);
-  MfccStream s({});
-  s.AcceptWaveform(std::span<const float>(x).first(4000));  // warm-up
-  const long before = g_allocations.load();
-  for (std::size_t at = 4000; at + 160 <= x.size(); at += 160)
-    s.AcceptWaveform(std::span<const float>(x).subspan(at, 160));
-  s.AcceptWaveform(std::span<const float>(x).first(1));
-  s.InputFinished(7);
-  EXPECT_EQ(g_allocations.load() - before, 0);
-  EXPECT_GT(s.end_frame(), 90);
+  // Raw, and with the cepstral normalisation (its running estimate and speech gate).
+  NormConfig norm;
+  norm.mode = NormMode::kMvn;
+  norm.prior_mean.assign(13, 0.0f);
+  norm.prior_var.assign(13, 1.0f);
+  const NormConfig* const configs[] = {nullptr, &norm};
+  for (const NormConfig* n : configs) {
+    MfccStream s({}, 0, 512, n);
+    s.AcceptWaveform(std::span<const float>(x).first(4000));  // warm-up
+    const long before = g_allocations.load();
+    for (std::size_t at = 4000; at + 160 <= x.size(); at += 160)
+      s.AcceptWaveform(std::span<const float>(x).subspan(at, 160));
+    s.AcceptWaveform(std::span<const float>(x).first(1));
+    s.InputFinished(7);
+    EXPECT_EQ(g_allocations.load() - before, 0) << (n ? "normalised" : "raw");
+    EXPECT_GT(s.end_frame(), 90);
+  }
 }
 
 TEST(RealtimeAllocation, FeatureFramesAllocateNothing) {

@@ -28,7 +28,7 @@ std::string_view NormModeName(NormMode mode);
 
 struct NormConfig {
   NormMode mode = NormMode::kNone;
-  double window_ms = 3000.0;        // time constant of the running estimate
+  double window_ms = 1000.0;        // time constant of the running estimate
   double gate_db = 12.0;            // speech: energy this far above the noise floor
   double floor_window_ms = 2000.0;  // the noise floor: the lowest frame energy over this long
   bool c0 = true;                   // false: c0 (loudness) stays absolute, c1.. are normalised
