@@ -144,7 +144,7 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.Bool(
         "file.loop", "replay the file again and again", [](C & c) -> auto& { return c.file_loop; });
     s.String(
-        "tts.voice", "espeak-ng voice of the say requests", {}, [](C & c) -> auto& { return c.tts_voice; });
+        "tts.voice", "voice of the say requests: espeak-ng's name (en-us) or engine:voice (espeak:en+m3, flite:slt)", {}, [](C & c) -> auto& { return c.tts_voice; });
     s.String(
         "tts.output_device",
         "where the voice is played (by a child process, see playback_command): none, default, or an output "

@@ -17,7 +17,7 @@
 #include "daemon/capture.h"
 #include "daemon/child_process.h"
 #include "daemon/playback.h"
-#include "voices/espeak_tts.h"
+#include "voices/tts.h"
 
 namespace speechmesh::daemon {
 namespace {
@@ -141,7 +141,7 @@ void FileSource::Run() {
 
 TtsSource::TtsSource(const DaemonConfig& config, Engine* engine, Stream* stream)
     : config_(config), engine_(engine), stream_(stream) {
-  EspeakTts check(config.tts_voice);  // fails early on a missing voice
+  TtsVoiceEngine check(VoiceSpec::Parse(config.tts_voice));  // fails early on a missing voice
 }
 
 void TtsSource::Start() {
@@ -167,13 +167,11 @@ std::string TtsSource::Say(const std::string& text, const std::string& voice) {
 }
 
 void TtsSource::Speak(const std::string& text, const std::string& voice) {
-  TtsVoice v;
-  v.name = voice.empty() ? config_.tts_voice : voice;
   TtsResult r;
   LabelSequence labels;
   try {
-    EspeakTts tts(v.name);
-    r = tts.Synthesize(text, v);
+    TtsVoiceEngine tts(VoiceSpec::Parse(voice.empty() ? config_.tts_voice : voice));
+    r = tts.Synthesize(text, TtsVoice{});
     labels = LabelsFromTts(r, engine_->model()->inventory, {}, "say request");
   } catch (const std::exception& e) {
     spdlog::error("stream '{}': say: {}", stream_->id(), e.what());

@@ -445,7 +445,8 @@ TEST(Daemon, TtsSpeaksAndTheFaceMovesThenRests) {
   const auto& t = test::SharedTrainedModel();
   PrivateDaemon d(t.model_path, "[source]\ntype = \"tts\"\n");
   const auto r = Record(d, "default", 200, [&] {
-    const auto reply = clients::Request(d.control, protocol::EncodeSay("Bob paid me a bit."));
+    // In flite's voice built from a CMU ARCTIC speaker (the daemon's default is espeak-ng's).
+    const auto reply = clients::Request(d.control, protocol::EncodeSay("Bob paid me a bit.", "flite:slt"));
     EXPECT_EQ(protocol::DecodeReplyHeader(protocol::Bytes(reply)).type, "ok");
   });
   ASSERT_EQ(r.frames.size(), 200u);
