@@ -97,7 +97,8 @@ Runner AddSayCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("say", "Ask speechmeshd (source tts) to speak a text");
   cmd->add_option("text", *text, "What to say")->required();
   cmd->add_option("--to", *to, "The daemon's control endpoint")->capture_default_str();
-  cmd->add_option("--voice", *voice, "espeak-ng voice or engine:voice, e.g. flite:slt (default: the daemon's tts.voice)");
+  cmd->add_option("--voice", *voice,
+                  "espeak-ng voice or engine:voice, e.g. flite:slt (default: the daemon's tts.voice)");
   cmd->add_option("--server-key", *key, "The daemon's CURVE public key (Z85), if CURVE is on");
   return [cmd, text, to, voice, key] {
     if (!cmd->parsed()) return;
