@@ -42,6 +42,37 @@ MetricSummary Summarise(const std::vector<double>& v) {
   return s;
 }
 
+// The prediction of one setup for one test sentence: `models` holds "x", "p", "c", "ridge" as trained;
+// `truth` is gt's.
+Tracks PredictSetup(const std::string& setup, const std::map<std::string, FaceModel>& models,
+                    std::span<const float> audio, const LabelSequence& labels,
+                    const PhonemeInventory& inventory, const Tracks& truth) {
+  SynthOptions post, raw, zero, paper;
+  raw.post = false;
+  zero.smoother = "zero-phase";
+  paper.closure = ClosureRule::kPaper;
+  if (setup == "gt") return truth;
+  if (setup == "xpost") return Synthesize(models.at("x"), audio, &labels, inventory, post);
+  if (setup == "xzero") return Synthesize(models.at("x"), audio, &labels, inventory, zero);
+  if (setup == "xpaper") return Synthesize(models.at("x"), audio, &labels, inventory, paper);
+  if (setup == "x") return Synthesize(models.at("x"), audio, &labels, inventory, raw);
+  if (setup == "ppost") return Synthesize(models.at("p"), audio, &labels, inventory, post);
+  if (setup == "conly") return Synthesize(models.at("c"), audio, nullptr, inventory, raw);
+  if (setup == "ridge") return Synthesize(models.at("ridge"), audio, &labels, inventory, post);
+  return {};
+}
+
+// "mean ± sd" of a metric at `prec` decimals, or "n/a".
+std::string Cell(const MetricTable& t, const char* metric, int prec) {
+  const auto it = t.find(metric);
+  if (it == t.end() || !std::isfinite(it->second.mean)) return "n/a";
+  std::ostringstream c;
+  c.setf(std::ios::fixed);
+  c.precision(prec);
+  c << it->second.mean << " ± " << it->second.sd;
+  return c.str();
+}
+
 MetricTable Table(const std::vector<SentenceMetrics>& m) {
   std::vector<double> a, b, c, d, e, f, g, h, i;
   for (const auto& x : m) {
@@ -399,19 +430,7 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
         Rng rng(o.seed * 7919ULL + idx * 131ULL + static_cast<std::uint64_t>(sigma * 10.0));
         const LabelSequence lab = sigma > 0.0 ? JitterLabels(s.labels, sigma, rng) : s.labels;
         for (const auto& setup : o.setups) {
-          Tracks pred;
-          SynthOptions post, raw, zero, paper;
-          raw.post = false;
-          zero.smoother = "zero-phase";
-          paper.closure = ClosureRule::kPaper;
-          if (setup == "gt") pred = truth;
-          if (setup == "xpost") pred = Synthesize(models.at("x"), s.audio.samples, &lab, inventory, post);
-          if (setup == "xzero") pred = Synthesize(models.at("x"), s.audio.samples, &lab, inventory, zero);
-          if (setup == "xpaper") pred = Synthesize(models.at("x"), s.audio.samples, &lab, inventory, paper);
-          if (setup == "x") pred = Synthesize(models.at("x"), s.audio.samples, &lab, inventory, raw);
-          if (setup == "ppost") pred = Synthesize(models.at("p"), s.audio.samples, &lab, inventory, post);
-          if (setup == "conly") pred = Synthesize(models.at("c"), s.audio.samples, nullptr, inventory, raw);
-          if (setup == "ridge") pred = Synthesize(models.at("ridge"), s.audio.samples, &lab, inventory, post);
+          const Tracks pred = PredictSetup(setup, models, s.audio.samples, lab, inventory, truth);
           const SentenceMetrics m = ComputeMetrics(pred, truth, s.mesh, s.labels, inventory, in);
           if (fi == 0) by_jitter[setup][Key(sigma)].push_back(m);
           if (sigma == 0.0) (cond.latency ? by_latency : by_future)[setup][Key(future)].push_back(m);
@@ -457,16 +476,6 @@ std::string ChannelNote(const EvalOptions& o) {
   if (std::isfinite(o.test_noise_dbfs))
     n << " White noise added to the test audio at " << o.test_noise_dbfs << " dBFS.";
   return n.str();
-}
-
-std::string Cell(const MetricTable& t, const char* metric, int prec) {
-  const auto it = t.find(metric);
-  if (it == t.end() || !std::isfinite(it->second.mean)) return "n/a";
-  std::ostringstream c;
-  c.setf(std::ios::fixed);
-  c.precision(prec);
-  c << it->second.mean << " ± " << it->second.sd;
-  return c.str();
 }
 
 }  // namespace
@@ -561,14 +570,7 @@ VoiceEvalResult EvaluateVoices(const Corpus& corpus, const PhonemeInventory& inv
           &any.pca, any.lips(), mouth, any.visual_fps, corpus.manifest().mesh_fps, ClosedThreshold(any)};
       const std::string group = e.voice == voice ? "held_out_voice" : "training_voices";
       for (const auto& setup : o.setups) {
-        SynthOptions post, raw;
-        raw.post = false;
-        Tracks pred;
-        if (setup == "gt") pred = truth;
-        if (setup == "xpost") pred = Synthesize(models.at("x"), s.audio.samples, &s.labels, inventory, post);
-        if (setup == "x") pred = Synthesize(models.at("x"), s.audio.samples, &s.labels, inventory, raw);
-        if (setup == "ppost") pred = Synthesize(models.at("p"), s.audio.samples, &s.labels, inventory, post);
-        if (setup == "conly") pred = Synthesize(models.at("c"), s.audio.samples, nullptr, inventory, raw);
+        const Tracks pred = PredictSetup(setup, models, s.audio.samples, s.labels, inventory, truth);
         metrics[setup][group].push_back(ComputeMetrics(pred, truth, s.mesh, s.labels, inventory, in));
       }
     }
@@ -681,15 +683,6 @@ std::string EvalResultJson(const EvalResult& r, const Corpus& corpus, const Eval
 std::string EvalResultMarkdown(const EvalResult& r, const Corpus& corpus, const EvalOptions& o) {
   std::ostringstream md;
   md.setf(std::ios::fixed);
-  auto cell = [&](const MetricTable& t, const char* metric, int prec) {
-    const auto it = t.find(metric);
-    std::ostringstream c;
-    c.setf(std::ios::fixed);
-    c.precision(prec);
-    if (it == t.end() || !std::isfinite(it->second.mean)) return std::string("n/a");
-    c << it->second.mean << " ± " << it->second.sd;
-    return c.str();
-  };
   md << "# Evaluation of '" << corpus.manifest().name << "'\n\n";
   md << r.test_names.size() << " test sentences, each synthesised by models trained on all other sentences ("
      << o.train.forest.n_trees << " trees; " << r.forests_trained << " forests, "
@@ -707,10 +700,10 @@ std::string EvalResultMarkdown(const EvalResult& r, const Corpus& corpus, const 
       const auto it = r.by_jitter.find(setup);
       if (it == r.by_jitter.end() || !it->second.count(k.str())) continue;
       const MetricTable& t = it->second.at(k.str());
-      md << "| " << setup << " | " << cell(t, "param_mse", 3) << " | " << cell(t, "lve_mm", 4) << " | "
-         << cell(t, "closure_mm", 4) << " | " << cell(t, "closed_pct", 0) << " | "
-         << cell(t, "closure_hold_pct", 0) << " | " << cell(t, "closure_lag_ms", 0) << " | "
-         << cell(t, "lag_ms", 0) << " | " << cell(t, "open_corr", 3) << " | " << cell(t, "jitter", 5)
+      md << "| " << setup << " | " << Cell(t, "param_mse", 3) << " | " << Cell(t, "lve_mm", 4) << " | "
+         << Cell(t, "closure_mm", 4) << " | " << Cell(t, "closed_pct", 0) << " | "
+         << Cell(t, "closure_hold_pct", 0) << " | " << Cell(t, "closure_lag_ms", 0) << " | "
+         << Cell(t, "lag_ms", 0) << " | " << Cell(t, "open_corr", 3) << " | " << Cell(t, "jitter", 5)
          << " |\n";
     }
     md << "\n";
@@ -728,7 +721,7 @@ std::string EvalResultMarkdown(const EvalResult& r, const Corpus& corpus, const 
       for (double f : o.future_ms) {
         std::ostringstream k;
         k << f;
-        md << " " << (it->second.count(k.str()) ? cell(it->second.at(k.str()), "param_mse", 3) : "n/a")
+        md << " " << (it->second.count(k.str()) ? Cell(it->second.at(k.str()), "param_mse", 3) : "n/a")
            << " |";
       }
       md << "\n";
@@ -748,8 +741,8 @@ std::string EvalResultMarkdown(const EvalResult& r, const Corpus& corpus, const 
         const MetricTable& t = it->second.at(k);
         md << "| " << setup << " | " << k << " ms | "
            << (r.latency_total_ms.count(k) ? Key(r.latency_total_ms.at(k)) : std::string("n/a")) << " | "
-           << cell(t, "param_mse", 3) << " | " << cell(t, "closed_pct", 0) << " | "
-           << cell(t, "closure_hold_pct", 0) << " | " << cell(t, "lag_ms", 0) << " | " << cell(t, "jitter", 5)
+           << Cell(t, "param_mse", 3) << " | " << Cell(t, "closed_pct", 0) << " | "
+           << Cell(t, "closure_hold_pct", 0) << " | " << Cell(t, "lag_ms", 0) << " | " << Cell(t, "jitter", 5)
            << " |\n";
       }
     }
