@@ -26,6 +26,13 @@ pkg_check_modules(SAMPLERATE REQUIRED IMPORTED_TARGET samplerate)
 pkg_check_modules(KISSFFT REQUIRED IMPORTED_TARGET kissfft-float)
 pkg_check_modules(ESPEAK REQUIRED IMPORTED_TARGET espeak-ng)
 pkg_check_modules(LIBARCHIVE REQUIRED IMPORTED_TARGET libarchive)
+# PocketSphinx 5prealpha (libpocketsphinx-dev, libsphinxbase-dev): its .pc names an include folder Debian does
+# not ship (/usr/include/sphinxbase), so its headers and libraries are found one by one.
+find_path(SPEECHMESH_POCKETSPHINX_INCLUDE pocketsphinx.h PATH_SUFFIXES pocketsphinx REQUIRED)
+find_path(SPEECHMESH_SPHINXBASE_INCLUDE cmd_ln.h PATH_SUFFIXES sphinxbase ${CMAKE_LIBRARY_ARCHITECTURE}/sphinxbase
+          REQUIRED)
+find_library(SPEECHMESH_LIB_pocketsphinx NAMES pocketsphinx REQUIRED)
+find_library(SPEECHMESH_LIB_sphinxbase NAMES sphinxbase REQUIRED)
 # flite 2.2 (Debian's flite1-dev) has no pkg-config file: its libraries one by one, voices first.
 set(SPEECHMESH_FLITE_LIBS "")
 foreach(lib flite_cmu_us_slt flite_cmu_us_rms flite_cmu_us_awb flite_cmu_us_kal16 flite_cmu_us_kal
@@ -54,6 +61,7 @@ add_subdirectory(core)
 add_subdirectory(protocol)
 add_subdirectory(platform)
 add_subdirectory(voices)
+add_subdirectory(recognizers)
 add_subdirectory(exporters)
 add_subdirectory(importers)
 add_subdirectory(demo)

@@ -6,13 +6,14 @@ add_library(speechmesh_cli STATIC
   cli/eval_command.cc
   cli/features_command.cc
   cli/model_command.cc
+  cli/recognize_command.cc
 )
 target_include_directories(speechmesh_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(speechmesh_cli
   PUBLIC CLI11::CLI11 speechmesh_speech
   PRIVATE nlohmann_json::nlohmann_json
   PRIVATE speechmesh_eval speechmesh_demo speechmesh_exporters speechmesh_importers speechmesh_platform
-          speechmesh_clients)
+          speechmesh_clients speechmesh_recognizers)
 
 add_executable(speechmesh speechmesh_main.cc)
 target_link_libraries(speechmesh PRIVATE speechmesh_cli)

@@ -14,11 +14,12 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", "speechmesh 0.1.0");
   std::vector<speechmesh::cli::Runner> runners = {
-      speechmesh::cli::AddFeaturesCommand(app), speechmesh::cli::AddDemoCommand(app),
-      speechmesh::cli::AddCorpusCommand(app),   speechmesh::cli::AddModelCommands(app),
-      speechmesh::cli::AddEvalCommand(app),     speechmesh::cli::AddCheckSyncCommand(app),
-      speechmesh::cli::AddSubCommand(app),      speechmesh::cli::AddReplayCommand(app),
-      speechmesh::cli::AddSayCommand(app),      speechmesh::cli::AddStatusCommand(app),
+      speechmesh::cli::AddFeaturesCommand(app),  speechmesh::cli::AddDemoCommand(app),
+      speechmesh::cli::AddCorpusCommand(app),    speechmesh::cli::AddModelCommands(app),
+      speechmesh::cli::AddEvalCommand(app),      speechmesh::cli::AddCheckSyncCommand(app),
+      speechmesh::cli::AddSubCommand(app),       speechmesh::cli::AddReplayCommand(app),
+      speechmesh::cli::AddSayCommand(app),       speechmesh::cli::AddStatusCommand(app),
+      speechmesh::cli::AddRecognizeCommand(app),
   };
   try {
     app.parse(argc, argv);

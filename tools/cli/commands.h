@@ -27,5 +27,6 @@ Runner AddCorpusCommand(CLI::App& app);
 Runner AddModelCommands(CLI::App& app);
 Runner AddEvalCommand(CLI::App& app);
 Runner AddCheckSyncCommand(CLI::App& app);
+Runner AddRecognizeCommand(CLI::App& app);
 
 }  // namespace speechmesh::cli
