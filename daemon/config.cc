@@ -6,6 +6,7 @@ namespace speechmesh::daemon {
 namespace {
 
 void Validate(const DaemonConfig& c) {
+  c.recognizer.Validate();
   if (c.mic_retry_max_ms < c.mic_retry_initial_ms) {
     throw Error("'mic.retry_max_ms' must be at least 'mic.retry_initial_ms'");
   }
@@ -22,7 +23,8 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
   using C = DaemonConfig;
   static const ConfigSchema<C> kSchema = [] {
     ConfigSchema<C> s(
-        {"daemon", "source", "stream", "publish", "ingest", "control", "security", "mic", "file", "tts"},
+        {"daemon", "source", "stream", "publish", "ingest", "control", "security", "mic", "file", "tts",
+         "recognizer"},
         Validate);
     s.String(
         "daemon.model", "model file (from 'speechmesh train'); --model overrides", {},
@@ -172,6 +174,22 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.Number(
         "tts.idle_fps", "neutral frames per second published between utterances (0: the stream holds)", 0, 50,
         [](C & c) -> auto& { return c.tts_idle_fps; });
+    s.String(
+        "recognizer.mode",
+        "auto: streams whose source brings no labels (mic, a file without labels, network audio without "
+        "phoneme messages) get recognised labels, and every stream does when the model was trained on "
+        "recognised labels; always: every stream but tts; off: none (an x or p model then computes such "
+        "frames without labels, degraded)",
+        {"auto", "always", "off"}, [](C & c) -> auto& { return c.recognizer_mode; });
+    s.Number(
+        "recognizer.label_wait_ms",
+        "stream.max_label_wait_ms for recognised streams: the recogniser's final labels are 150-400 ms behind "
+        "the audio", -1, 60000, [](C & c) -> auto& { return c.recognizer_label_wait_ms; });
+    s.Number(
+        "recognizer.flush_ms",
+        "at the end of a recognised input, how long its source waits for the last labels before ending it",
+        0, 60000, [](C & c) -> auto& { return c.recognizer_flush_ms; });
+    AddRecognizerKeys(s, [](C& c) -> RecognizerConfig& { return c.recognizer; });
     return s;
   }();
   return kSchema;

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "core/base/config_schema.h"
+#include "recognizers/phone_recognizer.h"
 
 namespace speechmesh::daemon {
 
@@ -63,6 +64,11 @@ struct DaemonConfig {
   double tts_output_retry_initial_ms = 250.0;  // first wait before a new playback helper after a failure
   double tts_output_retry_max_ms = 5000.0;     // the wait doubles up to this while no device opens
   std::string tts_playback_command;            // the playback helper; "" = this speechmeshd --playback-helper
+  // [recognizer]
+  RecognizerConfig recognizer;
+  std::string recognizer_mode = "auto";  // auto | always | off
+  double recognizer_label_wait_ms = 600.0;
+  double recognizer_flush_ms = 2000.0;
 };
 
 const ConfigSchema<DaemonConfig>& DaemonConfigSchema();

@@ -72,13 +72,35 @@ Daemon::Daemon(ConfigRecipe recipe)
     }
   }
   engine_ = std::make_unique<Engine>(config_, model, &pub_);
+  // Recognised labels: for a model that uses labels, on every source that brings none (or on all when
+  // the mode or the model says so).
+  const bool uses_labels = model->model.needs_labels();
+  const bool recognize_all =
+      config_.recognizer_mode == "always" ||
+      (config_.recognizer_mode == "auto" && model->model.label_source == "recognized");
+  if (config_.recognizer_mode != "off") {
+    Engine* engine = engine_.get();
+    recognizers_ = std::make_unique<RecognizerPool>(config_.recognizer, model->inventory,
+                                                    [engine] { engine->Wake(); });
+  }
   std::string reserved;
   if (config_.source != "network") {
     if (!protocol::ValidStreamId(config_.stream)) {
       throw Error("config 'source.stream' = '" + config_.stream + "': 1-64 characters of A-Z a-z 0-9 _ . -");
     }
     reserved = config_.stream;
-    Stream* s = engine_->AddStream(config_.stream, config_.source);
+    const bool has_labels = config_.source == "tts" || (config_.source == "file" && !config_.file_labels.empty());
+    const bool recognize =
+        recognizers_ && uses_labels && config_.source != "tts" && (recognize_all || !has_labels);
+    Stream* s = engine_->AddStream(config_.stream, config_.source, recognize);
+    if (recognize) {
+      RecognizerFeed* feed = recognizers_->Attach(s);
+      if (feed == nullptr) throw Error("recognizer.max_streams = 0: no recogniser for the local source");
+      s->SetRecognizer(feed);
+      spdlog::info("stream '{}': labels from the phone recogniser ({})", config_.stream, config_.recognizer.engine);
+    } else if (has_labels) {
+      s->counters().labels.store(config_.source == "tts" ? LabelSource::kTts : LabelSource::kFile);
+    }
     if (config_.source == "file") {
       source_ = std::make_unique<FileSource>(config_, engine_.get(), s);
     } else if (config_.source == "tts") {
@@ -86,16 +108,17 @@ Daemon::Daemon(ConfigRecipe recipe)
       tts_ = t.get();
       source_ = std::move(t);
     } else {
-      if (model->model.needs_labels()) {
+      if (uses_labels && !recognize) {
         spdlog::warn(
-            "source 'mic' with an '{}' model: no phoneme events arrive from a microphone, so every frame "
-            "is computed without labels (degraded); a 'c' model needs none",
+            "source 'mic' with an '{}' model and recognizer.mode = off: no phoneme events arrive from a "
+            "microphone, so every frame is computed without labels (degraded)",
             model->model.feature_set);
       }
       source_ = std::make_unique<MicSource>(config_, engine_.get(), s);
     }
   }
-  ingest_ = std::make_unique<Ingest>(config_, engine_.get(), &pull_, reserved, &log_);
+  ingest_ = std::make_unique<Ingest>(config_, engine_.get(), &pull_, reserved, &log_,
+                                     uses_labels ? recognizers_.get() : nullptr, recognize_all);
   spdlog::info("publishing on {}, ingest on {}, control on {}, source {}{}", config_.publish, config_.ingest,
                config_.control, config_.source, config_.curve_secret_key.empty() ? "" : ", CURVE on");
 }
@@ -129,6 +152,7 @@ void Daemon::Stop() {
   stop_io_.store(true);
   if (ingest_thread_.joinable()) ingest_thread_.join();
   if (control_thread_.joinable()) control_thread_.join();
+  if (recognizers_) recognizers_->Stop();
   engine_->RequestStop();
   if (engine_thread_.joinable()) engine_thread_.join();
   pub_.close();

@@ -14,6 +14,7 @@
 #include "daemon/engine.h"
 #include "daemon/ingest.h"
 #include "daemon/log.h"
+#include "daemon/recognition.h"
 #include "daemon/sources.h"
 
 namespace speechmesh::daemon {
@@ -50,6 +51,7 @@ class Daemon {
   RateLimitedLog log_;
   zmq::context_t ctx_;
   zmq::socket_t pub_, pull_, rep_;
+  std::unique_ptr<RecognizerPool> recognizers_;  // before engine_: outlives the streams' readers
   std::unique_ptr<Engine> engine_;
   std::unique_ptr<Ingest> ingest_;
   std::unique_ptr<Source> source_;

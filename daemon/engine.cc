@@ -20,6 +20,8 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
   m->options.max_label_wait_ms = config.max_label_wait_ms;
   m->options.label_capacity = static_cast<std::size_t>(config.label_capacity);
   m->options.Validate();
+  m->recognized_options = m->options;
+  m->recognized_options.max_label_wait_ms = config.recognizer_label_wait_ms;
   if (m->model.features.mfcc.sample_rate != 16000) {
     throw Error("model '" + config.model + "': the daemon runs 16 kHz models, this one is " +
                 std::to_string(m->model.features.mfcc.sample_rate) + " Hz");
@@ -70,11 +72,13 @@ Engine::Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> mo
   start_ns_ = MonotonicNs();
 }
 
-std::unique_ptr<FrameSynthesizer> Engine::MakeSynth() const {
-  return std::make_unique<FrameSynthesizer>(current_->model, current_->inventory, current_->options);
+std::unique_ptr<FrameSynthesizer> Engine::MakeSynth(const Stream& s) const {
+  const Stream::EngineState& e = s.engine();
+  return std::make_unique<FrameSynthesizer>(current_->model, current_->inventory,
+                                            e.recognized ? current_->recognized_options : current_->options);
 }
 
-Stream* Engine::AddStream(const std::string& id, const std::string& source) {
+Stream* Engine::AddStream(const std::string& id, const std::string& source, bool recognized) {
   std::lock_guard<std::mutex> lock(mu_);
   const std::size_t n = count_.load(std::memory_order_relaxed);
   for (std::size_t i = 0; i < n; ++i) {
@@ -89,7 +93,9 @@ Stream* Engine::AddStream(const std::string& id, const std::string& source) {
   // The synthesizer is built here, off the inference thread; the inference thread rebuilds it only if
   // the model changed in between.
   const std::shared_ptr<const LoadedModel> m = pending_ ? pending_ : current_;
-  s->engine().synth = std::make_unique<FrameSynthesizer>(m->model, m->inventory, m->options);
+  s->engine().recognized = recognized;
+  s->engine().synth = std::make_unique<FrameSynthesizer>(m->model, m->inventory,
+                                                         recognized ? m->recognized_options : m->options);
   s->engine().model = m;
   s->engine().ended = true;  // the first input starts the first segment
   slots_[n] = std::move(s);
@@ -129,7 +135,19 @@ void Engine::RequestStop() {
   Wake();
 }
 
-void Engine::Publish(Stream& s, std::span<const float> coeffs, bool degraded) {
+// When the audio at sample `pos` (consumed_samples counting) arrived; 0 when no longer known.
+std::int64_t ArrivalOf(Stream::EngineState& e, std::int64_t pos) {
+  while (e.arrivals_count > 0) {
+    const Stream::EngineState::Arrival& a = e.arrivals[e.arrivals_head];
+    if (a.end > pos) return a.ns;
+    if (e.arrivals_count == 1) return 0;  // not arrived yet (a flushed tail): unknown
+    e.arrivals_head = (e.arrivals_head + 1) % e.arrivals.size();
+    --e.arrivals_count;
+  }
+  return 0;
+}
+
+void Engine::Publish(Stream& s, std::span<const float> coeffs, bool degraded, bool neutral) {
   Stream::EngineState& e = s.engine();
   StreamCounters& c = s.counters();
   const std::int64_t seq = e.seq++;
@@ -147,6 +165,10 @@ void Engine::Publish(Stream& s, std::span<const float> coeffs, bool degraded) {
   }
   if (!sent) c.dropped.fetch_add(1, std::memory_order_relaxed);
   e.latency.Add(t_pub - t_cap);
+  if (!neutral) {
+    const std::int64_t pos = e.frame0_pos + (seq - e.segment_base) * hop_samples_;
+    if (const std::int64_t arrived = ArrivalOf(e, pos); arrived > 0) e.e2e.Add(t_pub - arrived);
+  }
   c.frames.fetch_add(1, std::memory_order_relaxed);
   if (degraded) c.degraded.fetch_add(1, std::memory_order_relaxed);
   c.t_media_us.store(seq * hop_us_, std::memory_order_relaxed);
@@ -155,7 +177,7 @@ void Engine::Publish(Stream& s, std::span<const float> coeffs, bool degraded) {
 void Engine::Drain(Stream& s) {
   Stream::EngineState& e = s.engine();
   SynthFrame f;
-  while (e.synth->Next(&f)) Publish(s, f.coeffs, f.degraded);
+  while (e.synth->Next(&f)) Publish(s, f.coeffs, f.degraded, false);
 }
 
 void Engine::FinishSegment(Stream& s) {
@@ -171,7 +193,7 @@ void Engine::StartSegment(Stream& s, bool restart) {
   Stream::EngineState& e = s.engine();
   FinishSegment(s);
   if (e.model.get() != current_.get()) {
-    e.synth = MakeSynth();
+    e.synth = MakeSynth(s);
     e.model = current_;
   } else {
     e.synth->Reset();
@@ -179,8 +201,11 @@ void Engine::StartSegment(Stream& s, bool restart) {
   if (restart) {
     e.seq = 0;
     e.latency.Reset();
+    e.e2e.Reset();
   }
   e.segment_base = e.seq;
+  e.segment_origin = e.consumed_samples;
+  e.frame0_pos = e.consumed_samples;
   e.label_shift_us = 0;
   e.skip_samples = 0;
   e.samples_in_segment = 0;
@@ -217,24 +242,53 @@ void Engine::PushLabel(Stream& s, PhonemeEvent ev, bool remember) {
 void Engine::TakeOverModel(Stream& s) {
   Stream::EngineState& e = s.engine();
   if (e.ended) {
-    e.synth = MakeSynth();
+    e.synth = MakeSynth(s);
     e.model = current_;
     return;
   }
   const std::int64_t old_base = e.segment_base;
   const std::int64_t consumed = e.samples_in_segment;
   FinishSegment(s);  // the old synthesizer runs the old model, which e.model keeps alive until here
-  e.synth = MakeSynth();
+  e.synth = MakeSynth(s);
   e.model = current_;
   e.ended = false;
   const std::int64_t frames_done = e.seq - old_base;  // 1 + floor(consumed / hop)
   e.skip_samples = frames_done * hop_samples_ - consumed;
   e.segment_base = e.seq;
+  e.frame0_pos = e.consumed_samples + e.skip_samples;
   e.label_shift_us += frames_done * hop_us_;
   e.samples_in_segment = 0;
   for (std::size_t i = 0; i < e.recent_count; ++i)
     PushLabel(s, e.recent[(e.recent_head + i) % e.recent.size()], false);
   if (e.watermark_us >= 0) e.synth->SetLabelWatermark(std::max<Micros>(0, e.watermark_us - e.label_shift_us));
+}
+
+// Recognised labels come in stream positions (samples over every segment, as the source pushed them):
+// each is taken once the audio it starts in has been consumed, so that it lands in its own segment, and
+// moved to the segment's times. A stream whose source sends labels itself ignores them.
+bool Engine::DrainRecognized(Stream& s) {
+  Stream::EngineState& e = s.engine();
+  bool did = false;
+  Command c;
+  while (s.recognized_ring().Peek(&c)) {
+    const std::int64_t consumed_us = e.consumed_samples * 125 / 2;
+    if (c.a > consumed_us) break;
+    s.recognized_ring().Pop(&c);
+    did = true;
+    if (e.ended || e.producer_labels) continue;
+    const std::int64_t origin_us = e.segment_origin * 125 / 2;
+    if (c.kind == CommandKind::kLabel) {
+      if (c.b - origin_us <= 0) continue;  // a previous segment's
+      PushLabel(s, {std::max<Micros>(0, c.a - origin_us), c.b - origin_us, static_cast<PhoneId>(c.phone)}, true);
+    } else if (c.kind == CommandKind::kWatermark) {
+      const std::int64_t w = c.a - origin_us;
+      if (w <= 0) continue;
+      e.watermark_us = w;
+      e.synth->SetLabelWatermark(std::max<Micros>(0, w - e.label_shift_us));
+    }
+  }
+  if (did) Drain(s);
+  return did;
 }
 
 bool Engine::Service(Stream& s) {
@@ -243,10 +297,12 @@ bool Engine::Service(Stream& s) {
   bool did = false;
   // A bounded amount of work per visit keeps the streams fair.
   for (int step = 0; step < 512; ++step) {
+    did |= DrainRecognized(s);
     if (e.pending_audio > 0) {
       const auto take = static_cast<std::size_t>(std::min<std::int64_t>(e.pending_audio, hop_samples_));
       const std::size_t got = s.sample_ring().Pop(std::span<float>(scratch_.data(), take));
       e.pending_audio -= static_cast<std::int64_t>(got);
+      e.consumed_samples += static_cast<std::int64_t>(got);
       if (got < take) e.pending_audio = 0;  // cannot happen: samples are pushed before their command
       std::size_t from = 0;
       if (e.skip_samples > 0) {
@@ -267,17 +323,27 @@ bool Engine::Service(Stream& s) {
     did = true;
     e.last_arrival_ns = std::max(e.last_arrival_ns, c.arrival_ns);
     switch (c.kind) {
-      case CommandKind::kAudio:
+      case CommandKind::kAudio: {
         if (e.ended) StartSegment(s, false);
         e.pending_audio = c.count;
+        const std::size_t n = e.arrivals.size();
+        e.arrivals[(e.arrivals_head + e.arrivals_count) % n] = {e.consumed_samples + c.count, c.arrival_ns};
+        if (e.arrivals_count < n) {
+          ++e.arrivals_count;
+        } else {
+          e.arrivals_head = (e.arrivals_head + 1) % n;
+        }
         break;
+      }
       case CommandKind::kLabel:
         if (e.ended) StartSegment(s, false);
+        e.producer_labels = true;
         PushLabel(s, {c.a, c.b, static_cast<PhoneId>(c.phone)}, true);
         Drain(s);
         break;
       case CommandKind::kWatermark:
         if (e.ended) StartSegment(s, false);
+        e.producer_labels = true;
         e.watermark_us = c.a;
         e.synth->SetLabelWatermark(std::max<Micros>(0, c.a - e.label_shift_us));
         Drain(s);
@@ -294,7 +360,7 @@ bool Engine::Service(Stream& s) {
         break;
       case CommandKind::kNeutral:
         FinishSegment(s);
-        for (std::int32_t i = 0; i < c.count; ++i) Publish(s, neutral_, false);
+        for (std::int32_t i = 0; i < c.count; ++i) Publish(s, neutral_, false, true);
         break;
     }
   }
@@ -307,6 +373,9 @@ void Engine::PublishStatus(Stream& s) {
   c.latency_p50_ns.store(e.latency.Percentile(50), std::memory_order_relaxed);
   c.latency_p99_ns.store(e.latency.Percentile(99), std::memory_order_relaxed);
   c.latency_max_ns.store(e.latency.max(), std::memory_order_relaxed);
+  c.e2e_p50_ns.store(e.e2e.Percentile(50), std::memory_order_relaxed);
+  c.e2e_p99_ns.store(e.e2e.Percentile(99), std::memory_order_relaxed);
+  c.e2e_max_ns.store(e.e2e.max(), std::memory_order_relaxed);
   protocol::StreamStatus& st = e.status;
   c.CopyTo(&st);  // into the preallocated status: no allocation on the engine thread
   const auto payload = protocol::EncodeStreamStatus(st, &status_buf_);

@@ -32,6 +32,7 @@ struct LoadedModel {
   std::string sha256;
   std::string model_reply;  // the encoded answer to {"type":"model"}
   StreamOptions options;
+  StreamOptions recognized_options;  // for streams with recognised labels: their longer label wait
   double lookahead_ms = 0.0;
 };
 // Loads and checks the configured model and inventory. Throws speechmesh::Error naming the file.
@@ -43,7 +44,8 @@ class Engine {
   Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> model, zmq::socket_t* pub);
 
   // A new stream (nullptr when max_streams are in use or the id exists). Allocates; thread-safe.
-  Stream* AddStream(const std::string& id, const std::string& source);
+  // `recognized`: its labels will come from a recogniser (the longer label wait).
+  Stream* AddStream(const std::string& id, const std::string& source, bool recognized = false);
   Stream* FindStream(const std::string& id) const;
   std::size_t stream_count() const { return count_.load(std::memory_order_acquire); }
   Stream* stream(std::size_t i) const { return slots_[i].get(); }
@@ -51,6 +53,7 @@ class Engine {
   // Hands a new model over; the inference thread switches every stream to it between two frames.
   void SetModel(std::shared_ptr<const LoadedModel> model);
   std::shared_ptr<const LoadedModel> model() const;
+  const DaemonConfig& config() const { return config_; }
 
   void Wake();
   void RequestStop();
@@ -65,13 +68,14 @@ class Engine {
  private:
   bool Service(Stream& s);
   void Drain(Stream& s);
+  bool DrainRecognized(Stream& s);
   void FinishSegment(Stream& s);
   void StartSegment(Stream& s, bool restart);
-  void Publish(Stream& s, std::span<const float> coeffs, bool degraded);
+  void Publish(Stream& s, std::span<const float> coeffs, bool degraded, bool neutral);
   void PublishStatus(Stream& s);
   void TakeOverModel(Stream& s);
   void PushLabel(Stream& s, PhonemeEvent ev, bool remember);
-  std::unique_ptr<FrameSynthesizer> MakeSynth() const;
+  std::unique_ptr<FrameSynthesizer> MakeSynth(const Stream& s) const;
 
   DaemonConfig config_;
   zmq::socket_t* pub_;

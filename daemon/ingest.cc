@@ -15,8 +15,14 @@ std::optional<PhoneId> MapPhoneme(const PhonemeInventory& inventory, std::string
 }
 
 Ingest::Ingest(const DaemonConfig& config, Engine* engine, zmq::socket_t* pull, std::string reserved,
-               RateLimitedLog* log)
-    : config_(config), engine_(engine), pull_(pull), reserved_(std::move(reserved)), log_(log) {}
+               RateLimitedLog* log, RecognizerPool* recognizers, bool recognize_all)
+    : config_(config),
+      engine_(engine),
+      pull_(pull),
+      reserved_(std::move(reserved)),
+      log_(log),
+      recognizers_(recognizers),
+      recognize_all_(recognize_all) {}
 
 void Ingest::Error(Stream* s, const std::string& what) {
   if (s != nullptr) {
@@ -31,11 +37,24 @@ Ingest::Peer* Ingest::PeerFor(const std::string& id) {
   auto it = peers_.find(id);
   if (it != peers_.end()) return &it->second;
   if (id == reserved_) return nullptr;
-  Stream* s = engine_->AddStream(id, "network");
+  Stream* s = engine_->AddStream(id, "network", recognizers_ != nullptr);
   if (s == nullptr) return nullptr;
   Peer& p = peers_[id];
   p.stream = s;
-  spdlog::info("stream '{}': new network stream", id);
+  RecognizerFeed* feed = nullptr;
+  if (recognizers_ != nullptr) {
+    try {
+      feed = recognizers_->Attach(s);
+    } catch (const speechmesh::Error& e) {
+      log_->Warn("stream '" + id + "': no recogniser: " + e.what());
+    }
+    if (feed == nullptr) {
+      log_->Warn("stream '" + id + "': no free recogniser (recognizer.max_streams = " +
+                 std::to_string(recognizers_->config().max_streams) + "): its labels must come from the network");
+    }
+    s->SetRecognizer(feed);
+  }
+  spdlog::info("stream '{}': new network stream{}", id, feed ? " (labels recognised until it sends phonemes)" : "");
   return &p;
 }
 
@@ -126,6 +145,13 @@ void Ingest::Handle(std::span<const std::uint8_t> bytes) {
     p->samples += static_cast<std::int64_t>(samples.size());
   } else if (auto* ph = std::get_if<protocol::PhonemesMsg>(&msg)) {
     if (p->ended) Restart(*p);
+    if (RecognizerFeed* feed = s->recognizer_feed()) {
+      if (recognize_all_) return;  // the model wants recognised labels: the network's are not used
+      // Labels from the network from now on: the recogniser's are no longer needed.
+      feed->Detach();
+      s->SetRecognizer(nullptr);
+    }
+    s->counters().labels.store(LabelSource::kNetwork, std::memory_order_relaxed);
     const auto model = engine_->model();
     for (const auto& ev : ph->events) {
       const auto phone = MapPhoneme(model->inventory, ev.phoneme);
@@ -151,6 +177,10 @@ void Ingest::Handle(std::span<const std::uint8_t> bytes) {
       if (WaitForRoom(s, 0, 1)) s->PushCommand(c);
     }
   } else {
+    // The recogniser's last labels first (it flushes what it holds), then the end.
+    if (!s->FlushRecognizer(config_.recognizer_flush_ms)) {
+      log_->Warn("stream '" + id + "': the recogniser's last labels did not come in time");
+    }
     Command c;
     c.kind = CommandKind::kEnd;
     c.count = 1;  // the stream is over

@@ -17,6 +17,7 @@
 #include "core/speech/audio.h"
 #include "daemon/engine.h"
 #include "daemon/log.h"
+#include "daemon/recognition.h"
 
 namespace speechmesh::daemon {
 
@@ -27,8 +28,10 @@ std::optional<PhoneId> MapPhoneme(const PhonemeInventory& inventory, std::string
 class Ingest {
  public:
   // `reserved` is the stream id of the local source (mic, file, tts), which the network may not feed.
+  // `recognizers` (may be null): a new stream gets a recogniser until its first phoneme message (for
+  // ever with `recognize_all`, when its phoneme messages are ignored).
   Ingest(const DaemonConfig& config, Engine* engine, zmq::socket_t* pull, std::string reserved,
-         RateLimitedLog* log);
+         RateLimitedLog* log, RecognizerPool* recognizers = nullptr, bool recognize_all = false);
   void Run(const std::atomic<bool>& stop);
   std::int64_t messages() const { return messages_.load(); }
 
@@ -53,6 +56,8 @@ class Ingest {
   zmq::socket_t* pull_;
   std::string reserved_;
   RateLimitedLog* log_;
+  RecognizerPool* recognizers_;
+  bool recognize_all_;
   std::unordered_map<std::string, Peer> peers_;
   std::atomic<std::int64_t> messages_{0};
   const std::atomic<bool>* stop_ = nullptr;

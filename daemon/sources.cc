@@ -83,6 +83,9 @@ void FeedUtterance(Stream* s, Engine* engine, std::span<const float> audio, cons
       std::this_thread::sleep_until(due);
     }
   }
+  if (!s->FlushRecognizer(engine->config().recognizer_flush_ms)) {
+    spdlog::warn("stream '{}': the recogniser's last labels did not come in time", s->id());
+  }
   Command e;
   e.kind = CommandKind::kEnd;
   e.count = stream_over ? 1 : 0;
@@ -99,10 +102,12 @@ FileSource::FileSource(const DaemonConfig& config, Engine* engine, Stream* strea
   if (config.file_audio.empty()) throw Error("source 'file': set file.audio to the audio file to replay");
   audio_ = ReadAudioFile(config.file_audio).samples;
   const auto model = engine->model();
-  if (model->model.needs_labels()) {
+  if (stream->recognizer_feed() != nullptr) {
+    // Recognised labels: the file's own (if any) are not used.
+  } else if (model->model.needs_labels()) {
     if (config.file_labels.empty()) {
       throw Error("source 'file': the model is an '" + model->model.feature_set +
-                  "' model and needs phoneme labels: set file.labels");
+                  "' model and needs phoneme labels: set file.labels, or recognizer.mode = auto");
     }
     labels_ = ReadLabelFile(config.file_labels, model->inventory);
   } else if (!config.file_labels.empty()) {
@@ -298,6 +303,7 @@ void MicSource::Run() {
   std::vector<float> samples(static_cast<std::size_t>(config_.mic_sample_rate)), out(16000 + 64);
   std::vector<std::byte> chunk(64 * 1024);
   auto neutral = [&] {
+    stream_->FlushRecognizer(config_.recognizer_flush_ms);  // the labels of the audio before the gap
     Command c;
     c.kind = CommandKind::kNeutral;
     c.count = 1;

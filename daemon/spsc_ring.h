@@ -59,6 +59,14 @@ class SpscRing {
     return n;
   }
   bool Pop(T* item) { return Pop(std::span<T>(item, 1)) == 1; }
+  // The next item without taking it.
+  bool Peek(T* item) const {
+    const std::size_t w = write_.load(std::memory_order_acquire);
+    const std::size_t r = read_.load(std::memory_order_relaxed);
+    if (w == r) return false;
+    *item = buf_[r & mask_];
+    return true;
+  }
 
  private:
   std::vector<T> buf_;

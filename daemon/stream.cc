@@ -1,5 +1,7 @@
 #include "daemon/stream.h"
 
+#include "daemon/recognition.h"
+
 #include <time.h>
 
 #include <algorithm>
@@ -15,7 +17,8 @@ std::int64_t MonotonicNs() {
 
 void LatencyHistogram::Add(std::int64_t ns) {
   ns = std::max<std::int64_t>(0, ns);
-  const auto bin = static_cast<std::size_t>(std::min<std::int64_t>(ns / kBinNs, kBins - 1));
+  const auto bin = static_cast<std::size_t>(
+      std::min<std::int64_t>(ns / bin_ns_, static_cast<std::int64_t>(bins_.size()) - 1));
   ++bins_[bin];
   ++count_;
   max_ = std::max(max_, ns);
@@ -25,9 +28,9 @@ std::int64_t LatencyHistogram::Percentile(double p) const {
   if (count_ == 0) return 0;
   const auto want = static_cast<std::int64_t>(std::ceil(p / 100.0 * static_cast<double>(count_)));
   std::int64_t seen = 0;
-  for (std::size_t i = 0; i < kBins; ++i) {
+  for (std::size_t i = 0; i < bins_.size(); ++i) {
     seen += bins_[i];
-    if (seen >= want) return std::min<std::int64_t>(static_cast<std::int64_t>(i + 1) * kBinNs, max_);
+    if (seen >= want) return std::min<std::int64_t>(static_cast<std::int64_t>(i + 1) * bin_ns_, max_);
   }
   return max_;
 }
@@ -38,12 +41,17 @@ void LatencyHistogram::Reset() {
 }
 
 Stream::Stream(std::string id, std::string source, std::size_t ring_samples, std::size_t ring_commands)
-    : id_(std::move(id)), source_(std::move(source)), samples_(ring_samples), commands_(ring_commands) {
+    : id_(std::move(id)),
+      source_(std::move(source)),
+      samples_(ring_samples),
+      commands_(ring_commands),
+      recognized_(ring_commands) {
   engine_.status.stream = id_;
   engine_.status.source = source_;
   engine_.frame_topic = protocol::FrameTopic(id_);
   engine_.status_topic = protocol::StatusTopic(id_);
   engine_.recent.resize(256);
+  engine_.arrivals.resize(1024);
 }
 
 bool Stream::PushAudio(std::span<const float> samples, std::int64_t arrival_ns) {
@@ -62,7 +70,33 @@ bool Stream::PushAudio(std::span<const float> samples, std::int64_t arrival_ns) 
   c.count = static_cast<std::int32_t>(samples.size());
   c.arrival_ns = arrival_ns;
   commands_.Push(c);  // room was checked above and only this thread pushes
+  if (tap_ != nullptr) tap_->Push(samples, pushed_samples_);
+  pushed_samples_ += static_cast<std::int64_t>(samples.size());
   return true;
+}
+
+void Stream::SetRecognizer(RecognizerFeed* feed) {
+  tap_ = feed;
+  counters_.recognizer.store(feed, std::memory_order_release);
+  if (feed != nullptr) counters_.labels.store(LabelSource::kRecognized, std::memory_order_relaxed);
+}
+
+bool Stream::FlushRecognizer(double timeout_ms) { return tap_ == nullptr || tap_->Flush(timeout_ms); }
+
+const char* LabelSourceName(LabelSource s) {
+  switch (s) {
+    case LabelSource::kNetwork:
+      return "network";
+    case LabelSource::kFile:
+      return "file";
+    case LabelSource::kTts:
+      return "tts";
+    case LabelSource::kRecognized:
+      return "recognized";
+    case LabelSource::kNone:
+      break;
+  }
+  return "none";
 }
 
 bool Stream::PushCommand(const Command& c) {
@@ -85,6 +119,16 @@ void StreamCounters::CopyTo(protocol::StreamStatus* s) const {
   s->latency_p99_us = static_cast<double>(latency_p99_ns.load(std::memory_order_relaxed)) / 1e3;
   s->latency_max_us = static_cast<double>(latency_max_ns.load(std::memory_order_relaxed)) / 1e3;
   s->active = active.load(std::memory_order_relaxed);
+  s->e2e_p50_ms = static_cast<double>(e2e_p50_ns.load(std::memory_order_relaxed)) / 1e6;
+  s->e2e_p99_ms = static_cast<double>(e2e_p99_ns.load(std::memory_order_relaxed)) / 1e6;
+  s->e2e_max_ms = static_cast<double>(e2e_max_ns.load(std::memory_order_relaxed)) / 1e6;
+  s->labels = LabelSourceName(labels.load(std::memory_order_relaxed));  // short: no allocation
+  if (const RecognizerFeed* f = recognizer.load(std::memory_order_acquire)) {
+    s->recognizer_lag_p50_ms = static_cast<double>(f->lag_p50_us.load(std::memory_order_relaxed)) / 1e3;
+    s->recognizer_lag_p99_ms = static_cast<double>(f->lag_p99_us.load(std::memory_order_relaxed)) / 1e3;
+    s->recognizer_rtf = static_cast<double>(f->rtf_milli.load(std::memory_order_relaxed)) / 1e3;
+    s->recognizer_dropped = f->dropped_samples.load(std::memory_order_relaxed);
+  }
 }
 
 protocol::StreamStatus Stream::Snapshot() const {

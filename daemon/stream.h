@@ -40,6 +40,12 @@ struct Command {
   std::int64_t arrival_ns = 0;
 };
 
+// Where a stream's phoneme labels come from (status: labels).
+enum class LabelSource : std::uint8_t { kNone, kNetwork, kFile, kTts, kRecognized };
+const char* LabelSourceName(LabelSource s);
+
+class RecognizerFeed;
+
 struct StreamCounters {
   std::atomic<std::int64_t> frames{0};
   std::atomic<std::int64_t> overruns{0};  // samples refused by the full ring
@@ -52,15 +58,22 @@ struct StreamCounters {
   std::atomic<std::int64_t> queue_full{0};     // commands refused by the full command ring
   std::atomic<std::int64_t> t_media_us{0};
   std::atomic<std::int64_t> latency_p50_ns{0}, latency_p99_ns{0}, latency_max_ns{0};
+  // From the arrival of the audio at a frame's own time to its publication: the look-ahead, label waits
+  // and processing together.
+  std::atomic<std::int64_t> e2e_p50_ns{0}, e2e_p99_ns{0}, e2e_max_ns{0};
   std::atomic<bool> active{true};
+  std::atomic<LabelSource> labels{LabelSource::kNone};
+  std::atomic<const RecognizerFeed*> recognizer{nullptr};  // its lag and real-time factor, when recognised
   // The counters into a status message's fields (all but its stream and source); does not allocate.
   void CopyTo(protocol::StreamStatus* s) const;
 };
 
-// Latency histogram: 10 us bins up to 100 ms, plus the maximum. Engine-owned; no allocation per sample.
+// Latency histogram: `bins` bins of `bin_ns` (default 10 us bins up to 100 ms), plus the maximum.
+// Engine-owned; no allocation per sample.
 class LatencyHistogram {
  public:
-  LatencyHistogram() : bins_(kBins, 0) {}
+  explicit LatencyHistogram(std::int64_t bin_ns = 10000, std::size_t bins = 10000)
+      : bin_ns_(bin_ns), bins_(bins, 0) {}
   void Add(std::int64_t ns);
   std::int64_t Percentile(double p) const;  // ns, bin upper edge; 0 when empty
   std::int64_t max() const { return max_; }
@@ -68,8 +81,7 @@ class LatencyHistogram {
   void Reset();
 
  private:
-  static constexpr std::int64_t kBinNs = 10000;
-  static constexpr std::size_t kBins = 10000;
+  std::int64_t bin_ns_;
   std::vector<std::uint32_t> bins_;
   std::int64_t count_ = 0;
   std::int64_t max_ = 0;
@@ -91,6 +103,13 @@ class Stream {
   bool PushCommand(const Command& c);
   std::size_t free_samples() const { return samples_.free_space(); }
   std::size_t free_commands() const { return commands_.free_space(); }
+  // Hands every accepted sample to `feed` too (nullptr: none), with its position in the stream.
+  void SetRecognizer(RecognizerFeed* feed);
+  RecognizerFeed* recognizer_feed() const { return tap_; }
+  // The recognised labels of everything pushed so far are in (see RecognizerFeed::Flush); true without one.
+  bool FlushRecognizer(double timeout_ms);
+  // Recognised labels and watermarks, in stream positions: filled by the recogniser thread.
+  SpscRing<Command>& recognized_ring() { return recognized_; }
 
   // ---- engine-owned ----
   SpscRing<float>& sample_ring() { return samples_; }
@@ -105,9 +124,22 @@ class Stream {
     std::int64_t pending_audio = 0;     // samples of the current kAudio command not yet consumed
     std::int64_t samples_in_segment = 0;
     std::int64_t last_arrival_ns = 0;
+    std::int64_t consumed_samples = 0;  // taken from the sample ring, over every segment
+    std::int64_t segment_origin = 0;    // consumed_samples when the segment started
+    std::int64_t frame0_pos = 0;        // consumed_samples at frame segment_base's time (for e2e)
+    bool producer_labels = false;       // the source sent labels: recognised ones are ignored
+    bool recognized = false;            // built with the model's recognized_options
     std::int64_t watermark_us = -1;
     bool ended = false;
     LatencyHistogram latency;
+    LatencyHistogram e2e{1000000, 10000};  // 1 ms bins up to 10 s
+    // When the audio arrived: per audio command, the consumed_samples after it and its arrival time.
+    struct Arrival {
+      std::int64_t end = 0;
+      std::int64_t ns = 0;
+    };
+    std::vector<Arrival> arrivals;
+    std::size_t arrivals_head = 0, arrivals_count = 0;
     protocol::StreamStatus status;  // strings set once; numbers refreshed per status message
     std::string frame_topic, status_topic;
     // Recent labels (segment times), re-sent to a synthesizer that takes over after a reload.
@@ -115,12 +147,16 @@ class Stream {
     std::size_t recent_head = 0, recent_count = 0;
   };
   EngineState& engine() { return engine_; }
+  const EngineState& engine() const { return engine_; }
 
  private:
   std::string id_;
   std::string source_;
   SpscRing<float> samples_;
   SpscRing<Command> commands_;
+  SpscRing<Command> recognized_;
+  RecognizerFeed* tap_ = nullptr;      // producer-owned
+  std::int64_t pushed_samples_ = 0;    // producer-owned: samples accepted
   StreamCounters counters_;
   EngineState engine_;
 };

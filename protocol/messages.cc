@@ -495,8 +495,28 @@ void PackStreamStatus(P& p, const StreamStatus& s) {
   p.pack(s.latency_max_us);
   Key(p, "active");
   p.pack(s.active);
+  Key(p, "e2e_latency_ms");
+  p.pack_map(3);
+  Key(p, "p50");
+  p.pack(s.e2e_p50_ms);
+  Key(p, "p99");
+  p.pack(s.e2e_p99_ms);
+  Key(p, "max");
+  p.pack(s.e2e_max_ms);
+  Key(p, "labels");
+  Key(p, s.labels);
+  Key(p, "recognizer");
+  p.pack_map(4);
+  Key(p, "lag_p50_ms");
+  p.pack(s.recognizer_lag_p50_ms);
+  Key(p, "lag_p99_ms");
+  p.pack(s.recognizer_lag_p99_ms);
+  Key(p, "rtf");
+  p.pack(s.recognizer_rtf);
+  Key(p, "dropped");
+  p.pack(s.recognizer_dropped);
 }
-constexpr std::uint32_t kStreamStatusFields = 13;
+constexpr std::uint32_t kStreamStatusFields = 16;
 
 StreamStatus ReadStreamStatus(const Reader& r) {
   StreamStatus s;
@@ -516,6 +536,21 @@ StreamStatus ReadStreamStatus(const Reader& r) {
   s.latency_p99_us = l.Num("p99");
   s.latency_max_us = l.Num("max");
   s.active = r.Convert<bool>("active");
+  // Absent from daemons before the recogniser.
+  if (r.Has("labels")) s.labels = r.Str("labels");
+  if (r.Has("e2e_latency_ms")) {
+    const Reader g = r.Sub("e2e_latency_ms");
+    s.e2e_p50_ms = g.Num("p50");
+    s.e2e_p99_ms = g.Num("p99");
+    s.e2e_max_ms = g.Num("max");
+  }
+  if (r.Has("recognizer")) {
+    const Reader g = r.Sub("recognizer");
+    s.recognizer_lag_p50_ms = g.Num("lag_p50_ms");
+    s.recognizer_lag_p99_ms = g.Num("lag_p99_ms");
+    s.recognizer_rtf = g.Num("rtf");
+    s.recognizer_dropped = g.Int("dropped");
+  }
   return s;
 }
 

@@ -177,6 +177,13 @@ struct StreamStatus {
   double t_media = 0.0;
   double latency_p50_us = 0.0, latency_p99_us = 0.0, latency_max_us = 0.0;  // t_publish - t_capture
   bool active = true;
+  // Audio at the frame's own time arrived -> the frame published: look-ahead, label waits, processing.
+  double e2e_p50_ms = 0.0, e2e_p99_ms = 0.0, e2e_max_ms = 0.0;
+  std::string labels = "none";  // network | file | tts | recognized | none
+  // Recognised streams: how far the final labels are behind the audio (p50, p99 over the last few
+  // seconds), the recogniser's CPU time per audio time, and the audio it could not take.
+  double recognizer_lag_p50_ms = 0.0, recognizer_lag_p99_ms = 0.0, recognizer_rtf = 0.0;
+  std::int64_t recognizer_dropped = 0;
 };
 struct DaemonStatus {
   std::string version;

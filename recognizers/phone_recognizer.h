@@ -33,8 +33,8 @@ struct RecognizerConfig {
   double beam = 1e-10;             // the HMM beam
   double pbeam = 1e-10;            // the phone-transition beam
   double language_weight = 2.0;    // -lw; the default (6.5 for words) collapses phone decoding
-  double stability_ms = 200.0;     // a segment is final once the decoder is this far past its end
-  double block_ms = 100.0;         // decoding granularity: finality is decided every block
+  double stability_ms = 100.0;     // a segment is final once the decoder is this far past its end
+  double block_ms = 50.0;          // decoding granularity: finality is decided every block
   double max_utterance_ms = 6000;  // the decoder restarts at the last final boundary after this long
   int threads = 1;                 // the daemon's recogniser threads (streams are shared among them)
   int max_streams = 8;             // the most streams the daemon recognises at once (one decoder each)

@@ -59,7 +59,10 @@ PocketSphinxRecognizer::PocketSphinxRecognizer(const RecognizerConfig& config) :
   err_set_logfp(nullptr);
   cmd_ln_t* cl = cmd_ln_init(nullptr, ps_args(), TRUE, "-hmm", config_.hmm.c_str(), "-allphone",
                              config_.phone_lm.c_str(), "-beam", beam.c_str(), "-pbeam", pbeam.c_str(), "-lw",
-                             lw.c_str(), "-cmn", "live", "-samprate", "16000", nullptr);
+                             lw.c_str(), "-cmn", "live", "-samprate", "16000",
+                             // No voice activity detection: it drops frames (times would shift) and, past
+                             // ~10 s in one utterance, shifts every segment's frames.
+                             "-remove_silence", "no", nullptr);
   if (cl == nullptr) throw Error("recognizer: PocketSphinx refused its configuration");
   ps_ = ps_init(cl);
   cmd_ln_free_r(cl);  // the decoder keeps its own reference
@@ -90,7 +93,11 @@ void PocketSphinxRecognizer::Reset() {
   final_.clear();
   utterance_start_ = total_samples_ = decoded_samples_ = final_until_ = 0;
   cpu_seconds_ = 0.0;
-  cmn_live_set(ps_get_feat(ps_)->cmn_struct, cmn_init_.data());
+  // As a new decoder: the prior mean, and no frames counted (cmn_live_set would count a full window).
+  cmn_t* cmn = ps_get_feat(ps_)->cmn_struct;
+  std::copy(cmn_init_.begin(), cmn_init_.end(), cmn->cmn_mean);
+  std::fill(cmn->sum, cmn->sum + cmn->veclen, 0.0f);
+  cmn->nframe = 0;
 }
 
 void PocketSphinxRecognizer::AcceptWaveform(std::span<const float> samples) {

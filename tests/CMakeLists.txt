@@ -48,6 +48,8 @@ speechmesh_test(forest_test forest_test.cc)
 speechmesh_test(visual_test visual_test.cc)
 speechmesh_test(model_test model_test.cc)
 target_link_libraries(model_test PRIVATE speechmesh_demo TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
+speechmesh_test(recognizer_test recognizer_test.cc)
+target_link_libraries(recognizer_test PRIVATE speechmesh_recognizers speechmesh_exporters)
 speechmesh_test(evaluation_test evaluation_test.cc)
 target_link_libraries(evaluation_test PRIVATE speechmesh_demo speechmesh_voices nlohmann_json::nlohmann_json)
 # Counts heap allocations with a replaced operator new: its own binary so no other test is affected.
@@ -64,6 +66,7 @@ if(CLANG_FORMAT)
        ${PROJECT_SOURCE_DIR}/importers/*.h ${PROJECT_SOURCE_DIR}/importers/*.cc
        ${PROJECT_SOURCE_DIR}/platform/*.h ${PROJECT_SOURCE_DIR}/platform/*.cc
        ${PROJECT_SOURCE_DIR}/voices/*.h ${PROJECT_SOURCE_DIR}/voices/*.cc
+       ${PROJECT_SOURCE_DIR}/recognizers/*.h ${PROJECT_SOURCE_DIR}/recognizers/*.cc
        ${PROJECT_SOURCE_DIR}/tools/*.h ${PROJECT_SOURCE_DIR}/tools/*.cc
        ${PROJECT_SOURCE_DIR}/tests/*.h ${PROJECT_SOURCE_DIR}/tests/*.cc
        ${PROJECT_SOURCE_DIR}/bench/*.cc)
@@ -76,7 +79,7 @@ target_link_libraries(protocol_test PRIVATE speechmesh_protocol)
 speechmesh_test(daemon_config_test daemon_config_test.cc)
 target_link_libraries(daemon_config_test PRIVATE speechmesh_daemon)
 speechmesh_test(daemon_test daemon_test.cc)
-target_link_libraries(daemon_test PRIVATE speechmesh_clients speechmesh_demo)
+target_link_libraries(daemon_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_recognizers)
 add_dependencies(daemon_test speechmeshd)
 # One JACK server at a time, and nothing else loading the machine while devices are timed.
 speechmesh_test(audio_device_test audio_device_test.cc SERIAL)

@@ -15,6 +15,7 @@
 #include "core/model/stream_synth.h"
 #include "core/speech/audio.h"
 #include "core/speech/labels.h"
+#include "recognizers/phone_recognizer.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
 
@@ -294,7 +295,8 @@ TEST(Daemon, AudioPausingForHalfASecondResumesWithoutDrift) {
 }
 
 TEST(Daemon, LabelsThatNeverArriveDegradeButNeverFreezeTheFace) {
-  PrivateDaemon d(test::SharedTrainedModel().model_path);
+  // No recogniser: network audio without phoneme messages brings no labels at all.
+  PrivateDaemon d(test::SharedTrainedModel().model_path, "[recognizer]\nmode = \"off\"\n");
   const Input& in = HeldOutSentence();
   auto opt = ReplayOf(d, in, "nolabels");
   opt.labels.clear();
@@ -314,6 +316,92 @@ TEST(Daemon, LabelsThatNeverArriveDegradeButNeverFreezeTheFace) {
   const auto st = d.Status();
   ASSERT_EQ(st.streams.size(), 1u);
   EXPECT_EQ(st.streams[0].degraded, degraded);
+}
+
+// Network audio without phoneme messages: the daemon's recogniser gives the stream its labels. With no
+// label wait limit every frame waits for them, so what a subscriber gets equals the offline path fed the
+// recogniser's labels of the whole recording (the recogniser gives the same segments for any chunking).
+// A second stream that sends phonemes switches to them; a third sends none at all and keeps recognised
+// labels to its end.
+TEST(Daemon, NetworkAudioWithoutPhonemesGetsRecognisedLabelsEqualToTheOfflineRecogniser) {
+  SPEECHMESH_REQUIRE_DATA(test::SharedData("cmu-arctic/arctic_a0009.wav"));
+  const auto& t = test::SharedTrainedModel();
+  const std::string wav = test::SharedData("cmu-arctic/arctic_a0009.wav");
+  const std::vector<float> samples = ReadAudioFile(wav).samples;
+  std::unique_ptr<PhoneRecognizer> rec = MakePhoneRecognizer({});
+  const LabelSequence recognized = RecognizeLabels(*rec, samples, test::DefaultInventory(), wav);
+  ASSERT_GT(recognized.labels.size(), 20u);
+  SynthOptions so;
+  so.causal = true;
+  Input in;
+  in.audio = wav;
+  in.samples = samples;
+  in.frames = 1 + static_cast<std::int64_t>(samples.size()) / 320;
+  in.offline = Synthesize(t.model, samples, &recognized, test::DefaultInventory(), so);
+
+  PrivateDaemon d(t.model_path, "[recognizer]\nlabel_wait_ms = -1\n");
+  auto opt = ReplayOf(d, in, "heard");
+  opt.labels.clear();
+  opt.chunk_samples = 517;  // not a multiple of the recogniser's blocks
+  const auto r = Record(d, "heard", in.frames, [&] { clients::Replay(opt); });
+  ExpectMatchesOffline(r, in, "recognised labels");
+  for (const auto& f : r.frames) EXPECT_FALSE(f.degraded);
+  // The same recording with its reference labels: the network's labels replace the recogniser's.
+  const Input ref = Prepare(wav, test::SharedData("cmu-arctic/arctic_a0009_phone.lab"));
+  const auto r2 = Record(d, "told", ref.frames, [&] { clients::Replay(ReplayOf(d, ref, "told")); });
+  ExpectMatchesOffline(r2, ref, "network labels");
+  const auto st = d.Status();
+  ASSERT_EQ(st.streams.size(), 2u);
+  for (const auto& s : st.streams) {
+    if (s.stream == "heard") {
+      EXPECT_EQ(s.labels, "recognized");
+      EXPECT_GT(s.recognizer_rtf, 0.0);
+      EXPECT_GT(s.recognizer_lag_p50_ms, 0.0);
+      EXPECT_EQ(s.recognizer_dropped, 0);
+      EXPECT_EQ(s.degraded, 0);
+    } else {
+      EXPECT_EQ(s.labels, "network");
+    }
+    // Audio to face: at least the model's look-ahead.
+    EXPECT_GE(s.e2e_p50_ms, 0.0);
+  }
+}
+
+// At real-time pace with the default label wait, as a microphone would: the recogniser keeps up, at most
+// 2 % of the frames are degraded, the stream says where its labels come from, and its audio-to-face
+// latency is the look-ahead plus the recogniser's lag. (Timing: release builds only.)
+TEST(Daemon, RecordedStreamLatencyWithRecognisedLabelsAtRealTime) {
+  SPEECHMESH_REQUIRE_DATA(
+      test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0870.wav"));
+  const auto& t = test::SharedTrainedModel();
+  PrivateDaemon d(t.model_path);
+  Input in;
+  in.audio = test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0870.wav");
+  in.samples = ReadAudioFile(in.audio).samples;
+  in.frames = 1 + static_cast<std::int64_t>(in.samples.size()) / 320;
+  auto opt = ReplayOf(d, in, "live");
+  opt.labels.clear();
+  opt.speed = 1.0;
+  const auto r = Record(d, "live", in.frames, [&] { clients::Replay(opt); });
+  ASSERT_EQ(static_cast<std::int64_t>(r.frames.size()), in.frames);
+  EXPECT_EQ(r.gaps, 0);
+  std::int64_t degraded = 0;
+  for (const auto& f : r.frames) degraded += f.degraded;
+  EXPECT_LE(degraded, in.frames / 50) << degraded << " of " << in.frames << " frames degraded";
+  const auto st = d.Status();
+  ASSERT_EQ(st.streams.size(), 1u);
+  const auto& s = st.streams[0];
+  EXPECT_EQ(s.labels, "recognized");
+  EXPECT_GT(s.recognizer_rtf, 0.0);
+  EXPECT_LT(s.recognizer_rtf, 1.0) << "the recogniser needs less than a core in real time";
+  const double lookahead = 240.0;  // the shared model's (paper window)
+  std::printf(
+      "recognised at real time: degraded %lld/%lld, audio to face p50 %.0f ms p99 %.0f ms, "
+      "recogniser lag p50 %.0f ms p99 %.0f ms, real-time factor %.3f\n",
+      static_cast<long long>(degraded), static_cast<long long>(in.frames), s.e2e_p50_ms, s.e2e_p99_ms,
+      s.recognizer_lag_p50_ms, s.recognizer_lag_p99_ms, s.recognizer_rtf);
+  EXPECT_GE(s.e2e_p50_ms, lookahead - 20.0);
+  EXPECT_LE(s.e2e_p50_ms, lookahead + 20.0 + 600.0) << "beyond the look-ahead and the label wait";
 }
 
 TEST(Daemon, BadMessagesAreCountedDroppedAndEveryStreamGoesOn) {

@@ -22,8 +22,8 @@ const std::map<std::string, std::set<std::string>>& Rules() {
     const std::set<std::string> core_all = {"core/base", "core/speech", "core/face", "core/model",
                                             "core/eval"};
     std::set<std::string> anything = core_all;
-    for (const char* r :
-         {"protocol", "platform", "voices", "exporters", "importers", "demo", "clients", "daemon", "tools"})
+    for (const char* r : {"protocol", "platform", "voices", "recognizers", "exporters", "importers", "demo",
+                          "clients", "daemon", "tools"})
       anything.insert(r);
     std::map<std::string, std::set<std::string>> m = {
         {"core/base", {}},
@@ -34,11 +34,14 @@ const std::map<std::string, std::set<std::string>>& Rules() {
         {"protocol", {"core/base"}},
         {"platform", {"core/base", "core/speech"}},
         {"voices", {"core/base", "core/speech"}},
+        {"recognizers", {"core/base", "core/speech"}},
         {"exporters", {"core/base", "core/speech", "core/face", "core/model"}},
         {"importers", {"core/base", "core/speech", "core/face", "platform"}},
         {"demo", {"core/base", "core/speech", "core/face", "platform", "voices"}},
         {"clients", {"core/base", "core/speech", "core/face", "core/model", "protocol", "platform"}},
-        {"daemon", {"core/base", "core/speech", "core/face", "core/model", "protocol", "platform", "voices"}},
+        {"daemon",
+         {"core/base", "core/speech", "core/face", "core/model", "protocol", "platform", "voices",
+          "recognizers"}},
         {"tools", anything},
     };
     // Tests and benchmarks may use every library (and tests their own helpers).

@@ -46,7 +46,8 @@ MetricSummary Summarise(const std::vector<double>& v) {
 // `truth` is gt's.
 Tracks PredictSetup(const std::string& setup, const std::map<std::string, FaceModel>& models,
                     std::span<const float> audio, const LabelSequence& labels,
-                    const PhonemeInventory& inventory, const Tracks& truth) {
+                    const PhonemeInventory& inventory, const Tracks& truth,
+                    const LabelSequence* recognized = nullptr) {
   SynthOptions post, raw, zero, paper;
   raw.post = false;
   zero.smoother = "zero-phase";
@@ -59,6 +60,10 @@ Tracks PredictSetup(const std::string& setup, const std::map<std::string, FaceMo
   if (setup == "ppost") return Synthesize(models.at("p"), audio, &labels, inventory, post);
   if (setup == "conly") return Synthesize(models.at("c"), audio, nullptr, inventory, raw);
   if (setup == "ridge") return Synthesize(models.at("ridge"), audio, &labels, inventory, post);
+  if (setup == "xrec" || setup == "xrec-matched") {
+    if (recognized == nullptr) throw Error("eval: setup '" + setup + "' needs recognised labels");
+    return Synthesize(models.at(setup == "xrec" ? "x" : "xrec"), audio, recognized, inventory, post);
+  }
   return {};
 }
 
@@ -344,21 +349,26 @@ std::vector<std::size_t> ChooseTestSentences(std::size_t size, int n) {
 EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, const EvalOptions& o,
                     const EvalProgress& progress, const RandomForest::ParallelFor& parallel) {
   const auto t0 = std::chrono::steady_clock::now();
-  static const std::vector<std::string> kKnown = {"gt", "xpost", "xzero", "xpaper",
-                                                  "x",  "ppost", "conly", "ridge"};
+  static const std::vector<std::string> kKnown = {"gt",    "xpost", "xzero", "xpaper", "x",
+                                                  "ppost", "conly", "ridge", "xrec",   "xrec-matched"};
   for (const auto& s : o.setups) {
     if (std::find(kKnown.begin(), kKnown.end(), s) == kKnown.end()) {
-      throw Error("eval: unknown setup '" + s + "' (gt, xpost, xzero, xpaper, x, ppost, conly, ridge)");
+      throw Error("eval: unknown setup '" + s +
+                  "' (gt, xpost, xzero, xpaper, x, ppost, conly, ridge, xrec, xrec-matched)");
+    }
+    if ((s == "xrec" || s == "xrec-matched") && !o.recognize) {
+      throw Error("eval: setup '" + s + "' needs a phone recogniser");
     }
   }
   if (o.future_ms.empty() || o.jitter_ms.empty()) throw Error("eval: empty --future-ms or --label-jitter-ms");
   auto wants = [&](const char* s) {
     return std::find(o.setups.begin(), o.setups.end(), s) != o.setups.end();
   };
-  const bool need_x = wants("xpost") || wants("xzero") || wants("xpaper") || wants("x"),
-             need_p = wants("ppost"), need_c = wants("conly");
+  const bool need_x = wants("xpost") || wants("xzero") || wants("xpaper") || wants("x") || wants("xrec"),
+             need_p = wants("ppost"), need_c = wants("conly"), need_xm = wants("xrec-matched");
   const bool need_ridge = wants("ridge");
-  const int forests_per = (need_x ? 1 : 0) + (need_p ? 1 : 0) + (need_c ? 1 : 0);
+  const bool need_rec = wants("xrec") || need_xm;
+  const int forests_per = (need_x ? 1 : 0) + (need_p ? 1 : 0) + (need_c ? 1 : 0) + (need_xm ? 1 : 0);
   EvalResult res;
   const auto tests = ChooseTestSentences(corpus.size(), o.test_sentences);
   for (auto i : tests) res.test_names.push_back(corpus.manifest().sentences[i].name);
@@ -392,10 +402,11 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
         base.features.context.future_ms = future;
         base.features.spv.future_ms = future < default_future ? future : -1.0;
       }
-      auto train = [&](FeatureSet set, const std::string& regressor) {
+      auto train = [&](FeatureSet set, const std::string& regressor, bool recognized = false) {
         TrainOptions t = base;
         t.features.set = set;
         t.regressor = regressor;
+        if (recognized) t.feature_labels = o.recognize;
         FaceModel m = TrainFaceModel(corpus, inventory, t, {}, parallel);
         if (regressor == "forest") {
           ++res.forests_trained;
@@ -408,7 +419,11 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
       if (need_p) models.emplace("p", train(FeatureSet::kP, "forest"));
       if (need_c) models.emplace("c", train(FeatureSet::kC, "forest"));
       if (need_ridge) models.emplace("ridge", train(FeatureSet::kX, "ridge"));
-      if (!need_x && !need_p && !need_c && !need_ridge) models.emplace("x", train(FeatureSet::kX, "ridge"));
+      if (need_xm) models.emplace("xrec", train(FeatureSet::kX, "forest", true));
+      if (!need_x && !need_p && !need_c && !need_ridge && !need_xm)
+        models.emplace("x", train(FeatureSet::kX, "ridge"));
+      // The test sentence's labels as the recogniser hears its (test channel) audio.
+      const LabelSequence recognized = need_rec ? o.recognize(idx, s.audio.samples) : LabelSequence{};
       const FaceModel& any = models.begin()->second;
       for (const auto& [k, m] : models) {
         if (std::find(m.summary.sentence_names.begin(), m.summary.sentence_names.end(), name) !=
@@ -430,7 +445,10 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
         Rng rng(o.seed * 7919ULL + idx * 131ULL + static_cast<std::uint64_t>(sigma * 10.0));
         const LabelSequence lab = sigma > 0.0 ? JitterLabels(s.labels, sigma, rng) : s.labels;
         for (const auto& setup : o.setups) {
-          const Tracks pred = PredictSetup(setup, models, s.audio.samples, lab, inventory, truth);
+          const bool rec = setup == "xrec" || setup == "xrec-matched";
+          if (rec && sigma > 0.0) continue;  // reference-label jitter does not reach recognised labels
+          const Tracks pred =
+              PredictSetup(setup, models, s.audio.samples, lab, inventory, truth, &recognized);
           const SentenceMetrics m = ComputeMetrics(pred, truth, s.mesh, s.labels, inventory, in);
           if (fi == 0) by_jitter[setup][Key(sigma)].push_back(m);
           if (sigma == 0.0) (cond.latency ? by_latency : by_future)[setup][Key(future)].push_back(m);

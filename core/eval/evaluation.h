@@ -1,17 +1,18 @@
 // Evaluation of the paper's comparison (§4) with objective metrics: leave-one-out synthesis of test
 // sentences for several setups, under label errors and cut look-ahead.
 //
-// Setups: gt (the ground truth projected into the truncated PCA space), xpost (X with post-processing: the
-// linear-phase low-pass and the hold rule, what live synthesis gives), xzero (X with the unbounded
-// zero-phase Butterworth instead: what the bounded low-pass costs), xpaper (X with the paper's one-frame
-// closure rule), x (X without post-processing), ppost (P with post-processing), conly (C alone, no
-// post-processing), ridge (X with the linear model and post-processing). Metrics per sentence: param_mse
-// (the paper's loss (2) per frame on the PCA parameters against gt), lve (lip vertex error: per captured
-// frame the largest vertex error over the mouth region against the captured mesh, averaged), closure (lip
-// distance at the centre of every p/b/m, mean), closed_pct, closure_hold_pct and closure_lag_ms
-// (MeasureClosure below), lag_ms (the cross-correlation lag of the mouth opening against gt's), open_corr
-// (correlation of the predicted and the captured mouth opening over time), jitter (mean absolute second
-// difference of the mouth-region vertices at 50 fps).
+// Setups: xrec and xrec-matched (EvalOptions::recognize: the x model with recognised test labels, and an x
+// model trained on recognised labels too), gt (the ground truth projected into the truncated PCA space),
+// xpost (X with post-processing: the linear-phase low-pass and the hold rule, what live synthesis gives),
+// xzero (X with the unbounded zero-phase Butterworth instead: what the bounded low-pass costs), xpaper (X
+// with the paper's one-frame closure rule), x (X without post-processing), ppost (P with post-processing),
+// conly (C alone, no post-processing), ridge (X with the linear model and post-processing). Metrics per
+// sentence: param_mse (the paper's loss (2) per frame on the PCA parameters against gt), lve (lip vertex
+// error: per captured frame the largest vertex error over the mouth region against the captured mesh,
+// averaged), closure (lip distance at the centre of every p/b/m, mean), closed_pct, closure_hold_pct and
+// closure_lag_ms (MeasureClosure below), lag_ms (the cross-correlation lag of the mouth opening against
+// gt's), open_corr (correlation of the predicted and the captured mouth opening over time), jitter (mean
+// absolute second difference of the mouth-region vertices at 50 fps).
 //
 // Pure computation over a corpus; training goes through the ParallelFor handed in.
 #pragma once
@@ -100,6 +101,11 @@ struct EvalOptions {
   // The test audio's channel (DegradeAudio): a gain, and white noise at this level (dBFS RMS; -inf: none).
   double test_gain_db = 0.0;
   double test_noise_dbfs = -std::numeric_limits<double>::infinity();
+  // Labels recognised from audio (a sentence's index and its audio at the features' rate), for the
+  // setups xrec (the x model, test labels from the recogniser) and xrec-matched (an x model trained on
+  // recognised labels too, tested like xrec). Called for every test sentence and, for xrec-matched, for
+  // every training sentence of every model: the caller may cache.
+  std::function<LabelSequence(std::size_t sentence, std::span<const float> audio)> recognize;
 };
 
 // Applies a gain of `gain_db` to `audio` and adds white Gaussian noise of RMS `noise_dbfs` (none when it is

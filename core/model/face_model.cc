@@ -61,8 +61,14 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
   Sha256 hash;
   hash.Update(corpus.manifest().ToToml());
   Eigen::Index total_frames = 0;
+  std::vector<LabelSequence> feature_labels;  // o.feature_labels' per sentence
   for (std::size_t k = 0; k < use.size(); ++k) {
     sents.push_back(corpus.Load(use[k], inventory, o.features.mfcc.sample_rate));
+    if (o.feature_labels) {
+      feature_labels.push_back(o.feature_labels(use[k], sents.back().audio.samples));
+      hash.Update("feature labels");
+      hash.Update(FormatPlainLabels(feature_labels.back(), inventory));
+    }
     const auto& e = corpus.manifest().sentences[use[k]];
     hash.Update(e.name);
     m_names.push_back(e.name);
@@ -153,7 +159,8 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
   std::vector<FeatureMatrix> xs;
   Eigen::Index rows = 0;
   for (std::size_t i = 0; i < sents.size(); ++i) {
-    xs.push_back(ComputeFeatures(sents[i].audio.samples, &sents[i].labels, m.features, inventory));
+    const LabelSequence& fl = o.feature_labels ? feature_labels[i] : sents[i].labels;
+    xs.push_back(ComputeFeatures(sents[i].audio.samples, &fl, m.features, inventory));
     rows += xs.back().rows();
     if (progress) progress("features", static_cast<int>(i + 1), static_cast<int>(sents.size()));
   }
@@ -178,6 +185,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
   }
   m.lowpass = LowPassBank::Learn(tracks, o.visual_fps, o.lowpass_share);
   m.smoother_frames = o.smoother_frames;
+  m.label_source = o.feature_labels ? "recognized" : "reference";
 
   const FeatureMatrix pred = m.regressor->PredictBatch(x);
   m.summary.corpus_name = corpus.manifest().name;

@@ -12,6 +12,7 @@
 // ParallelFor for the forest, so core starts no threads.
 #pragma once
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -38,6 +39,11 @@ struct TrainOptions {
   double lowpass_share = 0.95;
   int smoother_frames = 3;           // L of the low-pass synthesis runs (stored in the model)
   std::vector<std::string> exclude;  // sentences left out (held-out tests); "s040-*": by name prefix
+  // Labels for the speech features in place of the corpus's, per training sentence (its index in the
+  // corpus and its audio at the features' rate): a phone recogniser's, so that the model is trained on
+  // labels like those it will get live (the model's label_source becomes "recognized"). The visual
+  // preparation (closure, silence) keeps the corpus's labels: they describe the captured face.
+  std::function<LabelSequence(std::size_t sentence, std::span<const float> audio)> feature_labels;
 };
 
 // A latency budget for live synthesis: the total look-ahead, max(audio, labels) + (L + 1) frames, that
@@ -80,6 +86,9 @@ struct FaceModel {
   double visual_fps = 50.0;
   BilabialOptions bilabial;
   int smoother_frames = 3;  // L of the linear-phase low-pass (FirSmoother) the model was made for
+  // The labels it was trained on and so expects: "reference" (the corpus's) or "recognized" (a phone
+  // recogniser's, `train --recognized-labels`); the daemon recognises every stream for the latter.
+  std::string label_source = "reference";
   TrainingSummary summary;
   bool needs_labels() const { return feature_set != "c"; }
   LipVertices lips() const { return {landmarks.upper_lip, landmarks.lower_lip}; }

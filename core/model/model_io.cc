@@ -26,7 +26,7 @@ std::string PackPayload(const FaceModel& m) {
   msgpack::sbuffer buf;
   Packer p(buf);
   const bool prior = !m.features.norm.prior_mean.empty();
-  p.pack_map(prior ? 17 : 16);
+  p.pack_map(prior ? 18 : 17);
   Key(p, "kind");
   p.pack(m.regressor->kind());
   Key(p, "feature_set");
@@ -105,6 +105,8 @@ std::string PackPayload(const FaceModel& m) {
                              m.bilabial.max_alpha});
   Key(p, "smoother_frames");
   p.pack(m.smoother_frames);
+  Key(p, "label_source");
+  p.pack(m.label_source);
   if (prior) {
     // The normalisation's prior (learned speech statistics); its settings are in features_toml.
     Key(p, "norm_prior");
@@ -247,6 +249,13 @@ FaceModel UnpackPayload(std::string_view payload, const std::string& name) {
     const std::int64_t l = r.Int("smoother_frames");
     if (l < 0 || l > 50) r.Fail("'smoother_frames' must be within 0..50");
     m.smoother_frames = static_cast<int>(l);
+  }
+  if (r.Has("label_source")) {  // absent before recognised labels: the corpus's
+    m.label_source = r.Str("label_source");
+    if (m.label_source != "reference" && m.label_source != "recognized") {
+      r.Fail("'label_source' must be \"reference\" or \"recognized\", not '" + m.label_source.substr(0, 32) +
+             "'");
+    }
   }
   if (r.Has("norm_prior")) {
     const Reader np = r.Sub("norm_prior");

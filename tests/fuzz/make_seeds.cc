@@ -97,7 +97,8 @@ int main(int argc, char** argv) {
   // model
   Put(out / "model", "tiny.smm", SerializeModel(TinyModel()));
   // config
-  Put(out / "config", "speechmeshd.toml", daemon::DaemonConfigSchema().ToToml(daemon::DaemonConfig{}));
+  const daemon::DaemonConfig daemon_defaults;  // a named object: GCC 12 misreads the temporary
+  Put(out / "config", "speechmeshd.toml", daemon::DaemonConfigSchema().ToToml(daemon_defaults));
   Put(out / "config", "features.toml", FeatureConfigToToml(FeatureConfig{}));
   Put(out / "config", "small.toml", "[source]\ntype = \"tts\"\n[stream]\nmax_label_wait_ms = 100.0\n");
   Put(out / "config", "set", "mfcc.hop_ms=10");

@@ -127,13 +127,24 @@ Runner AddStatusCommand(CLI::App& app) {
                 static_cast<long long>(s.reload_failures));
     for (const auto& st : s.streams) {
       std::printf(
-          "  %-16s %-8s %s frames %lld t %.2f s degraded %lld overruns %lld dropped %lld errors %lld "
-          "device errors %lld voice dropped %lld latency p50 %.0f us p99 %.0f us max %.0f us\n",
-          st.stream.c_str(), st.source.c_str(), st.active ? "active" : "ended ",
+          "  %-16s %-8s %s labels %s frames %lld t %.2f s degraded %lld overruns %lld dropped %lld errors "
+          "%lld "
+          "device errors %lld voice dropped %lld latency p50 %.0f us p99 %.0f us max %.0f us; audio to face "
+          "p50 %.0f "
+          "ms p99 %.0f ms\n",
+          st.stream.c_str(), st.source.c_str(), st.active ? "active" : "ended ", st.labels.c_str(),
           static_cast<long long>(st.frames), st.t_media, static_cast<long long>(st.degraded),
           static_cast<long long>(st.overruns), static_cast<long long>(st.dropped),
           static_cast<long long>(st.protocol_errors), static_cast<long long>(st.device_errors),
-          static_cast<long long>(st.voice_dropped), st.latency_p50_us, st.latency_p99_us, st.latency_max_us);
+          static_cast<long long>(st.voice_dropped), st.latency_p50_us, st.latency_p99_us, st.latency_max_us,
+          st.e2e_p50_ms, st.e2e_p99_ms);
+      if (st.labels == "recognized") {
+        std::printf(
+            "  %-16s recognizer: labels behind the audio p50 %.0f ms p99 %.0f ms, real-time factor %.3f, "
+            "audio dropped %lld samples\n",
+            "", st.recognizer_lag_p50_ms, st.recognizer_lag_p99_ms, st.recognizer_rtf,
+            static_cast<long long>(st.recognizer_dropped));
+      }
     }
   };
 }

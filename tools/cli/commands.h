@@ -6,6 +6,7 @@
 #include <functional>
 
 #include "core/speech/audio.h"
+#include "core/speech/labels.h"
 #include "core/speech/mfcc.h"
 
 namespace speechmesh::cli {
@@ -20,6 +21,17 @@ inline AudioReadOptions AudioOptionsFor(const MfccConfig& mfcc) {
   o.min_samples = static_cast<std::size_t>(mfcc.window_samples());
   return o;
 }
+
+// Recognised labels for the offline path: one phone recogniser (the daemon's) configured by
+// "recognizer.key=value" settings, its results cached per sentence and audio. `what` names the caller
+// in errors. The provider is not thread-safe (one recogniser).
+using LabelProvider = std::function<LabelSequence(std::size_t sentence, std::span<const float> audio)>;
+LabelProvider MakeRecognizedLabelProvider(const std::vector<std::string>& settings,
+                                          const PhonemeInventory& inv, int sample_rate,
+                                          const std::string& what);
+// One recording's recognised labels, with the recogniser these settings configure.
+LabelSequence RecognizeRecording(const std::vector<std::string>& settings, std::span<const float> audio_16k,
+                                 const PhonemeInventory& inv, const std::string& source);
 
 Runner AddFeaturesCommand(CLI::App& app);
 Runner AddDemoCommand(CLI::App& app);

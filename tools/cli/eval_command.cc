@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -24,6 +25,7 @@ struct EvalCliOptions {
   std::string corpus, out;
   int test = 10, trees = 100, threads = 0;
   std::vector<std::string> setups = EvalOptions{}.setups;
+  std::vector<std::string> recognizer_settings;
   std::vector<double> jitter = {0.0, 20.0, 40.0};
   std::vector<double> future = {160.0};
   std::vector<double> latency;
@@ -49,6 +51,11 @@ void RunEval(const EvalCliOptions& c) {
   if (!c.config.empty()) ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.train.features);
   for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.train.features);
   o.train.features.Validate();
+  if (std::find(o.setups.begin(), o.setups.end(), "xrec") != o.setups.end() ||
+      std::find(o.setups.begin(), o.setups.end(), "xrec-matched") != o.setups.end()) {
+    o.recognize =
+        MakeRecognizedLabelProvider(c.recognizer_settings, inv, o.train.features.mfcc.sample_rate, "eval");
+  }
   std::error_code ec;
   std::filesystem::create_directories(c.out, ec);
   if (ec) throw Error("eval: cannot create '" + c.out + "': " + ec.message());
@@ -192,7 +199,10 @@ Runner AddEvalCommand(CLI::App& app) {
   cmd->add_option("--corpus", o->corpus, "Corpus directory")->required();
   cmd->add_option("--out", o->out, "Output directory (results.json, results.md, closure.svg)")->required();
   cmd->add_option("--test", o->test, "Test sentences, spread evenly over the corpus")->capture_default_str();
-  cmd->add_option("--setups", o->setups, "gt, xpost, xzero, xpaper, x, ppost, conly, ridge")
+  cmd->add_option(
+         "--setups", o->setups,
+         "gt, xpost, xzero, xpaper, x, ppost, conly, ridge, xrec (recognised test labels), xrec-matched "
+         "(trained on recognised labels too)")
       ->delimiter(',')
       ->capture_default_str();
   cmd->add_option("--label-jitter-ms", o->jitter, "Sigma of the test labels' boundary noise, ms")
@@ -220,6 +230,8 @@ Runner AddEvalCommand(CLI::App& app) {
                   "White noise added to the test audio at this RMS level, dBFS (e.g. -50; default none)");
   cmd->add_option("--config", o->config, "TOML feature configuration for every model (e.g. normalisation)");
   cmd->add_option("--set", o->settings, "Override one feature configuration key, e.g. --set norm.mode=cmn");
+  cmd->add_option("--recognizer-set", o->recognizer_settings,
+                  "For xrec and xrec-matched: one recogniser key, e.g. recognizer.stability_ms=200");
   return [cmd, o] {
     if (cmd->parsed()) RunEval(*o);
   };

@@ -41,6 +41,8 @@ struct TrainCliOptions {
   std::uint64_t seed = 1;
   std::vector<std::string> exclude, settings;
   std::string latency;
+  bool recognized_labels = false;
+  std::vector<std::string> recognizer_settings;
 };
 
 void RunTrain(const TrainCliOptions& c) {
@@ -61,6 +63,10 @@ void RunTrain(const TrainCliOptions& c) {
   o.exclude = c.exclude;
   const Corpus corpus = Corpus::Open(c.corpus);
   const PhonemeInventory inv = LoadInventory();
+  if (c.recognized_labels) {
+    o.feature_labels =
+        MakeRecognizedLabelProvider(c.recognizer_settings, inv, o.features.mfcc.sample_rate, "train");
+  }
   TrainProgressPrinter progress;
   FaceModel m = TrainFaceModel(corpus, inv, o, std::ref(progress), ThreadPoolFor(c.threads));
   SaveModel(c.out, m);
@@ -74,7 +80,8 @@ void RunTrain(const TrainCliOptions& c) {
 
 struct SynthCliOptions {
   std::string model, audio, labels, out;
-  bool no_post = false, causal = false;
+  bool no_post = false, causal = false, recognize = false;
+  std::vector<std::string> recognizer_settings;
   int smoother_frames = -1;
   std::string smoother = "fir", closure = "hold";
 };
@@ -84,14 +91,20 @@ void RunSynth(const SynthCliOptions& c) {
   const PhonemeInventory inv = LoadInventory();
   const Audio audio = ReadAudioFile(c.audio, AudioOptionsFor(m.features.mfcc));
   LabelSequence labels;
+  if (c.recognize && !c.labels.empty()) throw Error("synth: --recognize or --labels, not both");
   if (!c.labels.empty()) labels = ReadLabelFile(c.labels, inv);
+  if (c.recognize) {
+    if (m.features.mfcc.sample_rate != 16000) throw Error("synth: --recognize needs a 16 kHz model");
+    labels = RecognizeRecording(c.recognizer_settings, audio.samples, inv, c.audio);
+  }
+  const bool have_labels = !c.labels.empty() || c.recognize;
   SynthOptions so;
   so.post = !c.no_post;
   so.causal = c.causal;
   so.smoother_frames = c.smoother_frames;
   so.smoother = c.smoother;
   so.closure = ParseClosureRule(c.closure);
-  const Tracks y = Synthesize(m, audio.samples, c.labels.empty() ? nullptr : &labels, inv, so);
+  const Tracks y = Synthesize(m, audio.samples, have_labels ? &labels : nullptr, inv, so);
   try {
     WriteTracks(c.out, m, y);
   } catch (const Error& e) {
@@ -103,11 +116,14 @@ void RunSynth(const SynthCliOptions& c) {
     post = so.smoother == "fir" ? "linear-phase low-pass of " + std::to_string(2 * half + 1) + " taps"
                                 : std::string("zero-phase Butterworth low-pass");
     if (so.causal) post += ", streaming path";
-    if (!c.labels.empty() && m.needs_labels())
+    if (have_labels && m.needs_labels())
       post += std::string(", bilabial constraint (") + ClosureRuleName(so.closure) + ")";
   }
-  std::printf("synth: wrote %s: %d frames at %.0f fps (%s)\n", c.out.c_str(), static_cast<int>(y.rows()),
-              m.visual_fps, post.c_str());
+  std::printf("synth: wrote %s: %d frames at %.0f fps (%s%s)\n", c.out.c_str(), static_cast<int>(y.rows()),
+              m.visual_fps, post.c_str(),
+              c.recognize
+                  ? ("; " + std::to_string(labels.labels.size()) + " recognised phone segments").c_str()
+                  : "");
 }
 
 void RunInfo(const std::string& path) {
@@ -185,12 +201,21 @@ Runner AddModelCommands(CLI::App& app) {
                     "context's and the labels' look-ahead and the low-pass's L (default: the paper's)");
   train->add_option("--config", t->config, "TOML feature configuration");
   train->add_option("--set", t->settings, "Override one feature configuration key");
+  train->add_flag(
+      "--recognized-labels", t->recognized_labels,
+      "Compute the speech features from the phone recogniser's labels of each sentence instead of "
+      "the corpus's (the face is still prepared with the corpus's): trained as it will be used live");
+  train->add_option("--recognizer-set", t->recognizer_settings,
+                    "With --recognized-labels: one recogniser key, e.g. recognizer.beam=1e-20");
 
   auto s = std::make_shared<SynthCliOptions>();
   CLI::App* synth = app.add_subcommand("synth", "Synthesise face parameters (or meshes) from a recording");
   synth->add_option("--model", s->model, "Model file")->required();
   synth->add_option("--audio", s->audio, "Audio file")->required();
-  synth->add_option("--labels", s->labels, "Phoneme labels (required for x and p models)");
+  synth->add_option("--labels", s->labels, "Phoneme labels (x and p models need them, or --recognize)");
+  synth->add_flag("--recognize", s->recognize, "Labels from the audio, by the phone recogniser (as live)");
+  synth->add_option("--recognizer-set", s->recognizer_settings,
+                    "With --recognize: one recogniser key, e.g. recognizer.stability_ms=200");
   synth->add_flag("--no-post", s->no_post, "Skip the low-pass and the bilabial constraint");
   synth->add_flag("--causal", s->causal,
                   "Run the streaming path (what speechmeshd publishes); gives the same frames as without");

@@ -1,8 +1,10 @@
 // speechmesh recognize: phoneme labels from audio alone, by the streaming phone recogniser the daemon runs,
 // fed the recording in chunks as a microphone would; optionally scored against reference labels.
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <iostream>
+#include <map>
 #include <memory>
 
 #include "core/base/error.h"
@@ -132,7 +134,50 @@ void RunRecognize(const RecognizeOptions& o) {
             << " ms, max " << Fmt("%.0f", Percentile(lags, 100)) << " ms\n";
 }
 
+RecognizerConfig ConfigFrom(const std::vector<std::string>& settings) {
+  RecognizerConfig config;
+  for (const auto& s : settings) RecognizerConfigSchema().ApplySetting(s, &config);
+  config.Validate();
+  return config;
+}
+
 }  // namespace
+
+LabelSequence RecognizeRecording(const std::vector<std::string>& settings, std::span<const float> audio_16k,
+                                 const PhonemeInventory& inv, const std::string& source) {
+  std::unique_ptr<PhoneRecognizer> rec = MakePhoneRecognizer(ConfigFrom(settings));
+  LabelSequence l = RecognizeLabels(*rec, audio_16k, inv, source);
+  for (const auto& w : l.warnings) std::cerr << "warning: " << w << "\n";
+  return l;
+}
+
+LabelProvider MakeRecognizedLabelProvider(const std::vector<std::string>& settings,
+                                          const PhonemeInventory& inv, int sample_rate,
+                                          const std::string& what) {
+  if (sample_rate != 16000) {
+    throw Error(what + ": the phone recogniser takes 16 kHz audio; the features run at " +
+                std::to_string(sample_rate) + " Hz");
+  }
+  struct State {
+    std::shared_ptr<PhoneRecognizer> rec;
+    std::map<std::pair<std::size_t, double>, LabelSequence> cache;  // (sentence, audio checksum)
+  };
+  auto st = std::make_shared<State>();
+  st->rec = MakePhoneRecognizer(ConfigFrom(settings));
+  const PhonemeInventory* inventory = &inv;
+  return [st, inventory](std::size_t sentence, std::span<const float> audio) {
+    double sum = static_cast<double>(audio.size());
+    for (std::size_t i = 0; i < audio.size(); i += 97)
+      sum += std::abs(static_cast<double>(audio[i])) * (1.0 + i % 7);
+    const auto key = std::make_pair(sentence, sum);
+    auto it = st->cache.find(key);
+    if (it != st->cache.end()) return it->second;
+    st->rec->Reset();
+    LabelSequence l = RecognizeLabels(*st->rec, audio, *inventory, "sentence " + std::to_string(sentence));
+    st->cache.emplace(key, l);
+    return l;
+  };
+}
 
 Runner AddRecognizeCommand(CLI::App& app) {
   auto o = std::make_shared<RecognizeOptions>();
