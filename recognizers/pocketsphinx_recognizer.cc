@@ -157,6 +157,16 @@ void PocketSphinxRecognizer::Harvest(bool all) {
     ps_seg_frames(seg, &sf, &ef);
     const std::int64_t end = utterance_start_ + static_cast<std::int64_t>(ef + 1) * 160;
     if (end > final_limit) {
+      // A pause in progress (silence or noise) is final up to the stability limit: sent on in pieces of at
+      // least 100 ms, so that a long pause does not hold back every frame in it.
+      const std::string word = ps_seg_word(seg);
+      const bool pause = word == "SIL" || (!word.empty() && word.front() == '+');
+      const std::int64_t start = utterance_start_ + static_cast<std::int64_t>(sf) * 160;
+      const std::int64_t upto = utterance_start_ + (final_limit - utterance_start_) / 160 * 160;
+      if (pause && start <= final_until_ && upto - final_until_ >= 1600) {
+        final_.push_back({SamplesToMicros(final_until_), SamplesToMicros(upto), "SIL"});
+        final_until_ = upto;
+      }
       ps_seg_free(seg);
       break;
     }

@@ -11,7 +11,10 @@
 #include <cstring>
 #include <sstream>
 
+#include "core/eval/evaluation.h"
+#include "core/model/face_model.h"
 #include "core/speech/audio.h"
+#include "recognizers/phone_recognizer.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
 #include "voices/espeak_tts.h"
@@ -152,6 +155,60 @@ TEST(AudioDevice, JackDummyServerIntoTheDaemonsPortAudioInput) {
   EXPECT_GT(best, 0.3);
   const auto st = d.Status();
   EXPECT_EQ(st.streams[0].device_errors, 0);
+  // An x model on a microphone: the labels come from the recogniser, and the frames wait for them.
+  EXPECT_EQ(st.streams[0].labels, "recognized");
+  std::int64_t degraded = 0;
+  std::string which;
+  for (const auto& f : r.frames) {
+    degraded += f.degraded;
+    if (f.degraded) which += " " + std::to_string(f.seq);
+  }
+  EXPECT_LE(degraded, static_cast<std::int64_t>(r.frames.size()) / 50) << "at most 2 % degraded:" << which;
+  // Closures at the recognised bilabials: the offline recogniser's labels of the same audio and the
+  // offline synthesis with them; the daemon's mouth, aligned to it (the player's start is not the
+  // daemon's), shuts where they put a p, b or m.
+  std::unique_ptr<PhoneRecognizer> rec = MakePhoneRecognizer({});
+  const LabelSequence heard = RecognizeLabels(*rec, audio, test::DefaultInventory(), wav);
+  SynthOptions so;
+  so.causal = true;
+  const Tracks offline = Synthesize(t.model, audio, &heard, test::DefaultInventory(), so);
+  std::vector<double> off_open;
+  for (Eigen::Index k = 0; k < offline.rows(); ++k) {
+    const Eigen::VectorXf row = offline.row(k).transpose();
+    off_open.push_back(
+        LipDistance(t.model.pca, {row.data(), static_cast<std::size_t>(row.size())}, t.model.lips()));
+  }
+  const std::vector<double> live_open = LipDistances(r.frames, t.model);
+  int best_lag = 0;
+  double best_r = -2;
+  for (int lag = -60; lag <= 60; ++lag) {  // live[i] = offline[i - lag]
+    std::vector<double> a, b;
+    for (std::size_t i = 0; i < live_open.size(); ++i) {
+      const long j = static_cast<long>(i) - lag;
+      if (j < 0 || j >= static_cast<long>(off_open.size())) continue;
+      a.push_back(live_open[i]);
+      b.push_back(off_open[static_cast<std::size_t>(j)]);
+    }
+    const double c = Pearson(a, b);
+    if (c > best_r) best_r = c, best_lag = lag;
+  }
+  EXPECT_GT(best_r, 0.8) << "the live mouth is the offline one, shifted";
+  std::vector<double> aligned;
+  for (std::size_t j = 0; j < off_open.size(); ++j) {
+    const long i = static_cast<long>(j) + best_lag;
+    aligned.push_back(
+        i >= 0 && i < static_cast<long>(live_open.size()) ? live_open[static_cast<std::size_t>(i)] : 1e9);
+  }
+  const ClosureMetrics live_c =
+      MeasureClosure(aligned, heard, test::DefaultInventory(), ClosedThreshold(t.model), 50.0);
+  std::printf(
+      "through JACK with recognised labels: %lld of %zu frames degraded, %d recognised p/b/m, closed %.0f "
+      "%%, "
+      "mouth r with offline %.3f at lag %d frames\n",
+      static_cast<long long>(degraded), r.frames.size(), live_c.bilabials, live_c.closed_pct, best_r,
+      best_lag);
+  ASSERT_GT(live_c.bilabials, 0);
+  EXPECT_GE(live_c.closed_pct, 80.0);
 }
 
 // The tts voice on a real output: the daemon's playback helper plays into JACK's dummy server, which
