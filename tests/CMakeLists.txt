@@ -51,7 +51,7 @@ target_link_libraries(model_test PRIVATE speechmesh_demo TinyGLTF::TinyGLTF nloh
 speechmesh_test(recognizer_test recognizer_test.cc)
 target_link_libraries(recognizer_test PRIVATE speechmesh_recognizers speechmesh_exporters)
 speechmesh_test(evaluation_test evaluation_test.cc)
-target_link_libraries(evaluation_test PRIVATE speechmesh_demo speechmesh_voices nlohmann_json::nlohmann_json)
+target_link_libraries(evaluation_test PRIVATE speechmesh_demo speechmesh_voices speechmesh_recognizers nlohmann_json::nlohmann_json)
 # Counts heap allocations with a replaced operator new: its own binary so no other test is affected.
 speechmesh_test(realtime_alloc_test realtime_alloc_test.cc)
 target_link_libraries(realtime_alloc_test PRIVATE speechmesh_demo)

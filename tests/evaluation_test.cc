@@ -4,11 +4,14 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <numbers>
 
+#include "core/model/model_io.h"
 #include "demo/corpus_synth.h"
+#include "recognizers/phone_recognizer.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {
@@ -225,6 +228,85 @@ TEST(Evaluation, LeaveOneOutOnATinyCorpus) {
                          (dir / "ev2") + " --test 9 > /dev/null 2>&1")
                             .c_str()),
             0);
+}
+
+// xrec and xrec-matched against an oracle "recogniser" that returns the corpus's own labels: the x model
+// with those labels is xpost, and a model trained on them is the x model, so all three agree exactly. A
+// recogniser that hears only silence puts no p/b/m anywhere: the lips are no longer shut at them. The
+// model trained through feature_labels says so in its file. The command runs the real recogniser.
+TEST(Evaluation, RecognisedLabelSetupsAgreeWithXpostUnderAnOracleRecogniser) {
+  test::TempDir dir;
+  DemoCorpusOptions d;
+  d.out = dir / "c";
+  d.sentences = 5;
+  SynthesizeDemoCorpus(d, {});
+  const Corpus c = Corpus::Open(d.out);
+  EvalOptions o;
+  o.test_sentences = 2;
+  o.setups = {"gt", "xpost", "xrec", "xrec-matched"};
+  o.jitter_ms = {0.0};
+  o.train.forest.n_trees = 3;
+  EXPECT_THROW(Evaluate(c, DefaultInventory(), o), Error) << "xrec without a recogniser";
+  int calls = 0;
+  o.recognize = [&](std::size_t i, std::span<const float> audio) {
+    ++calls;
+    const CorpusSentence s = c.Load(i, DefaultInventory(), 16000);
+    EXPECT_EQ(audio.size(), s.audio.samples.size());
+    return s.labels;
+  };
+  const EvalResult r = Evaluate(c, DefaultInventory(), o);
+  EXPECT_EQ(r.forests_trained, 2 * 2);
+  EXPECT_EQ(calls, 2 * (4 + 1)) << "each model's training sentences and each test sentence";
+  for (const char* metric : {"param_mse", "lve_mm", "closed_pct", "closure_mm"}) {
+    const double xpost = r.by_jitter.at("xpost").at("0").at(metric).mean;
+    EXPECT_EQ(r.by_jitter.at("xrec").at("0").at(metric).mean, xpost) << metric;
+    EXPECT_EQ(r.by_jitter.at("xrec-matched").at("0").at(metric).mean, xpost) << metric;
+  }
+  EXPECT_NE(EvalResultMarkdown(r, c, o).find("| xrec-matched |"), std::string::npos);
+  // Deaf: silence throughout.
+  o.setups = {"gt", "xpost", "xrec"};
+  o.recognize = [&](std::size_t i, std::span<const float>) {
+    LabelSequence l = c.Load(i, DefaultInventory(), 16000).labels;
+    for (auto& x : l.labels) x.phone = DefaultInventory().silence();
+    return l;
+  };
+  const EvalResult deaf = Evaluate(c, DefaultInventory(), o);
+  EXPECT_EQ(deaf.by_jitter.at("xpost").at("0").at("closed_pct").mean, 100.0);
+  EXPECT_LT(deaf.by_jitter.at("xrec").at("0").at("closed_pct").mean, 100.0);
+  EXPECT_GT(deaf.by_jitter.at("xrec").at("0").at("lve_mm").mean,
+            deaf.by_jitter.at("xpost").at("0").at("lve_mm").mean);
+  // A model trained on provided labels records it, through its file.
+  TrainOptions t;
+  t.forest.n_trees = 2;
+  t.feature_labels = [&](std::size_t i, std::span<const float>) {
+    return c.Load(i, DefaultInventory(), 16000).labels;
+  };
+  SaveModel(dir / "m.smm", TrainFaceModel(c, DefaultInventory(), t));
+  EXPECT_EQ(LoadModel(dir / "m.smm").label_source, "recognized");
+  t.feature_labels = nullptr;
+  SaveModel(dir / "ref.smm", TrainFaceModel(c, DefaultInventory(), t));
+  EXPECT_EQ(LoadModel(dir / "ref.smm").label_source, "reference");
+  // The command with the real recogniser (PocketSphinx on the demo voice).
+  if (std::filesystem::exists(RecognizerConfig{}.hmm)) {
+    const std::string cmd = std::string(SPEECHMESH_BINARY) + " eval --corpus " + d.out + " --out " +
+                            (dir / "ev") +
+                            " --test 1 --trees 2 --setups gt,conly,xrec,xrec-matched --label-jitter-ms 0 > " +
+                            (dir / "ev.log") + " 2>&1";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << test::ReadText(dir / "ev.log");
+    const auto written = nlohmann::json::parse(test::ReadText(dir / "ev/results.json"));
+    EXPECT_TRUE(written["setups"]["xrec-matched"]["jitter_ms"]["0"].contains("lve_mm"));
+    const std::string train = std::string(SPEECHMESH_BINARY) + " train --corpus " + d.out +
+                              " --trees 2 --recognized-labels --out " + (dir / "rec.smm") +
+                              " > /dev/null 2>&1";
+    ASSERT_EQ(std::system(train.c_str()), 0);
+    EXPECT_EQ(LoadModel(dir / "rec.smm").label_source, "recognized");
+    const std::string s1 = d.out + "/" + c.manifest().sentences[0].audio;
+    const std::string synth = std::string(SPEECHMESH_BINARY) + " synth --model " + (dir / "rec.smm") +
+                              " --audio " + s1 + " --recognize --out " + (dir / "s.csv") + " > " +
+                              (dir / "synth.log") + " 2>&1";
+    ASSERT_EQ(std::system(synth.c_str()), 0) << test::ReadText(dir / "synth.log");
+    EXPECT_NE(test::ReadText(dir / "synth.log").find("recognised phone segments"), std::string::npos);
+  }
 }
 
 TEST(Evaluation, LeaveVoiceOutHoldsOutTheVoiceAndTheTestTextsInEveryVoice) {

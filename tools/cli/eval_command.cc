@@ -9,6 +9,7 @@
 #include "core/base/atomic_file.h"
 #include "core/base/error.h"
 #include "core/eval/evaluation.h"
+#include "core/eval/phone_metrics.h"
 #include "core/model/model_io.h"
 #include "core/speech/audio.h"
 #include "core/speech/feature_config.h"
@@ -90,7 +91,8 @@ void RunEval(const EvalCliOptions& c) {
 struct CheckSyncOptions {
   std::string model, audio, labels;
   std::string smoother = "fir", closure = "hold", trace;
-  bool json = false, rig_reference = false;
+  bool json = false, rig_reference = false, recognize = false;
+  std::vector<std::string> recognizer_settings;
 };
 
 void RunCheckSync(const CheckSyncOptions& c) {
@@ -98,10 +100,18 @@ void RunCheckSync(const CheckSyncOptions& c) {
   const PhonemeInventory inv = LoadInventory();
   const Audio audio = ReadAudioFile(c.audio, AudioOptionsFor(m.features.mfcc));
   const LabelSequence labels = ReadLabelFile(c.labels, inv);
+  // With --recognize the model hears labels recognised from the audio; the metrics keep the reference's.
+  LabelSequence heard;
+  PhoneComparison phones;
+  if (c.recognize) {
+    if (m.features.mfcc.sample_rate != 16000) throw Error("check-sync: --recognize needs a 16 kHz model");
+    heard = RecognizeRecording(c.recognizer_settings, audio.samples, inv, c.audio);
+    phones = ComparePhones(heard, labels, inv);
+  }
   SynthOptions so;
   so.smoother = c.smoother;
   so.closure = ParseClosureRule(c.closure);
-  const Tracks y = Synthesize(m, audio.samples, &labels, inv, so);
+  const Tracks y = Synthesize(m, audio.samples, c.recognize ? &heard : &labels, inv, so);
   const std::vector<double> opening = MouthOpening(m.pca, m.lips(), y);
   const double threshold = ClosedThreshold(m);
   const ClosureMetrics cm = MeasureClosure(opening, labels, inv, threshold, m.visual_fps, m.bilabial);
@@ -148,6 +158,11 @@ void RunCheckSync(const CheckSyncOptions& c) {
                         {"closure_hold_pct", num(cm.closure_hold_pct)},
                         {"closure_lag_ms", num(cm.closure_lag_ms)},
                         {"loudness_corr", num(r)}};
+    if (c.recognize) {
+      j["labels_used"] = "recognized";
+      j["phone_error_rate"] = num(phones.per);
+      j["bilabials_recognized"] = phones.bilabials_found;
+    }
     if (c.rig_reference) {
       j["rig_loudness_corr"] = num(rig_r);
       j["rig_opening_corr"] = num(rig_corr);
@@ -162,6 +177,11 @@ void RunCheckSync(const CheckSyncOptions& c) {
       "(closed: lips within %.4g); mouth opening against loudness r = %.2f\n",
       c.audio.c_str(), static_cast<int>(y.rows()), cm.bilabials, cm.closed_pct, cm.closure_hold_pct,
       cm.closure_lag_ms, threshold, r);
+  if (c.recognize) {
+    std::printf(
+        "check-sync: the model heard recognised labels: phone error rate %.3f, %d of %d p/b/m found\n",
+        phones.per, phones.bilabials_found, phones.bilabials);
+  }
   if (c.rig_reference) {
     std::printf(
         "check-sync: the demo rig's own face on it: mouth opening against loudness r = %.2f; the model's "
@@ -178,7 +198,7 @@ Runner AddCheckSyncCommand(CLI::App& app) {
       "check-sync", "Judge a synthesis of a recording without ground truth: lip closure at p/b/m, loudness");
   cmd->add_option("--model", o->model, "Model file")->required();
   cmd->add_option("--audio", o->audio, "Audio file")->required();
-  cmd->add_option("--labels", o->labels, "Its phoneme labels")->required();
+  cmd->add_option("--labels", o->labels, "Its reference phoneme labels")->required();
   cmd->add_option("--smoother", o->smoother, "fir or zero-phase (as synth)")->capture_default_str();
   cmd->add_option("--closure", o->closure, "hold or paper (as synth)")->capture_default_str();
   cmd->add_flag("--json", o->json, "Print one JSON object");
@@ -187,6 +207,10 @@ Runner AddCheckSyncCommand(CLI::App& app) {
       "--rig-reference", o->rig_reference,
       "Also drive the demo corpus's rig with this audio and these labels, and compare (for models of "
       "the demo face: its opening is in the procedural face's cm)");
+  cmd->add_flag("--recognize", o->recognize,
+                "Synthesise from labels recognised from the audio (as live from a microphone); the closure "
+                "metrics and the rig still use --labels, the reference");
+  cmd->add_option("--recognizer-set", o->recognizer_settings, "With --recognize: one recogniser key");
   return [cmd, o] {
     if (cmd->parsed()) RunCheckSync(*o);
   };
