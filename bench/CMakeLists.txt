@@ -12,3 +12,6 @@ target_link_libraries(daemon_bench PRIVATE speechmesh_clients speechmesh_platfor
 target_compile_definitions(daemon_bench PRIVATE SPEECHMESH_BINARY_DIR="${PROJECT_BINARY_DIR}")
 set_target_properties(daemon_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 add_dependencies(daemon_bench speechmeshd)
+add_executable(recognizer_bench recognizer_bench.cc)
+target_link_libraries(recognizer_bench PRIVATE speechmesh_recognizers)
+set_target_properties(recognizer_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
