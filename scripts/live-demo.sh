@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The live demo (the last step of quickstart.sh; needs the build and demo-out/model.smm): speechmeshd with
 # the text-to-speech source, three sentences spoken through it, what it streamed recorded by
-# `speechmesh sub` as demo-out/live.glb, and a short report in demo-out/live-report.txt.
+# `speechmesh sub` as demo-out/live.glb, and a short report in demo-out/live-report.txt. Then the path of a
+# microphone: a held-out recording replayed at real-time pace without its labels, which the daemon's phone
+# recogniser makes (demo-out/live-recognized.glb, and its lines in the report).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # The live demo, on ports of its own so that it does not meet a speechmeshd already running.
@@ -24,10 +26,27 @@ wait $sub
 kill -INT $daemon
 wait $daemon
 trap - EXIT
+
+# Audio alone, as from a microphone: the recogniser labels it.
+wav=demo-out/corpus/sentences/s040-flite-slt/audio.wav
+./build/speechmeshd --model demo-out/model.smm --source file --set file.audio=$wav --publish $pub --ingest $ing \
+  --control $ctl --log-level warn 2>> demo-out/speechmeshd.log &
+daemon=$!
+trap 'kill $daemon 2>/dev/null || true' EXIT
+for _ in $(seq 50); do ./build/speechmesh status --to $ctl > /dev/null 2>&1 && break; sleep 0.1; done
+./build/speechmesh sub --endpoint $pub --stream default --timeout 20 --idle-timeout 2 --out demo-out/live-recognized.glb \
+  --model demo-out/model.smm > demo-out/live-recognized-sub.txt 2> /dev/null || true
+./build/speechmesh status --to $ctl > demo-out/live-recognized-status.txt
+kill -INT $daemon
+wait $daemon
+trap - EXIT
 {
   echo "speechmeshd live demo (source tts, 3 sentences, recorded by speechmesh sub for 14 s):"
   grep -E '^frames' demo-out/live-sub.txt
   grep -E 'look-ahead' demo-out/live-status.txt
   grep -E '^  default' demo-out/live-status.txt
+  echo "the same model on $wav without labels (source file, real time; labels from the phone recogniser):"
+  grep -E '^frames' demo-out/live-recognized-sub.txt || true
+  grep -E '^  ' demo-out/live-recognized-status.txt
 } > demo-out/live-report.txt
 cat demo-out/live-report.txt

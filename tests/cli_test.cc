@@ -8,6 +8,7 @@
 
 #include "core/face/corpus.h"
 #include "core/speech/audio.h"
+#include "core/speech/labels.h"
 #include "core/speech/mfcc.h"
 #include "tests/test_util.h"
 
@@ -129,6 +130,43 @@ TEST(Cli, ErrorsGoToStderrWithNonZeroStatus) {
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.out.find("mfcc.num_ceps"), std::string::npos) << r.out;
   EXPECT_FALSE(std::filesystem::exists(dir / "x.csv"));
+}
+
+// speechmesh recognize on real speech: every label format it writes reads back (the file's own
+// detection), a reference gives the scores, the settings print and bad ones are named.
+TEST(Cli, RecognizeWritesLabelsThatReadBackAndScoresAgainstAReference) {
+  SPEECHMESH_REQUIRE_DATA(test::SharedData("cmu-arctic/arctic_a0009.wav"));
+  test::TempDir dir;
+  const std::string wav = test::SharedData("cmu-arctic/arctic_a0009.wav");
+  std::string first;
+  for (const char* ext : {".lab", ".TextGrid", ".json", ".txt"}) {
+    const std::string out = dir / (std::string("a") + ext);
+    const CmdResult r = Speechmesh("recognize --audio " + wav + " --out " + out);
+    ASSERT_EQ(r.status, 0) << r.out;
+    const LabelSequence l = ReadLabelFile(out, test::DefaultInventory());
+    ASSERT_GT(l.labels.size(), 20u) << ext;
+    EXPECT_EQ(l.labels.front().start, 0);
+    const std::string plain = FormatPlainLabels(l, test::DefaultInventory());
+    if (first.empty()) first = plain;
+    EXPECT_EQ(plain, first) << ext << ": every format holds the same labels";
+  }
+  const CmdResult scored = Speechmesh("recognize --audio " + wav + " --reference " +
+                                      test::SharedData("cmu-arctic/arctic_a0009_phone.lab"));
+  ASSERT_EQ(scored.status, 0) << scored.out;
+  EXPECT_NE(scored.out.find("phone error rate"), std::string::npos) << scored.out;
+  EXPECT_NE(scored.out.find("real-time factor"), std::string::npos) << scored.out;
+  const CmdResult printed = Speechmesh("recognize --print-config --set recognizer.stability_ms=250");
+  ASSERT_EQ(printed.status, 0);
+  EXPECT_NE(printed.out.find("stability_ms = 250.0"), std::string::npos) << printed.out;
+  const CmdResult bad = Speechmesh("recognize --audio " + wav + " --out " + (dir / "b.lab") +
+                                   " --set recognizer.hmm=/nonexistent/model");
+  EXPECT_EQ(bad.status, 1);
+  EXPECT_NE(bad.out.find("/nonexistent/model"), std::string::npos) << bad.out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "b.lab"));
+  const CmdResult range =
+      Speechmesh("recognize --audio " + wav + " --out " + (dir / "b.lab") + " --set recognizer.beam=2");
+  EXPECT_EQ(range.status, 1);
+  EXPECT_NE(range.out.find("recognizer.beam"), std::string::npos) << range.out;
 }
 
 TEST(Cli, DemoThenFeaturesOnTheBuiltInUtterance) {

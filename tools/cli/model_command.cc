@@ -146,6 +146,11 @@ void RunInfo(const std::string& path) {
         static_cast<long long>(StreamLookahead(m, live) / 1000));
   }
   std::printf("  inventory: %s (%zu phonemes)\n", m.inventory_name.c_str(), m.inventory.size());
+  if (m.needs_labels()) {
+    std::printf("  labels: trained on %s labels%s\n",
+                m.label_source == "recognized" ? "the phone recogniser's" : "the corpus's (reference)",
+                m.label_source == "recognized" ? " (speechmeshd recognises every stream for it)" : "");
+  }
   std::printf("  PCA: %d components of %d vertices, explaining", m.pca.dim(), m.pca.size() / 3);
   double acc = 0;
   for (double e : s.explained) acc += e;
