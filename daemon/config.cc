@@ -187,7 +187,8 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         "the audio", -1, 60000, [](C & c) -> auto& { return c.recognizer_label_wait_ms; });
     s.Number(
         "recognizer.flush_ms",
-        "at the end of a recognised input, how long its source waits for the last labels before ending it",
+        "at the end of a recognised input its source waits for the last labels; it gives up (and ends the input "
+        "without them) when the recogniser has made no progress for this long",
         0, 60000, [](C & c) -> auto& { return c.recognizer_flush_ms; });
     AddRecognizerKeys(s, [](C& c) -> RecognizerConfig& { return c.recognizer; });
     return s;

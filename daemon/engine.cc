@@ -272,14 +272,17 @@ bool Engine::DrainRecognized(Stream& s) {
   Command c;
   while (s.recognized_ring().Peek(&c)) {
     const std::int64_t consumed_us = e.consumed_samples * 125 / 2;
-    if (c.a > consumed_us) break;
+    // Not before its audio, and not between segments: a label that comes before its segment has started
+    // waits for it (the start of a stream).
+    if (c.a > consumed_us || e.ended) break;
     s.recognized_ring().Pop(&c);
     did = true;
-    if (e.ended || e.producer_labels) continue;
+    if (e.producer_labels) continue;
     const std::int64_t origin_us = e.segment_origin * 125 / 2;
     if (c.kind == CommandKind::kLabel) {
       if (c.b - origin_us <= 0) continue;  // a previous segment's
-      PushLabel(s, {std::max<Micros>(0, c.a - origin_us), c.b - origin_us, static_cast<PhoneId>(c.phone)}, true);
+      PushLabel(s, {std::max<Micros>(0, c.a - origin_us), c.b - origin_us, static_cast<PhoneId>(c.phone)},
+                true);
     } else if (c.kind == CommandKind::kWatermark) {
       const std::int64_t w = c.a - origin_us;
       if (w <= 0) continue;

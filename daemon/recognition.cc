@@ -43,8 +43,18 @@ bool RecognizerFeed::Flush(double timeout_ms) {
   }
   flush_requested_.store(want);
   pool_->Wake();
+  // The limit counts from the recogniser's last progress: a burst of audio may take it a while, a
+  // recogniser that stopped does not hold the source for longer than timeout_ms.
+  std::int64_t seen = decoded_.load(std::memory_order_relaxed);
+  auto deadline = until;
   while (flush_done_.load(std::memory_order_acquire) < want) {
-    if (std::chrono::steady_clock::now() > until) return false;
+    const std::int64_t now_decoded = decoded_.load(std::memory_order_relaxed);
+    if (now_decoded != seen) {
+      seen = now_decoded;
+      deadline = std::chrono::steady_clock::now() +
+                 std::chrono::microseconds(static_cast<std::int64_t>(timeout_ms * 1000));
+    }
+    if (std::chrono::steady_clock::now() > deadline) return false;
     std::this_thread::sleep_for(std::chrono::microseconds(500));
   }
   return true;
@@ -121,6 +131,7 @@ bool RecognizerFeed::Serve() {
     if (origin_ < 0) origin_ = c.pos;
     rec_->AcceptWaveform(in);
     next_pos_ = c.pos + c.count;
+    decoded_.fetch_add(c.count, std::memory_order_relaxed);
     audio_s_ += static_cast<double>(c.count) / 16000.0;
     emit();
     // How far the final labels are behind the audio received, over the last few seconds.

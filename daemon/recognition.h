@@ -40,7 +40,7 @@ class RecognizerFeed {
   void Push(std::span<const float> samples, std::int64_t pos);
   // Waits until everything pushed so far is decoded and its labels, to the end of the audio, are in the
   // stream's recognised-label ring (the input ended: the recogniser flushes and starts afresh), or until
-  // `timeout_ms`. Returns false on timeout.
+  // the recogniser has made no progress for `timeout_ms`. Returns false then.
   bool Flush(double timeout_ms);
   // The stream no longer needs recognition (its labels come from elsewhere now): the recogniser stops.
   void Detach();
@@ -72,6 +72,7 @@ class RecognizerFeed {
   RecognizerPool* pool_ = nullptr;
   std::atomic<bool> detached_{false};
   std::atomic<std::int64_t> flush_requested_{0}, flush_done_{0};
+  std::atomic<std::int64_t> decoded_{0};  // samples decoded: the recogniser's progress, for Flush()
   // recogniser-thread state
   std::int64_t origin_ = -1;  // stream position of the recogniser's sample 0
   std::int64_t next_pos_ = 0;

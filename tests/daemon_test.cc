@@ -359,6 +359,7 @@ TEST(Daemon, NetworkAudioWithoutPhonemesGetsRecognisedLabelsEqualToTheOfflineRec
       EXPECT_GT(s.recognizer_lag_p50_ms, 0.0);
       EXPECT_EQ(s.recognizer_dropped, 0);
       EXPECT_EQ(s.degraded, 0);
+      EXPECT_EQ(s.labels_rejected, 0);
     } else {
       EXPECT_EQ(s.labels, "network");
     }
