@@ -179,7 +179,7 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         "auto: streams whose source brings no labels (mic, a file without labels, network audio without "
         "phoneme messages) get recognised labels, and every stream does when the model was trained on "
         "recognised labels; always: every stream but tts; off: none (an x or p model then computes such "
-        "frames without labels, degraded)",
+        "frames without labels, degraded). Read at start: with a c model no recogniser is loaded",
         {"auto", "always", "off"}, [](C & c) -> auto& { return c.recognizer_mode; });
     s.Number(
         "recognizer.label_wait_ms",

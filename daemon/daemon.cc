@@ -78,7 +78,7 @@ Daemon::Daemon(ConfigRecipe recipe)
   const bool recognize_all =
       config_.recognizer_mode == "always" ||
       (config_.recognizer_mode == "auto" && model->model.label_source == "recognized");
-  if (config_.recognizer_mode != "off") {
+  if (config_.recognizer_mode != "off" && uses_labels) {  // a c model needs no labels: no decoder loaded
     Engine* engine = engine_.get();
     recognizers_ = std::make_unique<RecognizerPool>(config_.recognizer, model->inventory,
                                                     [engine] { engine->Wake(); });

@@ -80,7 +80,7 @@ speechmesh_test(daemon_config_test daemon_config_test.cc)
 target_link_libraries(daemon_config_test PRIVATE speechmesh_daemon)
 speechmesh_test(daemon_test daemon_test.cc)
 target_link_libraries(daemon_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_recognizers)
-add_dependencies(daemon_test speechmeshd)
+add_dependencies(daemon_test speechmeshd speechmesh)
 # One JACK server at a time, and nothing else loading the machine while devices are timed.
 speechmesh_test(audio_device_test audio_device_test.cc SERIAL)
 speechmesh_test(capture_test capture_test.cc)

@@ -600,6 +600,35 @@ TEST(Daemon, ANonLoopbackBindIsRefusedAtStart) {
       << test::ReadText(dir / "out.txt");
 }
 
+// The recogniser's model is loaded at start for a model that uses labels: a missing one is an error
+// naming it, before anything is served. A c model needs no labels and loads none.
+TEST(Daemon, AMissingRecogniserModelIsNamedAtStartAndACModelNeedsNone) {
+  test::TempDir dir;
+  const std::string cfg = dir / "d.toml";
+  test::WriteText(cfg, "[daemon]\nmodel = \"" + test::SharedTrainedModel().model_path +
+                           "\"\n[recognizer]\nhmm = \"/nonexistent/acoustic-model\"\n");
+  const std::string bin = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
+  const int st =
+      std::system((bin + " --config " + cfg + " --check-config > " + (dir / "out.txt") + " 2>&1").c_str());
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_EQ(WEXITSTATUS(st), 1);
+  EXPECT_NE(test::ReadText(dir / "out.txt").find("recognizer.hmm '/nonexistent/acoustic-model'"),
+            std::string::npos)
+      << test::ReadText(dir / "out.txt");
+  // A c model trained on the same corpus: the same configuration is valid.
+  const std::string c_model = dir / "c.smm";
+  const std::string train = std::string(SPEECHMESH_BINARY) + " train --corpus " +
+                            test::SharedTrainedModel().corpus + " --features c --trees 2 --out " + c_model +
+                            " > /dev/null 2>&1";
+  ASSERT_EQ(std::system(train.c_str()), 0);
+  test::WriteText(
+      cfg, "[daemon]\nmodel = \"" + c_model + "\"\n[recognizer]\nhmm = \"/nonexistent/acoustic-model\"\n");
+  const int ok =
+      std::system((bin + " --config " + cfg + " --check-config > " + (dir / "out2.txt") + " 2>&1").c_str());
+  ASSERT_TRUE(WIFEXITED(ok));
+  EXPECT_EQ(WEXITSTATUS(ok), 0) << test::ReadText(dir / "out2.txt");
+}
+
 TEST(Daemon, ThePythonClientRebuildsTheSameVertices) {
   const auto& t = test::SharedTrainedModel();
   const Input& in = HeldOutSentence();
