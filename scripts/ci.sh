@@ -11,6 +11,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 release_only="AudioDevice|RecordedStreamLatency"
+# The recogniser's accuracy, chunking and restart tests decode many recordings inside PocketSphinx, which is
+# not instrumented: they run in the release step; its wrapper's paths run under ASan in the other Recognizer
+# tests (Reset, one long utterance, errors), the CLI, evaluation and daemon tests.
+decode_heavy="Recognizer.PhonesMatch|Recognizer.SegmentsDoNotDepend|Recognizer.UtteranceRestarts"
 step() {
   local name=$1
   shift
@@ -20,7 +24,7 @@ step() {
   echo "=== ci: $name passed in $((SECONDS - t0)) s"
 }
 step "release build and tests" bash scripts/test.sh
-step "asan + ubsan" bash scripts/sanitize.sh asan -E "$release_only"
+step "asan + ubsan" bash scripts/sanitize.sh asan -E "$release_only|$decode_heavy"
 # The soak runs a minute of media per stream under TSan (5 in the release run).
 export SPEECHMESH_SOAK_MINUTES=1
 # Only the programs those tests need are built.
