@@ -47,23 +47,19 @@ std::optional<PhoneId> MapRecognizedSymbol(const PhonemeInventory& inventory, co
   return inventory.Map(symbol, inventory.FindSet(symbol_set));
 }
 
-LabelSequence RecognizeLabels(PhoneRecognizer& recognizer, std::span<const float> audio_16k,
-                              const PhonemeInventory& inventory, const std::string& source) {
-  recognizer.AcceptWaveform(audio_16k);
-  recognizer.InputFinished();
-  std::vector<RecognizedPhone> phones;
-  recognizer.TakeFinal(&phones);
+LabelSequence ToLabelSequence(std::span<const RecognizedPhone> phones, const PhonemeInventory& inventory,
+                              const std::string& symbol_set, const std::string& source) {
   LabelSequence out;
   out.source = source;
   out.format = LabelFormat::kPlain;
-  out.symbol_set = recognizer.symbol_set();
+  out.symbol_set = symbol_set;
   for (const RecognizedPhone& p : phones) {
     if (p.end <= p.start) continue;
     PhoneLabel l;
     l.start = p.start;
     l.end = p.end;
     l.symbol = p.symbol;
-    if (auto id = MapRecognizedSymbol(inventory, out.symbol_set, p.symbol)) {
+    if (auto id = MapRecognizedSymbol(inventory, symbol_set, p.symbol)) {
       l.phone = *id;
     } else {
       l.phone = inventory.silence();
@@ -73,6 +69,15 @@ LabelSequence RecognizeLabels(PhoneRecognizer& recognizer, std::span<const float
     out.labels.push_back(std::move(l));
   }
   return out;
+}
+
+LabelSequence RecognizeLabels(PhoneRecognizer& recognizer, std::span<const float> audio_16k,
+                              const PhonemeInventory& inventory, const std::string& source) {
+  recognizer.AcceptWaveform(audio_16k);
+  recognizer.InputFinished();
+  std::vector<RecognizedPhone> phones;
+  recognizer.TakeFinal(&phones);
+  return ToLabelSequence(phones, inventory, recognizer.symbol_set(), source);
 }
 
 }  // namespace speechmesh

@@ -118,6 +118,11 @@ std::unique_ptr<PhoneRecognizer> MakePhoneRecognizer(const RecognizerConfig& con
 std::optional<PhoneId> MapRecognizedSymbol(const PhonemeInventory& inventory, const std::string& symbol_set,
                                            const std::string& symbol);
 
+// Recognised segments as labels in the inventory (through MapRecognizedSymbol); unknown symbols become
+// silence with a warning in the result.
+LabelSequence ToLabelSequence(std::span<const RecognizedPhone> phones, const PhonemeInventory& inventory,
+                              const std::string& symbol_set, const std::string& source);
+
 // Recognises a whole recording (the offline path: the very same object as live, fed in one chunk) and
 // maps it into the inventory; unknown symbols become silence with a warning in the result.
 LabelSequence RecognizeLabels(PhoneRecognizer& recognizer, std::span<const float> audio_16k,

@@ -88,21 +88,8 @@ void RunRecognize(const RecognizeOptions& o) {
     rec->TakeFinal(&phones);
     audio_s += static_cast<double>(audio.samples.size()) / 16000.0;
     cpu_s += rec->cpu_seconds();
-    LabelSequence labels;
-    labels.source = o.audio[f];
-    labels.symbol_set = rec->symbol_set();
-    for (const RecognizedPhone& p : phones) {
-      PhoneLabel l;
-      l.start = p.start;
-      l.end = p.end;
-      l.symbol = p.symbol;
-      const auto id = MapRecognizedSymbol(inventory, labels.symbol_set, p.symbol);
-      if (!id)
-        std::cerr << "warning: " << o.audio[f] << ": recognised '" << p.symbol
-                  << "' is not in the inventory: silence\n";
-      l.phone = id.value_or(inventory.silence());
-      labels.labels.push_back(std::move(l));
-    }
+    const LabelSequence labels = ToLabelSequence(phones, inventory, rec->symbol_set(), o.audio[f]);
+    for (const auto& w : labels.warnings) std::cerr << "warning: " << w << "\n";
     if (!o.out.empty()) {
       WriteLabelFile(o.out, labels, inventory);
       std::cout << "recognize: wrote " << labels.labels.size() << " phone segments of '" << o.audio[f]
