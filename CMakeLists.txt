@@ -51,6 +51,7 @@ pkg_check_modules(ZMQ REQUIRED IMPORTED_TARGET libzmq)
 pkg_check_modules(PORTAUDIO REQUIRED IMPORTED_TARGET portaudio-2.0)
 find_package(cppzmq REQUIRED)
 find_package(spdlog REQUIRED)
+find_package(Boost 1.74 REQUIRED)  # Beast and Asio (speechmesh web): header-only
 
 # Where the installed default configuration (phoneme inventory, symbol maps) lives; programs also look
 # next to the source tree so that a build directory works without installing.

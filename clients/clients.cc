@@ -26,14 +26,6 @@ std::int64_t NowNs() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
-void Secure(zmq::socket_t& s, const Security& sec) {
-  if (sec.server_key.empty()) return;
-  char pub[41] = {}, secret[41] = {};
-  if (zmq_curve_keypair(pub, secret) != 0) throw Error("CURVE is not available in this libzmq");
-  s.set(zmq::sockopt::curve_serverkey, sec.server_key);
-  s.set(zmq::sockopt::curve_publickey, std::string(pub));
-  s.set(zmq::sockopt::curve_secretkey, std::string(secret));
-}
 
 double Percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0.0;
@@ -44,13 +36,22 @@ double Percentile(std::vector<double> v, double p) {
 
 }  // namespace
 
+void SecureSocket(zmq::socket_t& s, const Security& sec) {
+  if (sec.server_key.empty()) return;
+  char pub[41] = {}, secret[41] = {};
+  if (zmq_curve_keypair(pub, secret) != 0) throw Error("CURVE is not available in this libzmq");
+  s.set(zmq::sockopt::curve_serverkey, sec.server_key);
+  s.set(zmq::sockopt::curve_publickey, std::string(pub));
+  s.set(zmq::sockopt::curve_secretkey, std::string(secret));
+}
+
 std::string Request(const std::string& endpoint, const std::string& request, double timeout_s,
                     const Security& security) {
   zmq::context_t ctx(1);
   zmq::socket_t req(ctx, zmq::socket_type::req);
   req.set(zmq::sockopt::linger, 0);
   req.set(zmq::sockopt::rcvtimeo, static_cast<int>(timeout_s * 1000));
-  Secure(req, security);
+  SecureSocket(req, security);
   req.connect(endpoint);
   req.send(zmq::buffer(request), zmq::send_flags::none);
   zmq::message_t reply;
@@ -66,7 +67,7 @@ SubscribeResult Subscribe(const SubscribeOptions& o) {
   zmq::socket_t sub(ctx, zmq::socket_type::sub);
   sub.set(zmq::sockopt::linger, 0);
   sub.set(zmq::sockopt::rcvhwm, 100000);
-  Secure(sub, o.security);
+  SecureSocket(sub, o.security);
   sub.connect(o.endpoint);
   // Frames of the stream (or all), and status messages, which also tell when the subscription is live.
   sub.set(zmq::sockopt::subscribe, o.stream.empty() ? std::string("frame.") : protocol::FrameTopic(o.stream));
@@ -228,7 +229,7 @@ ReplayResult Replay(const ReplayOptions& o) {
   push.set(zmq::sockopt::linger, o.linger_ms);
   push.set(zmq::sockopt::sndtimeo, o.send_timeout_ms);
   push.set(zmq::sockopt::sndhwm, 1000);
-  Secure(push, o.security);
+  SecureSocket(push, o.security);
   push.connect(o.to);
   auto send = [&](const std::string& m) {
     if (!push.send(zmq::buffer(m), zmq::send_flags::none)) {

@@ -15,12 +15,19 @@
 
 #include "protocol/messages.h"
 
+namespace zmq {
+class socket_t;
+}
+
 namespace speechmesh::clients {
 
 // CURVE on the client side: the server's public key (Z85), or empty for plain TCP.
 struct Security {
   std::string server_key;
 };
+
+// Sets a socket up as a CURVE client of `sec.server_key` with a fresh key pair; nothing when the key is empty.
+void SecureSocket(zmq::socket_t& s, const Security& sec);
 
 struct SubscribeOptions {
   std::string endpoint = "tcp://127.0.0.1:5570";

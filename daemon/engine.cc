@@ -147,14 +147,14 @@ std::int64_t ArrivalOf(Stream::EngineState& e, std::int64_t pos) {
   return 0;
 }
 
-void Engine::Publish(Stream& s, std::span<const float> coeffs, bool degraded, bool neutral) {
+void Engine::Publish(Stream& s, std::span<const float> coeffs, bool degraded, bool neutral, float closure) {
   Stream::EngineState& e = s.engine();
   StreamCounters& c = s.counters();
   const std::int64_t seq = e.seq++;
   const double t_media = static_cast<double>(seq * hop_us_) / 1e6;
   const std::int64_t t_pub = MonotonicNs();
   const std::int64_t t_cap = e.last_arrival_ns > 0 ? e.last_arrival_ns : t_pub;
-  const auto payload = encoder_.Encode(s.id(), seq, t_media, t_cap, t_pub, degraded, coeffs);
+  const auto payload = encoder_.Encode(s.id(), seq, t_media, t_cap, t_pub, degraded, coeffs, closure);
   bool sent = false;
   if (pub_ != nullptr) {
     // PUB never blocks: a subscriber at its high-water mark loses the message, not the daemon.
@@ -177,7 +177,7 @@ void Engine::Publish(Stream& s, std::span<const float> coeffs, bool degraded, bo
 void Engine::Drain(Stream& s) {
   Stream::EngineState& e = s.engine();
   SynthFrame f;
-  while (e.synth->Next(&f)) Publish(s, f.coeffs, f.degraded, false);
+  while (e.synth->Next(&f)) Publish(s, f.coeffs, f.degraded, false, f.closure);
 }
 
 void Engine::FinishSegment(Stream& s) {

@@ -71,7 +71,7 @@ class Engine {
   bool DrainRecognized(Stream& s);
   void FinishSegment(Stream& s);
   void StartSegment(Stream& s, bool restart);
-  void Publish(Stream& s, std::span<const float> coeffs, bool degraded, bool neutral);
+  void Publish(Stream& s, std::span<const float> coeffs, bool degraded, bool neutral, float closure = 0.0f);
   void PublishStatus(Stream& s);
   void TakeOverModel(Stream& s);
   void PushLabel(Stream& s, PhonemeEvent ev, bool remember);

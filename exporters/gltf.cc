@@ -2,10 +2,16 @@
 
 #include <tiny_gltf.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <map>
+#include <string>
+#include <vector>
 
 #include "core/base/atomic_file.h"
 #include "core/base/error.h"
+#include "core/face/normals.h"
 
 namespace speechmesh {
 namespace {
@@ -36,6 +42,17 @@ int AddAccessor(tinygltf::Model& g, int view, int component, int type, std::size
   a.maxValues = max;
   g.accessors.push_back(a);
   return static_cast<int>(g.accessors.size() - 1);
+}
+
+// The step of the finite difference for component k's normal delta: one standard deviation of its
+// coefficient over the training frames; if the model has no variance for it, the animation's largest
+// |y_k|; failing that 1.
+double NormalStep(const PcaModel& pca, const Tracks& params, int k) {
+  const double var = pca.variances().size() > k ? pca.variances()(k) : 0.0;
+  if (std::isfinite(var) && var > 0.0) return std::sqrt(var);
+  double peak = 0.0;
+  for (Eigen::Index f = 0; f < params.rows(); ++f) peak = std::max(peak, std::abs(double{params(f, k)}));
+  return std::isfinite(peak) && peak > 0.0 ? peak : 1.0;
 }
 
 }  // namespace
@@ -73,6 +90,19 @@ void WriteGlb(const std::string& path, const FaceModel& model, const Tracks& par
         AddAccessor(g, AddView(g, idx.data(), idx.size() * 4, TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
                     TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, idx.size());
   }
+  // Normals (only for a mesh with faces; without them a viewer computes flat normals). The base: the
+  // mean face's. Target k moves the vertices by basis_k per unit of weight, so its NORMAL delta is the
+  // normal's derivative along y_k, a central difference over s_k (NormalStep):
+  // (N(mean + s_k basis_k) - N(mean - s_k basis_k)) / (2 s_k).
+  const bool normals = !model.faces.empty();
+  std::vector<float> base_normal(static_cast<std::size_t>(3 * n));
+  if (normals) {
+    VertexNormals(pos, model.faces, base_normal);
+    prim.attributes["NORMAL"] =
+        AddAccessor(g, AddView(g, base_normal.data(), base_normal.size() * 4, TINYGLTF_TARGET_ARRAY_BUFFER),
+                    TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, static_cast<std::size_t>(n));
+  }
+  std::vector<float> plus(pos.size()), minus(pos.size()), n_plus(pos.size()), n_minus(pos.size());
   // One morph target per component: its basis vector as vertex displacements.
   for (int k = 0; k < d; ++k) {
     std::vector<float> disp(static_cast<std::size_t>(3 * n));
@@ -87,7 +117,24 @@ void WriteGlb(const std::string& path, const FaceModel& model, const Tracks& par
     const int acc =
         AddAccessor(g, AddView(g, disp.data(), disp.size() * 4, TINYGLTF_TARGET_ARRAY_BUFFER),
                     TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, static_cast<std::size_t>(n), dlo, dhi);
-    prim.targets.push_back({{"POSITION", acc}});
+    std::map<std::string, int> target = {{"POSITION", acc}};
+    if (normals) {
+      const double step = NormalStep(pca, params, k);
+      for (int i = 0; i < 3 * n; ++i) {
+        const auto u = static_cast<std::size_t>(i);
+        plus[u] = static_cast<float>(pos[u] + step * disp[u]);
+        minus[u] = static_cast<float>(pos[u] - step * disp[u]);
+      }
+      VertexNormals(plus, model.faces, n_plus);
+      VertexNormals(minus, model.faces, n_minus);
+      std::vector<float> delta(pos.size());
+      for (std::size_t u = 0; u < delta.size(); ++u)
+        delta[u] = static_cast<float>((double{n_plus[u]} - n_minus[u]) / (2.0 * step));
+      target["NORMAL"] =
+          AddAccessor(g, AddView(g, delta.data(), delta.size() * 4, TINYGLTF_TARGET_ARRAY_BUFFER),
+                      TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, static_cast<std::size_t>(n));
+    }
+    prim.targets.push_back(target);
   }
   tinygltf::Mesh mesh;
   mesh.name = "face";

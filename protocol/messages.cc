@@ -404,10 +404,10 @@ void MsgBuffer::write(const char* data, std::size_t n) {
 
 std::span<const char> FrameEncoder::Encode(std::string_view stream, std::int64_t seq, double t_media,
                                            std::int64_t t_capture_ns, std::int64_t t_publish_ns,
-                                           bool degraded, std::span<const float> coeffs) {
+                                           bool degraded, std::span<const float> coeffs, float closure) {
   buf_.clear();
   msgpack::packer<MsgBuffer> p(buf_);
-  p.pack_map(9);
+  p.pack_map(10);
   Key(p, "v");
   p.pack(kVersion);
   Key(p, "type");
@@ -424,6 +424,8 @@ std::span<const char> FrameEncoder::Encode(std::string_view stream, std::int64_t
   p.pack(t_publish_ns);
   Key(p, "degraded");
   p.pack(degraded);
+  Key(p, "closure");
+  p.pack_float(closure);
   Key(p, "coeffs");
   p.pack_array(static_cast<std::uint32_t>(coeffs.size()));
   for (float c : coeffs) p.pack_float(c);
@@ -442,6 +444,11 @@ FrameMsg DecodeFrame(std::span<const std::uint8_t> bytes) {
     f.t_capture_ns = r.Int("t_capture_ns");
     f.t_publish_ns = r.Int("t_publish_ns");
     if (r.Has("degraded")) f.degraded = r.Convert<bool>("degraded");
+    if (r.Has("closure")) {
+      const double w = r.Num("closure");
+      if (!(w >= 0.0 && w <= 1.0)) throw DecodeError(ErrorKind::kInvalid, "frame: 'closure' is not in [0, 1]");
+      f.closure = static_cast<float>(w);
+    }
     f.coeffs = r.Convert<std::vector<float>>("coeffs");
     return f;
   });
@@ -630,6 +637,116 @@ DaemonStatus DecodeDaemonStatus(std::span<const std::uint8_t> bytes) {
     }
     return s;
   });
+}
+
+// ---- Web gateway -------------------------------------------------------------------------------------
+
+ViewerSubscribe DecodeViewerRequest(std::span<const std::uint8_t> bytes) {
+  if (bytes.size() > kMaxViewerMessageBytes) {
+    throw DecodeError(ErrorKind::kOversized, "viewer request: " + std::to_string(bytes.size()) +
+                                                 " bytes (at most " + std::to_string(kMaxViewerMessageBytes) +
+                                                 ")");
+  }
+  const msgpack::object_handle h = Parse(bytes, "viewer request");
+  return Guard("viewer request", [&] {
+    const Reader r(h.get(), "viewer request");
+    const std::string type = Header(r, "viewer request", true);
+    if (type != "subscribe") {
+      throw DecodeError(ErrorKind::kUnknownType, "viewer request: unknown type '" + type.substr(0, 32) + "'");
+    }
+    const msgpack::object& arr = r.Get("streams");
+    if (arr.type != msgpack::type::ARRAY) {
+      throw DecodeError(ErrorKind::kMalformed, "subscribe: 'streams' is not an array");
+    }
+    if (arr.via.array.size > kMaxViewerStreams) {
+      throw DecodeError(ErrorKind::kOversized, "subscribe: " + std::to_string(arr.via.array.size) +
+                                                   " streams (at most " + std::to_string(kMaxViewerStreams) +
+                                                   ")");
+    }
+    ViewerSubscribe s;
+    for (std::uint32_t i = 0; i < arr.via.array.size; ++i) {
+      const msgpack::object& o = arr.via.array.ptr[i];
+      if (o.type != msgpack::type::STR) throw DecodeError(ErrorKind::kMalformed, "subscribe: a stream is not a string");
+      const std::string name(o.via.str.ptr, o.via.str.size);
+      if (name == "*") {
+        s.all = true;
+        continue;
+      }
+      if (!ValidStreamId(name)) {
+        throw DecodeError(ErrorKind::kInvalid,
+                          "subscribe: a stream must be 1-64 characters of A-Z a-z 0-9 _ . - or \"*\" (got " +
+                              std::to_string(name.size()) + " characters)");
+      }
+      if (std::find(s.streams.begin(), s.streams.end(), name) == s.streams.end()) s.streams.push_back(name);
+    }
+    return s;
+  });
+}
+
+std::string EncodeViewerSubscribe(const ViewerSubscribe& s, std::string_view type) {
+  msgpack::sbuffer b;
+  Packer p(b);
+  PackHeader(p, 1, type);
+  Key(p, "streams");
+  p.pack_array(static_cast<std::uint32_t>(s.streams.size() + (s.all ? 1 : 0)));
+  if (s.all) p.pack(std::string("*"));
+  for (const auto& n : s.streams) p.pack(n);
+  return Done(b);
+}
+
+std::string EncodeViewerStreams(const std::vector<ViewerStream>& streams, std::string_view model_sha256) {
+  msgpack::sbuffer b;
+  Packer p(b);
+  PackHeader(p, 2, "streams");
+  Key(p, "streams");
+  p.pack_array(static_cast<std::uint32_t>(streams.size()));
+  for (const auto& st : streams) {
+    p.pack_map(4);
+    Key(p, "stream");
+    p.pack(st.stream);
+    Key(p, "source");
+    p.pack(st.source);
+    Key(p, "labels");
+    p.pack(st.labels);
+    Key(p, "active");
+    p.pack(st.active);
+  }
+  Key(p, "model_sha256");
+  p.pack(std::string(model_sha256));
+  return Done(b);
+}
+
+std::vector<ViewerStream> DecodeViewerStreams(std::span<const std::uint8_t> bytes) {
+  const msgpack::object_handle h = Parse(bytes, "streams message");
+  return Guard("streams message", [&] {
+    const Reader r(h.get(), "streams message");
+    if (Header(r, "streams message", false) != "streams")
+      throw DecodeError(ErrorKind::kUnknownType, "not a streams message");
+    const msgpack::object& arr = r.Get("streams");
+    if (arr.type != msgpack::type::ARRAY) throw DecodeError(ErrorKind::kMalformed, "streams message: 'streams'");
+    std::vector<ViewerStream> out;
+    for (std::uint32_t i = 0; i < arr.via.array.size; ++i) {
+      const Reader e(arr.via.array.ptr[i], "streams message: stream");
+      ViewerStream st;
+      st.stream = e.Str("stream");
+      st.source = e.Str("source");
+      st.labels = e.Str("labels");
+      st.active = e.Convert<bool>("active");
+      out.push_back(std::move(st));
+    }
+    return out;
+  });
+}
+
+std::string EncodeViewerGateway(std::int64_t clock_ns, std::int64_t dropped) {
+  msgpack::sbuffer b;
+  Packer p(b);
+  PackHeader(p, 2, "gateway");
+  Key(p, "clock_ns");
+  p.pack(clock_ns);
+  Key(p, "dropped");
+  p.pack(dropped);
+  return Done(b);
 }
 
 }  // namespace speechmesh::protocol

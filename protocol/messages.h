@@ -129,6 +129,7 @@ struct FrameMsg {
   std::int64_t t_capture_ns = 0;
   std::int64_t t_publish_ns = 0;
   bool degraded = false;
+  float closure = 0.0f;  // the bilabial rule's weight (0 when absent: an older daemon)
   std::vector<float> coeffs;
 };
 FrameMsg DecodeFrame(std::span<const std::uint8_t> bytes);  // throws DecodeError
@@ -153,7 +154,7 @@ class FrameEncoder {
  public:
   std::span<const char> Encode(std::string_view stream, std::int64_t seq, double t_media,
                                std::int64_t t_capture_ns, std::int64_t t_publish_ns, bool degraded,
-                               std::span<const float> coeffs);
+                               std::span<const float> coeffs, float closure = 0.0f);
 
  private:
   MsgBuffer buf_;
@@ -203,5 +204,32 @@ DaemonStatus DecodeDaemonStatus(std::span<const std::uint8_t> bytes);
 inline std::span<const std::uint8_t> Bytes(std::string_view s) {
   return {reinterpret_cast<const std::uint8_t*>(s.data()), s.size()};
 }
+
+// ---- Web gateway (WebSocket, binary messages): `speechmesh web` <-> the viewer page ----------------------
+// The gateway forwards the daemon's `model` reply and `frame` payloads verbatim, and adds these two. The page
+// sends one request, `subscribe`, which replaces its subscription. docs/protocol.md describes them.
+
+inline constexpr std::size_t kMaxViewerStreams = 16;        // names in one subscribe
+inline constexpr std::size_t kMaxViewerMessageBytes = 4096;  // a page's message, bounded by the gateway
+
+struct ViewerSubscribe {
+  bool all = false;                  // ["*"]: every stream
+  std::vector<std::string> streams;  // valid stream ids, without duplicates
+};
+// {"v":1, "type":"subscribe", "streams":[name...]}; "v" may be left out. Throws DecodeError.
+ViewerSubscribe DecodeViewerRequest(std::span<const std::uint8_t> bytes);
+// The page's request, or (type "subscribed") the gateway's answer: the subscription now in force.
+std::string EncodeViewerSubscribe(const ViewerSubscribe& s, std::string_view type = "subscribe");
+
+struct ViewerStream {
+  std::string stream, source, labels;
+  bool active = true;
+};
+// {"v":1, "type":"streams", "streams":[{stream, source, labels, active}], "model_sha256":str}
+std::string EncodeViewerStreams(const std::vector<ViewerStream>& streams, std::string_view model_sha256);
+std::vector<ViewerStream> DecodeViewerStreams(std::span<const std::uint8_t> bytes);  // throws DecodeError
+// {"v":1, "type":"gateway", "clock_ns":int (the gateway's CLOCK_MONOTONIC), "dropped":int (frames this
+// page lost because its queue was full)}
+std::string EncodeViewerGateway(std::int64_t clock_ns, std::int64_t dropped);
 
 }  // namespace speechmesh::protocol

@@ -6,11 +6,12 @@
 #      the playback queue): scripts/sanitize.sh tsan -R '...'
 #   4. every fuzz target for FUZZ_SECONDS (default 30) under libFuzzer: scripts/fuzz.sh
 # The audio-device tests (JACK, the fake capture helper) and the end-to-end latency test run once, in the
-# release step: they measure devices and wall-clock timing, which a sanitizer's slowdown only blurs.
+# release step: they measure devices and wall-clock timing, which a sanitizer's slowdown only blurs. The
+# glTF validator test runs there too: its checking happens in node, which no sanitizer instruments.
 # Each step prints its time; the script stops at the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-release_only="AudioDevice|RecordedStreamLatency"
+release_only="AudioDevice|RecordedStreamLatency|Gltf.Validator"
 # The recogniser's accuracy, chunking and restart tests decode many recordings inside PocketSphinx, which is
 # not instrumented: they run in the release step; its wrapper's paths run under ASan in the other Recognizer
 # tests (Reset, one long utterance, errors), the CLI, evaluation and daemon tests.

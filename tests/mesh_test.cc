@@ -2,10 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstring>
+#include <random>
+#include <vector>
 
 #include "core/base/error.h"
+#include "core/face/normals.h"
 #include "tests/test_util.h"
 
 namespace speechmesh {
@@ -148,6 +152,139 @@ TEST(Mesh, NpyRoundTripAndErrors) {
   const NpyArray a = ParseNpy(f8, "d.npy");
   ASSERT_EQ(a.data.size(), 2u);
   EXPECT_EQ(a.data[1], -3.5f);
+}
+
+// Vertex normals: hand-computed cases, then properties on a bumpy closed-ish surface.
+using Faces = std::vector<std::array<int, 3>>;
+
+std::vector<float> NormalsOf(const std::vector<float>& xyz, const Faces& faces) {
+  std::vector<float> n(xyz.size());
+  VertexNormals(xyz, faces, n);
+  return n;
+}
+
+void ExpectNormal(const std::vector<float>& normals, int vertex, double x, double y, double z) {
+  const double len = std::sqrt(x * x + y * y + z * z);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(normals[static_cast<std::size_t>(3 * vertex + c)],
+                (c == 0   ? x
+                 : c == 1 ? y
+                          : z) /
+                    len,
+                1e-6)
+        << "vertex " << vertex << " component " << c;
+  }
+}
+
+Faces Reversed(Faces faces) {
+  for (auto& f : faces) std::swap(f[1], f[2]);
+  return faces;
+}
+
+TEST(Normals, FlatSquareFacesAlongItsWinding) {
+  const std::vector<float> square = {0, 0, 0, 2, 0, 0, 2, 2, 0, 0, 2, 0};
+  const Faces ccw = {{0, 1, 2}, {0, 2, 3}};  // counter-clockwise seen from +z
+  const auto up = NormalsOf(square, ccw);
+  const auto down = NormalsOf(square, Reversed(ccw));
+  for (int v = 0; v < 4; ++v) {
+    ExpectNormal(up, v, 0, 0, 1);
+    ExpectNormal(down, v, 0, 0, -1);
+  }
+}
+
+TEST(Normals, RegularTetrahedronPointsOutward) {
+  // Centred on the origin: by symmetry each vertex normal is the vertex's direction.
+  const std::vector<float> tet = {1, 1, 1, 1, -1, -1, -1, 1, -1, -1, -1, 1};
+  const Faces outward = {{1, 3, 2}, {0, 2, 3}, {0, 3, 1}, {0, 1, 2}};
+  const auto out = NormalsOf(tet, outward);
+  const auto in = NormalsOf(tet, Reversed(outward));
+  for (int v = 0; v < 4; ++v) {
+    const float* p = &tet[static_cast<std::size_t>(3 * v)];
+    ExpectNormal(out, v, p[0], p[1], p[2]);
+    ExpectNormal(in, v, -p[0], -p[1], -p[2]);
+  }
+}
+
+TEST(Normals, FacesWeighByArea) {
+  // Vertex 0 is shared by a triangle of area 2 in the xy plane (normal +z) and one of area 1/2 in the xz
+  // plane (normal +y): the sum of the cross products is (0, 1, 4), where equal or angle weights (both
+  // corners are right angles) would give (0, 1, 1).
+  const std::vector<float> xyz = {0, 0, 0, 2, 0, 0, 0, 2, 0, 0, 0, 1, 1, 0, 0};
+  const auto n = NormalsOf(xyz, {{0, 1, 2}, {0, 3, 4}});
+  ExpectNormal(n, 0, 0, 1, 4);
+  ExpectNormal(n, 1, 0, 0, 1);
+  ExpectNormal(n, 3, 0, 1, 0);
+}
+
+TEST(Normals, LonelyDegenerateAndCancellingVerticesGetUnitNormals) {
+  // Vertex 4 is in no face: it takes the mesh's normal (+z here).
+  const std::vector<float> square = {0, 0, 0, 2, 0, 0, 2, 2, 0, 0, 2, 0, 5, 5, 5};
+  ExpectNormal(NormalsOf(square, {{0, 1, 2}, {0, 2, 3}}), 4, 0, 0, 1);
+  // Collinear points: every face is degenerate, the mesh has no normal either: +z.
+  const std::vector<float> line = {0, 0, 0, 1, 1, 1, 2, 2, 2};
+  const auto l = NormalsOf(line, {{0, 1, 2}});
+  for (int v = 0; v < 3; ++v) ExpectNormal(l, v, 0, 0, 1);
+  // A triangle and its reverse cancel; a NaN coordinate leaves no direction. Nothing is NaN.
+  const std::vector<float> tri = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  const auto c = NormalsOf(tri, {{0, 1, 2}, {0, 2, 1}});
+  for (int v = 0; v < 3; ++v) ExpectNormal(c, v, 0, 0, 1);
+  std::vector<float> bad = tri;
+  bad[0] = std::nanf("");
+  for (float x : NormalsOf(bad, {{0, 1, 2}})) EXPECT_TRUE(std::isfinite(x));
+  // Bad input is named.
+  EXPECT_NE(ErrorOf([&] { NormalsOf(tri, {{0, 1, 3}}); }).find("names vertex 3"), std::string::npos);
+  std::vector<float> short_out(6);
+  EXPECT_NE(ErrorOf([&] { VertexNormals(tri, {}, short_out); }).find("3N"), std::string::npos);
+}
+
+TEST(Normals, UnitOutwardOnABumpyTubeAndCovariantWithRotation) {
+  // A sphere without its caps (polar angle 0.3..pi-0.3, all longitudes), radius jittered by up to 10%,
+  // wound so that (b - a) x (c - a) points outward: every vertex normal is a unit vector facing away
+  // from the centre.
+  const int rings = 12, sectors = 24;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> jitter(0.9f, 1.1f);
+  std::vector<float> xyz;
+  for (int i = 0; i < rings; ++i) {
+    const double theta = 0.3 + (3.14159265358979 - 0.6) * i / (rings - 1);
+    for (int j = 0; j < sectors; ++j) {
+      const double phi = 2 * 3.14159265358979 * j / sectors;
+      const double r = jitter(rng);
+      xyz.insert(xyz.end(), {static_cast<float>(r * std::sin(theta) * std::cos(phi)),
+                             static_cast<float>(r * std::sin(theta) * std::sin(phi)),
+                             static_cast<float>(r * std::cos(theta))});
+    }
+  }
+  Faces faces;
+  for (int i = 0; i + 1 < rings; ++i) {
+    for (int j = 0; j < sectors; ++j) {
+      const int a = i * sectors + j, b = (i + 1) * sectors + j, c = (i + 1) * sectors + (j + 1) % sectors,
+                d = i * sectors + (j + 1) % sectors;
+      faces.push_back({a, b, c});
+      faces.push_back({a, c, d});
+    }
+  }
+  const auto n = NormalsOf(xyz, faces);
+  const auto flipped = NormalsOf(xyz, Reversed(faces));
+  // A rotation about z by 0.7 rad and a uniform scale: the normals rotate and do not scale.
+  const float co = std::cos(0.7f), si = std::sin(0.7f);
+  std::vector<float> moved(xyz.size());
+  for (std::size_t v = 0; v < xyz.size(); v += 3) {
+    moved[v] = 3.0f * (co * xyz[v] - si * xyz[v + 1]);
+    moved[v + 1] = 3.0f * (si * xyz[v] + co * xyz[v + 1]);
+    moved[v + 2] = 3.0f * xyz[v + 2];
+  }
+  const auto nm = NormalsOf(moved, faces);
+  for (std::size_t v = 0; v < xyz.size(); v += 3) {
+    const double len = std::sqrt(n[v] * n[v] + n[v + 1] * n[v + 1] + n[v + 2] * n[v + 2]);
+    EXPECT_NEAR(len, 1.0, 1e-6);
+    EXPECT_GT(n[v] * xyz[v] + n[v + 1] * xyz[v + 1] + n[v + 2] * xyz[v + 2], 0.0f)
+        << "vertex " << v / 3 << " faces inward";
+    for (int c = 0; c < 3; ++c) EXPECT_FLOAT_EQ(flipped[v + static_cast<std::size_t>(c)], -n[v + c]);
+    EXPECT_NEAR(nm[v], co * n[v] - si * n[v + 1], 1e-5);
+    EXPECT_NEAR(nm[v + 1], si * n[v] + co * n[v + 1], 1e-5);
+    EXPECT_NEAR(nm[v + 2], n[v + 2], 1e-5);
+  }
 }
 
 }  // namespace

@@ -4,12 +4,17 @@
 #include <sys/wait.h>
 #include <tiny_gltf.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "core/base/error.h"
+#include "core/face/normals.h"
 #include "core/model/model_io.h"
 #include "demo/corpus_synth.h"
 #include "platform/thread_pool.h"
@@ -148,6 +153,117 @@ TEST(Model, SynthCommandWritesCsvNpyObjAndGlb) {
       1);
   EXPECT_EQ(Speechmesh("model info " + t.model_path), 0);
   EXPECT_EQ(Speechmesh("model info " + (t.dir / "y.csv")), 1);
+}
+
+// An accessor's floats (or, for indices, unsigned ints as floats), tightly packed as the exporter writes.
+std::vector<float> AccessorFloats(const tinygltf::Model& g, int index, int components) {
+  const auto& a = g.accessors.at(static_cast<std::size_t>(index));
+  const auto& v = g.bufferViews.at(static_cast<std::size_t>(a.bufferView));
+  const unsigned char* p =
+      g.buffers.at(static_cast<std::size_t>(v.buffer)).data.data() + v.byteOffset + a.byteOffset;
+  std::vector<float> out(a.count * static_cast<std::size_t>(components));
+  if (a.componentType == TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT) {
+    std::vector<std::uint32_t> u(out.size());
+    std::memcpy(u.data(), p, u.size() * 4);
+    std::copy(u.begin(), u.end(), out.begin());
+  } else {
+    EXPECT_EQ(a.componentType, TINYGLTF_COMPONENT_TYPE_FLOAT);
+    std::memcpy(out.data(), p, out.size() * 4);
+  }
+  return out;
+}
+
+double AngleDegrees(const float* a, const float* b) {
+  const double dot = double{a[0]} * b[0] + double{a[1]} * b[1] + double{a[2]} * b[2];
+  const double na = std::sqrt(double{a[0]} * a[0] + double{a[1]} * a[1] + double{a[2]} * a[2]);
+  const double nb = std::sqrt(double{b[0]} * b[0] + double{b[1]} * b[1] + double{b[2]} * b[2]);
+  return std::acos(std::clamp(dot / (na * nb), -1.0, 1.0)) * 180.0 / 3.14159265358979;
+}
+
+// The .glb's normals: on the primitive (unit, the mean face's) and on every morph target; over the whole
+// animation the viewer's blend normalize(N + sum_k w_k dN_k) is compared with the normals of the blended
+// face mean + sum_k w_k dP_k recomputed here. Linear deltas cannot follow a normal that swings far: a few
+// inner-lip vertices turn by up to 100 degrees when the mouth opens wide, and there the blend is off by as
+// much, so the bounds are on the mean and the 99th percentile, not the maximum. Measured (degrees; mean,
+// 99th percentile, max): the demo model (demo-out/model.smm) on s040-espeak-en-us 0.023, 0.40, 2.0, on its
+// live demo's 699 frames of text-to-speech 0.055, 0.91, 94; this test's model on s008 0.059, 0.80, 85.
+// Deltas off by a factor of 2 (either way) give 0.28 or more and 2.1 or more on s040, and no deltas 0.56
+// and 4.0: the bounds tell them apart.
+TEST(Model, GlbNormalsFollowTheAnimatedFace) {
+  Trained& t = Shared();
+  const std::string s = t.corpus + "/sentences/s008/";
+  const std::string path = t.dir / "normals.glb";
+  ASSERT_EQ(Speechmesh("synth --model " + t.model_path + " --audio " + s + "audio.wav --labels " + s +
+                       "labels.lab --out " + path),
+            0);
+  tinygltf::Model g;
+  tinygltf::TinyGLTF loader;
+  std::string gerr, gwarn;
+  ASSERT_TRUE(loader.LoadBinaryFromFile(&g, &gerr, &gwarn, path)) << gerr;
+  const auto& prim = g.meshes.at(0).primitives.at(0);
+  const int n = t.model.pca.size() / 3;
+  const int d = t.model.pca.dim();
+  ASSERT_EQ(prim.attributes.count("NORMAL"), 1u);
+  ASSERT_EQ(g.accessors[static_cast<std::size_t>(prim.attributes.at("NORMAL"))].count,
+            static_cast<std::size_t>(n));
+  const std::vector<float> pos = AccessorFloats(g, prim.attributes.at("POSITION"), 3);
+  const std::vector<float> normal = AccessorFloats(g, prim.attributes.at("NORMAL"), 3);
+  for (int v = 0; v < n; ++v) {
+    const float* q = &normal[static_cast<std::size_t>(3 * v)];
+    EXPECT_NEAR(std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]), 1.0, 1e-5) << "vertex " << v;
+  }
+  ASSERT_EQ(prim.targets.size(), static_cast<std::size_t>(d));
+  std::vector<std::vector<float>> dpos, dnormal;
+  for (const auto& target : prim.targets) {
+    ASSERT_EQ(target.count("POSITION"), 1u);
+    ASSERT_EQ(target.count("NORMAL"), 1u);
+    ASSERT_EQ(g.accessors[static_cast<std::size_t>(target.at("NORMAL"))].count, static_cast<std::size_t>(n));
+    dpos.push_back(AccessorFloats(g, target.at("POSITION"), 3));
+    dnormal.push_back(AccessorFloats(g, target.at("NORMAL"), 3));
+  }
+  const std::vector<float> idx = AccessorFloats(g, prim.indices, 1);
+  std::vector<std::array<int, 3>> faces(idx.size() / 3);
+  for (std::size_t f = 0; f < faces.size(); ++f)
+    faces[f] = {static_cast<int>(idx[3 * f]), static_cast<int>(idx[3 * f + 1]),
+                static_cast<int>(idx[3 * f + 2])};
+  ASSERT_EQ(faces.size(), t.model.faces.size());
+  const std::vector<float> weights = AccessorFloats(g, g.animations.at(0).samplers.at(0).output, 1);
+  const std::size_t frames = weights.size() / static_cast<std::size_t>(d);
+  ASSERT_GT(frames, 10u);
+  std::vector<float> blended(pos.size()), blended_normal(pos.size()), recomputed(pos.size());
+  std::vector<double> error, unmorphed;  // per vertex and frame, degrees: with the deltas, with N alone
+  for (std::size_t f = 0; f < frames; ++f) {
+    blended = pos;
+    blended_normal = normal;
+    for (int k = 0; k < d; ++k) {
+      const float w = weights[f * static_cast<std::size_t>(d) + static_cast<std::size_t>(k)];
+      for (std::size_t i = 0; i < pos.size(); ++i) {
+        blended[i] += w * dpos[static_cast<std::size_t>(k)][i];
+        blended_normal[i] += w * dnormal[static_cast<std::size_t>(k)][i];
+      }
+    }
+    VertexNormals(blended, faces, recomputed);
+    for (std::size_t i = 0; i < pos.size(); i += 3) {
+      error.push_back(AngleDegrees(&blended_normal[i], &recomputed[i]));
+      unmorphed.push_back(AngleDegrees(&normal[i], &recomputed[i]));
+    }
+  }
+  const auto mean = [](const std::vector<double>& v) {
+    double sum = 0.0;
+    for (double x : v) sum += x;
+    return sum / static_cast<double>(v.size());
+  };
+  const double mean_error = mean(error), mean_unmorphed = mean(unmorphed);
+  std::vector<double> sorted = error;
+  std::sort(sorted.begin(), sorted.end());
+  const double p99 = sorted[sorted.size() * 99 / 100], p999 = sorted[sorted.size() * 999 / 1000];
+  std::printf(
+      "blended vs recomputed normals, %zu frames x %d vertices: mean %.4f deg (%.4f without the deltas), "
+      "99th percentile %.3f, 99.9th %.3f, max %.3f\n",
+      frames, n, mean_error, mean_unmorphed, p99, p999, sorted.back());
+  EXPECT_LT(mean_error, 0.15);
+  EXPECT_LT(mean_error, 0.2 * mean_unmorphed);
+  EXPECT_LT(p99, 1.5);
 }
 
 TEST(Model, TrainCommandWritesALoadableModel) {

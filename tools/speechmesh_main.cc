@@ -19,7 +19,7 @@ int main(int argc, char** argv) {
       speechmesh::cli::AddEvalCommand(app),      speechmesh::cli::AddCheckSyncCommand(app),
       speechmesh::cli::AddSubCommand(app),       speechmesh::cli::AddReplayCommand(app),
       speechmesh::cli::AddSayCommand(app),       speechmesh::cli::AddStatusCommand(app),
-      speechmesh::cli::AddRecognizeCommand(app),
+      speechmesh::cli::AddRecognizeCommand(app), speechmesh::cli::AddWebCommand(app),
   };
   try {
     app.parse(argc, argv);

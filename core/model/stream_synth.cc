@@ -216,6 +216,7 @@ float FrameSynthesizer::ClosureWeight(std::int64_t k) {
 void FrameSynthesizer::Release(std::int64_t k) {
   const float* cur = Base(k);
   const float w = bilabial_ ? ClosureWeight(k) : 0.0f;
+  closure_out_ = w;
   if (w > 0.0f) {
     const std::int64_t last = next_filtered_ - 1;
     const Eigen::Map<const Eigen::VectorXf> prev(Base(std::max<std::int64_t>(k - 1, 0)), dim_);
@@ -237,6 +238,7 @@ bool FrameSynthesizer::Next(SynthFrame* frame) {
       frame->index = next_out_;
       frame->coeffs = out_;
       frame->degraded = degraded_[Index(next_out_, raw_frames_)] != 0;
+      frame->closure = closure_out_;
       ++next_out_;
       ++counters_.frames;
       return true;

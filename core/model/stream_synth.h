@@ -39,6 +39,7 @@ struct SynthFrame {
   std::int64_t index = 0;         // frame k at t_k = k * 20 ms
   std::span<const float> coeffs;  // D values, valid until the next call
   bool degraded = false;          // computed before its labels were all in
+  float closure = 0.0f;           // the bilabial rule's weight on it: 1 held shut at a p/b/m, 0 untouched
 };
 
 struct StreamCounters {
@@ -107,6 +108,7 @@ class FrameSynthesizer {
   FeatureStream features_;
   FirSmoother smoother_;
   LipCloser closer_;
+  float closure_out_ = 0.0f;  // the released frame's closure weight
   std::vector<float> x_;
   std::vector<float> raw_;      // raw_frames_ regressor outputs
   std::vector<float> base_;     // base_frames_ filtered frames

@@ -1,10 +1,14 @@
 #include "tools/cli/client_commands.h"
 
+#include <signal.h>
+#include <time.h>
+
 #include <cstdio>
 #include <iostream>
 #include <memory>
 
 #include "clients/clients.h"
+#include "clients/web_gateway.h"
 #include "core/base/error.h"
 #include "core/model/model_io.h"
 #include "exporters/gltf.h"
@@ -146,6 +150,58 @@ Runner AddStatusCommand(CLI::App& app) {
             static_cast<long long>(st.recognizer_dropped));
       }
     }
+  };
+}
+
+Runner AddWebCommand(CLI::App& app) {
+  auto o = std::make_shared<clients::WebGatewayOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "web", "Serve the browser viewer: the daemon's model and frames over WebSocket, the page over HTTP");
+  cmd->add_option("--listen", o->listen,
+                  "host:port to serve on (loopback unless --allow-remote; port 0: any)")
+      ->capture_default_str();
+  cmd->add_option("--control", o->control, "The daemon's control endpoint")->capture_default_str();
+  cmd->add_option("--publish", o->publish, "The daemon's PUB endpoint")->capture_default_str();
+  cmd->add_option("--server-key", o->security.server_key,
+                  "The daemon's CURVE public key (Z85), if CURVE is on");
+  cmd->add_option("--viewer-dir", o->viewer_dir, "The viewer page and its npm packages")
+      ->default_str(clients::DefaultViewerDir());
+  cmd->add_option("--files", o->files_dir,
+                  "A folder served read-only at /files/ (for ?glb=/files/NAME.glb&audio=/files/NAME.wav)");
+  cmd->add_option("--allow-origin", o->allowed_origins,
+                  "A further Origin allowed to open the WebSocket (e.g. https://viewer.example)");
+  cmd->add_flag("--allow-remote", o->allow_remote, "Allow a --listen address that is not loopback");
+  cmd->add_option("--max-clients", o->max_clients, "Pages connected at once")->capture_default_str();
+  cmd->add_option("--client-queue", o->client_queue, "Messages queued per page before its frames are dropped")
+      ->capture_default_str();
+  return [cmd, o] {
+    if (!cmd->parsed()) return;
+    // SIGINT and SIGTERM end the gateway: blocked here, before its threads start, and taken by sigtimedwait.
+    sigset_t signals;
+    sigemptyset(&signals);
+    sigaddset(&signals, SIGINT);
+    sigaddset(&signals, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+    clients::WebGateway gateway(*o);
+    gateway.Start();
+    std::printf("speechmesh web: viewer at %s (daemon %s, frames %s); Ctrl-C stops\n", gateway.url().c_str(),
+                o->control.c_str(), o->publish.c_str());
+    std::fflush(stdout);
+    const timespec every{10, 0};
+    auto report = [&gateway] {
+      const clients::WebGatewayStats s = gateway.stats();
+      std::printf(
+          "speechmesh web: daemon %s, %lld pages, frames in %lld, sent %lld, dropped %lld (slow pages) %lld "
+          "(server), published -> sent p50 %.0f us p99 %.0f us max %.0f us\n",
+          s.daemon_reachable ? "reachable" : "NOT reachable", static_cast<long long>(s.ws_open),
+          static_cast<long long>(s.frames_in), static_cast<long long>(s.frames_sent),
+          static_cast<long long>(s.frames_dropped), static_cast<long long>(s.frames_dropped_server),
+          s.send_latency_p50_us, s.send_latency_p99_us, s.send_latency_max_us);
+      std::fflush(stdout);
+    };
+    while (sigtimedwait(&signals, nullptr, &every) < 0) report();
+    gateway.Stop();
+    report();
   };
 }
 

@@ -1,4 +1,4 @@
-// The client subcommands of the `speechmesh` tool: sub, replay, say, status.
+// The client subcommands of the `speechmesh` tool: sub, replay, say, status, web.
 #pragma once
 
 #include "tools/cli/commands.h"
@@ -9,5 +9,6 @@ Runner AddSubCommand(CLI::App& app);
 Runner AddReplayCommand(CLI::App& app);
 Runner AddSayCommand(CLI::App& app);
 Runner AddStatusCommand(CLI::App& app);
+Runner AddWebCommand(CLI::App& app);
 
 }  // namespace speechmesh::cli
