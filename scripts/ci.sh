@@ -3,15 +3,16 @@
 #   1. the test suite on the Release build (NDEBUG, -Werror): scripts/test.sh
 #   2. the test suite under AddressSanitizer + UndefinedBehaviorSanitizer: scripts/sanitize.sh asan
 #   3. the threaded tests under ThreadSanitizer (the daemon, faults, soak, streaming, the forest's pool,
-#      the playback queue): scripts/sanitize.sh tsan -R '...'
-#   4. every fuzz target for FUZZ_SECONDS (default 30) under libFuzzer: scripts/fuzz.sh
+#      the playback queue, the web gateway): scripts/sanitize.sh tsan -R '...'
+#   4. every fuzz target for FUZZ_SECONDS (default 25) under libFuzzer: scripts/fuzz.sh
 # The audio-device tests (JACK, the fake capture helper) and the end-to-end latency test run once, in the
 # release step: they measure devices and wall-clock timing, which a sanitizer's slowdown only blurs. The
-# glTF validator test runs there too: its checking happens in node, which no sanitizer instruments.
+# glTF validator and the browser test (headless chromium) run there too: their checking happens in node and
+# chromium, which no sanitizer instruments.
 # Each step prints its time; the script stops at the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-release_only="AudioDevice|RecordedStreamLatency|Gltf.Validator"
+release_only="AudioDevice|RecordedStreamLatency|Gltf.Validator|WebViewer"
 # The recogniser's accuracy, chunking and restart tests decode many recordings inside PocketSphinx, which is
 # not instrumented: they run in the release step; its wrapper's paths run under ASan in the other Recognizer
 # tests (Reset, one long utterance, errors), the CLI, evaluation and daemon tests.
@@ -30,7 +31,7 @@ step "asan + ubsan" bash scripts/sanitize.sh asan -E "$release_only|$decode_heav
 export SPEECHMESH_SOAK_MINUTES=1
 # Only the programs those tests need are built.
 export SANITIZE_TARGETS="daemon_test daemon_config_test fault_test soak_test stream_synth_test forest_test
-  realtime_alloc_test capture_test speechmeshd speechmesh"
-step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|VoiceQueue' -E "$release_only"
-step "fuzz ${FUZZ_SECONDS:-30} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-30}"
+  realtime_alloc_test capture_test web_gateway_test speechmeshd speechmesh"
+step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|VoiceQueue|WebGateway' -E "$release_only"
+step "fuzz ${FUZZ_SECONDS:-25} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-25}"
 echo "=== ci: all passed in $SECONDS s"

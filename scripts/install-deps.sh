@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
-# Installs every Debian 12 package that speechmesh's build, tests, benchmarks and demo need.
-# Idempotent: packages already present are left alone. Runs as root, or through sudo.
+# Installs every Debian 12 package that speechmesh's build, tests, benchmarks and demo need, then the
+# browser viewer's npm packages (pinned in clients/viewer/package-lock.json: three.js, msgpack, and for the
+# tests puppeteer-core and the Khronos glTF validator) with `npm ci`. The browser tests use Debian's
+# chromium; nothing downloads a browser. Idempotent: what is present is left alone. Runs as root, or
+# through sudo.
 set -euo pipefail
 
 packages=(
@@ -12,11 +15,15 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libespeak-ng-dev espeak-ng-data flite1-dev libarchive-dev
   libpocketsphinx-dev libsphinxbase-dev pocketsphinx-en-us
-  libmsgpack-cxx-dev libtinygltf-dev libssl-dev
+  libmsgpack-cxx-dev libtinygltf-dev libssl-dev libboost-dev
   portaudio19-dev libzmq3-dev cppzmq-dev jackd2 jack-tools
   python3 python3-zmq python3-msgpack python3-numpy
   clang-format clang libclang-rt-14-dev
+  chromium
 )
+# Node.js and npm for the viewer's packages: Debian's, unless a newer Node.js is already installed.
+command -v node > /dev/null 2>&1 || packages+=(nodejs)
+command -v npm > /dev/null 2>&1 || packages+=(npm)
 
 missing=()
 for p in "${packages[@]}"; do
@@ -25,8 +32,21 @@ for p in "${packages[@]}"; do
   fi
 done
 
+npm_packages() {
+  # The viewer's packages, exactly as locked; again only when the lock file changed since.
+  local dir=clients/viewer
+  if cmp -s $dir/package-lock.json $dir/node_modules/.speechmesh-installed 2> /dev/null; then
+    echo "install-deps: the viewer's npm packages are installed"
+    return
+  fi
+  echo "install-deps: npm ci in $dir"
+  (cd $dir && npm ci --no-audit --no-fund --loglevel=error && cp package-lock.json node_modules/.speechmesh-installed)
+}
+cd "$(dirname "$0")/.."
+
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#packages[@]} packages already installed"
+  npm_packages
   exit 0
 fi
 
@@ -43,3 +63,4 @@ echo "install-deps: installing ${missing[*]}"
 export DEBIAN_FRONTEND=noninteractive
 "${as_root[@]}" apt-get update -qq
 "${as_root[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+npm_packages

@@ -110,6 +110,14 @@ if(NODE_EXECUTABLE)
   target_link_libraries(gltf_validator_test PRIVATE speechmesh_clients speechmesh_demo)
   target_compile_definitions(gltf_validator_test PRIVATE SPEECHMESH_NODE="${NODE_EXECUTABLE}")
   add_dependencies(gltf_validator_test speechmeshd speechmesh)
+  # The viewer in headless chromium (tests/web/viewer_test.mjs, puppeteer-core); screenshots kept in
+  # test-artifacts/web_viewer/. Release step only in CI (scripts/ci.sh), like every browser test.
+  speechmesh_test(web_viewer_test web_viewer_test.cc)
+  target_link_libraries(web_viewer_test PRIVATE speechmesh_clients speechmesh_demo Boost::headers
+                        nlohmann_json::nlohmann_json)
+  target_compile_definitions(web_viewer_test PRIVATE SPEECHMESH_NODE="${NODE_EXECUTABLE}"
+                             SPEECHMESH_ARTIFACT_DIR="${PROJECT_BINARY_DIR}/test-artifacts")
+  add_dependencies(web_viewer_test speechmeshd)
 else()
-  message(STATUS "node not found: the glTF validator test (Gltf.ValidatorAcceptsSynthAndSubOutput) is off")
+  message(STATUS "node not found: the glTF validator and browser tests (Gltf.*, WebViewer.*) are off")
 endif()

@@ -20,6 +20,7 @@
 #include "protocol/messages.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
+#include "tests/web_util.h"
 
 namespace speechmesh {
 namespace {
@@ -30,7 +31,10 @@ namespace websocket = beast::websocket;
 namespace net = boost::asio;
 using tcp = net::ip::tcp;
 namespace fs = std::filesystem;
+using test::Origin;
+using test::Page;
 using test::PrivateDaemon;
+using test::ReceiveTimeout;
 
 // A viewer folder with the files the gateway checks for, so these tests do not depend on npm.
 struct FakeViewer {
@@ -58,11 +62,6 @@ struct FakeViewer {
     return o;
   }
 };
-
-void ReceiveTimeout(int fd, int seconds) {
-  timeval tv{seconds, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-}
 
 struct Response {
   int status = 0;
@@ -97,62 +96,6 @@ int RawRequest(int port, const std::string& bytes) {
   http::read(s, b, res, ec);
   return ec ? 0 : static_cast<int>(res.result_int());
 }
-
-// A page: a WebSocket client of the gateway.
-class Page {
- public:
-  explicit Page(int port, const std::string& origin = "", int receive_buffer = 0) : ws_(ioc_) {
-    tcp::socket& s = ws_.next_layer();
-    s.open(tcp::v4());
-    if (receive_buffer > 0) s.set_option(net::socket_base::receive_buffer_size(receive_buffer));
-    s.connect({net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)});
-    ReceiveTimeout(s.native_handle(), 15);
-    ws_.set_option(websocket::stream_base::decorator([origin](websocket::request_type& r) {
-      if (!origin.empty()) r.set(http::field::origin, origin);
-    }));
-    ws_.handshake(response_, "127.0.0.1:" + std::to_string(port), "/ws", ec_);
-    ws_.binary(true);
-  }
-  bool open() const { return !ec_; }
-  std::string error() const { return ec_.message(); }
-  void Send(const std::string& bytes) { ws_.write(net::buffer(bytes)); }
-  void Subscribe(std::vector<std::string> streams) {
-    protocol::ViewerSubscribe s;
-    for (auto& n : streams) {
-      if (n == "*") {
-        s.all = true;
-      } else {
-        s.streams.push_back(n);
-      }
-    }
-    Send(protocol::EncodeViewerSubscribe(s));
-  }
-  // The next message; "" when the connection ended or nothing came within the receive timeout.
-  std::string Read() {
-    beast::flat_buffer b;
-    boost::system::error_code ec;
-    ws_.read(b, ec);
-    if (ec) return {};
-    return beast::buffers_to_string(b.data());
-  }
-  // Messages until one of `type` (returned), the end or 15 s ("").
-  std::string ReadType(const std::string& type) {
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);
-    while (std::chrono::steady_clock::now() < deadline) {
-      const std::string m = Read();
-      if (m.empty() || protocol::DecodeReplyHeader(protocol::Bytes(m)).type == type) return m;
-    }
-    return {};
-  }
-
- private:
-  net::io_context ioc_;
-  websocket::stream<tcp::socket> ws_;
-  websocket::response_type response_;
-  boost::system::error_code ec_;
-};
-
-std::string Origin(const clients::WebGateway& g) { return "http://127.0.0.1:" + std::to_string(g.port()); }
 
 TEST(WebRoutes, MapTheViewerItsModulesAndFilesAndNothingElse) {
   const fs::path v = "/srv/viewer", f = "/srv/files";

@@ -79,7 +79,7 @@ export class MouthPlot {
     ctx.stroke();
 
     ctx.textAlign = "left"; ctx.fillStyle = "#8b95a3";
-    ctx.fillText("mouth opening (upper_lip to lower_lip); ticks: p, b, m", left + 4, top + 14);
+    ctx.fillText("mouth opening (upper_lip to lower_lip); ticks: p/b/m closures", left + 4, top + 14);
     if (this.note) { ctx.textAlign = "center"; ctx.fillText(this.note, left + pw / 2, top + ph / 2); }
     this.dirty = false;
   }

@@ -1,0 +1,155 @@
+// The viewer in a real browser (tests/web/viewer_test.mjs: headless chromium through puppeteer-core): a
+// private daemon replays a held-out sentence at real-time pace, `speechmesh web` serves it, and the page
+// must receive every frame of the stream in order, show the mouth open and closed differently, and keep
+// up while a stalled second WebSocket client (a tiny receive buffer, never read) is on the same gateway.
+// The screenshots are kept in the build tree's test-artifacts/. The gateway's own latency (frame
+// published -> written to the page's socket) is printed and recorded.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "clients/web_gateway.h"
+#include "core/face/visual.h"
+#include "core/model/face_model.h"
+#include "core/model/model_io.h"
+#include "core/speech/audio.h"
+#include "core/speech/labels.h"
+#include "tests/daemon_util.h"
+#include "tests/trained_model.h"
+#include "tests/web_util.h"
+
+namespace speechmesh {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::vector<float> Row(const Tracks& y, Eigen::Index i) {
+  std::vector<float> v(static_cast<std::size_t>(y.cols()));
+  for (Eigen::Index d = 0; d < y.cols(); ++d) v[static_cast<std::size_t>(d)] = static_cast<float>(y(i, d));
+  return v;
+}
+
+TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
+  const auto& t = test::SharedTrainedModel();
+  const std::string dir = t.corpus + "/sentences/s008/";
+  const std::vector<float> audio = ReadAudioFile(dir + "audio.wav").samples;
+  const LabelSequence labels = ReadLabelFile(dir + "labels.lab", test::DefaultInventory());
+  SynthOptions so;
+  so.causal = true;
+  const Tracks offline = Synthesize(t.model, audio, &labels, test::DefaultInventory(), so);
+  const std::int64_t expected = 1 + static_cast<std::int64_t>(audio.size()) / 320;
+  ASSERT_EQ(offline.rows(), expected);
+  // The most open and the most closed frame of the sentence.
+  Eigen::Index open = 0, closed = 0;
+  double most = -1e9, least = 1e9;
+  for (Eigen::Index i = 0; i < offline.rows(); ++i) {
+    const std::vector<float> y = Row(offline, i);
+    const double d = LipDistance(t.model.pca, y, t.model.lips());
+    if (d > most) most = d, open = i;
+    if (d < least) least = d, closed = i;
+  }
+  ASSERT_GT(most - least, 0.3 * (t.model.rest_lip - t.model.closed_lip));
+
+  test::PrivateDaemon daemon(t.model_path);
+  clients::WebGatewayOptions o;
+  o.listen = "127.0.0.1:0";
+  o.control = daemon.control;
+  o.publish = daemon.publish;
+  o.status_interval_s = 0.2;
+  o.client_queue = 64;
+  o.socket_send_buffer = 4096;
+  o.stall_close_s = 1.0;
+  clients::WebGateway gateway(o);  // the real viewer: clients/viewer with its npm packages
+  gateway.Start();
+  test::Page stalled(gateway.port(), "", 2048);
+  ASSERT_TRUE(stalled.open());
+  stalled.Subscribe({"*"});
+
+  const fs::path artifacts = fs::path(SPEECHMESH_ARTIFACT_DIR) / "web_viewer";
+  fs::create_directories(artifacts);
+  test::TempDir tmp;
+  const std::string config = tmp / "config.json";
+  test::WriteText(config, nlohmann::json{{"url", gateway.url()},
+                                         {"stream", "viewer"},
+                                         {"expectFrames", expected},
+                                         {"open", Row(offline, open)},
+                                         {"closed", Row(offline, closed)},
+                                         {"artifacts", artifacts.string()},
+                                         {"chromium", "/usr/bin/chromium"}}
+                              .dump());
+  const std::string cmd = std::string(SPEECHMESH_NODE) + " " + SPEECHMESH_SOURCE_DIR +
+                          "/tests/web/viewer_test.mjs " + config + " 2>&1";
+  FILE* node = ::popen(cmd.c_str(), "r");
+  ASSERT_NE(node, nullptr);
+  std::string output, result;
+  std::thread feed;
+  char line[1 << 16];
+  while (std::fgets(line, sizeof line, node) != nullptr) {
+    output += line;
+    const std::string l(line);
+    if (l == "ready\n" && !feed.joinable()) {
+      feed = std::thread([&] {
+        clients::ReplayOptions r;
+        r.audio = dir + "audio.wav";
+        r.labels = dir + "labels.lab";
+        r.to = daemon.ingest;
+        r.stream = "viewer";
+        r.speed = 1.0;
+        clients::Replay(r);
+      });
+    }
+    if (!l.empty() && l[0] == '{') result = l;
+  }
+  const int status = ::pclose(node);
+  if (feed.joinable()) feed.join();
+  ASSERT_EQ(status, 0) << output;
+  ASSERT_FALSE(result.empty()) << output;
+  const nlohmann::json r = nlohmann::json::parse(result);
+  std::printf("viewer: %s\n", result.substr(0, 600).c_str());
+
+  // Every frame, in order, as the daemon published them.
+  EXPECT_EQ(r["stream"], "viewer");
+  EXPECT_EQ(r["frames"], expected);
+  EXPECT_EQ(r["lastSeq"], expected - 1);
+  EXPECT_EQ(r["gaps"], 0);
+  EXPECT_EQ(r["restarts"], 0);
+  EXPECT_EQ(r["degraded"], 0);
+  EXPECT_EQ(r["gatewayDropped"], 0);
+  EXPECT_EQ(r["modelSha256"], ModelChecksum(t.model_path));
+  EXPECT_GT(r["bilabialFrames"].get<int>(), 0);  // the labelled p/b/m are marked on the plot
+  EXPECT_GT(r["rendered"].get<int>(), 0);
+  EXPECT_TRUE(r["latencyMs"].is_number());
+  EXPECT_TRUE(r["errors"].empty()) << r["errors"].dump();
+  // The page computes the same mouth as the model: the open frame is open, the closed one closed.
+  EXPECT_NEAR(r["openingOpen"].get<double>(), most, 1e-3);
+  EXPECT_NEAR(r["openingClosed"].get<double>(), least, 1e-3);
+  // The mouth region looks different open and closed.
+  const double share = r["mouthDiffer"].get<double>() / r["mouthPixels"].get<double>();
+  EXPECT_GT(share, 0.01) << r["mouthDiffer"] << " of " << r["mouthPixels"];
+  for (const char* png : {"viewer.png", "mouth-open.png", "mouth-closed.png"})
+    EXPECT_GT(fs::file_size(artifacts / png), 1000u) << png;
+
+  // The stalled page lost frames and was closed; it held up neither the browser nor the daemon.
+  const clients::WebGatewayStats s = gateway.stats();
+  EXPECT_GT(s.frames_dropped, 0);
+  EXPECT_EQ(s.ws_closed_stalled, 1);
+  EXPECT_EQ(s.frames_dropped_server, 0);
+  for (const auto& st : daemon.Status().streams) {
+    if (st.stream == "viewer") {
+      EXPECT_EQ(st.dropped, 0);
+    }
+  }
+  std::printf(
+      "gateway: frame published -> sent to the page p50 %.0f us, p99 %.0f us, max %.0f us (%lld sends)\n",
+      s.send_latency_p50_us, s.send_latency_p99_us, s.send_latency_max_us,
+      static_cast<long long>(s.latency_samples));
+  ::testing::Test::RecordProperty("gateway_send_p50_us", static_cast<int>(s.send_latency_p50_us));
+  ::testing::Test::RecordProperty("gateway_send_p99_us", static_cast<int>(s.send_latency_p99_us));
+  gateway.Stop();
+}
+
+}  // namespace
+}  // namespace speechmesh
