@@ -140,6 +140,25 @@ void WriteGlb(const std::string& path, const FaceModel& model, const Tracks& par
   mesh.name = "face";
   mesh.primitives.push_back(prim);
   mesh.weights.assign(static_cast<std::size_t>(d), 0.0);
+  // The landmarks (vertex indices) in the mesh's extras, so that a viewer finds the lips (three.js puts
+  // extras in the mesh's userData): {"speechmesh_landmarks": {"upper_lip": i, "lower_lip": j, ...}}.
+  {
+    tinygltf::Value::Object marks;
+    const Landmarks& l = model.landmarks;
+    for (const auto& [name, v] :
+         std::initializer_list<std::pair<const char*, int>>{{"upper_lip", l.upper_lip},
+                                                            {"lower_lip", l.lower_lip},
+                                                            {"mouth_left", l.mouth_left},
+                                                            {"mouth_right", l.mouth_right},
+                                                            {"chin", l.chin}}) {
+      if (v >= 0 && v < n) marks[name] = tinygltf::Value(v);
+    }
+    for (const auto& [name, v] : l.extra)
+      if (v >= 0 && v < n) marks[name] = tinygltf::Value(v);
+    tinygltf::Value::Object extras;
+    extras["speechmesh_landmarks"] = tinygltf::Value(marks);
+    mesh.extras = tinygltf::Value(extras);
+  }
   g.meshes.push_back(mesh);
   tinygltf::Node node;
   node.mesh = 0;

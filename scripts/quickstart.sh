@@ -37,3 +37,6 @@ bash scripts/live-demo.sh
 echo "quickstart: done: the held-out sentence s040 animated in demo-out/s040.glb (open it in Blender or any glTF viewer);"
 echo "            the live stream of the daemon in demo-out/live.glb, its report in demo-out/live-report.txt;"
 echo "            the model is demo-out/model.smm ('build/speechmesh model info demo-out/model.smm'), the corpus demo-out/corpus"
+echo "quickstart: watch the face live in a browser: run 'bash scripts/viewer-demo.sh' (text to speech; --mic, --file F.wav),"
+echo "            then open http://127.0.0.1:8090/?stream=default"
+echo "            (offline: http://127.0.0.1:8090/?glb=/files/s040.glb&audio=/files/corpus/sentences/s040-espeak-en-us/audio.wav)"

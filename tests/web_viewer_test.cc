@@ -2,8 +2,8 @@
 // private daemon replays a held-out sentence at real-time pace, `speechmesh web` serves it, and the page
 // must receive every frame of the stream in order, show the mouth open and closed differently, and keep
 // up while a stalled second WebSocket client (a tiny receive buffer, never read) is on the same gateway.
-// The screenshots are kept in the build tree's test-artifacts/. The gateway's own latency (frame
-// published -> written to the page's socket) is printed and recorded.
+// Then it plays the sentence's .glb offline. The screenshots are kept in the build tree's test-artifacts/.
+// The gateway's own latency (frame published -> written to the page's socket) is printed and recorded.
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -17,6 +17,7 @@
 #include "core/model/model_io.h"
 #include "core/speech/audio.h"
 #include "core/speech/labels.h"
+#include "exporters/gltf.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
 #include "tests/web_util.h"
@@ -62,6 +63,9 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
   o.client_queue = 64;
   o.socket_send_buffer = 4096;
   o.stall_close_s = 1.0;
+  test::TempDir files;  // the sentence as synth writes it, for the offline mode
+  WriteGlb(files / "s008.glb", t.model, offline, t.model.visual_fps);
+  o.files_dir = files.path().string();
   clients::WebGateway gateway(o);  // the real viewer: clients/viewer with its npm packages
   gateway.Start();
   test::Page stalled(gateway.port(), "", 2048);
@@ -78,7 +82,8 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
                                          {"open", Row(offline, open)},
                                          {"closed", Row(offline, closed)},
                                          {"artifacts", artifacts.string()},
-                                         {"chromium", "/usr/bin/chromium"}}
+                                         {"chromium", "/usr/bin/chromium"},
+                                         {"glb", "/files/s008.glb"}}
                               .dump());
   const std::string cmd = std::string(SPEECHMESH_NODE) + " " + SPEECHMESH_SOURCE_DIR +
                           "/tests/web/viewer_test.mjs " + config + " 2>&1";
@@ -129,7 +134,16 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
   // The mouth region looks different open and closed.
   const double share = r["mouthDiffer"].get<double>() / r["mouthPixels"].get<double>();
   EXPECT_GT(share, 0.01) << r["mouthDiffer"] << " of " << r["mouthPixels"];
-  for (const char* png : {"viewer.png", "mouth-open.png", "mouth-closed.png"})
+  // Offline, the .glb plays: its length is the sentence's, its morph targets the model's components.
+  ASSERT_TRUE(r["offline"].is_object()) << result;
+  EXPECT_EQ(r["offline"]["mode"], "offline");
+  EXPECT_NEAR(r["offline"]["duration"].get<double>(), static_cast<double>(expected - 1) / 50.0, 0.021);
+  EXPECT_EQ(r["offline"]["morphTargets"], t.model.pca.dim());
+  // The lips come from the glb's extras, and the mouth opening is measured offline too.
+  EXPECT_EQ(r["offline"]["lips"]["upper"], t.model.landmarks.upper_lip);
+  EXPECT_EQ(r["offline"]["lips"]["lower"], t.model.landmarks.lower_lip);
+  EXPECT_TRUE(r["offline"]["mouthOpening"].is_number());
+  for (const char* png : {"viewer.png", "mouth-open.png", "mouth-closed.png", "offline.png"})
     EXPECT_GT(fs::file_size(artifacts / png), 1000u) << png;
 
   // The stalled page lost frames and was closed; it held up neither the browser nor the daemon.

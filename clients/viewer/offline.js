@@ -15,6 +15,10 @@ export class OfflineFace {
     let mesh = null;
     gltf.scene.traverse(o => { if (!mesh && o.isMesh && o.morphTargetInfluences) mesh = o; });
     if (!mesh) throw new Error("the glb has no mesh with morph targets");
+    // speechmesh's exporter names the landmarks in the mesh's extras; ?upper=&lower= override them.
+    const marks = mesh.userData?.speechmesh_landmarks;
+    if (!lips && marks && Number.isInteger(marks.upper_lip) && Number.isInteger(marks.lower_lip))
+      lips = { upper: marks.upper_lip, lower: marks.lower_lip };
     return new OfflineFace(gltf, mesh, lips);
   }
 

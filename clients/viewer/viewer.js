@@ -2,7 +2,8 @@
 // `speechmesh synth`, dropped or given as ?glb=URL, with ?audio=URL or a dropped .wav).
 //
 // URL parameters: stream=NAME (live: subscribe to it at once), glb=URL, audio=URL, upper=IDX&lower=IDX
-// (offline: the lip vertices for the mouth plot; a glb carries no landmarks).
+// (offline: the lip vertices for the mouth plot, when the glb does not name them: speechmesh's exporter
+// writes them in the mesh's extras).
 //
 // window.speechmeshViewer is kept up to date for tests and scripts (see the state object below).
 
@@ -27,6 +28,9 @@ const state = window.speechmeshViewer = {
   modelSha256: null,
   rendered: 0,           // frames rendered (live: at most one per animation frame, the latest)
   mouthOpening: null,    // cm, of the latest frame received (live) or shown (offline)
+  duration: null,        // offline: the clip's length in seconds (null before one is loaded)
+  morphTargets: null,    // offline: the clip's morph targets (the model's D)
+  offlineLips: null,     // offline: {upper, lower} lip vertices, from the glb's extras or ?upper=&lower=
   closure: 0,            // the latest frame's bilabial closure weight (1: held shut at a p/b/m; 0 without labels)
   bilabialFrames: 0,     // frames received with closure > 0 (marked on the plot)
   connected: false,
@@ -210,12 +214,15 @@ async function startOffline(data, audioUrl, name) {
   face?.dispose(); face = null;
   offline = next;
   state.modelSha256 = null; state.stream = null;
+  state.duration = offline.duration;
+  state.morphTargets = offline.mesh.morphTargetInfluences?.length ?? 0;
+  state.offlineLips = offline.lips;
   resetCounts();
   curveNext = 0;
   const mouth = offline.mouth();
   view.setMesh(offline.mesh, mouth.centre, mouth.width, true);
   view.setPipLabel(mouth.approx ? "mouth (a guess: no landmarks offline)" : "mouth");
-  plot.clear(offline.lips ? "" : "no mouth plot offline: give ?upper=IDX&lower=IDX (the lip vertices)");
+  plot.clear(offline.lips ? "" : "no mouth plot: the glb names no lips; give ?upper=IDX&lower=IDX (the lip vertices)");
   say("offline", [`${name}: ${offline.clip ? `${offline.duration.toFixed(2)} s` : "no animation"}`,
     audioUrl ? "with audio" : "no audio (drop a .wav too)", offline.lipError].filter(Boolean).join("; "),
     !!offline.lipError);

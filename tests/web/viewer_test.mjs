@@ -1,7 +1,8 @@
 // The viewer in a real browser: Debian's chromium, headless, driven by puppeteer-core (pinned in
 // clients/viewer/package.json). Run by tests/web_viewer_test.cc, which owns the daemon and the gateway:
 //   node tests/web/viewer_test.mjs CONFIG.json
-// CONFIG: {url, stream, expectFrames, open: [D coefficients], closed: [D], artifacts: folder, chromium}.
+// CONFIG: {url, stream, expectFrames, open: [D coefficients], closed: [D], artifacts: folder, chromium,
+// glb: a URL of the gateway's /files/ (optional: then the page also plays it offline)}.
 // It opens url?stream=STREAM, waits until the page has the model and the gateway confirmed its
 // subscription, prints "ready" (the caller then replays the sentence), waits for the frames, keeps a
 // screenshot, renders the open and the closed frame and compares the mouth region's pixels, and prints one
@@ -83,8 +84,21 @@ try {
     for (let c = 0; c < 3; ++c) d = Math.max(d, Math.abs(open.pixels[4 * i + c] - closed.pixels[4 * i + c]));
     if (d > 24) ++differ;
   }
+  // Offline: the same sentence as a .glb (written by the caller with the exporter synth uses), played.
+  let offline = null;
+  if (config.glb) {
+    await page.goto(`${config.url}?glb=${encodeURIComponent(config.glb)}`, { waitUntil: 'load', timeout: 60000 });
+    await page.waitForFunction(() => { const v = window.speechmeshViewer; return v.mode === 'offline' && v.rendered >= 5; },
+                               { timeout: 60000, polling: 100 });
+    offline = await page.evaluate(() => {
+      const v = window.speechmeshViewer;
+      return { mode: v.mode, duration: v.duration, morphTargets: v.morphTargets, rendered: v.rendered,
+               lips: v.offlineLips, mouthOpening: v.mouthOpening };
+    });
+    await page.screenshot({ path: path.join(config.artifacts, 'offline.png') });
+  }
   console.log(JSON.stringify({ ...state, screenshot, mouthPixels: n, mouthDiffer: differ,
-                               openingOpen: open.opening, openingClosed: closed.opening, errors }));
+                               openingOpen: open.opening, openingClosed: closed.opening, offline, errors }));
 } catch (e) {
   console.error(`viewer_test: ${e.message}`);
   for (const err of errors) console.error(`  ${err}`);
