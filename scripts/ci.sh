@@ -13,10 +13,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 release_only="AudioDevice|RecordedStreamLatency|Gltf.Validator|WebViewer"
-# The recogniser's accuracy, chunking and restart tests decode many recordings inside PocketSphinx, which is
-# not instrumented: they run in the release step; its wrapper's paths run under ASan in the other Recognizer
-# tests (Reset, one long utterance, errors), the CLI, evaluation and daemon tests.
-decode_heavy="Recognizer.PhonesMatch|Recognizer.SegmentsDoNotDepend|Recognizer.UtteranceRestarts"
+# The recogniser's accuracy, chunking and restart tests, and the recognize command's (100 s under ASan),
+# decode many recordings inside PocketSphinx, which is not instrumented: they run in the release step; the
+# wrapper's paths run under ASan in the other Recognizer tests (Reset, one long utterance, errors), the
+# evaluation and daemon tests.
+decode_heavy="Recognizer.PhonesMatch|Recognizer.SegmentsDoNotDepend|Recognizer.UtteranceRestarts|Cli.RecognizeWrites"
 step() {
   local name=$1
   shift
