@@ -2,8 +2,9 @@
 //
 // For each case (streams x pages): a private speechmeshd (network source) on loopback, the gateway
 // (in this process, as `speechmesh web` runs it), `pages` WebSocket clients each subscribed to every
-// stream (not the warm-up stream that opens the run) and reading in its own thread, and `streams` copies of a recording replayed at real-time pace.
-// Beside them, in the same run, a plain ZeroMQ subscriber of the daemon: the baseline. Reported per case:
+// stream (not the warm-up stream that opens the run) and reading in its own thread, and `streams` copies of a
+// recording replayed at real-time pace. Beside them, in the same run, a plain ZeroMQ subscriber of the
+// daemon: the baseline. Reported per case:
 //   - gateway: frame published (the daemon's t_publish_ns) -> written to a page's socket, p50/p99, as the
 //     gateway measures it (`speechmesh web` prints the same figures, /stats serves them);
 //   - page: t_publish -> received by a page (the browser's side of the socket), p50/p99;
@@ -22,7 +23,7 @@
 #include "clients/clients.h"
 #include "clients/daemon_process.h"
 #include "clients/web_gateway.h"
-#include "tests/web_util.h"
+#include "clients/web_page.h"
 
 namespace {
 
@@ -91,7 +92,7 @@ Case Run(const std::string& daemon, const std::string& model, const std::string&
   std::atomic<int> subscribed{0};
   for (int p = 0; p < pages; ++p) {
     page_threads.emplace_back([&, p] {
-      test::Page page(gateway.port());
+      clients::WebPage page(gateway.port());
       if (!page.open()) throw std::runtime_error("a page could not connect: " + page.error());
       std::vector<std::string> names;  // not the warm-up stream, whose burst would count in the figures
       for (int s = 0; s < streams; ++s) names.push_back("s" + std::to_string(s));

@@ -79,11 +79,12 @@ bool SafeRelative(std::string_view rel) {
   std::size_t start = 0;
   while (start <= rel.size()) {
     const std::size_t slash = rel.find('/', start);
-    const std::string_view seg = rel.substr(start, slash == std::string_view::npos ? rel.npos : slash - start);
+    const std::string_view seg =
+        rel.substr(start, slash == std::string_view::npos ? rel.npos : slash - start);
     if (seg.empty() || seg[0] == '.') return false;
     for (char c : seg) {
-      const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '.' ||
-                      c == '_' || c == '-';
+      const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
+                      c == '.' || c == '_' || c == '-';
       if (!ok) return false;
     }
     if (slash == std::string_view::npos) break;
@@ -144,7 +145,8 @@ WebRoute RouteWebTarget(std::string_view target, const fs::path& viewer_dir, con
   }
   if (starts("/vendor/three/")) {
     const std::string_view rel = path.substr(14);
-    if ((rel.substr(0, 6) != "build/" && rel.substr(0, 13) != "examples/jsm/") || !EndsWith(rel, ".js")) return r;
+    if ((rel.substr(0, 6) != "build/" && rel.substr(0, 13) != "examples/jsm/") || !EndsWith(rel, ".js"))
+      return r;
     return file(viewer_dir / "node_modules" / "three", rel);
   }
   if (starts("/vendor/msgpack/")) {
@@ -173,8 +175,8 @@ class WsSession;
 struct WebGateway::Impl {
   WebGatewayOptions o;
   fs::path viewer_root, files_root;  // canonical
-  std::size_t http_sessions = 0;  // before ioc: the sessions its destruction destroys count themselves out
-  WebGatewayStats st;             // the server thread's counters
+  std::size_t http_sessions = 0;     // before ioc: the sessions its destruction destroys count themselves out
+  WebGatewayStats st;                // the server thread's counters
   net::io_context ioc{1};
   tcp::acceptor acceptor{ioc};
   tcp::endpoint bound;
@@ -247,7 +249,11 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
 
   void Start(http::request<http::empty_body> req) {
     beast::get_lowest_layer(ws_).expires_never();
-    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    // A page that only watches sends nothing after its subscribe: the gateway pings it at half the idle
+    // timeout, and its pong (which browsers send by themselves) keeps the connection.
+    auto timeouts = websocket::stream_base::timeout::suggested(beast::role_type::server);
+    timeouts.keep_alive_pings = true;
+    ws_.set_option(timeouts);
     ws_.set_option(websocket::stream_base::decorator(
         [](websocket::response_type& res) { res.set(http::field::server, "speechmesh-web"); }));
     ws_.read_message_max(protocol::kMaxViewerMessageBytes);
@@ -256,14 +262,15 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     // Frames are small and due now: no Nagle delay (with a small send buffer it held frames for ACKs).
     beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
     if (g_.o.socket_send_buffer > 0) {
-      beast::get_lowest_layer(ws_).socket().set_option(net::socket_base::send_buffer_size(g_.o.socket_send_buffer),
-                                                       ec);
+      beast::get_lowest_layer(ws_).socket().set_option(
+          net::socket_base::send_buffer_size(g_.o.socket_send_buffer), ec);
     }
     ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) { self->OnAccept(ec); });
   }
 
   bool Wants(const std::string& stream) const {
-    return open_ && (sub_.all || std::find(sub_.streams.begin(), sub_.streams.end(), stream) != sub_.streams.end());
+    return open_ &&
+           (sub_.all || std::find(sub_.streams.begin(), sub_.streams.end(), stream) != sub_.streams.end());
   }
   bool open() const { return open_; }
   std::int64_t dropped() const { return dropped_; }
@@ -328,7 +335,9 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
       const std::span<const std::uint8_t> bytes(static_cast<const std::uint8_t*>(data.data()), data.size());
       try {
         self->sub_ = protocol::DecodeViewerRequest(bytes);
-        self->Send({std::make_shared<const std::string>(protocol::EncodeViewerSubscribe(self->sub_, "subscribed")), 0});
+        self->Send(
+            {std::make_shared<const std::string>(protocol::EncodeViewerSubscribe(self->sub_, "subscribed")),
+             0});
       } catch (const protocol::DecodeError&) {
         ++self->g_.st.bad_page_messages;  // the page keeps its subscription and its connection
       }
@@ -346,19 +355,20 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     writing_ = true;
     inflight_ = std::move(queue_.front());
     queue_.pop_front();
-    ws_.async_write(net::buffer(*inflight_.bytes), [self = shared_from_this()](beast::error_code ec, std::size_t) {
-      if (ec) {
-        self->writing_ = false;
-        self->Close();
-        return;
-      }
-      if (self->inflight_.t_publish_ns > 0) {
-        ++self->g_.st.frames_sent;
-        self->g_.RecordLatency(static_cast<double>(NowNs() - self->inflight_.t_publish_ns) / 1000.0);
-      }
-      self->inflight_ = {};
-      self->WriteNext();
-    });
+    ws_.async_write(
+        net::buffer(*inflight_.bytes), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+          if (ec) {
+            self->writing_ = false;
+            self->Close();
+            return;
+          }
+          if (self->inflight_.t_publish_ns > 0) {
+            ++self->g_.st.frames_sent;
+            self->g_.RecordLatency(static_cast<double>(NowNs() - self->inflight_.t_publish_ns) / 1000.0);
+          }
+          self->inflight_ = {};
+          self->WriteNext();
+        });
   }
 
   WebGateway::Impl& g_;
@@ -375,7 +385,9 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
 // a WebSocket.
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(WebGateway::Impl& g, tcp::socket&& socket) : g_(g), stream_(std::move(socket)) { ++g_.http_sessions; }
+  HttpSession(WebGateway::Impl& g, tcp::socket&& socket) : g_(g), stream_(std::move(socket)) {
+    ++g_.http_sessions;
+  }
   ~HttpSession() { --g_.http_sessions; }
 
   void Start() { Read(); }
@@ -386,26 +398,30 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     parser_->header_limit(static_cast<std::uint32_t>(g_.o.max_header_bytes));
     parser_->body_limit(0);
     stream_.expires_after(std::chrono::seconds(30));
-    http::async_read(stream_, buffer_, *parser_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
-      if (ec) {
-        if (ec != http::error::end_of_stream && ec != beast::error::timeout && ec != net::error::operation_aborted &&
-            ec != net::error::connection_reset && ec != net::error::eof) {
-          ++self->g_.st.http_refused;  // malformed or over a bound: the connection is dropped
-          self->Reply(http::status::bad_request, "bad request: " + ec.message() + "\n", false);
-          return;
-        }
-        self->Shutdown();
-        return;
-      }
-      self->Handle(self->parser_->release());
-    });
+    http::async_read(
+        stream_, buffer_, *parser_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
+          if (ec) {
+            if (ec != http::error::end_of_stream && ec != beast::error::timeout &&
+                ec != net::error::operation_aborted && ec != net::error::connection_reset &&
+                ec != net::error::eof) {
+              // Malformed or over a bound: answered 400 (counted in http_refused), then the connection is
+              // closed.
+              self->Reply(http::status::bad_request, "bad request: " + ec.message() + "\n", false);
+              return;
+            }
+            self->Shutdown();
+            return;
+          }
+          self->Handle(self->parser_->release());
+        });
   }
 
   void Handle(http::request<http::empty_body> req) {
     ++g_.st.http_requests;
     const std::string host(req[http::field::host]);
     if (!g_.HostAllowed(host)) {
-      Reply(http::status::forbidden, "forbidden: Host '" + host.substr(0, 100) + "' is not this server\n", false);
+      Reply(http::status::forbidden, "forbidden: Host '" + host.substr(0, 100) + "' is not this server\n",
+            false);
       return;
     }
     const WebRoute route = RouteWebTarget(std::string_view(req.target().data(), req.target().size()),
@@ -418,7 +434,8 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       const std::string origin(req[http::field::origin]);
       if (!g_.OriginAllowed(origin)) {
         ++g_.st.ws_refused;
-        Reply(http::status::forbidden, "forbidden: Origin '" + origin.substr(0, 100) + "' is not allowed\n", false);
+        Reply(http::status::forbidden, "forbidden: Origin '" + origin.substr(0, 100) + "' is not allowed\n",
+              false);
         return;
       }
       if (static_cast<std::size_t>(g_.st.ws_open) >= g_.o.max_clients) {
@@ -479,8 +496,8 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     Write(res, keep_alive);
   }
 
-  void Reply(http::status status, std::string text, bool keep_alive, const char* type = "text/plain; charset=utf-8",
-             bool head = false) {
+  void Reply(http::status status, std::string text, bool keep_alive,
+             const char* type = "text/plain; charset=utf-8", bool head = false) {
     if (static_cast<int>(status) >= 400) ++g_.st.http_refused;
     auto res = std::make_shared<http::response<http::string_body>>(status, 11);
     res->set(http::field::server, "speechmesh-web");
@@ -497,13 +514,14 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   template <class Res>
   void Write(std::shared_ptr<Res> res, bool keep_alive) {
     stream_.expires_after(std::chrono::seconds(30));
-    http::async_write(stream_, *res, [self = shared_from_this(), res, keep_alive](beast::error_code ec, std::size_t) {
-      if (ec || !keep_alive) {
-        self->Shutdown();
-        return;
-      }
-      self->Read();
-    });
+    http::async_write(stream_, *res,
+                      [self = shared_from_this(), res, keep_alive](beast::error_code ec, std::size_t) {
+                        if (ec || !keep_alive) {
+                          self->Shutdown();
+                          return;
+                        }
+                        self->Read();
+                      });
   }
 
   void Shutdown() {
@@ -532,7 +550,8 @@ WebGateway::Impl::Impl(WebGatewayOptions opt) : o(std::move(opt)) {
     }
   }
   if (!o.files_dir.empty()) {
-    if (!fs::is_directory(o.files_dir, ec)) throw Error("web: --files '" + o.files_dir + "' is not a directory");
+    if (!fs::is_directory(o.files_dir, ec))
+      throw Error("web: --files '" + o.files_dir + "' is not a directory");
     files_root = fs::weakly_canonical(o.files_dir, ec);
   }
   if (o.client_queue < 2) throw Error("web: the page queue must hold at least 2 messages");
@@ -556,7 +575,8 @@ WebGateway::Impl::Impl(WebGatewayOptions opt) : o(std::move(opt)) {
   } else {
     boost::system::error_code aec;
     addr = net::ip::make_address(host, aec);
-    if (aec) throw Error("web: --listen '" + o.listen + "': '" + host + "' is not an IP address or localhost");
+    if (aec)
+      throw Error("web: --listen '" + o.listen + "': '" + host + "' is not an IP address or localhost");
   }
   loopback = addr.is_loopback();
   if (!loopback && !o.allow_remote) {
@@ -575,7 +595,8 @@ WebGateway::Impl::Impl(WebGatewayOptions opt) : o(std::move(opt)) {
   const std::string shown = addr.is_v6() ? "[" + addr.to_string() + "]" : addr.to_string();
   allowed_hosts = {shown + ":" + p};
   if (loopback) {
-    for (const char* name : {"localhost", "127.0.0.1", "[::1]"}) allowed_hosts.push_back(std::string(name) + ":" + p);
+    for (const char* name : {"localhost", "127.0.0.1", "[::1]"})
+      allowed_hosts.push_back(std::string(name) + ":" + p);
   }
   for (const auto& h : allowed_hosts) allowed_origins.push_back("http://" + h);
   for (const auto& extra : o.allowed_origins) allowed_origins.push_back(extra);
@@ -623,7 +644,8 @@ void WebGateway::Impl::Tick() {
         it = pages.erase(it);
         continue;
       }
-      page->Send({std::make_shared<const std::string>(protocol::EncodeViewerGateway(now, page->dropped())), 0});
+      page->Send(
+          {std::make_shared<const std::string>(protocol::EncodeViewerGateway(now, page->dropped())), 0});
       ++it;
     }
     Tick();
@@ -683,8 +705,8 @@ void WebGateway::Impl::FrameLoop() {
     frames_in.fetch_add(1);
     protocol::FrameMsg f;
     try {
-      f = protocol::DecodeFrame(std::span<const std::uint8_t>(static_cast<const std::uint8_t*>(payload.data()),
-                                                              payload.size()));
+      f = protocol::DecodeFrame(
+          std::span<const std::uint8_t>(static_cast<const std::uint8_t*>(payload.data()), payload.size()));
     } catch (const protocol::DecodeError&) {
       bad_frames.fetch_add(1);
       continue;

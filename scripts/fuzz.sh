@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 seconds=${1:-30}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -eq 0 ] && targets=(protocol model config labels mesh audio)
+[ ${#targets[@]} -eq 0 ] && targets=(protocol model config labels mesh audio web)
 flags="-fsanitize=address,undefined,fuzzer-no-link -fno-sanitize-recover=all -fno-omit-frame-pointer -g -O1"
 cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_COMPILER=clang++ \
   -DCMAKE_CXX_FLAGS="$flags" -DSPEECHMESH_FUZZ=ON -DSPEECHMESH_BUILD_BENCH=OFF > build-fuzz.log

@@ -85,6 +85,29 @@ TEST(Daemon, ReplayedSpeechEqualsSynthCausalAndTheMouthFollowsTheAudio) {
   const Input& in = HeldOutSentence();
   const auto r = Record(d, "s008", in.frames, [&] { clients::Replay(ReplayOf(d, in, "s008")); });
   ExpectMatchesOffline(r, in, "demo sentence");
+  // Each frame carries its closure weight: above 0 on frames whose time is inside a labelled p, b or m,
+  // 0 on frames more than the ramps (the model's spread_frames) and a frame away from every one.
+  const LabelSequence labels = ReadLabelFile(in.labels, test::DefaultInventory());
+  const Micros reach = (t.model.bilabial.spread_frames + 1) * 20000;
+  int inside = 0, far = 0;
+  for (const protocol::FrameMsg& f : r.frames) {
+    const Micros tk = f.seq * 20000;
+    bool in_one = false, near_one = false;
+    for (const auto& l : labels.labels) {
+      if (!test::DefaultInventory().IsBilabial(l.phone)) continue;
+      in_one = in_one || (tk >= l.start && tk < l.end);
+      near_one = near_one || (tk >= l.start - reach && tk <= l.end + reach);
+    }
+    if (in_one) {
+      ++inside;
+      EXPECT_GT(f.closure, 0.0f) << "frame " << f.seq << " is inside a p/b/m";
+    } else if (!near_one) {
+      ++far;
+      EXPECT_EQ(f.closure, 0.0f) << "frame " << f.seq << " is far from every p/b/m";
+    }
+  }
+  EXPECT_GT(inside, 0);
+  EXPECT_GT(far, 0);
   // Mouth opening (lip distance) follows the loudness of the audio around each frame.
   std::vector<double> open, loud;
   for (std::size_t i = 0; i < r.frames.size(); ++i) {

@@ -1,6 +1,8 @@
 // The wire protocol: round trips of every message, and every kind of bad input rejected with its kind.
 #include <gtest/gtest.h>
 
+#include <limits>
+#include <map>
 #include <msgpack.hpp>
 #include <random>
 
@@ -93,6 +95,74 @@ TEST(Protocol, FramesEncodeWithoutSurprisesAndDecode) {
   EXPECT_EQ(FrameTopic("abc"), "frame.abc");
 }
 
+TEST(Protocol, TheFramesClosureWeightRoundTripsExactlyAndAnOlderFrameReadsZero) {
+  FrameEncoder enc;
+  const std::vector<float> c = {0.25f};
+  for (const float w : {0.0f, 1.0f, 0.37f, 1e-7f, 0.999999f}) {
+    const auto v = enc.Encode("s", 1, 0.02, 1, 2, false, c, w);
+    EXPECT_EQ(DecodeFrame({reinterpret_cast<const std::uint8_t*>(v.data()), v.size()}).closure, w);
+    // On the wire under "closure": a float32, or an integer for a whole value (0, 1), as msgpack-c packs
+    // every float.
+    const auto h = msgpack::unpack(v.data(), v.size());
+    const auto map = h.get().as<std::map<std::string, msgpack::object>>();
+    ASSERT_TRUE(map.count("closure"));
+    EXPECT_EQ(map.at("closure").type,
+              w == 0.0f || w == 1.0f ? msgpack::type::POSITIVE_INTEGER : msgpack::type::FLOAT32);
+    EXPECT_EQ(map.at("closure").as<float>(), w);
+  }
+  // A frame of an older daemon, written by hand: no "closure" key, read as 0.
+  auto frame = [](auto&& closure, bool with) {
+    return Raw([&](auto& p) {
+      p.pack_map(with ? 9 : 8);
+      p.pack(std::string("v"));
+      p.pack(1);
+      p.pack(std::string("type"));
+      p.pack(std::string("frame"));
+      p.pack(std::string("stream"));
+      p.pack(std::string("s"));
+      p.pack(std::string("seq"));
+      p.pack(4);
+      p.pack(std::string("t_media"));
+      p.pack(0.08);
+      p.pack(std::string("t_capture_ns"));
+      p.pack(10);
+      p.pack(std::string("t_publish_ns"));
+      p.pack(20);
+      p.pack(std::string("coeffs"));
+      p.pack(std::vector<float>{1.0f, 2.0f});
+      if (with) {
+        p.pack(std::string("closure"));
+        p.pack(closure);
+      }
+    });
+  };
+  const FrameMsg old = DecodeFrame(Bytes(frame(0, false)));
+  EXPECT_EQ(old.closure, 0.0f);
+  EXPECT_EQ(old.seq, 4);
+  EXPECT_EQ(old.coeffs, (std::vector<float>{1.0f, 2.0f}));
+  EXPECT_EQ(DecodeFrame(Bytes(frame(1, true))).closure, 1.0f);    // an integer weight is a number too
+  EXPECT_EQ(DecodeFrame(Bytes(frame(0.5, true))).closure, 0.5f);  // and a float64
+  // Outside [0, 1], NaN or infinite: invalid, naming the key; not a number: malformed.
+  for (const float w : {-0.01f, 1.01f, 2.0f, std::numeric_limits<float>::quiet_NaN(),
+                        std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity()}) {
+    const auto v = enc.Encode("s", 1, 0.02, 1, 2, false, c, w);
+    try {
+      DecodeFrame({reinterpret_cast<const std::uint8_t*>(v.data()), v.size()});
+      ADD_FAILURE() << "closure " << w << " decoded";
+    } catch (const DecodeError& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::kInvalid) << w;
+      EXPECT_NE(std::string(e.what()).find("'closure'"), std::string::npos) << e.what();
+    }
+  }
+  try {
+    DecodeFrame(Bytes(frame(std::string("shut"), true)));
+    ADD_FAILURE() << "a string closure decoded";
+  } catch (const DecodeError& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::kMalformed);
+    EXPECT_NE(std::string(e.what()).find("'closure'"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Protocol, BadIngestMessagesAreRejectedByKind) {
   EXPECT_EQ(KindOf(""), ErrorKind::kMalformed);
   EXPECT_EQ(KindOf("\xc1"), ErrorKind::kMalformed);  // a reserved byte
@@ -174,6 +244,216 @@ TEST(Protocol, ModelAndStatusRepliesRoundTrip) {
   EXPECT_EQ(e.streams[0].frames, 12);
   EXPECT_DOUBLE_EQ(e.streams[0].latency_p99_us, 1.5);
   EXPECT_EQ(DecodeStreamStatus(Bytes(EncodeStreamStatus(d.streams[0]))).stream, "a");
+}
+
+// ---- the web gateway's messages -----------------------------------------------------------------------
+
+// A page's request written by hand: {"v":v, "type":type, "streams":...}; v < 0 leaves "v" out, and
+// `streams` packs the value (or nothing, for a request without the key).
+template <typename F>
+std::string ViewerRequest(int v, const char* type, F&& streams, bool with_streams = true) {
+  return Raw([&](auto& p) {
+    p.pack_map((v >= 0 ? 1 : 0) + 1 + (with_streams ? 1 : 0));
+    if (v >= 0) {
+      p.pack(std::string("v"));
+      p.pack(v);
+    }
+    p.pack(std::string("type"));
+    p.pack(std::string(type));
+    if (with_streams) {
+      p.pack(std::string("streams"));
+      streams(p);
+    }
+  });
+}
+
+std::string SubscribeTo(const std::vector<std::string>& names) {
+  return ViewerRequest(1, "subscribe", [&](auto& p) { p.pack(names); });
+}
+
+struct Rejection {
+  ErrorKind kind = ErrorKind::kMalformed;
+  std::string what;
+};
+Rejection ViewerRejection(const std::string& bytes) {
+  try {
+    DecodeViewerRequest(Bytes(bytes));
+  } catch (const DecodeError& e) {
+    return {e.kind(), e.what()};
+  }
+  ADD_FAILURE() << "decoded";
+  return {ErrorKind::kInvalid, "(decoded)"};
+}
+
+// A generic msgpack read of a message, independent of the decoders.
+std::map<std::string, msgpack::object> MapOf(const std::string& bytes, msgpack::object_handle* keep) {
+  *keep = msgpack::unpack(bytes.data(), bytes.size());
+  return keep->get().as<std::map<std::string, msgpack::object>>();
+}
+
+TEST(Protocol, ViewerSubscribeRoundTripsWithNamesAStarAndNoDuplicates) {
+  ViewerSubscribe names;
+  names.streams = {"mic-1", "s.2", "tts_a"};
+  const ViewerSubscribe a = DecodeViewerRequest(Bytes(EncodeViewerSubscribe(names)));
+  EXPECT_FALSE(a.all);
+  EXPECT_EQ(a.streams, names.streams);
+  ViewerSubscribe star;
+  star.all = true;
+  const ViewerSubscribe b = DecodeViewerRequest(Bytes(EncodeViewerSubscribe(star)));
+  EXPECT_TRUE(b.all);
+  EXPECT_TRUE(b.streams.empty());
+  // Written by hand: "*" among names, duplicates (kept once, in first-seen order), "v" left out, nothing.
+  const ViewerSubscribe c = DecodeViewerRequest(Bytes(SubscribeTo({"b", "a", "*", "b", "a", "c", "*"})));
+  EXPECT_TRUE(c.all);
+  EXPECT_EQ(c.streams, (std::vector<std::string>{"b", "a", "c"}));
+  const ViewerSubscribe d = DecodeViewerRequest(
+      Bytes(ViewerRequest(-1, "subscribe", [](auto& p) { p.pack(std::vector<std::string>{"x"}); })));
+  EXPECT_EQ(d.streams, (std::vector<std::string>{"x"}));
+  const ViewerSubscribe none = DecodeViewerRequest(Bytes(SubscribeTo({})));
+  EXPECT_FALSE(none.all);
+  EXPECT_TRUE(none.streams.empty());
+  // Sixteen names (the bound) and a 64-character one are fine; an unknown key is ignored.
+  std::vector<std::string> sixteen;
+  for (int i = 0; i < 16; ++i) sixteen.push_back("s" + std::to_string(i));
+  EXPECT_EQ(DecodeViewerRequest(Bytes(SubscribeTo(sixteen))).streams, sixteen);
+  EXPECT_EQ(DecodeViewerRequest(Bytes(SubscribeTo({std::string(64, 'z')}))).streams.size(), 1u);
+  const std::string extra = Raw([](auto& p) {
+    p.pack_map(3);
+    p.pack(std::string("type"));
+    p.pack(std::string("subscribe"));
+    p.pack(std::string("future_field"));
+    p.pack_map(0);
+    p.pack(std::string("streams"));
+    p.pack(std::vector<std::string>{"q"});
+  });
+  EXPECT_EQ(DecodeViewerRequest(Bytes(extra)).streams, (std::vector<std::string>{"q"}));
+}
+
+TEST(Protocol, TheGatewaysMessagesHaveTheDocumentedLayout) {
+  // subscribed: the subscription in force, "*" first.
+  ViewerSubscribe s;
+  s.all = true;
+  s.streams = {"a", "b"};
+  msgpack::object_handle h;
+  auto m = MapOf(EncodeViewerSubscribe(s, "subscribed"), &h);
+  EXPECT_EQ(m.at("v").as<int>(), 1);
+  EXPECT_EQ(m.at("type").as<std::string>(), "subscribed");
+  EXPECT_EQ(m.at("streams").as<std::vector<std::string>>(), (std::vector<std::string>{"*", "a", "b"}));
+  EXPECT_EQ(m.size(), 3u);
+  m = MapOf(EncodeViewerSubscribe({}), &h);
+  EXPECT_EQ(m.at("type").as<std::string>(), "subscribe");
+  EXPECT_TRUE(m.at("streams").as<std::vector<std::string>>().empty());
+  // streams: the daemon's stream list and model.
+  const std::vector<ViewerStream> list = {{"default", "mic", "recognized", true},
+                                          {"s8", "network", "network", false}};
+  const std::string streams = EncodeViewerStreams(list, "ab12");
+  const std::vector<ViewerStream> back = DecodeViewerStreams(Bytes(streams));
+  ASSERT_EQ(back.size(), 2u);
+  for (std::size_t i = 0; i < 2; ++i) {
+    EXPECT_EQ(back[i].stream, list[i].stream);
+    EXPECT_EQ(back[i].source, list[i].source);
+    EXPECT_EQ(back[i].labels, list[i].labels);
+    EXPECT_EQ(back[i].active, list[i].active);
+  }
+  EXPECT_TRUE(DecodeViewerStreams(Bytes(EncodeViewerStreams({}, ""))).empty());
+  m = MapOf(streams, &h);
+  EXPECT_EQ(m.at("v").as<int>(), 1);
+  EXPECT_EQ(m.at("type").as<std::string>(), "streams");
+  EXPECT_EQ(m.at("model_sha256").as<std::string>(), "ab12");
+  const auto entries = m.at("streams").as<std::vector<std::map<std::string, msgpack::object>>>();
+  ASSERT_EQ(entries.size(), 2u);
+  EXPECT_EQ(entries[1].at("source").as<std::string>(), "network");
+  EXPECT_FALSE(entries[1].at("active").as<bool>());
+  try {
+    DecodeViewerStreams(Bytes(EncodeViewerGateway(1, 0)));
+    ADD_FAILURE() << "a gateway message decoded as streams";
+  } catch (const DecodeError& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::kUnknownType);
+  }
+  // gateway: the gateway's clock and what this page lost, as integers.
+  const std::int64_t clock = 1234567890123456789LL;
+  m = MapOf(EncodeViewerGateway(clock, 42), &h);
+  EXPECT_EQ(m.size(), 4u);
+  EXPECT_EQ(m.at("v").as<int>(), 1);
+  EXPECT_EQ(m.at("type").as<std::string>(), "gateway");
+  EXPECT_EQ(m.at("clock_ns").type, msgpack::type::POSITIVE_INTEGER);
+  EXPECT_EQ(m.at("clock_ns").as<std::int64_t>(), clock);
+  EXPECT_EQ(m.at("dropped").as<std::int64_t>(), 42);
+  EXPECT_EQ(MapOf(EncodeViewerGateway(0, 0), &h).at("dropped").as<std::int64_t>(), 0);
+}
+
+TEST(Protocol, BadViewerRequestsAreRejectedByKindNamingTheProblem) {
+  auto expect = [](const std::string& bytes, ErrorKind kind, const std::string& says) {
+    const Rejection r = ViewerRejection(bytes);
+    EXPECT_EQ(r.kind, kind) << r.what;
+    EXPECT_NE(r.what.find(says), std::string::npos) << "'" << r.what << "' does not say '" << says << "'";
+  };
+  // Size: 4,096 bytes is the bound, checked before parsing.
+  auto padded = [](std::size_t pad) {
+    return Raw([&](auto& p) {
+      p.pack_map(3);
+      p.pack(std::string("type"));
+      p.pack(std::string("subscribe"));
+      p.pack(std::string("streams"));
+      p.pack(std::vector<std::string>{"a"});
+      p.pack(std::string("pad"));
+      p.pack(std::string(pad, 'x'));
+    });
+  };
+  const std::size_t pad = 1000 + kMaxViewerMessageBytes - padded(1000).size();  // str16 either way
+  ASSERT_EQ(padded(pad).size(), kMaxViewerMessageBytes);
+  EXPECT_EQ(DecodeViewerRequest(Bytes(padded(pad))).streams, (std::vector<std::string>{"a"}));
+  expect(padded(pad + 1), ErrorKind::kOversized, "4097 bytes (at most 4096)");
+  expect(std::string(100000, '\x90'), ErrorKind::kOversized, "100000 bytes");
+  // Streams: at most 16, each a stream id or "*", strings in an array.
+  std::vector<std::string> seventeen;
+  for (int i = 0; i < 17; ++i) seventeen.push_back("s" + std::to_string(i));
+  expect(SubscribeTo(seventeen), ErrorKind::kOversized, "17 streams (at most 16)");
+  std::vector<std::string> same(17, "a");  // counted before duplicates are removed
+  expect(SubscribeTo(same), ErrorKind::kOversized, "17 streams");
+  expect(SubscribeTo({"a", "../etc/passwd"}), ErrorKind::kInvalid, "a stream must be 1-64 characters");
+  expect(SubscribeTo({""}), ErrorKind::kInvalid, "(got 0 characters)");
+  expect(SubscribeTo({std::string(65, 'a')}), ErrorKind::kInvalid, "(got 65 characters)");
+  expect(SubscribeTo({"a b"}), ErrorKind::kInvalid, "a stream must be");
+  expect(SubscribeTo({"**"}), ErrorKind::kInvalid, "a stream must be");
+  expect(ViewerRequest(1, "subscribe",
+                       [](auto& p) {
+                         p.pack_array(2);
+                         p.pack(std::string("a"));
+                         p.pack(7);
+                       }),
+         ErrorKind::kMalformed, "a stream is not a string");
+  expect(ViewerRequest(1, "subscribe", [](auto& p) { p.pack(std::string("a")); }), ErrorKind::kMalformed,
+         "'streams' is not an array");
+  expect(ViewerRequest(1, "subscribe", [](auto& p) { p.pack_map(0); }), ErrorKind::kMalformed,
+         "'streams' is not an array");
+  expect(ViewerRequest(
+             1, "subscribe", [](auto&) {}, false),
+         ErrorKind::kMalformed, "'streams' is missing");
+  // The header: type, version.
+  auto some = [](auto& p) { p.pack(std::vector<std::string>{"a"}); };
+  expect(ViewerRequest(1, "frame", some), ErrorKind::kUnknownType, "unknown type 'frame'");
+  expect(ViewerRequest(1, "subscribed", some), ErrorKind::kUnknownType, "unknown type 'subscribed'");
+  expect(ViewerRequest(1, std::string(500, 't').c_str(), some), ErrorKind::kUnknownType, "unknown type 'ttt");
+  EXPECT_LT(ViewerRejection(ViewerRequest(1, std::string(500, 't').c_str(), some)).what.size(), 100u);
+  expect(ViewerRequest(2, "subscribe", some), ErrorKind::kVersion, "protocol version 2");
+  expect(ViewerRequest(0, "subscribe", some), ErrorKind::kVersion, "protocol version 0");
+  const std::string no_type = Raw([](auto& p) {
+    p.pack_map(1);
+    p.pack(std::string("streams"));
+    p.pack(std::vector<std::string>{"a"});
+  });
+  expect(no_type, ErrorKind::kMalformed, "'type' is missing");
+  // Framing: trailing bytes, truncated, not a map, not msgpack, empty.
+  const std::string good = SubscribeTo({"a"});
+  expect(good + "x", ErrorKind::kMalformed, "1 bytes after the message");
+  expect(good + good, ErrorKind::kMalformed, "bytes after the message");
+  expect(good.substr(0, good.size() - 1), ErrorKind::kMalformed, "not msgpack");
+  expect(Raw([](auto& p) { p.pack(std::vector<std::string>{"subscribe"}); }), ErrorKind::kMalformed,
+         "not a map");
+  expect(Raw([](auto& p) { p.pack(std::string("subscribe")); }), ErrorKind::kMalformed, "not a map");
+  expect("\xc1", ErrorKind::kMalformed, "not msgpack");
+  expect("", ErrorKind::kMalformed, "empty message");
 }
 
 TEST(Protocol, RandomBytesNeverCrashTheDecoders) {

@@ -6,8 +6,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include "core/base/error.h"
 #include "tests/trained_model.h"
@@ -34,7 +36,8 @@ const Sentence& HeldOut() {
 
 // Streams audio in chunks of `chunk` samples, each label sent `lead_ms` before the audio reaches its start.
 Tracks Stream(const FaceModel& m, const Sentence& s, std::size_t chunk, double lead_ms, StreamOptions o,
-              std::vector<bool>* degraded = nullptr, StreamCounters* counters = nullptr) {
+              std::vector<bool>* degraded = nullptr, StreamCounters* counters = nullptr,
+              std::vector<float>* closure = nullptr) {
   FrameSynthesizer synth(m, DefaultInventory(), o);
   std::vector<std::vector<float>> rows;
   std::size_t next_label = 0;
@@ -44,6 +47,7 @@ Tracks Stream(const FaceModel& m, const Sentence& s, std::size_t chunk, double l
       EXPECT_EQ(f.index, static_cast<std::int64_t>(rows.size()));
       rows.emplace_back(f.coeffs.begin(), f.coeffs.end());
       if (degraded != nullptr) degraded->push_back(f.degraded);
+      if (closure != nullptr) closure->push_back(f.closure);
     }
   };
   for (std::size_t at = 0; at < s.audio.size(); at += chunk) {
@@ -154,6 +158,77 @@ TEST(StreamSynth, HoldsTheLipsClosedThroughEveryOcclusion) {
   }
   ASSERT_GT(labels, 0);
   EXPECT_GT(frames, labels);  // most occlusions span several frames
+}
+
+// The closure weight each frame reports, against the labels alone: 1 at the frame nearest the middle of
+// every p, b and m (and through a nasal's whole label), above 0 on every frame inside one, and 0 on every
+// frame farther from all of them than the closed frames (at most half a frame outside the label) plus
+// the ramps (the model's spread_frames).
+TEST(StreamSynth, FramesReportTheClosureWeightOneAtEveryBilabialAndZeroFarFromThem) {
+  const FaceModel& m = test::SharedTrainedModel().model;
+  const Sentence& s = HeldOut();
+  std::vector<float> closure;
+  const Tracks y = Stream(m, s, 320, 500.0, {}, nullptr, nullptr, &closure);
+  ASSERT_EQ(closure.size(), static_cast<std::size_t>(y.rows()));
+  const Micros hop = 20000;
+  const Micros reach = (m.bilabial.spread_frames + 1) * hop;
+  ASSERT_GT(m.bilabial.spread_frames, 0);
+  std::vector<bool> near(closure.size(), false);
+  int bilabials = 0, inside = 0;
+  for (const auto& l : s.labels.labels) {
+    if (!DefaultInventory().IsBilabial(l.phone)) continue;
+    ++bilabials;
+    const std::string name(DefaultInventory().Name(l.phone));
+    const auto middle = static_cast<std::size_t>(std::llround(((l.start + l.end) / 2) / 20000.0));
+    ASSERT_LT(middle, closure.size());
+    EXPECT_EQ(closure[middle], 1.0f) << name << " at " << l.start << " us, frame " << middle;
+    for (std::size_t k = 0; k < closure.size(); ++k) {
+      const Micros t = static_cast<Micros>(k) * hop;
+      if (t >= l.start - reach && t <= l.end + reach) near[k] = true;
+      if (t < l.start || t >= l.end) continue;
+      ++inside;
+      EXPECT_GT(closure[k], 0.0f) << name << " at " << l.start << " us, frame " << k;
+      if (name == "m") {
+        EXPECT_EQ(closure[k], 1.0f) << "m at " << l.start << " us, frame " << k;
+      }
+    }
+  }
+  ASSERT_GT(bilabials, 0);
+  EXPECT_GT(inside, bilabials);
+  int far = 0, touched = 0;
+  for (std::size_t k = 0; k < closure.size(); ++k) {
+    EXPECT_TRUE(closure[k] >= 0.0f && closure[k] <= 1.0f) << "frame " << k << ": " << closure[k];
+    if (closure[k] > 0.0f) ++touched;
+    if (near[k]) continue;
+    ++far;
+    EXPECT_EQ(closure[k], 0.0f) << "frame " << k << " is far from every p/b/m";
+  }
+  EXPECT_GT(far, static_cast<int>(closure.size()) / 4);  // the sentence is not all bilabials
+  EXPECT_GE(touched, inside);
+  // Without post-processing, nothing is closed.
+  StreamOptions raw;
+  raw.post = false;
+  std::vector<float> none;
+  Stream(m, s, 320, 500.0, raw, nullptr, nullptr, &none);
+  ASSERT_EQ(none.size(), closure.size());
+  EXPECT_EQ(*std::max_element(none.begin(), none.end()), 0.0f);
+}
+
+TEST(StreamSynth, AModelWithoutLabelsClosesNothing) {
+  const auto& t = test::SharedTrainedModel();
+  TrainOptions o;
+  o.features.set = FeatureSet::kC;
+  o.regressor = "ridge";
+  o.exclude = {"s008"};
+  const FaceModel c = TrainFaceModel(Corpus::Open(t.corpus), DefaultInventory(), o, {}, ThreadPoolFor(2));
+  ASSERT_FALSE(c.needs_labels());
+  const Sentence& s = HeldOut();
+  std::vector<float> closure;
+  StreamCounters counters;
+  Stream(c, s, 320, 500.0, {}, nullptr, &counters, &closure);  // its labels are sent, and ignored
+  ASSERT_EQ(closure.size(), 1 + s.audio.size() / 320);
+  EXPECT_EQ(*std::max_element(closure.begin(), closure.end()), 0.0f);
+  EXPECT_EQ(counters.bilabials, 0);
 }
 
 TEST(LatencyBudget, SplitsTheBudgetBetweenContextLowPassAndClosure) {

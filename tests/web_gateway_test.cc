@@ -15,12 +15,12 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "clients/web_page.h"
 #include "core/model/model_io.h"
 #include "core/speech/audio.h"
 #include "protocol/messages.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
-#include "tests/web_util.h"
 
 namespace speechmesh {
 namespace {
@@ -31,10 +31,7 @@ namespace websocket = beast::websocket;
 namespace net = boost::asio;
 using tcp = net::ip::tcp;
 namespace fs = std::filesystem;
-using test::Origin;
-using test::Page;
 using test::PrivateDaemon;
-using test::ReceiveTimeout;
 
 // A viewer folder with the files the gateway checks for, so these tests do not depend on npm.
 struct FakeViewer {
@@ -73,7 +70,7 @@ Response Get(int port, const std::string& target, const std::string& host = "",
   net::io_context ioc;
   tcp::socket s(ioc);
   s.connect({net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)});
-  ReceiveTimeout(s.native_handle(), 10);
+  clients::ReceiveTimeout(s.native_handle(), 10);
   http::request<http::empty_body> req{verb, target, 11};
   req.set(http::field::host, host.empty() ? "127.0.0.1:" + std::to_string(port) : host);
   http::write(s, req);
@@ -88,7 +85,7 @@ int RawRequest(int port, const std::string& bytes) {
   net::io_context ioc;
   tcp::socket s(ioc);
   s.connect({net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)});
-  ReceiveTimeout(s.native_handle(), 10);
+  clients::ReceiveTimeout(s.native_handle(), 10);
   boost::system::error_code ec;
   net::write(s, net::buffer(bytes), ec);
   beast::flat_buffer b;
@@ -168,12 +165,12 @@ TEST(WebGateway, ServesThePageAndRefusesWhatItShouldNot) {
   EXPECT_EQ(RawRequest(port, "NOT HTTP AT ALL\r\n\r\n"), 400);
 
   // WebSocket: a foreign Origin is refused; this server's and none (not a browser) are taken.
-  Page foreign(port, "http://attacker.example");
+  clients::WebPage foreign(port, "http://attacker.example");
   EXPECT_FALSE(foreign.open());
   EXPECT_NE(foreign.error().find("declined"), std::string::npos) << foreign.error();
-  Page page(port, Origin(g));
+  clients::WebPage page(port, clients::GatewayOrigin(g));
   ASSERT_TRUE(page.open());
-  Page tool(port);
+  clients::WebPage tool(port);
   ASSERT_TRUE(tool.open());
   // Bad messages from a page: counted, the connection stays (a malformed one) or is closed (oversized).
   page.Send("\x81\xa4type");                       // a map cut short
@@ -267,7 +264,7 @@ TEST(WebGateway, APageGetsTheModelAndEveryFrameOfItsStreamAsTheDaemonPublishedIt
   const std::string live = dir / "live.smm";
   fs::copy_file(t.model_path, live);
   Live l(live);
-  Page page(l.gateway->port(), Origin(*l.gateway));
+  clients::WebPage page(l.gateway->port(), clients::GatewayOrigin(*l.gateway));
   ASSERT_TRUE(page.open());
   const std::string model = page.ReadType("model");
   ASSERT_FALSE(model.empty());
@@ -332,10 +329,10 @@ TEST(WebGateway, AStalledPageLosesFramesAndIsClosedWithoutHoldingUpAnother) {
     o.stall_close_s = 1.0;
   });
   // The stalled page: a tiny receive buffer, subscribed to everything, and it never reads.
-  Page stalled(l.gateway->port(), "", 2048);
+  clients::WebPage stalled(l.gateway->port(), "", 2048);
   ASSERT_TRUE(stalled.open());
   stalled.Subscribe({"*"});
-  Page page(l.gateway->port(), Origin(*l.gateway));
+  clients::WebPage page(l.gateway->port(), clients::GatewayOrigin(*l.gateway));
   ASSERT_TRUE(page.open());
   page.Subscribe({"live"});
   ASSERT_FALSE(page.ReadType("model").empty());

@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "clients/web_gateway.h"
+#include "clients/web_page.h"
 #include "core/face/visual.h"
 #include "core/model/face_model.h"
 #include "core/model/model_io.h"
@@ -20,7 +21,6 @@
 #include "exporters/gltf.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
-#include "tests/web_util.h"
 
 namespace speechmesh {
 namespace {
@@ -68,7 +68,7 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
   o.files_dir = files.path().string();
   clients::WebGateway gateway(o);  // the real viewer: clients/viewer with its npm packages
   gateway.Start();
-  test::Page stalled(gateway.port(), "", 2048);
+  clients::WebPage stalled(gateway.port(), "", 2048);
   ASSERT_TRUE(stalled.open());
   stalled.Subscribe({"*"});
 

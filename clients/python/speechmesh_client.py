@@ -8,6 +8,7 @@ Needs Debian's python3-zmq, python3-msgpack and python3-numpy. Wire format: docs
     model = c.model()                       # D, fps, mean (N x 3), basis (3N x D), faces (F x 3), landmarks
     for frame in c.frames("default", count=50):
         vertices = model.vertices(frame["coeffs"])   # N x 3
+        shut = closure(frame)                        # 1: lips held shut at a p/b/m, 0: untouched
 """
 import struct
 import sys
@@ -17,6 +18,11 @@ import numpy as np
 import zmq
 
 PROTOCOL_VERSION = 1
+
+
+def closure(frame):
+    """A frame's bilabial closure weight in [0, 1]; 0 for a frame of an older daemon, which has none."""
+    return float(frame.get("closure", 0.0))
 
 
 class Model:
@@ -76,7 +82,7 @@ class Client:
         return self.request(m)
 
     def frames(self, stream, count=None, timeout_ms=None, on_subscribed=None):
-        """Yields frame dicts of `stream` (seq, t_media, coeffs, ...) in order; stops after `count`
+        """Yields frame dicts of `stream` (seq, t_media, coeffs, closure, ...) in order; stops after `count`
         frames or when nothing arrives for `timeout_ms`. `on_subscribed` is called once the subscription
         is live (the first message has arrived, or half a second has passed)."""
         s = self.ctx.socket(zmq.SUB)
@@ -129,7 +135,8 @@ def main(argv):
     for f in c.frames(a.stream, a.count):
         v = model.vertices(f["coeffs"])
         opening = float(np.linalg.norm(v[up] - v[lo])) if up is not None and lo is not None else float("nan")
-        print("seq %6d  t %8.2f s  mouth opening %.3f" % (f["seq"], f["t_media"], opening))
+        print("seq %6d  t %8.2f s  mouth opening %.3f  closure %.2f"
+              % (f["seq"], f["t_media"], opening, closure(f)))
 
 
 if __name__ == "__main__":

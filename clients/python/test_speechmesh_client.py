@@ -14,7 +14,7 @@ import unittest
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from speechmesh_client import Client  # noqa: E402
+from speechmesh_client import Client, closure  # noqa: E402
 
 
 class ClientTest(unittest.TestCase):
@@ -42,6 +42,12 @@ class ClientTest(unittest.TestCase):
         self.assertEqual([f["seq"] for f in frames], list(range(expect)))
         ref = np.load(env["SPEECHMESH_VERTICES_NPY"])
         np.testing.assert_allclose(model.vertices(frames[10]["coeffs"]), ref, atol=1e-3)
+        # Every frame carries its closure weight; the sentence's p, b and m close some frames fully.
+        weights = [closure(f) for f in frames]
+        self.assertTrue(all("closure" in f for f in frames))
+        self.assertTrue(all(0.0 <= w <= 1.0 for w in weights))
+        self.assertEqual(max(weights), 1.0)
+        self.assertEqual(closure({"coeffs": []}), 0.0)
         status = c.status()
         self.assertEqual(status["type"], "status")
         self.assertTrue(any(s["stream"] == "py" for s in status["streams"]))

@@ -72,7 +72,7 @@ function startLive() {
   document.body.dataset.mode = "live";
   live = new LiveConnection(onMessage, (connected, text, isError) => {
     state.connected = connected;
-    if (!connected) offsetNs = null;  // the next gateway may run on another host
+    if (!connected) { offsetNs = null; state.subscribed = null; }  // the next gateway may be another
     say("connection", text, isError);
     if (connected && !face) say("model", "no model yet (waiting for the daemon's model)", true);
   });

@@ -2,7 +2,7 @@
 # -fsanitize=fuzzer-no-link,address,undefined; see scripts/fuzz.sh) each is a libFuzzer binary;
 # otherwise each links a small replay driver. Either way CTest replays the seed corpus and the
 # regressions (inputs that once failed) of every target.
-set(SPEECHMESH_FUZZ_TARGETS protocol model config labels mesh audio)
+set(SPEECHMESH_FUZZ_TARGETS protocol model config labels mesh audio web)
 foreach(t ${SPEECHMESH_FUZZ_TARGETS})
   if(SPEECHMESH_FUZZ)
     add_executable(fuzz_${t} fuzz_${t}.cc)
@@ -14,6 +14,9 @@ foreach(t ${SPEECHMESH_FUZZ_TARGETS})
   endif()
   target_link_libraries(fuzz_${t} PRIVATE speechmesh_core speechmesh_protocol speechmesh_daemon)
   target_compile_definitions(fuzz_${t} PRIVATE SPEECHMESH_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}")
+  if(t STREQUAL "web")  # the gateway's routing and Boost.Beast's HTTP parser
+    target_link_libraries(fuzz_${t} PRIVATE speechmesh_clients Boost::headers)
+  endif()
   add_test(NAME fuzz_replay_${t}
            COMMAND fuzz_${t} ${replay_args} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${t}
                    ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${t})

@@ -79,6 +79,8 @@ int main(int argc, char** argv) {
   const std::vector<float> c = {0.5f, -0.25f};
   const auto f = fe.Encode("s1", 3, 0.06, 1, 2, false, c);
   Put(p, "frame", std::string(f.data(), f.size()));
+  const auto fc = fe.Encode("s1", 4, 0.08, 1, 2, false, c, 0.5f);
+  Put(p, "frame-closure", std::string(fc.data(), fc.size()));
   protocol::StreamStatus st;
   st.stream = "s1";
   st.source = "network";
@@ -94,6 +96,33 @@ int main(int argc, char** argv) {
   mi.faces = {{0, 0, 0}};
   mi.landmarks = {{"upper_lip", 0}};
   Put(p, "model-reply", protocol::EncodeModelReply(mi));
+  // web: a page's WebSocket messages and the HTTP requests a browser sends the gateway
+  const fs::path w = out / "web";
+  protocol::ViewerSubscribe vs;
+  vs.streams = {"default"};
+  Put(w, "subscribe", protocol::EncodeViewerSubscribe(vs));
+  vs.streams = {"mic-1", "s.2", "tts_a"};
+  Put(w, "subscribe-three", protocol::EncodeViewerSubscribe(vs));
+  Put(w, "subscribed", protocol::EncodeViewerSubscribe(vs, "subscribed"));
+  vs.all = true;
+  vs.streams.clear();
+  Put(w, "subscribe-all", protocol::EncodeViewerSubscribe(vs));
+  Put(w, "get.http", "GET /viewer/viewer.js?stream=default HTTP/1.1\r\nHost: 127.0.0.1:8090\r\n\r\n");
+  Put(w, "get-index.http",
+      "GET / HTTP/1.1\r\nHost: localhost:8090\r\nAccept: text/html\r\nConnection: keep-alive\r\n\r\n");
+  Put(w, "get-vendor.http",
+      "GET /vendor/three/examples/jsm/controls/OrbitControls.js HTTP/1.1\r\nHost: [::1]:8090\r\n\r\n");
+  Put(w, "get-files.http",
+      "GET /files/demo/s008.glb?x=1#y HTTP/1.1\r\nHost: 127.0.0.1:8090\r\nContent-Length: 0\r\n\r\n");
+  Put(w, "head-stats.http", "HEAD /stats HTTP/1.0\r\nHost: 127.0.0.1:8090\r\n\r\n");
+  Put(w, "traversal.http",
+      "GET /files/../viewer/%2e%2e/./etc/passwd HTTP/1.1\r\nHost: 127.0.0.1:8090\r\n\r\n");
+  Put(w, "upgrade.http",
+      "GET /ws HTTP/1.1\r\nHost: 127.0.0.1:8090\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+      "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+      "Origin: http://127.0.0.1:8090\r\n\r\n");
+  Put(w, "post-chunked.http",
+      "POST /ws HTTP/1.1\r\nHost: 127.0.0.1:8090\r\nTransfer-Encoding: chunked\r\n\r\n0\r\n\r\n");
   // model
   Put(out / "model", "tiny.smm", SerializeModel(TinyModel()));
   // config

@@ -1,5 +1,6 @@
-// A page for the tests of `speechmesh web`: a WebSocket client of the gateway (Boost.Beast, synchronous,
-// with a receive timeout, and optionally a tiny receive buffer to play a stalled browser).
+// A page, as a program: a WebSocket client of `speechmesh web` (Boost.Beast, synchronous, header-only),
+// with a receive timeout and optionally a tiny receive buffer (to play a stalled browser). The tests and
+// the gateway benchmark use it; a script could too.
 #pragma once
 
 #include <sys/socket.h>
@@ -16,7 +17,7 @@
 #include "clients/web_gateway.h"
 #include "protocol/messages.h"
 
-namespace speechmesh::test {
+namespace speechmesh::clients {
 
 namespace web {
 namespace beast = boost::beast;
@@ -32,11 +33,11 @@ inline void ReceiveTimeout(int fd, int seconds) {
 }
 
 // A page: a WebSocket client of the gateway.
-class Page {
+class WebPage {
   using tcp = web::tcp;
 
  public:
-  explicit Page(int port, const std::string& origin = "", int receive_buffer = 0) : ws_(ioc_) {
+  explicit WebPage(int port, const std::string& origin = "", int receive_buffer = 0) : ws_(ioc_) {
     tcp::socket& s = ws_.next_layer();
     s.open(tcp::v4());
     if (receive_buffer > 0) s.set_option(web::net::socket_base::receive_buffer_size(receive_buffer));
@@ -87,8 +88,8 @@ class Page {
   boost::system::error_code ec_;
 };
 
-inline std::string Origin(const clients::WebGateway& g) {
+inline std::string GatewayOrigin(const WebGateway& g) {
   return "http://127.0.0.1:" + std::to_string(g.port());
 }
 
-}  // namespace speechmesh::test
+}  // namespace speechmesh::clients
