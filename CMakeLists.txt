@@ -52,6 +52,14 @@ pkg_check_modules(PORTAUDIO REQUIRED IMPORTED_TARGET portaudio-2.0)
 find_package(cppzmq REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Boost 1.74 REQUIRED)  # Beast and Asio (speechmesh web): header-only
+# What links Boost.Beast links this. GCC 12 reports a false maybe-uninitialized inside Beast's HTTP parser
+# (a boost::optional in basic_parser::do_field, inlined under -fsanitize=address), and under
+# -fsanitize=thread that Asio's std::atomic_thread_fence is not supported (-Wtsan); -Werror would fail both.
+add_library(speechmesh_beast INTERFACE)
+target_link_libraries(speechmesh_beast INTERFACE Boost::headers)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(speechmesh_beast INTERFACE -Wno-maybe-uninitialized -Wno-tsan)
+endif()
 
 # Where the installed default configuration (phoneme inventory, symbol maps) lives; programs also look
 # next to the source tree so that a build directory works without installing.

@@ -91,7 +91,7 @@ target_link_libraries(audio_device_test PRIVATE speechmesh_clients speechmesh_de
 target_compile_definitions(audio_device_test PRIVATE SPEECHMESH_FAKE_CAPTURE="$<TARGET_FILE:fake_capture>")
 add_dependencies(audio_device_test speechmeshd fake_capture)
 speechmesh_test(web_gateway_test web_gateway_test.cc)
-target_link_libraries(web_gateway_test PRIVATE speechmesh_clients speechmesh_demo Boost::headers
+target_link_libraries(web_gateway_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_beast
                       nlohmann_json::nlohmann_json)
 add_dependencies(web_gateway_test speechmeshd)
 add_subdirectory(fuzz)
@@ -113,7 +113,7 @@ if(NODE_EXECUTABLE)
   # The viewer in headless chromium (tests/web/viewer_test.mjs, puppeteer-core); screenshots kept in
   # test-artifacts/web_viewer/. Release step only in CI (scripts/ci.sh), like every browser test.
   speechmesh_test(web_viewer_test web_viewer_test.cc)
-  target_link_libraries(web_viewer_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_exporters Boost::headers
+  target_link_libraries(web_viewer_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_exporters speechmesh_beast
                         nlohmann_json::nlohmann_json)
   target_compile_definitions(web_viewer_test PRIVATE SPEECHMESH_NODE="${NODE_EXECUTABLE}"
                              SPEECHMESH_ARTIFACT_DIR="${PROJECT_BINARY_DIR}/test-artifacts")

@@ -15,7 +15,7 @@ foreach(t ${SPEECHMESH_FUZZ_TARGETS})
   target_link_libraries(fuzz_${t} PRIVATE speechmesh_core speechmesh_protocol speechmesh_daemon)
   target_compile_definitions(fuzz_${t} PRIVATE SPEECHMESH_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}")
   if(t STREQUAL "web")  # the gateway's routing and Boost.Beast's HTTP parser
-    target_link_libraries(fuzz_${t} PRIVATE speechmesh_clients Boost::headers)
+    target_link_libraries(fuzz_${t} PRIVATE speechmesh_clients speechmesh_beast)
   endif()
   add_test(NAME fuzz_replay_${t}
            COMMAND fuzz_${t} ${replay_args} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${t}
