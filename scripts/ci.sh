@@ -3,7 +3,9 @@
 #   1. the test suite on the Release build (NDEBUG, -Werror): scripts/test.sh
 #   2. the test suite under AddressSanitizer + UndefinedBehaviorSanitizer: scripts/sanitize.sh asan
 #   3. the threaded tests under ThreadSanitizer (the daemon, faults, soak, streaming, the forest's pool,
-#      the playback queue, the web gateway): scripts/sanitize.sh tsan -R '...'
+#      the playback queue): scripts/sanitize.sh tsan -R '...'. Not the web gateway: it hands work between
+#      threads through Boost.Asio, whose std::atomic_thread_fence GCC's ThreadSanitizer does not support
+#      (-Wtsan), so TSan could neither trust nor refute a report there; its tests run under ASan.
 #   4. every fuzz target for FUZZ_SECONDS (default 25) under libFuzzer: scripts/fuzz.sh
 # The audio-device tests (JACK, the fake capture helper) and the end-to-end latency test run once, in the
 # release step: they measure devices and wall-clock timing, which a sanitizer's slowdown only blurs. The
@@ -32,7 +34,7 @@ step "asan + ubsan" bash scripts/sanitize.sh asan -E "$release_only|$decode_heav
 export SPEECHMESH_SOAK_MINUTES=1
 # Only the programs those tests need are built.
 export SANITIZE_TARGETS="daemon_test daemon_config_test fault_test soak_test stream_synth_test forest_test
-  realtime_alloc_test capture_test web_gateway_test speechmeshd speechmesh"
-step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|VoiceQueue|WebGateway' -E "$release_only"
+  realtime_alloc_test capture_test speechmeshd speechmesh"
+step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|VoiceQueue' -E "$release_only"
 step "fuzz ${FUZZ_SECONDS:-25} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-25}"
 echo "=== ci: all passed in $SECONDS s"

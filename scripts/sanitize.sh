@@ -5,6 +5,8 @@
 # Extra arguments go to ctest (e.g. -R Daemon). SANITIZE_TARGETS, if set, names the only targets to build
 # (the test programs the ctest arguments select; a test whose program is not built is not run). Libraries that are not instrumented (libzmq, spdlog,
 # PortAudio, JACK, espeak-ng) are named in tests/sanitizers/tsan.supp; a report anywhere else fails the run.
+# The tests that run node and chromium are not built (SPEECHMESH_BROWSER_TESTS=OFF): no sanitizer sees into
+# them, and CI runs them in the release step.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 kind=${1:?usage: sanitize.sh asan|tsan [ctest args]}
@@ -17,7 +19,8 @@ esac
 dir=build-$kind
 cmake -S . -B $dir -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG" \
   -DCMAKE_CXX_FLAGS="$flags" \
-  -DCMAKE_EXE_LINKER_FLAGS="$flags" -DSPEECHMESH_BUILD_BENCH=OFF -DSPEECHMESH_WERROR=ON > $dir.log
+  -DCMAKE_EXE_LINKER_FLAGS="$flags" -DSPEECHMESH_BUILD_BENCH=OFF -DSPEECHMESH_BROWSER_TESTS=OFF \
+  -DSPEECHMESH_WERROR=ON > $dir.log
 if [[ -n "${SANITIZE_TARGETS:-}" ]]; then
   # shellcheck disable=SC2086  # a list of target names
   cmake --build $dir -j"$(nproc)" --target $SANITIZE_TARGETS >> $dir.log

@@ -105,7 +105,7 @@ add_dependencies(fault_test speechmeshd speechmesh)
 # (clients/viewer/node_modules, installed by scripts/install-deps.sh), so the test exists only where node
 # does. Release step only in CI (scripts/ci.sh): node is not instrumented.
 find_program(NODE_EXECUTABLE node)
-if(NODE_EXECUTABLE)
+if(NODE_EXECUTABLE AND SPEECHMESH_BROWSER_TESTS)
   speechmesh_test(gltf_validator_test gltf_validator_test.cc)
   target_link_libraries(gltf_validator_test PRIVATE speechmesh_clients speechmesh_demo)
   target_compile_definitions(gltf_validator_test PRIVATE SPEECHMESH_NODE="${NODE_EXECUTABLE}")
@@ -119,5 +119,6 @@ if(NODE_EXECUTABLE)
                              SPEECHMESH_ARTIFACT_DIR="${PROJECT_BINARY_DIR}/test-artifacts")
   add_dependencies(web_viewer_test speechmeshd)
 else()
-  message(STATUS "node not found: the glTF validator and browser tests (Gltf.*, WebViewer.*) are off")
+  message(STATUS "node not found or SPEECHMESH_BROWSER_TESTS off: the glTF validator and browser tests "
+                 "(Gltf.*, WebViewer.*) are off")
 endif()
