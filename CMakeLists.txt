@@ -14,6 +14,7 @@ option(SPEECHMESH_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(SPEECHMESH_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(SPEECHMESH_WERROR "Treat warnings as errors" OFF)
 option(SPEECHMESH_FUZZ "Build the fuzz targets as libFuzzer binaries (clang)" OFF)
+option(SPEECHMESH_FUZZ_REPLAY "Build the fuzz targets' replay drivers and their CTest replays of the corpora" ON)
 option(SPEECHMESH_BROWSER_TESTS "Build the tests that run node and chromium (the glTF validator, the viewer)" ON)
 
 add_compile_options(-Wall -Wextra -Wpedantic)

@@ -7,6 +7,9 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <numeric>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -14,6 +17,7 @@
 #include "core/face/mesh.h"
 #include "core/face/pca.h"
 #include "core/face/visual.h"
+#include "core/model/model_io.h"
 #include "core/model/regressor.h"
 #include "core/speech/features.h"
 #include "platform/thread_pool.h"
@@ -40,7 +44,7 @@ double Seconds(std::chrono::steady_clock::time_point a) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string corpus_dir = "demo-out/corpus", export_dir;
+  std::string corpus_dir = "demo-out/corpus", export_dir, model_path;
   int test_sentences = 4, repeats = 3, trees = 100;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
@@ -49,6 +53,7 @@ int main(int argc, char** argv) {
     if (a == "--test") test_sentences = std::stoi(argv[i + 1]);
     if (a == "--repeats") repeats = std::stoi(argv[i + 1]);
     if (a == "--trees") trees = std::stoi(argv[i + 1]);
+    if (a == "--model") model_path = argv[i + 1];  // predict with this model's forest: no training
   }
   const std::string cfg = SPEECHMESH_CONFIG_DIR;
   const PhonemeInventory inv = PhonemeInventory::Load(cfg + "/phonemes.toml", cfg + "/phone-maps");
@@ -85,6 +90,22 @@ int main(int argc, char** argv) {
   // Each repeat its own seed (1, 2, ...): the held-out MSE is the mean over those forests, so that one
   // lucky or unlucky seed does not decide the comparison.
   double mse = 0.0;
+  FaceModel loaded;
+  if (!model_path.empty()) {
+    loaded = LoadModel(model_path);
+    const auto* f = dynamic_cast<const RandomForest*>(loaded.regressor.get());
+    if (f == nullptr || f->input_dim() != xte.cols()) {
+      std::fprintf(stderr, "forest_bench: '%s' holds no forest of %ld inputs\n", model_path.c_str(),
+                   static_cast<long>(xte.cols()));
+      return 1;
+    }
+    forest = *f;
+    trees = forest.n_trees();
+    repeats = 0;
+    times.push_back(0.0);
+    std::printf("forest of '%s' (trained on its own corpus: the held-out MSE below is not held out)\n",
+                model_path.c_str());
+  }
   for (int r = 0; r < repeats; ++r) {
     o.seed = static_cast<std::uint64_t>(r + 1);
     const auto t0 = std::chrono::steady_clock::now();
@@ -93,31 +114,100 @@ int main(int argc, char** argv) {
     mse += (forest.PredictBatch(xte) - yte).rowwise().squaredNorm().mean() / repeats;
   }
   std::sort(times.begin(), times.end());
-  // Single-frame latency over every held-out frame, repeated.
-  std::vector<double> lat;
-  std::vector<float> out(17);
-  for (int rep = 0; rep < 5; ++rep) {
-    for (Eigen::Index i = 0; i < xte.rows(); ++i) {
-      const auto t0 = std::chrono::steady_clock::now();
-      forest.Predict({xte.row(i).data(), static_cast<std::size_t>(xte.cols())}, out);
-      lat.push_back(Seconds(t0) * 1e6);
+  // Single-frame latency over every held-out frame, repeated: the packed layout Predict() uses, and in
+  // the same run the exact node walk (the layout before issue 17) as the baseline.
+  // In the frames' order (a stream's frames one after another, as one talker) or shuffled (as many
+  // streams take turns: each frame's path is cold).
+  std::vector<Eigen::Index> order(static_cast<std::size_t>(xte.rows()));
+  std::iota(order.begin(), order.end(), 0);
+  auto one_frame = [&](bool exact, bool shuffled) {
+    std::vector<double> lat;
+    std::vector<float> out(17);
+    std::mt19937 rng(7);
+    for (int rep = 0; rep < 5; ++rep) {
+      if (shuffled) std::shuffle(order.begin(), order.end(), rng);
+      for (Eigen::Index i : order) {
+        const std::span<const float> xi(xte.row(i).data(), static_cast<std::size_t>(xte.cols()));
+        const auto t0 = std::chrono::steady_clock::now();
+        if (exact) {
+          forest.PredictExact(xi, out);
+        } else {
+          forest.Predict(xi, out);
+        }
+        lat.push_back(Seconds(t0) * 1e6);
+      }
+    }
+    std::sort(lat.begin(), lat.end());
+    return std::pair{lat[lat.size() / 2], lat[lat.size() * 99 / 100]};
+  };
+  // The mean path length: nodes tested per tree and frame.
+  double steps = 0.0;
+  for (Eigen::Index i = 0; i < xte.rows(); ++i) {
+    for (std::int32_t root : forest.roots()) {
+      const RandomForest::Node* nd = &forest.nodes()[static_cast<std::size_t>(root)];
+      while (nd->feature >= 0) {
+        nd = &forest.nodes()[static_cast<std::size_t>(xte(i, nd->feature) <= nd->threshold ? nd->left
+                                                                                           : nd->right)];
+        steps += 1.0;
+      }
     }
   }
-  std::sort(lat.begin(), lat.end());
-  const auto t0 = std::chrono::steady_clock::now();
+  std::printf("mean path: %.1f tests per tree and frame\n",
+              steps / static_cast<double>(xte.rows() * forest.n_trees()));
+  const auto [exact50, exact99] = one_frame(true, false);
+  const auto [one50, one99] = one_frame(false, false);
+  const auto [exact_cold50, exact_cold99] = one_frame(true, true);
+  const auto [cold50, cold99] = one_frame(false, true);
+  auto t0 = std::chrono::steady_clock::now();
   FeatureMatrix batch;
   for (int rep = 0; rep < 5; ++rep) batch = forest.PredictBatch(xte);
   const double per_frame_batch = Seconds(t0) / (5.0 * static_cast<double>(xte.rows())) * 1e6;
+  t0 = std::chrono::steady_clock::now();
+  FeatureMatrix exact_batch(xte.rows(), 17);
+  for (int rep = 0; rep < 5; ++rep) {
+    for (Eigen::Index i = 0; i < xte.rows(); ++i) {
+      forest.PredictExact({xte.row(i).data(), static_cast<std::size_t>(xte.cols())},
+                          {exact_batch.row(i).data(), 17});
+    }
+  }
+  const double per_frame_exact = Seconds(t0) / (5.0 * static_cast<double>(xte.rows())) * 1e6;
+  const double exact_mse = (exact_batch - yte).rowwise().squaredNorm().mean();
+  const double packed_mse = (batch - yte).rowwise().squaredNorm().mean();
+  const float max_diff = (batch - exact_batch).cwiseAbs().maxCoeff();
   std::printf(
       "speechmesh forest: %d trees, %zu nodes, training %.2f s (median of %d, 2 threads), held-out MSE "
       "%.4f (mean over seeds 1..%d)\n",
       trees, forest.nodes().size(), times[times.size() / 2], repeats, mse, repeats);
+  {
+    std::ifstream smaps("/proc/self/smaps_rollup");
+    for (std::string line; std::getline(smaps, line);) {
+      if (line.rfind("AnonHugePages:", 0) == 0) std::printf("huge pages in use: %s\n", line.c_str() + 14);
+    }
+  }
+  std::printf("memory: exact nodes and leaves %.1f MB, packed %.1f MB\n",
+              static_cast<double>(forest.nodes().size() * sizeof(RandomForest::Node) +
+                                  forest.leaf_values().size() * sizeof(float)) /
+                  1e6,
+              static_cast<double>(forest.packed()->bytes()) / 1e6);
   std::printf(
-      "speechmesh predict: one frame median %.2f us, p99 %.2f us; batch %.2f us/frame (%.0f frames/s)\n",
-      lat[lat.size() / 2], lat[lat.size() * 99 / 100], per_frame_batch, 1e6 / per_frame_batch);
+      "speechmesh predict, packed: one frame median %.2f us, p99 %.2f us; batch %.2f us/frame (%.0f "
+      "frames/s)\n",
+      one50, one99, per_frame_batch, 1e6 / per_frame_batch);
+  std::printf(
+      "speechmesh predict, exact (baseline): one frame median %.2f us, p99 %.2f us; batch %.2f us/frame\n",
+      exact50, exact99, per_frame_exact);
+  std::printf(
+      "frames shuffled (many streams): one frame median packed %.2f us (p99 %.2f), exact %.2f us (p99 %.2f): "
+      "%.3f\n",
+      cold50, cold99, exact_cold50, exact_cold99, cold50 / exact_cold50);
+  std::printf(
+      "packed / exact: one frame %.3f, batch %.3f; largest difference %.2e, held-out MSE of the last forest "
+      "%.6f packed vs %.6f exact\n",
+      one50 / exact50, per_frame_batch / per_frame_exact, static_cast<double>(max_diff), packed_mse,
+      exact_mse);
   std::printf(
       "RESULT ours_train_s=%.4f ours_mse=%.6f ours_one_median_us=%.3f ours_one_p99_us=%.3f "
-      "ours_batch_us=%.3f\n",
-      times[times.size() / 2], mse, lat[lat.size() / 2], lat[lat.size() * 99 / 100], per_frame_batch);
+      "ours_batch_us=%.3f exact_one_median_us=%.3f exact_batch_us=%.3f\n",
+      times[times.size() / 2], mse, one50, one99, per_frame_batch, exact50, per_frame_exact);
   return 0;
 }

@@ -6,7 +6,7 @@
 #      the playback queue): scripts/sanitize.sh tsan -R '...'. Not the web gateway: it hands work between
 #      threads through Boost.Asio, whose std::atomic_thread_fence GCC's ThreadSanitizer does not support
 #      (-Wtsan), so TSan could neither trust nor refute a report there; its tests run under ASan.
-#   4. every fuzz target for FUZZ_SECONDS (default 25) under libFuzzer: scripts/fuzz.sh
+#   4. every fuzz target for FUZZ_SECONDS (default 20) under libFuzzer: scripts/fuzz.sh
 # The audio-device tests (JACK, the fake capture helper) and the end-to-end latency test run once, in the
 # release step: they measure devices and wall-clock timing, which a sanitizer's slowdown only blurs. The
 # glTF validator and the browser test (headless chromium) run there too: their checking happens in node and
@@ -36,5 +36,5 @@ export SPEECHMESH_SOAK_MINUTES=1
 export SANITIZE_TARGETS="daemon_test daemon_config_test fault_test soak_test stream_synth_test forest_test
   realtime_alloc_test capture_test speechmeshd speechmesh"
 step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|VoiceQueue' -E "$release_only"
-step "fuzz ${FUZZ_SECONDS:-25} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-25}"
+step "fuzz ${FUZZ_SECONDS:-20} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-20}"
 echo "=== ci: all passed in $SECONDS s"

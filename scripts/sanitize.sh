@@ -6,7 +6,11 @@
 # (the test programs the ctest arguments select; a test whose program is not built is not run). Libraries that are not instrumented (libzmq, spdlog,
 # PortAudio, JACK, espeak-ng) are named in tests/sanitizers/tsan.supp; a report anywhere else fails the run.
 # The tests that run node and chromium are not built (SPEECHMESH_BROWSER_TESTS=OFF): no sanitizer sees into
-# them, and CI runs them in the release step.
+# them, and CI runs them in the release step. Nor are the fuzz targets' replay drivers
+# (SPEECHMESH_FUZZ_REPLAY=OFF): the release step replays their corpora, and scripts/fuzz.sh runs every
+# corpus input again under clang's AddressSanitizer and UndefinedBehaviorSanitizer before it fuzzes.
+# The sanitizer builds optimise at -O1: GCC compiles the sanitizers' checks a third faster than at -O2
+# (Boost.Beast's gateway: 105 s against 155 s), which outweighs the slower test run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 kind=${1:?usage: sanitize.sh asan|tsan [ctest args]}
@@ -17,9 +21,9 @@ case "$kind" in
   *) echo "sanitize.sh: unknown sanitizer '$kind' (asan or tsan)" >&2; exit 2 ;;
 esac
 dir=build-$kind
-cmake -S . -B $dir -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG" \
+cmake -S . -B $dir -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
   -DCMAKE_CXX_FLAGS="$flags" \
-  -DCMAKE_EXE_LINKER_FLAGS="$flags" -DSPEECHMESH_BUILD_BENCH=OFF -DSPEECHMESH_BROWSER_TESTS=OFF \
+  -DCMAKE_EXE_LINKER_FLAGS="$flags" -DSPEECHMESH_BUILD_BENCH=OFF -DSPEECHMESH_BROWSER_TESTS=OFF -DSPEECHMESH_FUZZ_REPLAY=OFF \
   -DSPEECHMESH_WERROR=ON > $dir.log
 if [[ -n "${SANITIZE_TARGETS:-}" ]]; then
   # shellcheck disable=SC2086  # a list of target names

@@ -112,8 +112,15 @@ TEST(Forest, OneFullTreeReproducesItsTrainingTargets) {
   o.min_samples_leaf = 1;
   o.max_features = 1.0;
   const RandomForest f = RandomForest::Train(x, y, o);
+  std::vector<float> out(4);
+  for (int r = 0; r < x.rows(); ++r) {
+    f.PredictExact({x.row(r).data(), 5}, out);
+    for (int k = 0; k < 4; ++k) EXPECT_NEAR(out[static_cast<std::size_t>(k)], y(r, k), 1e-6f);
+  }
+  // The packed layout: within half its quantisation step (|y| <= 1 here: a step of 1 / 32767).
+  ASSERT_NE(f.packed(), nullptr);
   const FeatureMatrix p = f.PredictBatch(x);
-  EXPECT_LT((p - y).cwiseAbs().maxCoeff(), 1e-5f);
+  EXPECT_LT((p - y).cwiseAbs().maxCoeff(), 0.5f / 32767.0f * 1.001f);
 }
 
 TEST(Forest, LearnsANonLinearMultiOutputFunction) {
@@ -187,6 +194,122 @@ TEST(Forest, ProgressAndOptionChecks) {
   // A malformed node array is rejected at construction, never read out of bounds.
   EXPECT_THROW(RandomForest(3, 2, {{0, 0.5f, 0, 0}}, {0}, {}), Error);
   EXPECT_THROW(RandomForest(3, 2, {{-1, 0.0f, 5, 0}}, {0}, {1.0f, 2.0f}), Error);
+}
+
+// The exact forest's mean in double, walking RandomForest's own nodes: the reference for the packed layout.
+std::vector<double> ExactMean(const RandomForest& f, const float* x) {
+  std::vector<double> y(static_cast<std::size_t>(f.output_dim()), 0.0);
+  for (std::int32_t root : f.roots()) {
+    const RandomForest::Node* n = &f.nodes()[static_cast<std::size_t>(root)];
+    while (n->feature >= 0)
+      n = &f.nodes()[static_cast<std::size_t>(x[n->feature] <= n->threshold ? n->left : n->right)];
+    for (std::size_t k = 0; k < y.size(); ++k) y[k] += f.leaf_values()[static_cast<std::size_t>(n->left) + k];
+  }
+  for (double& v : y) v /= static_cast<double>(f.n_trees());
+  return y;
+}
+
+// The step the header promises: max |leaf value| / min(32767, (2^24 - 1) / trees), per output.
+std::vector<double> ExpectedSteps(const RandomForest& f) {
+  const double qmax = std::min(32767, 16777215 / f.n_trees());
+  std::vector<double> step(static_cast<std::size_t>(f.output_dim()), 0.0);
+  for (const RandomForest::Node& n : f.nodes()) {
+    if (n.feature >= 0) continue;
+    for (std::size_t k = 0; k < step.size(); ++k)
+      step[k] = std::max(
+          step[k], std::fabs(static_cast<double>(f.leaf_values()[static_cast<std::size_t>(n.left) + k])));
+  }
+  for (double& s : step) s /= qmax;
+  return step;
+}
+
+void ExpectPackedWithinHalfAStep(const RandomForest& f, const FeatureMatrix& x) {
+  ASSERT_NE(f.packed(), nullptr);
+  const std::vector<double> step = ExpectedSteps(f);
+  std::vector<float> out(static_cast<std::size_t>(f.output_dim()));
+  double worst = 0.0;  // in steps
+  for (int r = 0; r < x.rows(); ++r) {
+    f.Predict({x.row(r).data(), static_cast<std::size_t>(x.cols())}, out);
+    const std::vector<double> ref = ExactMean(f, x.row(r).data());
+    for (std::size_t k = 0; k < out.size(); ++k) {
+      EXPECT_NEAR(f.packed()->step(static_cast<int>(k)), step[k], 1e-6 * step[k]);
+      // Half a step, plus float rounding of the mean.
+      EXPECT_LE(std::fabs(out[k] - ref[k]), 0.5 * step[k] + 1e-6 * std::fabs(ref[k]) + 1e-12)
+          << "row " << r << " output " << k;
+      worst = std::max(worst, std::fabs(out[k] - ref[k]) / step[k]);
+    }
+  }
+  std::printf("packed forest, %d trees: largest error %.3f quantisation steps\n", f.n_trees(), worst);
+}
+
+TEST(PackedForest, PredictsWithinHalfAQuantisationStepOfTheExactForest) {
+  FeatureMatrix x, y, xt, yt;
+  RandomData(1500, 12, 5, 21, &x, &y);
+  y.col(2) *= 40.0f;  // outputs of different ranges get their own steps
+  y.col(4) *= 0.01f;
+  RandomData(400, 12, 5, 22, &xt, &yt);
+  ForestOptions o;
+  o.n_trees = 30;
+  ExpectPackedWithinHalfAStep(RandomForest::Train(x, y, o), xt);
+  // Enough trees that their summed integers would pass 2^24 at 16 bits: the step grows instead.
+  RandomData(60, 4, 2, 23, &x, &y);
+  o.n_trees = 700;
+  o.max_features = 1.0;
+  ExpectPackedWithinHalfAStep(RandomForest::Train(x, y, o), x);
+}
+
+TEST(PackedForest, ManyFramesAtOnceGiveTheBitsOfOneAtATime) {
+  FeatureMatrix x, y, xt, yt;
+  RandomData(800, 9, 17, 31, &x, &y);
+  RandomData(203, 9, 17, 32, &xt, &yt);  // not a multiple of the 8 lanes
+  xt(5, 3) = std::nanf("");              // NaN goes right, as in the exact forest
+  ForestOptions o;
+  o.n_trees = 23;
+  const RandomForest f = RandomForest::Train(x, y, o);
+  FeatureMatrix one(xt.rows(), 17);
+  for (int r = 0; r < xt.rows(); ++r) f.Predict({xt.row(r).data(), 9}, {one.row(r).data(), 17});
+  EXPECT_EQ(f.PredictBatch(xt), one);
+  // Frames in any order and any grouping.
+  std::vector<const float*> xs;
+  FeatureMatrix many(xt.rows(), 17);
+  std::vector<float*> ys;
+  for (int r = xt.rows() - 1; r >= 0; r -= 2) {
+    xs.push_back(xt.row(r).data());
+    ys.push_back(many.row(r).data());
+  }
+  f.PredictRows(xs, ys);
+  for (int r = xt.rows() - 1; r >= 0; r -= 2) EXPECT_EQ(many.row(r), one.row(r)) << "row " << r;
+  const std::vector<double> ref = ExactMean(f, xt.row(5).data());
+  for (int k = 0; k < 17; ++k) EXPECT_NEAR(one(5, k), ref[static_cast<std::size_t>(k)], 1e-3);
+}
+
+TEST(PackedForest, AHandBuiltTreeInAnyNodeOrderAndSharedNodes) {
+  // x0 <= 0.5 ? (x1 <= -1 ? A : B) : C, stored with the right child before the left and the leaves first
+  // in the value array: A = (1, 10), B = (2, 20), C = (3, 30).
+  const std::vector<RandomForest::Node> n = {
+      {0, 0.5f, 2, 1},    // root: its left child is node 2, its right node 1
+      {-1, 0.0f, 4, 0},   // C
+      {1, -1.0f, 4, 3},   // left: node 4 (A), right: node 3 (B)
+      {-1, 0.0f, 2, 0},   // B
+      {-1, 0.0f, 0, 0}};  // A
+  const RandomForest f(2, 2, n, {0}, {1, 10, 2, 20, 3, 30});
+  ASSERT_NE(f.packed(), nullptr);
+  std::vector<float> out(2);
+  const float cases[][4] = {{0.0f, -2.0f, 1, 10},
+                            {0.5f, -1.0f, 1, 10},
+                            {0.0f, 0.0f, 2, 20},
+                            {0.7f, -5.0f, 3, 30},
+                            {std::nanf(""), -5.0f, 3, 30}};
+  for (const auto& c : cases) {
+    f.Predict({c, 2}, out);
+    // One tree, steps 3 / 32767 and 30 / 32767: within half a step of the leaf.
+    EXPECT_NEAR(out[0], c[2], 0.5 * 3.0 / 32767 * 1.0001) << c[0] << " " << c[1];
+    EXPECT_NEAR(out[1], c[3], 0.5 * 30.0 / 32767 * 1.0001) << c[0] << " " << c[1];
+  }
+  // Two inner nodes pointing at the same children: the trees would hold more nodes than the file.
+  const std::vector<RandomForest::Node> shared = {
+      {0, 0.0f, 1, 2}, {0, 1.0f, 3, 4}, {0, -1.0f, 3, 4}, {-1, 0.0f, 0, 0}, {-1, 0.0f, 1, 0}};
+  EXPECT_THROW(RandomForest(1, 1, shared, {0}, {1.0f, 2.0f}), Error);
 }
 
 TEST(Ridge, RecoversALinearMap) {

@@ -1,5 +1,5 @@
-# Errors, time, matrices, random numbers, text, SHA-256, atomic files, the configuration schema, msgpack.
-add_library(speechmesh_base STATIC atomic_file.cc sha256.cc text.cc)
+# Errors, time, matrices, huge-page memory, random numbers, text, SHA-256, atomic files, the configuration schema, msgpack.
+add_library(speechmesh_base STATIC atomic_file.cc huge_pages.cc sha256.cc text.cc)
 target_include_directories(speechmesh_base PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(speechmesh_base PUBLIC Eigen3::Eigen tomlplusplus::tomlplusplus PRIVATE OpenSSL::Crypto)
 # msgpack-cxx is header-only; without Boost.

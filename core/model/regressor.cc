@@ -23,11 +23,26 @@ FeatureMatrix Regressor::PredictBatch(const FeatureMatrix& x) const {
                 std::to_string(input_dim()));
   }
   FeatureMatrix y(x.rows(), output_dim());
-  for (Eigen::Index r = 0; r < x.rows(); ++r) {
-    Predict({x.row(r).data(), static_cast<std::size_t>(x.cols())},
-            {y.row(r).data(), static_cast<std::size_t>(y.cols())});
+  // Blocks of rows: enough frames per tree to keep it in cache, few enough for the pointers.
+  constexpr Eigen::Index kBlock = 256;
+  std::vector<const float*> xs;
+  std::vector<float*> ys;
+  for (Eigen::Index r0 = 0; r0 < x.rows(); r0 += kBlock) {
+    xs.clear();
+    ys.clear();
+    for (Eigen::Index r = r0; r < std::min(x.rows(), r0 + kBlock); ++r) {
+      xs.push_back(x.row(r).data());
+      ys.push_back(y.row(r).data());
+    }
+    PredictRows(xs, ys);
   }
   return y;
+}
+
+void Regressor::PredictRows(std::span<const float* const> x, std::span<float* const> y) const {
+  const auto in = static_cast<std::size_t>(input_dim());
+  const auto out = static_cast<std::size_t>(output_dim());
+  for (std::size_t i = 0; i < std::min(x.size(), y.size()); ++i) Predict({x[i], in}, {y[i], out});
 }
 
 void ForestOptions::Validate() const {
@@ -389,6 +404,7 @@ RandomForest::RandomForest(int input_dim, int output_dim, std::vector<Node> node
       throw Error("forest: node " + std::to_string(i) + " is malformed");
     }
   }
+  packed_ = PackedForest::Pack(input_dim_, output_dim_, nodes_, roots_, leaf_values_);
 }
 
 void RandomForest::SequentialFor(int count, const std::function<void(int)>& task,
@@ -440,6 +456,22 @@ RandomForest RandomForest::Train(const FeatureMatrix& x, const FeatureMatrix& y,
 }
 
 void RandomForest::Predict(std::span<const float> x, std::span<float> y) const {
+  if (packed_) {
+    packed_->Predict(x.data(), y.data());
+  } else {
+    PredictExact(x, y);
+  }
+}
+
+void RandomForest::PredictRows(std::span<const float* const> x, std::span<float* const> y) const {
+  if (packed_) {
+    packed_->PredictRows(x, y);
+  } else {
+    Regressor::PredictRows(x, y);
+  }
+}
+
+void RandomForest::PredictExact(std::span<const float> x, std::span<float> y) const {
   std::fill(y.begin(), y.end(), 0.0f);
   const Node* nodes = nodes_.data();
   const float* leaves = leaf_values_.data();

@@ -5,7 +5,9 @@
 // Training allocates. Core starts no threads: the forest's trees are grown through a ParallelFor the
 // caller hands in (tools/parallel.h runs it on a thread pool); the result depends only on the data, the
 // options and the seed, never on how the trees were scheduled. Prediction is const and thread-safe, and
-// Predict() of one frame does not allocate.
+// Predict() and PredictRows() do not allocate. The forest predicts through its packed layout
+// (core/model/packed_forest.h: within half a quantisation step of the exact mean); PredictExact() walks
+// the stored nodes in float, the reference.
 #pragma once
 
 #include <cstdint>
@@ -16,6 +18,7 @@
 #include <vector>
 
 #include "core/base/matrix.h"
+#include "core/model/packed_forest.h"
 
 namespace speechmesh {
 
@@ -27,7 +30,10 @@ class Regressor {
   virtual int output_dim() const = 0;
   // One frame: x has input_dim() values, y receives output_dim(). Does not allocate.
   virtual void Predict(std::span<const float> x, std::span<float> y) const = 0;
-  // Many frames (rows of x).
+  // Many frames at once: x[i] (input_dim() values) gives y[i] (output_dim()), the same values as
+  // Predict() of each. Does not allocate. The default calls Predict() per frame.
+  virtual void PredictRows(std::span<const float* const> x, std::span<float* const> y) const;
+  // Many frames (rows of x), through PredictRows().
   FeatureMatrix PredictBatch(const FeatureMatrix& x) const;
 };
 
@@ -56,12 +62,7 @@ class RandomForest final : public Regressor {
  public:
   // Node of the flat array: an inner node tests x[feature] <= threshold; a leaf has feature -1 and its
   // output_dim() values at leaf_values()[left].
-  struct Node {
-    std::int32_t feature;
-    float threshold;
-    std::int32_t left;
-    std::int32_t right;
-  };
+  using Node = ForestNode;
 
   using Progress = std::function<void(int done, int total)>;
   // Runs task(i) for i in [0, count), in any order and concurrently if it likes; calls on_done(i) after
@@ -80,6 +81,7 @@ class RandomForest final : public Regressor {
   };
   static Tree GrowTree(const FeatureMatrix& x, const FeatureMatrix& y, const ForestOptions& options,
                        int tree_index);
+  // Validates the structure and packs it for prediction. Throws speechmesh::Error naming what is wrong.
   RandomForest(int input_dim, int output_dim, std::vector<Node> nodes, std::vector<std::int32_t> roots,
                std::vector<float> leaf_values);
 
@@ -87,6 +89,11 @@ class RandomForest final : public Regressor {
   int input_dim() const override { return input_dim_; }
   int output_dim() const override { return output_dim_; }
   void Predict(std::span<const float> x, std::span<float> y) const override;
+  void PredictRows(std::span<const float* const> x, std::span<float* const> y) const override;
+  // The exact forest: the stored nodes and float leaf values, summed in tree order.
+  void PredictExact(std::span<const float> x, std::span<float> y) const;
+  // The layout Predict() uses (null when the forest does not fit it; Predict() is then PredictExact()).
+  const PackedForest* packed() const { return packed_ ? &*packed_ : nullptr; }
 
   int n_trees() const { return static_cast<int>(roots_.size()); }
   const std::vector<Node>& nodes() const { return nodes_; }
@@ -99,6 +106,7 @@ class RandomForest final : public Regressor {
   std::vector<Node> nodes_;
   std::vector<std::int32_t> roots_;
   std::vector<float> leaf_values_;
+  std::optional<PackedForest> packed_;
 };
 
 struct RidgeOptions {

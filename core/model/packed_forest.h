@@ -1,0 +1,84 @@
+// The random forest laid out for prediction: the same trees as RandomForest's flat node array (which
+// stays the model file's format and the exact reference), repacked when a forest is built or loaded.
+//
+// - A node is 8 bytes: a float threshold and one 32-bit word holding the feature in its low bits, then a
+//   bit saying how far the right child is from the left, then the index of the left child. A leaf has the
+//   all-ones feature and its leaf number in the high bits.
+// - Each tree is cut into blocks of one cache line (8 nodes): three levels of a subtree in heap order,
+//   so one miss brings three levels of the walk. A node on a block's last level has its children at the
+//   start of two adjacent blocks (the right child 8 nodes after the left); inside a block the right
+//   child follows the left. Blocks are numbered breadth first, so the top of every tree stays together.
+// - Leaf values are 16-bit integers, one quantisation step per output: step_k = max|leaf_k| / qmax with
+//   qmax = min(32767, floor((2^24 - 1) / trees)). A prediction sums the integers of its trees' leaves in
+//   float, which is exact (every partial sum is an integer below 2^24), and scales once by step_k / trees.
+//   So the prediction of output k differs from the exact forest's mean by at most step_k / 2 (the rounding
+//   of each leaf) plus float rounding of the mean (a few 1e-7 relative), and every way of evaluating it
+//   (one frame, many frames, trees in any order) gives the same bits.
+// - Traversal follows several trees (one frame) or several frames (one tree) in lockstep, so their
+//   memory accesses overlap instead of waiting on each other. Nodes and leaves sit on huge pages where
+//   the system allows (core/base/huge_pages.h): a forest is far larger than the TLB's reach.
+//
+// Pure and immutable after Pack(); Predict() and PredictRows() are const, thread-safe and do not allocate.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <vector>
+
+#include "core/base/huge_pages.h"
+
+namespace speechmesh {
+
+// RandomForest's node: an inner node tests x[feature] <= threshold (NaN goes right); a leaf has
+// feature -1 and its output values at the leaf array's offset `left`.
+struct ForestNode {
+  std::int32_t feature;
+  float threshold;
+  std::int32_t left;
+  std::int32_t right;
+};
+
+class PackedForest {
+ public:
+  // The packed layout of a forest whose structure RandomForest has already validated. Empty when the
+  // forest does not fit the layout (more than 2^23 - 1 features, or a tree with more nodes or leaves than
+  // the word's high bits can number): the caller then predicts with the exact nodes. Throws
+  // speechmesh::Error when a node is reached along more than one path (a malformed file).
+  static std::optional<PackedForest> Pack(int input_dim, int output_dim, std::span<const ForestNode> nodes,
+                                          std::span<const std::int32_t> roots,
+                                          std::span<const float> leaf_values);
+
+  // One frame: x has input_dim values, y receives output_dim.
+  void Predict(const float* x, float* y) const;
+  // Many frames, tree by tree (each tree stays in cache while every frame goes down it): x[i] and y[i]
+  // are frame i's input and output. Gives the same bits as Predict() on each frame.
+  void PredictRows(std::span<const float* const> x, std::span<float* const> y) const;
+
+  int input_dim() const { return input_dim_; }
+  int output_dim() const { return output_dim_; }
+  int n_trees() const { return static_cast<int>(tree_nodes_.size()); }
+  // The quantisation step of output k; the prediction is within step(k) / 2 (+ float rounding) of the
+  // exact forest's mean.
+  float step(int k) const { return step_[static_cast<std::size_t>(k)]; }
+  std::size_t bytes() const;
+
+ private:
+  struct Node {
+    float threshold;
+    std::uint32_t word;  // (left child or leaf number) << (feature_bits_ + 1) | across-blocks bit
+                         // << feature_bits_ | feature (all ones: a leaf)
+  };
+  static constexpr int kLanes = 16;           // traversals in lockstep
+  static constexpr std::uint64_t kBlock = 8;  // nodes per 64-byte block: three levels (7) and a spare
+  int input_dim_ = 0, output_dim_ = 0;
+  int feature_bits_ = 0;
+  std::uint32_t leaf_mark_ = 0;
+  std::vector<Node, HugePageAllocator<Node>> nodes_;
+  std::vector<std::size_t> tree_nodes_;   // first node of each tree
+  std::vector<std::size_t> tree_leaves_;  // first leaf of each tree (in leaves, not values)
+  std::vector<std::int16_t, HugePageAllocator<std::int16_t>> leaves_;  // output_dim values per leaf
+  std::vector<float> step_, factor_;  // per output: step_k and step_k / trees
+};
+
+}  // namespace speechmesh
