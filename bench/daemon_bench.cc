@@ -54,15 +54,20 @@ struct Row {
 };
 
 Row RunOnce(const std::string& daemon, const std::string& model, const std::vector<float>& audio,
-            const LabelSequence& labels, const PhonemeInventory& inv, int n, double seconds, int rt) {
+            const LabelSequence& labels, const PhonemeInventory& inv, int n, double seconds, int rt,
+            int threads, bool measured_capacity) {
   const std::string pub = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string ing = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string ctl = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string cfg = "/tmp/speechmesh-bench-" + std::to_string(getpid()) + ".toml";
+  // daemon.capacity: every stream admitted (the sweep finds where they fall behind), or the daemon's own
+  // measured capacity (--admission: the rest are refused).
   std::ofstream(cfg) << "[daemon]\nmodel = \"" << model << "\"\nlog_level = \"warn\"\nmax_streams = " << n + 1
-                     << "\n[publish]\nendpoint = \"" << pub << "\"\nhwm = 100000\n[ingest]\nendpoint = \""
-                     << ing << "\"\n[control]\nendpoint = \"" << ctl
-                     << "\"\n[stream]\nrealtime_priority = " << rt << "\n";
+                     << "\ninference_threads = " << threads
+                     << "\ncapacity = " << (measured_capacity ? 0 : n + 1) << "\n[publish]\nendpoint = \""
+                     << pub << "\"\nhwm = 100000\n[ingest]\nendpoint = \"" << ing
+                     << "\"\n[control]\nendpoint = \"" << ctl << "\"\n[stream]\nrealtime_priority = " << rt
+                     << "\n";
   const pid_t pid = clients::SpawnProcess({daemon, "--config", cfg});
   if (!clients::WaitForControl(ctl, pid))
     throw std::runtime_error(daemon + " did not start (see its output above)");
@@ -180,8 +185,13 @@ int main(int argc, char** argv) {
   std::string model, audio_path, labels_path, daemon = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
   std::vector<int> counts = {1, 50, 100, 200, 300};
   double seconds = 10;
-  int rt = 0;
+  int rt = 0, threads = 0;
+  bool admission = false;
   app.add_option("--model", model, "model file")->required();
+  app.add_option("--threads", threads, "the daemon's daemon.inference_threads (0: one per core)");
+  app.add_flag("--admission", admission,
+               "let the daemon refuse what its measured capacity cannot serve (daemon.capacity = 0); "
+               "otherwise every stream is admitted");
   app.add_option("--realtime-priority", rt, "the daemon's stream.realtime_priority (0: normal scheduling)");
   app.add_option("--audio", audio_path, "speech (16 kHz WAV)")->required();
   app.add_option("--labels", labels_path, "its labels")->required();
@@ -201,7 +211,7 @@ int main(int argc, char** argv) {
   int capacity = 0;
   double base_p99 = 0;
   for (int n : counts) {
-    const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt);
+    const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads, admission);
     std::printf("%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld\n", r.streams, r.fps, r.p50,
                 r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
                 static_cast<long long>(r.gaps), static_cast<long long>(r.overruns));

@@ -22,10 +22,9 @@ void Validate(const DaemonConfig& c) {
 const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
   using C = DaemonConfig;
   static const ConfigSchema<C> kSchema = [] {
-    ConfigSchema<C> s(
-        {"daemon", "source", "stream", "publish", "ingest", "control", "security", "mic", "file", "tts",
-         "recognizer"},
-        Validate);
+    ConfigSchema<C> s({"daemon", "source", "stream", "publish", "ingest", "control", "security", "mic",
+                       "file", "tts", "recognizer"},
+                      Validate);
     s.String(
         "daemon.model", "model file (from 'speechmesh train'); --model overrides", {},
         [](C & c) -> auto& { return c.model; });
@@ -41,6 +40,23 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.Number(
         "daemon.max_streams", "most streams served at once (network streams beyond it are refused)", 1, 4096,
         [](C & c) -> auto& { return c.max_streams; });
+    s.Number(
+        "daemon.inference_threads",
+        "inference threads; the streams are shared among them, each stream's frames stay on one; 0 = one per "
+        "core",
+        0, 64, [](C & c) -> auto& { return c.inference_threads; });
+    s.Number(
+        "daemon.capacity",
+        "streams served at once; a new stream beyond it is refused and counted (streams_refused). 0 = "
+        "measured "
+        "at start from the model's cost per frame: max_load x threads x 20 ms / cost",
+        0, 4096, [](C & c) -> auto& { return c.capacity; });
+    s.Number(
+        "daemon.max_load",
+        "share of the inference threads' time the measured capacity may fill (the rest is headroom for "
+        "ingest, "
+        "publishing and bursts)",
+        0.05, 1.0, [](C & c) -> auto& { return c.max_load; });
     s.String(
         "source.type", "where speech comes from", {"mic", "file", "network", "tts"},
         [](C & c) -> auto& { return c.source; });
@@ -146,7 +162,9 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.Bool(
         "file.loop", "replay the file again and again", [](C & c) -> auto& { return c.file_loop; });
     s.String(
-        "tts.voice", "voice of the say requests: espeak-ng's name (en-us) or engine:voice (espeak:en+m3, flite:slt)", {}, [](C & c) -> auto& { return c.tts_voice; });
+        "tts.voice",
+        "voice of the say requests: espeak-ng's name (en-us) or engine:voice (espeak:en+m3, flite:slt)", {},
+        [](C & c) -> auto& { return c.tts_voice; });
     s.String(
         "tts.output_device",
         "where the voice is played (by a child process, see playback_command): none, default, or an output "
@@ -183,11 +201,14 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         {"auto", "always", "off"}, [](C & c) -> auto& { return c.recognizer_mode; });
     s.Number(
         "recognizer.label_wait_ms",
-        "stream.max_label_wait_ms for recognised streams: the recogniser's final labels are 150-400 ms behind "
-        "the audio", -1, 60000, [](C & c) -> auto& { return c.recognizer_label_wait_ms; });
+        "stream.max_label_wait_ms for recognised streams: the recogniser's final labels are 150-400 ms "
+        "behind "
+        "the audio",
+        -1, 60000, [](C & c) -> auto& { return c.recognizer_label_wait_ms; });
     s.Number(
         "recognizer.flush_ms",
-        "at the end of a recognised input its source waits for the last labels; it gives up (and ends the input "
+        "at the end of a recognised input its source waits for the last labels; it gives up (and ends the "
+        "input "
         "without them) when the recogniser has made no progress for this long",
         0, 60000, [](C & c) -> auto& { return c.recognizer_flush_ms; });
     AddRecognizerKeys(s, [](C& c) -> RecognizerConfig& { return c.recognizer; });

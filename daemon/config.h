@@ -1,5 +1,5 @@
-// speechmeshd's configuration: every key declared once (core/base/config_schema.h) with its default, range and
-// meaning; config/speechmeshd.toml is generated from this table (`speechmeshd --print-config`).
+// speechmeshd's configuration: every key declared once (core/base/config_schema.h) with its default, range
+// and meaning; config/speechmeshd.toml is generated from this table (`speechmeshd --print-config`).
 #pragma once
 
 #include <string>
@@ -18,6 +18,9 @@ struct DaemonConfig {
   std::string log_level = "info";
   double status_interval_ms = 1000.0;
   int max_streams = 256;
+  int inference_threads = 0;  // 0 = one per core
+  int capacity = 0;           // streams admitted at once; 0 = measured from the model at start
+  double max_load = 0.5;      // share of the inference threads' time the measured capacity may fill
   // [source]
   std::string source = "network";  // mic | file | network | tts
   std::string stream = "default";  // the stream id of the mic, file and tts sources

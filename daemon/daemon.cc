@@ -58,6 +58,10 @@ Daemon::Daemon(ConfigRecipe recipe)
   spdlog::info("model '{}' ({}, D = {}, sha256 {}), look-ahead {:.0f} ms", config_.model,
                model->model.feature_set, model->model.pca.dim(), model->sha256.substr(0, 16),
                model->lookahead_ms);
+  const int threads = config_.inference_threads > 0
+                          ? config_.inference_threads
+                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (threads > 1) pub_ = zmq::socket_t(ctx_, zmq::socket_type::xpub);
   ConfigureSocket(pub_, 0);
   pub_.set(zmq::sockopt::sndhwm, config_.publish_hwm);
   ConfigureSocket(pull_, config_.ingest_max_message_bytes);
@@ -71,17 +75,41 @@ Daemon::Daemon(ConfigRecipe recipe)
       throw Error("cannot bind '" + *ep + "': " + e.what());
     }
   }
-  engine_ = std::make_unique<Engine>(config_, model, &pub_);
+  std::vector<zmq::socket_t*> pubs;
+  if (threads == 1) {
+    pubs.push_back(&pub_);
+  } else {
+    // Each inference thread's PUB pushes everything into the forwarder (subscribed to all): a burst of
+    // every stream's frame in one tick must fit the inproc queue, which is sized for it.
+    const int hwm = std::max(config_.publish_hwm, 8 * config_.max_streams);
+    xsub_ = zmq::socket_t(ctx_, zmq::socket_type::xsub);
+    xsub_.set(zmq::sockopt::rcvhwm, hwm);
+    xsub_.set(zmq::sockopt::linger, 0);
+    const std::string inproc = "inproc://speechmesh-frames";
+    xsub_.bind(inproc);
+    const char subscribe_all = 1;
+    xsub_.send(zmq::const_buffer(&subscribe_all, 1));
+    for (int k = 0; k < threads; ++k) {
+      thread_pubs_.emplace_back(ctx_, zmq::socket_type::pub);
+      thread_pubs_.back().set(zmq::sockopt::sndhwm, hwm);
+      thread_pubs_.back().set(zmq::sockopt::linger, config_.linger_ms);
+      thread_pubs_.back().connect(inproc);
+    }
+    for (zmq::socket_t& t : thread_pubs_) pubs.push_back(&t);
+  }
+  engine_ = std::make_unique<Engine>(config_, model, pubs);
+  spdlog::info("{} inference thread{}; capacity {} streams ({}, one frame costs {:.1f} us)", threads,
+               threads == 1 ? "" : "s", engine_->capacity(),
+               config_.capacity > 0 ? "daemon.capacity" : "measured", model->frame_cost_us);
   // Recognised labels: for a model that uses labels, on every source that brings none (or on all when
   // the mode or the model says so).
   const bool uses_labels = model->model.needs_labels();
-  const bool recognize_all =
-      config_.recognizer_mode == "always" ||
-      (config_.recognizer_mode == "auto" && model->model.label_source == "recognized");
+  const bool recognize_all = config_.recognizer_mode == "always" ||
+                             (config_.recognizer_mode == "auto" && model->model.label_source == "recognized");
   if (config_.recognizer_mode != "off" && uses_labels) {  // a c model needs no labels: no decoder loaded
     Engine* engine = engine_.get();
-    recognizers_ = std::make_unique<RecognizerPool>(config_.recognizer, model->inventory,
-                                                    [engine] { engine->Wake(); });
+    recognizers_ =
+        std::make_unique<RecognizerPool>(config_.recognizer, model->inventory, [engine] { engine->Wake(); });
   }
   std::string reserved;
   if (config_.source != "network") {
@@ -89,7 +117,8 @@ Daemon::Daemon(ConfigRecipe recipe)
       throw Error("config 'source.stream' = '" + config_.stream + "': 1-64 characters of A-Z a-z 0-9 _ . -");
     }
     reserved = config_.stream;
-    const bool has_labels = config_.source == "tts" || (config_.source == "file" && !config_.file_labels.empty());
+    const bool has_labels =
+        config_.source == "tts" || (config_.source == "file" && !config_.file_labels.empty());
     const bool recognize =
         recognizers_ && uses_labels && config_.source != "tts" && (recognize_all || !has_labels);
     Stream* s = engine_->AddStream(config_.stream, config_.source, recognize);
@@ -97,7 +126,8 @@ Daemon::Daemon(ConfigRecipe recipe)
       RecognizerFeed* feed = recognizers_->Attach(s);
       if (feed == nullptr) throw Error("recognizer.max_streams = 0: no recogniser for the local source");
       s->SetRecognizer(feed);
-      spdlog::info("stream '{}': labels from the phone recogniser ({})", config_.stream, config_.recognizer.engine);
+      spdlog::info("stream '{}': labels from the phone recogniser ({})", config_.stream,
+                   config_.recognizer.engine);
     } else if (has_labels) {
       s->counters().labels.store(config_.source == "tts" ? LabelSource::kTts : LabelSource::kFile);
     }
@@ -128,6 +158,7 @@ Daemon::~Daemon() { Stop(); }
 void Daemon::Start() {
   if (started_) return;
   started_ = true;
+  if (!thread_pubs_.empty()) forward_thread_ = std::thread([this] { ForwardFrames(); });
   engine_thread_ = std::thread([this] { engine_->Run(); });
   if (config_.realtime_priority > 0) {
     sched_param sp{};
@@ -155,6 +186,11 @@ void Daemon::Stop() {
   if (recognizers_) recognizers_->Stop();
   engine_->RequestStop();
   if (engine_thread_.joinable()) engine_thread_.join();
+  // Every inference thread has sent its last frame into the forwarder: it passes them all on, then stops.
+  forward_stop_.store(true, std::memory_order_release);
+  if (forward_thread_.joinable()) forward_thread_.join();
+  for (zmq::socket_t& t : thread_pubs_) t.close();
+  if (xsub_) xsub_.close();
   pub_.close();
   pull_.close();
   rep_.close();
@@ -167,13 +203,9 @@ std::string Daemon::Reload() {
     DaemonConfig next = recipe_.Build();
     // A reload applies the model, the stream options it runs with, and the log level; every other key
     // (endpoints, sources, devices, queue sizes) is read at start only.
-    static const char* const kLive[] = {"daemon.model",
-                                        "daemon.inventory",
-                                        "daemon.log_level",
-                                        "stream.post",
-                                        "stream.smoother_frames",
-                                        "stream.max_label_wait_ms",
-                                        "stream.label_capacity"};
+    static const char* const kLive[] = {
+        "daemon.model",           "daemon.inventory",         "daemon.log_level",     "stream.post",
+        "stream.smoother_frames", "stream.max_label_wait_ms", "stream.label_capacity"};
     std::string later;
     for (const std::string& key : DaemonConfigSchema().Changed(config_, next)) {
       if (std::find(std::begin(kLive), std::end(kLive), key) == std::end(kLive))
@@ -220,6 +252,31 @@ std::string Daemon::HandleControl(std::span<const std::uint8_t> bytes) {
   }
   const std::string err = tts_->Say(say.text, say.voice);
   return err.empty() ? protocol::EncodeOk("say") : protocol::EncodeError(err);
+}
+
+// The inference threads' messages, in the order each thread sent them, onto the public XPUB socket (which
+// drops, like PUB, for a subscriber at its high-water mark). Subscriptions arriving on the XPUB are read
+// and left there: the XPUB filters by them itself, and the threads' PUBs send everything to xsub_.
+void Daemon::ForwardFrames() {
+  zmq::message_t m;
+  for (;;) {
+    const bool stopping = forward_stop_.load(std::memory_order_acquire);
+    zmq::pollitem_t items[] = {{static_cast<void*>(xsub_), 0, ZMQ_POLLIN, 0},
+                               {static_cast<void*>(pub_), 0, ZMQ_POLLIN, 0}};
+    zmq::poll(items, 2, std::chrono::milliseconds(stopping ? 0 : 50));
+    if (items[1].revents & ZMQ_POLLIN) {
+      while (pub_.recv(m, zmq::recv_flags::dontwait)) {
+      }
+    }
+    bool moved = false;
+    while (xsub_.recv(m, zmq::recv_flags::dontwait)) {
+      moved = true;
+      const bool more = m.more();
+      (void)pub_.send(
+          m, more ? zmq::send_flags::sndmore | zmq::send_flags::dontwait : zmq::send_flags::dontwait);
+    }
+    if (stopping && !moved) return;
+  }
 }
 
 // The control endpoint is a ROUTER socket speaking REQ/REP's envelope ([routing id, empty, request] in,

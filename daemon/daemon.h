@@ -43,6 +43,7 @@ class Daemon {
 
  private:
   void ControlLoop();
+  void ForwardFrames();
   std::string HandleControl(std::span<const std::uint8_t> bytes);
   void ConfigureSocket(zmq::socket_t& s, int max_message_bytes);
 
@@ -51,6 +52,12 @@ class Daemon {
   RateLimitedLog log_;
   zmq::context_t ctx_;
   zmq::socket_t pub_, pull_, rep_;
+  // With more than one inference thread: each publishes on its own PUB socket into xsub_ (inproc), and
+  // the forwarder thread passes every message on to pub_, then an XPUB that filters by subscription.
+  zmq::socket_t xsub_;
+  std::vector<zmq::socket_t> thread_pubs_;
+  std::atomic<bool> forward_stop_{false};
+  std::thread forward_thread_;
   std::unique_ptr<RecognizerPool> recognizers_;  // before engine_: outlives the streams' readers
   std::unique_ptr<Engine> engine_;
   std::unique_ptr<Ingest> ingest_;

@@ -1,6 +1,10 @@
 #include "daemon/engine.h"
 
+#include <pthread.h>
+#include <sched.h>
+
 #include <algorithm>
+#include <thread>
 
 #include "core/base/error.h"
 #include "core/model/model_io.h"
@@ -30,6 +34,34 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
     // The look-ahead follows from the model and the options: ask a synthesizer.
     FrameSynthesizer probe(m->model, m->inventory, m->options);
     m->lookahead_ms = static_cast<double>(probe.lookahead_us()) / 1000.0;
+  }
+  {
+    // What one frame costs here (features, regressor, post-processing): the faster of two passes of a
+    // probe synthesizer over 4 s of noise, without labels.
+    std::vector<float> noise(64000);
+    std::uint32_t state = 12345;
+    for (float& v : noise) {
+      state = state * 1664525u + 1013904223u;
+      v = (static_cast<float>(state >> 8) / 16777216.0f - 0.5f) * 0.2f;
+    }
+    const auto hop = static_cast<std::size_t>(m->model.features.mfcc.hop_samples());
+    double best = 1e300;
+    for (int pass = 0; pass < 2; ++pass) {
+      FrameSynthesizer probe(m->model, m->inventory, m->options);
+      probe.LabelsFinished();
+      SynthFrame f;
+      std::int64_t frames = 0;
+      const std::int64_t t0 = MonotonicNs();
+      for (std::size_t at = 0; at < noise.size(); at += hop) {
+        probe.AcceptWaveform(std::span<const float>(noise).subspan(at, std::min(hop, noise.size() - at)));
+        while (probe.Next(&f)) ++frames;
+      }
+      probe.InputFinished();
+      while (probe.Next(&f)) ++frames;
+      best = std::min(best, static_cast<double>(MonotonicNs() - t0) / 1e3 /
+                                static_cast<double>(std::max<std::int64_t>(1, frames)));
+    }
+    m->frame_cost_us = best;
   }
   protocol::ModelInfo info;
   const PcaModel& pca = m->model.pca;
@@ -61,38 +93,70 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
   return m;
 }
 
-Engine::Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> model, zmq::socket_t* pub)
-    : config_(config), pub_(pub), current_(std::move(model)) {
+Engine::Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> model,
+               std::vector<zmq::socket_t*> pubs)
+    : config_(config), latest_(std::move(model)) {
+  if (pubs.empty()) throw Error("engine: no inference thread (no PUB socket)");
   slots_.resize(static_cast<std::size_t>(config.max_streams));
-  hop_samples_ = current_->model.features.mfcc.hop_samples();
-  hop_us_ = MillisToMicros(current_->model.features.mfcc.hop_ms);
-  scratch_.resize(static_cast<std::size_t>(hop_samples_));
-  const Eigen::VectorXf& n = current_->model.neutral;
+  hop_samples_ = latest_->model.features.mfcc.hop_samples();
+  hop_us_ = MillisToMicros(latest_->model.features.mfcc.hop_ms);
+  for (zmq::socket_t* pub : pubs) {
+    auto w = std::make_unique<Worker>();
+    w->pub = pub;
+    w->scratch.resize(static_cast<std::size_t>(hop_samples_));
+    w->current = latest_;
+    workers_.push_back(std::move(w));
+  }
+  const Eigen::VectorXf& n = latest_->model.neutral;
   neutral_.assign(n.data(), n.data() + n.size());
+  capacity_.store(CapacityFor(*latest_));
   start_ns_ = MonotonicNs();
 }
 
-std::unique_ptr<FrameSynthesizer> Engine::MakeSynth(const Stream& s) const {
-  const Stream::EngineState& e = s.engine();
-  return std::make_unique<FrameSynthesizer>(current_->model, current_->inventory,
-                                            e.recognized ? current_->recognized_options : current_->options);
+std::int64_t Engine::CapacityFor(const LoadedModel& m) const {
+  std::int64_t c = config_.capacity;
+  if (c <= 0) {
+    const double budget_us =
+        config_.max_load * static_cast<double>(workers_.size()) * static_cast<double>(hop_us_);
+    c = static_cast<std::int64_t>(budget_us / std::max(1e-3, m.frame_cost_us));
+  }
+  return std::clamp<std::int64_t>(c, 1, config_.max_streams);
 }
 
-Stream* Engine::AddStream(const std::string& id, const std::string& source, bool recognized) {
+std::unique_ptr<FrameSynthesizer> Engine::MakeSynth(const Worker& w, const Stream& s) const {
+  const Stream::EngineState& e = s.engine();
+  return std::make_unique<FrameSynthesizer>(
+      w.current->model, w.current->inventory,
+      e.recognized ? w.current->recognized_options : w.current->options);
+}
+
+Stream* Engine::AddStream(const std::string& id, const std::string& source, bool recognized,
+                          std::string* why) {
   std::lock_guard<std::mutex> lock(mu_);
   const std::size_t n = count_.load(std::memory_order_relaxed);
   for (std::size_t i = 0; i < n; ++i) {
-    if (slots_[i]->id() == id) return nullptr;
+    if (slots_[i]->id() == id) {
+      if (why != nullptr) *why = "the id is in use";
+      return nullptr;
+    }
   }
   if (n >= slots_.size()) {
-    streams_refused.fetch_add(1, std::memory_order_relaxed);
+    if (why != nullptr) *why = std::to_string(slots_.size()) + " streams exist (daemon.max_streams)";
     return nullptr;
   }
+  if (const std::int64_t cap = capacity_.load(std::memory_order_relaxed); admitted_.load() >= cap) {
+    if (why != nullptr) {
+      *why = "the daemon is at capacity: " + std::to_string(cap) + " streams admitted (daemon.capacity" +
+             (config_.capacity > 0 ? ")" : ", measured from the model's cost per frame)");
+    }
+    return nullptr;
+  }
+  admitted_.fetch_add(1);
   const auto ring_samples = static_cast<std::size_t>(config_.ring_seconds * 16000.0);
   auto s = std::make_unique<Stream>(id, source, ring_samples, 4096);
   // The synthesizer is built here, off the inference thread; the inference thread rebuilds it only if
   // the model changed in between.
-  const std::shared_ptr<const LoadedModel> m = pending_ ? pending_ : current_;
+  const std::shared_ptr<const LoadedModel> m = latest_;
   s->engine().recognized = recognized;
   s->engine().synth = std::make_unique<FrameSynthesizer>(m->model, m->inventory,
                                                          recognized ? m->recognized_options : m->options);
@@ -114,20 +178,29 @@ Stream* Engine::FindStream(const std::string& id) const {
 void Engine::SetModel(std::shared_ptr<const LoadedModel> model) {
   {
     std::lock_guard<std::mutex> lock(mu_);
-    pending_ = std::move(model);
-    model_pending_.store(true, std::memory_order_release);
+    latest_ = std::move(model);
+    capacity_.store(CapacityFor(*latest_));
+    model_generation_.fetch_add(1, std::memory_order_release);
   }
   Wake();
 }
 
 std::shared_ptr<const LoadedModel> Engine::model() const {
   std::lock_guard<std::mutex> lock(mu_);
-  return pending_ ? pending_ : current_;
+  return latest_;
 }
 
 void Engine::Wake() {
-  wake_.fetch_add(1, std::memory_order_release);
-  wake_.notify_one();
+  for (const auto& w : workers_) {
+    w->wake.fetch_add(1, std::memory_order_release);
+    w->wake.notify_one();
+  }
+}
+
+std::vector<double> Engine::Load() const {
+  std::vector<double> out;
+  for (const auto& w : workers_) out.push_back(w->load.load(std::memory_order_relaxed));
+  return out;
 }
 
 void Engine::RequestStop() {
@@ -147,19 +220,20 @@ std::int64_t ArrivalOf(Stream::EngineState& e, std::int64_t pos) {
   return 0;
 }
 
-void Engine::Publish(Stream& s, std::span<const float> coeffs, bool degraded, bool neutral, float closure) {
+void Engine::Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool degraded, bool neutral,
+                     float closure) {
   Stream::EngineState& e = s.engine();
   StreamCounters& c = s.counters();
   const std::int64_t seq = e.seq++;
   const double t_media = static_cast<double>(seq * hop_us_) / 1e6;
   const std::int64_t t_pub = MonotonicNs();
   const std::int64_t t_cap = e.last_arrival_ns > 0 ? e.last_arrival_ns : t_pub;
-  const auto payload = encoder_.Encode(s.id(), seq, t_media, t_cap, t_pub, degraded, coeffs, closure);
+  const auto payload = w.encoder.Encode(s.id(), seq, t_media, t_cap, t_pub, degraded, coeffs, closure);
   bool sent = false;
-  if (pub_ != nullptr) {
+  if (w.pub != nullptr) {
     // PUB never blocks: a subscriber at its high-water mark loses the message, not the daemon.
-    if (pub_->send(zmq::buffer(e.frame_topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
-      sent = pub_->send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait)
+    if (w.pub->send(zmq::buffer(e.frame_topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
+      sent = w.pub->send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait)
                  .has_value();
     }
   }
@@ -174,27 +248,27 @@ void Engine::Publish(Stream& s, std::span<const float> coeffs, bool degraded, bo
   c.t_media_us.store(seq * hop_us_, std::memory_order_relaxed);
 }
 
-void Engine::Drain(Stream& s) {
+void Engine::Drain(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
   SynthFrame f;
-  while (e.synth->Next(&f)) Publish(s, f.coeffs, f.degraded, false, f.closure);
+  while (e.synth->Next(&f)) Publish(w, s, f.coeffs, f.degraded, false, f.closure);
 }
 
-void Engine::FinishSegment(Stream& s) {
+void Engine::FinishSegment(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
   if (e.ended) return;
   e.synth->InputFinished();
   e.synth->LabelsFinished();
-  Drain(s);
+  Drain(w, s);
   e.ended = true;
 }
 
-void Engine::StartSegment(Stream& s, bool restart) {
+void Engine::StartSegment(Worker& w, Stream& s, bool restart) {
   Stream::EngineState& e = s.engine();
-  FinishSegment(s);
-  if (e.model.get() != current_.get()) {
-    e.synth = MakeSynth(s);
-    e.model = current_;
+  FinishSegment(w, s);
+  if (e.model.get() != w.current.get()) {
+    e.synth = MakeSynth(w, s);
+    e.model = w.current;
   } else {
     e.synth->Reset();
   }
@@ -212,6 +286,10 @@ void Engine::StartSegment(Stream& s, bool restart) {
   e.watermark_us = -1;
   e.recent_count = 0;
   e.ended = false;
+  if (!e.admitted) {  // it speaks again after its end
+    e.admitted = true;
+    admitted_.fetch_add(1);
+  }
   s.counters().active.store(true, std::memory_order_relaxed);
 }
 
@@ -239,18 +317,18 @@ void Engine::PushLabel(Stream& s, PhonemeEvent ev, bool remember) {
 // A reloaded model takes over between two frames: the old synthesizer publishes the frames it owes
 // (their future context zero-padded), the new one starts at the next frame boundary, the labels it
 // needs are sent to it again, and seq and media time run on without a gap.
-void Engine::TakeOverModel(Stream& s) {
+void Engine::TakeOverModel(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
   if (e.ended) {
-    e.synth = MakeSynth(s);
-    e.model = current_;
+    e.synth = MakeSynth(w, s);
+    e.model = w.current;
     return;
   }
   const std::int64_t old_base = e.segment_base;
   const std::int64_t consumed = e.samples_in_segment;
-  FinishSegment(s);  // the old synthesizer runs the old model, which e.model keeps alive until here
-  e.synth = MakeSynth(s);
-  e.model = current_;
+  FinishSegment(w, s);  // the old synthesizer runs the old model, which e.model keeps alive until here
+  e.synth = MakeSynth(w, s);
+  e.model = w.current;
   e.ended = false;
   const std::int64_t frames_done = e.seq - old_base;  // 1 + floor(consumed / hop)
   e.skip_samples = frames_done * hop_samples_ - consumed;
@@ -266,7 +344,7 @@ void Engine::TakeOverModel(Stream& s) {
 // Recognised labels come in stream positions (samples over every segment, as the source pushed them):
 // each is taken once the audio it starts in has been consumed, so that it lands in its own segment, and
 // moved to the segment's times. A stream whose source sends labels itself ignores them.
-bool Engine::DrainRecognized(Stream& s) {
+bool Engine::DrainRecognized(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
   bool did = false;
   Command c;
@@ -290,20 +368,20 @@ bool Engine::DrainRecognized(Stream& s) {
       e.synth->SetLabelWatermark(std::max<Micros>(0, w - e.label_shift_us));
     }
   }
-  if (did) Drain(s);
+  if (did) Drain(w, s);
   return did;
 }
 
-bool Engine::Service(Stream& s) {
+bool Engine::Service(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
-  if (e.model.get() != current_.get()) TakeOverModel(s);
+  if (e.model.get() != w.current.get()) TakeOverModel(w, s);
   bool did = false;
   // A bounded amount of work per visit keeps the streams fair.
   for (int step = 0; step < 512; ++step) {
-    did |= DrainRecognized(s);
+    did |= DrainRecognized(w, s);
     if (e.pending_audio > 0) {
       const auto take = static_cast<std::size_t>(std::min<std::int64_t>(e.pending_audio, hop_samples_));
-      const std::size_t got = s.sample_ring().Pop(std::span<float>(scratch_.data(), take));
+      const std::size_t got = s.sample_ring().Pop(std::span<float>(w.scratch.data(), take));
       e.pending_audio -= static_cast<std::int64_t>(got);
       e.consumed_samples += static_cast<std::int64_t>(got);
       if (got < take) e.pending_audio = 0;  // cannot happen: samples are pushed before their command
@@ -314,9 +392,9 @@ bool Engine::Service(Stream& s) {
         e.skip_samples -= static_cast<std::int64_t>(from);
       }
       if (from < got) {
-        e.synth->AcceptWaveform(std::span<const float>(scratch_.data() + from, got - from));
+        e.synth->AcceptWaveform(std::span<const float>(w.scratch.data() + from, got - from));
         e.samples_in_segment += static_cast<std::int64_t>(got - from);
-        Drain(s);
+        Drain(w, s);
       }
       did = true;
       continue;
@@ -327,7 +405,7 @@ bool Engine::Service(Stream& s) {
     e.last_arrival_ns = std::max(e.last_arrival_ns, c.arrival_ns);
     switch (c.kind) {
       case CommandKind::kAudio: {
-        if (e.ended) StartSegment(s, false);
+        if (e.ended) StartSegment(w, s, false);
         e.pending_audio = c.count;
         const std::size_t n = e.arrivals.size();
         e.arrivals[(e.arrivals_head + e.arrivals_count) % n] = {e.consumed_samples + c.count, c.arrival_ns};
@@ -339,38 +417,44 @@ bool Engine::Service(Stream& s) {
         break;
       }
       case CommandKind::kLabel:
-        if (e.ended) StartSegment(s, false);
+        if (e.ended) StartSegment(w, s, false);
         e.producer_labels = true;
         PushLabel(s, {c.a, c.b, static_cast<PhoneId>(c.phone)}, true);
-        Drain(s);
+        Drain(w, s);
         break;
       case CommandKind::kWatermark:
-        if (e.ended) StartSegment(s, false);
+        if (e.ended) StartSegment(w, s, false);
         e.producer_labels = true;
         e.watermark_us = c.a;
         e.synth->SetLabelWatermark(std::max<Micros>(0, c.a - e.label_shift_us));
-        Drain(s);
+        Drain(w, s);
         break;
       case CommandKind::kEnd:
-        FinishSegment(s);
-        if (c.count == 1) s.counters().active.store(false, std::memory_order_relaxed);
+        FinishSegment(w, s);
+        if (c.count == 1) {
+          s.counters().active.store(false, std::memory_order_relaxed);
+          if (e.admitted) {
+            e.admitted = false;
+            admitted_.fetch_sub(1);
+          }
+        }
         break;
       case CommandKind::kSegment:
-        StartSegment(s, false);
+        StartSegment(w, s, false);
         break;
       case CommandKind::kRestart:
-        StartSegment(s, true);
+        StartSegment(w, s, true);
         break;
       case CommandKind::kNeutral:
-        FinishSegment(s);
-        for (std::int32_t i = 0; i < c.count; ++i) Publish(s, neutral_, false, true);
+        FinishSegment(w, s);
+        for (std::int32_t i = 0; i < c.count; ++i) Publish(w, s, neutral_, false, true);
         break;
     }
   }
   return did;
 }
 
-void Engine::PublishStatus(Stream& s) {
+void Engine::PublishStatus(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
   StreamCounters& c = s.counters();
   c.latency_p50_ns.store(e.latency.Percentile(50), std::memory_order_relaxed);
@@ -381,42 +465,66 @@ void Engine::PublishStatus(Stream& s) {
   c.e2e_max_ns.store(e.e2e.max(), std::memory_order_relaxed);
   protocol::StreamStatus& st = e.status;
   c.CopyTo(&st);  // into the preallocated status: no allocation on the engine thread
-  const auto payload = protocol::EncodeStreamStatus(st, &status_buf_);
-  if (pub_ != nullptr &&
-      pub_->send(zmq::buffer(e.status_topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
-    (void)pub_->send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait);
+  const auto payload = protocol::EncodeStreamStatus(st, &w.status_buf);
+  if (w.pub != nullptr &&
+      w.pub->send(zmq::buffer(e.status_topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
+    (void)w.pub->send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait);
   }
 }
 
 void Engine::Run() {
+  // The other threads run at the calling thread's scheduling policy (the daemon may have raised it).
+  int policy = SCHED_OTHER;
+  sched_param sp{};
+  const bool have_policy = pthread_getschedparam(pthread_self(), &policy, &sp) == 0;
+  std::vector<std::thread> others;
+  for (std::size_t k = 1; k < workers_.size(); ++k) {
+    others.emplace_back([this, k] { RunWorker(k); });
+    if (have_policy && policy != SCHED_OTHER)
+      (void)pthread_setschedparam(others.back().native_handle(), policy, &sp);
+  }
+  RunWorker(0);
+  for (std::thread& t : others) t.join();
+}
+
+void Engine::RunWorker(std::size_t k) {
+  Worker& w = *workers_[k];
+  const std::size_t stride = workers_.size();
   const auto interval_ns = static_cast<std::int64_t>(config_.status_interval_ms * 1e6);
   std::int64_t next_status = MonotonicNs() + interval_ns;
+  std::int64_t window_start = MonotonicNs(), busy_ns = 0;
   for (;;) {
-    const std::uint32_t seen = wake_.load(std::memory_order_acquire);
+    const std::uint32_t seen = w.wake.load(std::memory_order_acquire);
     const bool stopping = stop_.load(std::memory_order_acquire);
-    if (model_pending_.load(std::memory_order_acquire)) {
+    if (const std::uint64_t g = model_generation_.load(std::memory_order_acquire); g != w.model_generation) {
       std::lock_guard<std::mutex> lock(mu_);  // only on a reload
-      current_ = std::move(pending_);
-      pending_.reset();
-      model_pending_.store(false, std::memory_order_release);
+      w.current = latest_;
+      w.model_generation = g;
     }
+    const std::int64_t t0 = MonotonicNs();
     bool did = false;
     const std::size_t n = count_.load(std::memory_order_acquire);
-    for (std::size_t i = 0; i < n; ++i) did |= Service(*slots_[i]);
+    for (std::size_t i = k; i < n; i += stride) did |= Service(w, *slots_[i]);
     const std::int64_t now = MonotonicNs();
+    if (did) busy_ns += now - t0;
     if (now >= next_status) {
-      for (std::size_t i = 0; i < n; ++i) PublishStatus(*slots_[i]);
+      for (std::size_t i = k; i < n; i += stride) PublishStatus(w, *slots_[i]);
       next_status = now + interval_ns;
+      w.load.store(
+          static_cast<double>(busy_ns) / static_cast<double>(std::max<std::int64_t>(1, now - window_start)),
+          std::memory_order_relaxed);
+      window_start = now;
+      busy_ns = 0;
     }
     if (stopping && !did) {
       // Everything accepted has been consumed: publish the frames still owed, then stop.
-      for (std::size_t i = 0; i < n; ++i) {
-        FinishSegment(*slots_[i]);
-        PublishStatus(*slots_[i]);
+      for (std::size_t i = k; i < n; i += stride) {
+        FinishSegment(w, *slots_[i]);
+        PublishStatus(w, *slots_[i]);
       }
       return;
     }
-    if (!did) wake_.wait(seen, std::memory_order_acquire);
+    if (!did) w.wake.wait(seen, std::memory_order_acquire);
   }
 }
 
@@ -428,6 +536,10 @@ protocol::DaemonStatus Engine::Status() const {
   d.protocol_errors = protocol_errors.load();
   d.reloads = reloads.load();
   d.reload_failures = reload_failures.load();
+  d.streams_refused = streams_refused.load();
+  d.capacity = capacity();
+  d.frame_cost_us = model()->frame_cost_us;
+  d.inference_load = Load();
   const std::size_t n = stream_count();
   for (std::size_t i = 0; i < n; ++i) d.streams.push_back(slots_[i]->Snapshot());
   return d;

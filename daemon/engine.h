@@ -1,11 +1,15 @@
-// The inference thread: it drains every stream's queues into that stream's FrameSynthesizer and
-// publishes each frame on the PUB socket the moment it is ready, plus a status.<stream> message every
-// status interval. It never blocks on a peer (PUB sends are non-blocking; a refused frame is counted as
-// dropped), never locks on the frame path, logs nothing itself, and allocates only when a stream's
-// synthesizer is (re)built: a new stream or a reloaded model.
+// The inference threads (daemon.inference_threads of them): each drains its own share of the streams'
+// queues into each stream's FrameSynthesizer and publishes each frame on its own PUB socket the moment it
+// is ready, plus a status.<stream> message every status interval. Stream i belongs to thread
+// i mod threads for its whole life, so its frames stay in order. A thread never blocks on a peer (PUB
+// sends are non-blocking; a refused frame is counted as dropped), never locks on the frame path, logs
+// nothing itself, and allocates only when a stream's synthesizer is (re)built: a new stream or a
+// reloaded model. Each thread measures its load: the share of wall time it spent working, over the last
+// status interval.
 //
-// Threading: Run() is the inference thread. AddStream(), FindStream(), SetModel(), Wake(), RequestStop()
-// and the getters may be called from any thread.
+// Threading: Run() runs the inference threads (it starts all but the first, which is the calling
+// thread, and returns when all have stopped). AddStream(), FindStream(), SetModel(), Wake(),
+// RequestStop() and the getters may be called from any thread.
 #pragma once
 
 #include <atomic>
@@ -34,18 +38,25 @@ struct LoadedModel {
   StreamOptions options;
   StreamOptions recognized_options;  // for streams with recognised labels: their longer label wait
   double lookahead_ms = 0.0;
+  double frame_cost_us = 0.0;  // one frame's synthesis on this machine, measured at load
 };
 // Loads and checks the configured model and inventory. Throws speechmesh::Error naming the file.
 std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config);
 
 class Engine {
  public:
-  // `pub` is used only by the inference thread once Run() starts.
-  Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> model, zmq::socket_t* pub);
+  // One PUB socket per inference thread (their number is pubs.size(); a null socket publishes nothing,
+  // for tests); each is used only by its thread once Run() starts.
+  Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> model,
+         std::vector<zmq::socket_t*> pubs);
 
-  // A new stream (nullptr when max_streams are in use or the id exists). Allocates; thread-safe.
-  // `recognized`: its labels will come from a recogniser (the longer label wait).
-  Stream* AddStream(const std::string& id, const std::string& source, bool recognized = false);
+  // A new stream, or nullptr when the id exists, max_streams streams exist, or `capacity()` streams are
+  // admitted (then `why`, if given, says which; the caller counts it in streams_refused, once per id). A
+  // stream is admitted until its producer ends it; one that speaks again after its end is admitted again
+  // without the check. Allocates; thread-safe. `recognized`: its labels will come from a recogniser (the
+  // longer label wait).
+  Stream* AddStream(const std::string& id, const std::string& source, bool recognized = false,
+                    std::string* why = nullptr);
   Stream* FindStream(const std::string& id) const;
   std::size_t stream_count() const { return count_.load(std::memory_order_acquire); }
   Stream* stream(std::size_t i) const { return slots_[i].get(); }
@@ -57,39 +68,55 @@ class Engine {
 
   void Wake();
   void RequestStop();
-  // The inference thread: returns after RequestStop(), once every frame owed has been published.
+  // The inference threads: returns after RequestStop(), once every frame owed has been published.
   void Run();
+  int threads() const { return static_cast<int>(workers_.size()); }
+  // Streams admitted at once: daemon.capacity, or max_load x threads x one hop / the model's frame cost.
+  std::int64_t capacity() const { return capacity_.load(std::memory_order_relaxed); }
+  std::int64_t admitted() const { return admitted_.load(std::memory_order_relaxed); }
+  // Each thread's share of wall time spent working over the last status interval (0..1).
+  std::vector<double> Load() const;
 
   protocol::DaemonStatus Status() const;
   std::atomic<std::int64_t> reloads{0}, reload_failures{0};
   std::atomic<std::int64_t> protocol_errors{0};  // messages that named no usable stream
-  std::atomic<std::int64_t> streams_refused{0};
+  std::atomic<std::int64_t> streams_refused{0};  // distinct stream ids refused (max_streams, capacity)
 
  private:
-  bool Service(Stream& s);
-  void Drain(Stream& s);
-  bool DrainRecognized(Stream& s);
-  void FinishSegment(Stream& s);
-  void StartSegment(Stream& s, bool restart);
-  void Publish(Stream& s, std::span<const float> coeffs, bool degraded, bool neutral, float closure = 0.0f);
-  void PublishStatus(Stream& s);
-  void TakeOverModel(Stream& s);
+  // One inference thread's own state: nothing in it is shared with another thread but `wake` and `load`.
+  struct Worker {
+    zmq::socket_t* pub = nullptr;
+    protocol::FrameEncoder encoder;
+    protocol::MsgBuffer status_buf;
+    std::vector<float> scratch;
+    std::shared_ptr<const LoadedModel> current;  // the model this thread serves
+    std::uint64_t model_generation = 0;
+    std::atomic<std::uint32_t> wake{0};
+    std::atomic<double> load{0.0};
+  };
+  void RunWorker(std::size_t k);
+  bool Service(Worker& w, Stream& s);
+  void Drain(Worker& w, Stream& s);
+  bool DrainRecognized(Worker& w, Stream& s);
+  void FinishSegment(Worker& w, Stream& s);
+  void StartSegment(Worker& w, Stream& s, bool restart);
+  void Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool degraded, bool neutral,
+               float closure = 0.0f);
+  void PublishStatus(Worker& w, Stream& s);
+  void TakeOverModel(Worker& w, Stream& s);
   void PushLabel(Stream& s, PhonemeEvent ev, bool remember);
-  std::unique_ptr<FrameSynthesizer> MakeSynth(const Stream& s) const;
+  std::int64_t CapacityFor(const LoadedModel& m) const;
+  std::unique_ptr<FrameSynthesizer> MakeSynth(const Worker& w, const Stream& s) const;
 
   DaemonConfig config_;
-  zmq::socket_t* pub_;
-  mutable std::mutex mu_;  // guards streams being added and the pending model; never taken per frame
-  std::shared_ptr<const LoadedModel> current_;  // the inference thread's model
-  std::shared_ptr<const LoadedModel> pending_;  // under mu_
-  std::atomic<bool> model_pending_{false};
+  mutable std::mutex mu_;  // guards streams being added and the latest model; never taken per frame
+  std::shared_ptr<const LoadedModel> latest_;  // under mu_: the model new streams and threads take
+  std::atomic<std::uint64_t> model_generation_{0};
+  std::vector<std::unique_ptr<Worker>> workers_;
   std::vector<std::unique_ptr<Stream>> slots_;
   std::atomic<std::size_t> count_{0};
-  std::atomic<std::uint32_t> wake_{0};
+  std::atomic<std::int64_t> capacity_{0}, admitted_{0};
   std::atomic<bool> stop_{false};
-  protocol::FrameEncoder encoder_;
-  protocol::MsgBuffer status_buf_;
-  std::vector<float> scratch_;
   std::vector<float> neutral_;
   std::int64_t hop_us_ = 20000;
   std::int64_t hop_samples_ = 320;

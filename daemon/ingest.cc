@@ -33,12 +33,21 @@ void Ingest::Error(Stream* s, const std::string& what) {
   log_->Warn("ingest: " + what);
 }
 
-Ingest::Peer* Ingest::PeerFor(const std::string& id) {
+Ingest::Peer* Ingest::PeerFor(const std::string& id, std::string* why) {
   auto it = peers_.find(id);
   if (it != peers_.end()) return &it->second;
-  if (id == reserved_) return nullptr;
-  Stream* s = engine_->AddStream(id, "network", recognizers_ != nullptr);
-  if (s == nullptr) return nullptr;
+  if (id == reserved_) {
+    *why = "it belongs to the local " + config_.source + " source";
+    return nullptr;
+  }
+  Stream* s = engine_->AddStream(id, "network", recognizers_ != nullptr, why);
+  if (s == nullptr) {
+    // Counted once per id (each of its messages is refused the same way); the set is bounded.
+    if (refused_.size() >= 65536) refused_.clear();
+    if (refused_.insert(id).second) engine_->streams_refused.fetch_add(1, std::memory_order_relaxed);
+    return nullptr;
+  }
+  refused_.erase(id);
   Peer& p = peers_[id];
   p.stream = s;
   RecognizerFeed* feed = nullptr;
@@ -50,11 +59,13 @@ Ingest::Peer* Ingest::PeerFor(const std::string& id) {
     }
     if (feed == nullptr) {
       log_->Warn("stream '" + id + "': no free recogniser (recognizer.max_streams = " +
-                 std::to_string(recognizers_->config().max_streams) + "): its labels must come from the network");
+                 std::to_string(recognizers_->config().max_streams) +
+                 "): its labels must come from the network");
     }
     s->SetRecognizer(feed);
   }
-  spdlog::info("stream '{}': new network stream{}", id, feed ? " (labels recognised until it sends phonemes)" : "");
+  spdlog::info("stream '{}': new network stream{}", id,
+               feed ? " (labels recognised until it sends phonemes)" : "");
   return &p;
 }
 
@@ -93,11 +104,10 @@ void Ingest::Handle(std::span<const std::uint8_t> bytes) {
     return;
   }
   const std::string& id = std::visit([](const auto& m) -> const std::string& { return m.stream; }, msg);
-  Peer* p = PeerFor(id);
+  std::string why;
+  Peer* p = PeerFor(id, &why);
   if (p == nullptr) {
-    Error(nullptr, id == reserved_ ? "stream '" + id + "' belongs to the local " + config_.source + " source"
-                                   : "stream '" + id + "' refused: " + std::to_string(config_.max_streams) +
-                                         " streams in use (daemon.max_streams)");
+    Error(nullptr, "stream '" + id + "' refused: " + why);
     return;
   }
   Stream* s = p->stream;

@@ -12,6 +12,7 @@
 #include <memory>
 #include <string>
 #include <unordered_map>
+#include <unordered_set>
 #include <zmq.hpp>
 
 #include "core/speech/audio.h"
@@ -46,7 +47,7 @@ class Ingest {
     std::vector<float> in, out;
   };
   void Handle(std::span<const std::uint8_t> bytes);
-  Peer* PeerFor(const std::string& id);
+  Peer* PeerFor(const std::string& id, std::string* why);
   void Error(Stream* s, const std::string& what);
   bool WaitForRoom(Stream* s, std::size_t samples, std::size_t commands);
   void Restart(Peer& p);
@@ -59,6 +60,7 @@ class Ingest {
   RecognizerPool* recognizers_;
   bool recognize_all_;
   std::unordered_map<std::string, Peer> peers_;
+  std::unordered_set<std::string> refused_;  // ids refused since (counted once each)
   std::atomic<std::int64_t> messages_{0};
   const std::atomic<bool>* stop_ = nullptr;
 };

@@ -1,9 +1,9 @@
 #include "daemon/recognition.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <chrono>
-
-#include <spdlog/spdlog.h>
 
 #include "core/base/error.h"
 #include "daemon/stream.h"
@@ -36,7 +36,8 @@ void RecognizerFeed::Push(std::span<const float> samples, std::int64_t pos) {
 bool RecognizerFeed::Flush(double timeout_ms) {
   if (detached_.load()) return true;
   const std::int64_t want = flush_requested_.load() + 1;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(static_cast<std::int64_t>(timeout_ms * 1000));
+  const auto until = std::chrono::steady_clock::now() +
+                     std::chrono::microseconds(static_cast<std::int64_t>(timeout_ms * 1000));
   while (!chunks_.Push(Chunk{want, 0, true})) {
     if (std::chrono::steady_clock::now() > until) return false;
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
@@ -110,8 +111,10 @@ bool RecognizerFeed::Serve() {
   if (detached_.load(std::memory_order_relaxed)) {
     Chunk c;
     while (chunks_.Pop(&c)) {
-      if (c.flush) flush_done_.store(c.pos, std::memory_order_release);
-      else samples_.Pop(std::span<float>(scratch_.data(), static_cast<std::size_t>(c.count)));
+      if (c.flush)
+        flush_done_.store(c.pos, std::memory_order_release);
+      else
+        samples_.Pop(std::span<float>(scratch_.data(), static_cast<std::size_t>(c.count)));
     }
     return false;
   }
@@ -163,7 +166,8 @@ RecognizerPool::RecognizerPool(const RecognizerConfig& config, const PhonemeInve
   // One decoder now: a missing or refused model is an error at start, and the first stream finds it ready.
   if (config_.max_streams > 0) spare_ = MakePhoneRecognizer(config_);
   feeds_.resize(static_cast<std::size_t>(config_.max_streams));
-  for (int i = 0; i < config_.threads; ++i) threads_.emplace_back([this, i] { Run(static_cast<std::size_t>(i)); });
+  for (int i = 0; i < config_.threads; ++i)
+    threads_.emplace_back([this, i] { Run(static_cast<std::size_t>(i)); });
 }
 
 RecognizerPool::~RecognizerPool() { Stop(); }

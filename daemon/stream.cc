@@ -1,11 +1,11 @@
 #include "daemon/stream.h"
 
-#include "daemon/recognition.h"
-
 #include <time.h>
 
 #include <algorithm>
 #include <cmath>
+
+#include "daemon/recognition.h"
 
 namespace speechmesh::daemon {
 

@@ -118,6 +118,7 @@ class Stream {
     std::unique_ptr<FrameSynthesizer> synth;
     std::shared_ptr<const void> model;  // the model the synthesizer runs (kept alive by this)
     std::int64_t seq = 0;               // next seq to publish
+    bool admitted = true;               // counted in the engine's admitted streams (until its end)
     std::int64_t segment_base = 0;      // seq of the segment's frame 0
     std::int64_t label_shift_us = 0;    // subtracted from label times (a reload started a new segment)
     std::int64_t skip_samples = 0;      // samples dropped to realign after a reload
@@ -155,8 +156,8 @@ class Stream {
   SpscRing<float> samples_;
   SpscRing<Command> commands_;
   SpscRing<Command> recognized_;
-  RecognizerFeed* tap_ = nullptr;      // producer-owned
-  std::int64_t pushed_samples_ = 0;    // producer-owned: samples accepted
+  RecognizerFeed* tap_ = nullptr;    // producer-owned
+  std::int64_t pushed_samples_ = 0;  // producer-owned: samples accepted
   StreamCounters counters_;
   EngineState engine_;
 };

@@ -446,7 +446,8 @@ FrameMsg DecodeFrame(std::span<const std::uint8_t> bytes) {
     if (r.Has("degraded")) f.degraded = r.Convert<bool>("degraded");
     if (r.Has("closure")) {
       const double w = r.Num("closure");
-      if (!(w >= 0.0 && w <= 1.0)) throw DecodeError(ErrorKind::kInvalid, "frame: 'closure' is not in [0, 1]");
+      if (!(w >= 0.0 && w <= 1.0))
+        throw DecodeError(ErrorKind::kInvalid, "frame: 'closure' is not in [0, 1]");
       f.closure = static_cast<float>(w);
     }
     f.coeffs = r.Convert<std::vector<float>>("coeffs");
@@ -595,7 +596,7 @@ StreamStatus DecodeStreamStatus(std::span<const std::uint8_t> bytes) {
 std::string EncodeDaemonStatus(const DaemonStatus& s) {
   msgpack::sbuffer b;
   Packer p(b);
-  PackHeader(p, 7, "status");
+  PackHeader(p, 11, "status");
   Key(p, "version");
   p.pack(s.version);
   Key(p, "model_sha256");
@@ -608,6 +609,14 @@ std::string EncodeDaemonStatus(const DaemonStatus& s) {
   p.pack(s.reloads);
   Key(p, "reload_failures");
   p.pack(s.reload_failures);
+  Key(p, "streams_refused");
+  p.pack(s.streams_refused);
+  Key(p, "capacity");
+  p.pack(s.capacity);
+  Key(p, "frame_cost_us");
+  p.pack(s.frame_cost_us);
+  Key(p, "inference_load");
+  p.pack(s.inference_load);
   Key(p, "streams");
   p.pack_array(static_cast<std::uint32_t>(s.streams.size()));
   for (const auto& st : s.streams) {
@@ -630,6 +639,27 @@ DaemonStatus DecodeDaemonStatus(std::span<const std::uint8_t> bytes) {
     s.protocol_errors = r.Int("protocol_errors");
     s.reloads = r.Int("reloads");
     s.reload_failures = r.Int("reload_failures");
+    // Keys a daemon before the capacity work does not send.
+    if (r.Has("streams_refused")) s.streams_refused = r.Int("streams_refused");
+    if (r.Has("capacity")) s.capacity = r.Int("capacity");
+    if (r.Has("frame_cost_us")) s.frame_cost_us = r.Num("frame_cost_us");
+    if (r.Has("inference_load")) {
+      const msgpack::object& load = r.Get("inference_load");
+      if (load.type != msgpack::type::ARRAY || load.via.array.size > 1024) {
+        throw DecodeError(ErrorKind::kMalformed, "status reply: 'inference_load' is not an array of numbers");
+      }
+      for (std::uint32_t i = 0; i < load.via.array.size; ++i) {
+        const msgpack::object& v = load.via.array.ptr[i];
+        if (v.type == msgpack::type::FLOAT64 || v.type == msgpack::type::FLOAT32) {
+          s.inference_load.push_back(v.via.f64);
+        } else if (v.type == msgpack::type::POSITIVE_INTEGER) {
+          s.inference_load.push_back(static_cast<double>(v.via.u64));
+        } else {
+          throw DecodeError(ErrorKind::kMalformed,
+                            "status reply: 'inference_load' is not an array of numbers");
+        }
+      }
+    }
     const msgpack::object& arr = r.Get("streams");
     if (arr.type != msgpack::type::ARRAY) throw DecodeError(ErrorKind::kMalformed, "status reply: 'streams'");
     for (std::uint32_t i = 0; i < arr.via.array.size; ++i) {
@@ -666,7 +696,8 @@ ViewerSubscribe DecodeViewerRequest(std::span<const std::uint8_t> bytes) {
     ViewerSubscribe s;
     for (std::uint32_t i = 0; i < arr.via.array.size; ++i) {
       const msgpack::object& o = arr.via.array.ptr[i];
-      if (o.type != msgpack::type::STR) throw DecodeError(ErrorKind::kMalformed, "subscribe: a stream is not a string");
+      if (o.type != msgpack::type::STR)
+        throw DecodeError(ErrorKind::kMalformed, "subscribe: a stream is not a string");
       const std::string name(o.via.str.ptr, o.via.str.size);
       if (name == "*") {
         s.all = true;
@@ -723,7 +754,8 @@ std::vector<ViewerStream> DecodeViewerStreams(std::span<const std::uint8_t> byte
     if (Header(r, "streams message", false) != "streams")
       throw DecodeError(ErrorKind::kUnknownType, "not a streams message");
     const msgpack::object& arr = r.Get("streams");
-    if (arr.type != msgpack::type::ARRAY) throw DecodeError(ErrorKind::kMalformed, "streams message: 'streams'");
+    if (arr.type != msgpack::type::ARRAY)
+      throw DecodeError(ErrorKind::kMalformed, "streams message: 'streams'");
     std::vector<ViewerStream> out;
     for (std::uint32_t i = 0; i < arr.via.array.size; ++i) {
       const Reader e(arr.via.array.ptr[i], "streams message: stream");

@@ -192,6 +192,10 @@ struct DaemonStatus {
   double uptime_s = 0.0;
   std::int64_t protocol_errors = 0;  // ingest and control, all streams
   std::int64_t reloads = 0, reload_failures = 0;
+  std::int64_t streams_refused = 0;    // new streams turned away (daemon.max_streams, daemon.capacity)
+  std::int64_t capacity = 0;           // streams the daemon admits at once
+  double frame_cost_us = 0.0;          // one frame's synthesis with the serving model, measured at its load
+  std::vector<double> inference_load;  // per inference thread: share of wall time spent working (0..1)
   std::vector<StreamStatus> streams;
 };
 std::string EncodeStreamStatus(const StreamStatus& s);
@@ -209,7 +213,7 @@ inline std::span<const std::uint8_t> Bytes(std::string_view s) {
 // The gateway forwards the daemon's `model` reply and `frame` payloads verbatim, and adds these two. The page
 // sends one request, `subscribe`, which replaces its subscription. docs/protocol.md describes them.
 
-inline constexpr std::size_t kMaxViewerStreams = 16;        // names in one subscribe
+inline constexpr std::size_t kMaxViewerStreams = 16;         // names in one subscribe
 inline constexpr std::size_t kMaxViewerMessageBytes = 4096;  // a page's message, bounded by the gateway
 
 struct ViewerSubscribe {

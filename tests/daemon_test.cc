@@ -6,6 +6,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <thread>
 #include <zmq.hpp>
 
 #include "core/eval/evaluation.h"
@@ -287,6 +289,107 @@ TEST(Daemon, ServesManyStreamsAtOnceEachWithItsOwnState) {
     }
     ExpectMatchesOffline(one, in, "stream " + std::to_string(s));
   }
+}
+
+TEST(Daemon, StreamsShardedOverTwoInferenceThreadsStayInOrderAndBitIdentical) {
+  // Five streams of the same sentence on two threads (three on one, two on the other): each stream's
+  // frames complete and in order, as synth --causal gives them, and the same bits whichever thread ran it.
+  PrivateDaemon d(test::SharedTrainedModel().model_path, "inference_threads = 2\n");
+  const Input& in = HeldOutSentence();
+  constexpr int kStreams = 5;
+  clients::SubscribeOptions o;
+  o.endpoint = d.publish;
+  o.count = kStreams * in.frames;
+  o.timeout_s = 60;
+  o.quiet = true;
+  std::vector<std::thread> feeders;
+  o.on_subscribed = [&] {
+    for (int s = 0; s < kStreams; ++s) {
+      feeders.emplace_back([&, s] {
+        auto opt = ReplayOf(d, in, "shard" + std::to_string(s));
+        opt.speed = 4.0;
+        clients::Replay(opt);
+      });
+    }
+  };
+  const auto r = clients::Subscribe(o);
+  for (auto& f : feeders) f.join();
+  std::vector<clients::SubscribeResult> per(kStreams);
+  for (const auto& f : r.frames) {
+    ASSERT_EQ(f.stream.rfind("shard", 0), 0u);
+    per[static_cast<std::size_t>(std::stoi(f.stream.substr(5)))].frames.push_back(f);
+  }
+  for (int s = 0; s < kStreams; ++s) {
+    ExpectMatchesOffline(per[static_cast<std::size_t>(s)], in, "stream " + std::to_string(s));
+    for (std::size_t i = 0; i < per[0].frames.size() && s > 0; ++i) {
+      ASSERT_EQ(per[static_cast<std::size_t>(s)].frames[i].coeffs, per[0].frames[i].coeffs)
+          << "stream " << s << " frame " << i;
+    }
+  }
+  const protocol::DaemonStatus st = d.Status();
+  ASSERT_EQ(st.inference_load.size(), 2u);
+  for (double load : st.inference_load) {
+    EXPECT_GE(load, 0.0);
+    EXPECT_LE(load, 1.0);
+  }
+  EXPECT_EQ(st.streams_refused, 0);
+}
+
+TEST(Daemon, AStreamBeyondCapacityIsRefusedAndCountedWhileTheAdmittedOnesAreServed) {
+  PrivateDaemon d(test::SharedTrainedModel().model_path, "capacity = 2\n");
+  const Input& in = HeldOutSentence();
+  clients::SubscribeOptions o;
+  o.endpoint = d.publish;
+  o.count = 2 * in.frames;
+  o.timeout_s = 60;
+  o.quiet = true;
+  std::vector<std::thread> feeders;
+  o.on_subscribed = [&] {
+    for (const char* id : {"first", "second"}) {
+      feeders.emplace_back([&, id] {
+        auto opt = ReplayOf(d, in, id);
+        opt.speed = 2.0;
+        clients::Replay(opt);
+      });
+    }
+    // The third comes once both are admitted, and is refused: twice over, counted once.
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    auto third = ReplayOf(d, in, "third");
+    third.speed = 0.0;
+    clients::Replay(third);
+    clients::Replay(third);
+  };
+  const auto r = clients::Subscribe(o);
+  for (auto& f : feeders) f.join();
+  std::map<std::string, clients::SubscribeResult> per;
+  for (const auto& f : r.frames) per[f.stream].frames.push_back(f);
+  EXPECT_EQ(per.count("third"), 0u);
+  ExpectMatchesOffline(per["first"], in, "first");
+  ExpectMatchesOffline(per["second"], in, "second");
+  const protocol::DaemonStatus st = d.Status();
+  EXPECT_EQ(st.capacity, 2);
+  EXPECT_EQ(st.streams_refused, 1);
+  EXPECT_NE(
+      test::ReadText(d.log).find("stream 'third' refused: the daemon is at capacity: 2 streams admitted"),
+      std::string::npos)
+      << test::ReadText(d.log);
+  // Both ended: a new stream is admitted again.
+  const auto again = Record(d, "fourth", in.frames, [&] { clients::Replay(ReplayOf(d, in, "fourth")); });
+  ExpectMatchesOffline(again, in, "after the others ended");
+}
+
+TEST(Daemon, TheMeasuredCapacityFollowsTheModelsCostPerFrame) {
+  PrivateDaemon d(test::SharedTrainedModel().model_path,
+                  "inference_threads = 2\nmax_load = 0.25\nmax_streams = 4096\n");
+  const protocol::DaemonStatus st = d.Status();
+  ASSERT_GT(st.frame_cost_us, 0.0);
+  // max_load x threads x one 20 ms hop / the cost of one frame, at most max_streams (256).
+  const auto expected =
+      std::min<std::int64_t>(256, static_cast<std::int64_t>(0.25 * 2 * 20000.0 / st.frame_cost_us));
+  EXPECT_NEAR(static_cast<double>(st.capacity), static_cast<double>(std::max<std::int64_t>(1, expected)),
+              1.0);
+  std::printf("measured: one frame %.1f us, capacity %lld streams on 2 threads at max_load 0.25\n",
+              st.frame_cost_us, static_cast<long long>(st.capacity));
 }
 
 TEST(Daemon, AudioPausingForHalfASecondResumesWithoutDrift) {

@@ -29,8 +29,12 @@ class PrivateDaemon {
     control = "tcp://127.0.0.1:" + std::to_string(FreePort());
     config = dir / "speechmeshd.toml";
     // The endpoints go on the command line, so that `extra` may hold any section.
+    // One inference thread unless the test asks for more: CTest runs two tests at once on CI's two cores,
+    // and a daemon replaying as fast as it can on both would starve the other test's real-time clients.
+    const std::string threads =
+        extra.find("inference_threads") == std::string::npos ? "inference_threads = 1\n" : "";
     WriteText(config, "[daemon]\nmodel = \"" + model +
-                          "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" + extra);
+                          "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" + threads + extra);
     log = dir / "daemon.log";
     Spawn();
     if (wait) WaitReady();
