@@ -383,9 +383,10 @@ TEST(Daemon, TheMeasuredCapacityFollowsTheModelsCostPerFrame) {
                   "inference_threads = 2\nmax_load = 0.25\nmax_streams = 4096\n");
   const protocol::DaemonStatus st = d.Status();
   ASSERT_GT(st.frame_cost_us, 0.0);
-  // max_load x threads x one 20 ms hop / the cost of one frame, at most max_streams (256).
+  // max_load x threads x one 20 ms hop / the cost of one frame, at most max_streams.
   const auto expected =
-      std::min<std::int64_t>(256, static_cast<std::int64_t>(0.25 * 2 * 20000.0 / st.frame_cost_us));
+      std::min<std::int64_t>(4096, static_cast<std::int64_t>(0.25 * 2 * 20000.0 / st.frame_cost_us));
+  EXPECT_LT(expected, 4096) << "the bound, not the cost, decided";
   EXPECT_NEAR(static_cast<double>(st.capacity), static_cast<double>(std::max<std::int64_t>(1, expected)),
               1.0);
   std::printf("measured: one frame %.1f us, capacity %lld streams on 2 threads at max_load 0.25\n",
