@@ -198,12 +198,12 @@ void Ingest::Handle(std::span<const std::uint8_t> bytes) {
     if (WaitForRoom(s, 0, 1)) s->PushCommand(c);
     p->ended = true;
   }
-  engine_->Wake();
 }
 
 void Ingest::Run(const std::atomic<bool>& stop) {
   stop_ = &stop;
   zmq::message_t m;
+  int since_wake = 0;
   while (!stop.load()) {
     zmq::pollitem_t items[] = {{static_cast<void*>(*pull_), 0, ZMQ_POLLIN, 0}};
     zmq::poll(items, 1, std::chrono::milliseconds(50));
@@ -221,7 +221,15 @@ void Ingest::Run(const std::atomic<bool>& stop) {
         continue;
       }
       Handle({static_cast<const std::uint8_t*>(m.data()), m.size()});
+      // The inference threads are woken once per batch drained (a wake is a system call), and at least
+      // every 16 messages so that a long burst does not wait for its end.
+      if (++since_wake >= 16) {
+        engine_->Wake();
+        since_wake = 0;
+      }
     }
+    if (since_wake > 0) engine_->Wake();
+    since_wake = 0;
   }
 }
 
