@@ -1,4 +1,4 @@
-// The inference threads (daemon.inference_threads of them): each drains its own share of the streams'
+// The inference threads (daemon.inference_threads of them, default 1): each drains its own share of the streams'
 // queues into each stream's FrameSynthesizer and publishes each frame on its own PUB socket the moment it
 // is ready, plus a status.<stream> message every status interval. Stream i belongs to thread
 // i mod threads for its whole life, so its frames stay in order. A thread never blocks on a peer (PUB
