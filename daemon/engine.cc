@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "core/base/error.h"
+#include "core/base/random.h"
 #include "core/model/model_io.h"
 #include "platform/config_paths.h"
 
@@ -39,11 +40,8 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
     // What one frame costs here (features, regressor, post-processing): the faster of two passes of a
     // probe synthesizer over 4 s of noise, without labels.
     std::vector<float> noise(64000);
-    std::uint32_t state = 12345;
-    for (float& v : noise) {
-      state = state * 1664525u + 1013904223u;
-      v = (static_cast<float>(state >> 8) / 16777216.0f - 0.5f) * 0.2f;
-    }
+    Rng rng(12345);
+    for (float& v : noise) v = static_cast<float>(rng.Uniform(-0.1, 0.1));
     const auto hop = static_cast<std::size_t>(m->model.features.mfcc.hop_samples());
     double best = 1e300;
     for (int pass = 0; pass < 2; ++pass) {

@@ -167,7 +167,7 @@ BiwiImportResult ImportBiwi(const BiwiImportOptions& o,
   if (labels_dir.empty()) throw Error("Biwi import: no label folder (give --labels DIR)");
   std::vector<std::string> seqs = o.sequences;
   if (seqs.empty()) {
-    char buf[8];
+    char buf[16];  // room for any int: GCC checks the format against the type, not the loop's range
     for (int i = 1; i <= 40; ++i) {
       std::snprintf(buf, sizeof(buf), "%02d", i);
       if (o.neutral) seqs.push_back(buf);
