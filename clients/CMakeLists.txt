@@ -1,7 +1,13 @@
-add_library(speechmesh_clients STATIC clients.cc web_gateway.cc)
+# The daemon's clients (clients.h: subscribe, replay, control requests; proxy.h: one endpoint for many
+# daemons) and, in a library of its own, the browser gateway (web_gateway.h), the one user of Boost.Beast:
+# what links only the clients does not compile Beast (the daemon and threaded tests under ThreadSanitizer).
+add_library(speechmesh_clients STATIC clients.cc)
 target_include_directories(speechmesh_clients PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(speechmesh_clients PUBLIC speechmesh_protocol cppzmq PkgConfig::ZMQ
-                      PRIVATE speechmesh_speech speechmesh_platform speechmesh_beast nlohmann_json::nlohmann_json
-                              pthread)
+                      PRIVATE speechmesh_speech speechmesh_platform pthread)
+
+add_library(speechmesh_web STATIC web_gateway.cc)
+target_link_libraries(speechmesh_web PUBLIC speechmesh_clients
+                      PRIVATE speechmesh_beast nlohmann_json::nlohmann_json pthread)
 # Where `speechmesh web` finds the viewer page and the npm packages scripts/install-deps.sh installs there.
-target_compile_definitions(speechmesh_clients PRIVATE SPEECHMESH_VIEWER_DIR="${PROJECT_SOURCE_DIR}/clients/viewer")
+target_compile_definitions(speechmesh_web PRIVATE SPEECHMESH_VIEWER_DIR="${PROJECT_SOURCE_DIR}/clients/viewer")

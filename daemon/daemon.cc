@@ -9,6 +9,7 @@
 
 #include "core/base/error.h"
 #include "core/base/text.h"
+#include "daemon/control_router.h"
 
 namespace speechmesh::daemon {
 
@@ -279,44 +280,19 @@ void Daemon::ForwardFrames() {
   }
 }
 
-// The control endpoint is a ROUTER socket speaking REQ/REP's envelope ([routing id, empty, request] in,
-// [routing id, empty, reply] out): unlike a REP socket it cannot be wedged by a peer that sends half a
-// conversation, and every well-formed request from any REQ client gets exactly one reply.
+// The control endpoint (daemon/control_router.h): every well-formed request from any REQ client gets
+// exactly one reply.
 void Daemon::ControlLoop() {
-  std::vector<zmq::message_t> parts;
   while (!stop_io_.load()) {
     zmq::pollitem_t items[] = {{static_cast<void*>(rep_), 0, ZMQ_POLLIN, 0}};
     zmq::poll(items, 1, std::chrono::milliseconds(50));
     if (!(items[0].revents & ZMQ_POLLIN)) continue;
-    for (;;) {
-      parts.clear();
-      zmq::message_t m;
-      if (!rep_.recv(m, zmq::recv_flags::dontwait)) break;
-      parts.push_back(std::move(m));
-      while (parts.back().more()) {
-        zmq::message_t more;
-        if (!rep_.recv(more, zmq::recv_flags::dontwait)) break;  // ZeroMQ delivers whole messages
-        parts.push_back(std::move(more));
-      }
-      // [id, empty, body]: the envelope of a REQ client.
-      std::size_t delim = 1;
-      while (delim < parts.size() && parts[delim].size() != 0) ++delim;
-      std::string reply;
-      if (delim >= parts.size() || parts.size() != delim + 2) {
-        engine_->protocol_errors.fetch_add(1);
-        log_.Warn("control: a request that is not [envelope, empty, one part]: dropped");
-        if (delim >= parts.size()) continue;  // no envelope to answer to
-        reply = protocol::EncodeError("control: one part per request");
-      } else {
-        const zmq::message_t& body = parts[delim + 1];
-        reply = HandleControl({static_cast<const std::uint8_t*>(body.data()), body.size()});
-      }
-      for (std::size_t i = 0; i <= delim; ++i) {
-        (void)rep_.send(zmq::buffer(parts[i].data(), parts[i].size()),
-                        zmq::send_flags::sndmore | zmq::send_flags::dontwait);
-      }
-      (void)rep_.send(zmq::buffer(reply), zmq::send_flags::dontwait);
-    }
+    AnswerPendingRequests(
+        rep_, [this](std::span<const std::uint8_t> body) { return HandleControl(body); },
+        [this](const std::string& what) {
+          engine_->protocol_errors.fetch_add(1);
+          log_.Warn("control: " + what + ": dropped");
+        });
   }
 }
 

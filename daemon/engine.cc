@@ -339,6 +339,28 @@ void Engine::TakeOverModel(Worker& w, Stream& s) {
   if (e.watermark_us >= 0) e.synth->SetLabelWatermark(std::max<Micros>(0, e.watermark_us - e.label_shift_us));
 }
 
+// A stream moved here from another daemon (by a proxy) starts at media sample `origin`, not at 0: its
+// frames go on with the seq and media times they had there. Frame k of the synthesizer is published as
+// seq ceil(origin / hop) + k, and the samples before that frame boundary are skipped, as at a reload.
+// The network's labels (media times) move by the frames before it; recognised ones (stream positions,
+// from 0 here) are counted from the origin as if the stream's earlier audio had been consumed here.
+// Only before the stream's first audio: later, it is ignored.
+void Engine::SetOrigin(Stream& s, std::int64_t origin) {
+  Stream::EngineState& e = s.engine();
+  if (origin <= 0 || e.samples_in_segment > 0 || e.skip_samples > 0 || e.seq != e.segment_base) return;
+  const std::int64_t frames = (origin + hop_samples_ - 1) / hop_samples_;
+  e.synth->Reset();
+  e.seq = frames;
+  e.segment_base = frames;
+  e.skip_samples = frames * hop_samples_ - origin;
+  e.frame0_pos = e.consumed_samples + e.skip_samples;
+  e.segment_origin = e.consumed_samples - origin;
+  e.label_shift_us = frames * hop_us_;
+  for (std::size_t i = 0; i < e.recent_count; ++i)
+    PushLabel(s, e.recent[(e.recent_head + i) % e.recent.size()], false);
+  if (e.watermark_us >= 0) e.synth->SetLabelWatermark(std::max<Micros>(0, e.watermark_us - e.label_shift_us));
+}
+
 // Recognised labels come in stream positions (samples over every segment, as the source pushed them):
 // each is taken once the audio it starts in has been consumed, so that it lands in its own segment, and
 // moved to the segment's times. A stream whose source sends labels itself ignores them.
@@ -442,6 +464,10 @@ bool Engine::Service(Worker& w, Stream& s) {
         break;
       case CommandKind::kRestart:
         StartSegment(w, s, true);
+        break;
+      case CommandKind::kOrigin:
+        if (e.ended) StartSegment(w, s, false);
+        SetOrigin(s, c.a);
         break;
       case CommandKind::kNeutral:
         FinishSegment(w, s);

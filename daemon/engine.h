@@ -104,6 +104,7 @@ class Engine {
                float closure = 0.0f);
   void PublishStatus(Worker& w, Stream& s);
   void TakeOverModel(Worker& w, Stream& s);
+  void SetOrigin(Stream& s, std::int64_t origin_samples);
   void PushLabel(Stream& s, PhonemeEvent ev, bool remember);
   std::int64_t CapacityFor(const LoadedModel& m) const;
   std::unique_ptr<FrameSynthesizer> MakeSynth(const Worker& w, const Stream& s) const;

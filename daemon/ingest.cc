@@ -122,6 +122,16 @@ void Ingest::Handle(std::span<const std::uint8_t> bytes) {
       Error(s, "stream '" + id + "': audio seq jumps from " + std::to_string(p->last_seq) + " to " +
                    std::to_string(a->seq) + " (chunks lost on the way)");
     }
+    if (a->t0 > 0.0 && p->last_seq < 0 && p->samples == 0) {
+      // A stream that started elsewhere (a proxy moved it here): its media time goes on from t0.
+      Command c;
+      c.kind = CommandKind::kOrigin;
+      c.a = static_cast<std::int64_t>(std::llround(a->t0 * 16000.0));
+      c.arrival_ns = arrival;
+      if (!WaitForRoom(s, 0, 1) || !s->PushCommand(c)) {
+        Error(s, "stream '" + id + "': no room for its start time t0: it starts at 0");
+      }
+    }
     p->last_seq = a->seq;
     p->in.resize(a->pcm.size());
     for (std::size_t i = 0; i < a->pcm.size(); ++i) p->in[i] = static_cast<float>(a->pcm[i]) / 32768.0f;

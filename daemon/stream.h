@@ -29,6 +29,7 @@ enum class CommandKind : std::uint8_t {
   kSegment,    // a new segment: fresh analysis, times from 0 again, seq continues
   kRestart,    // a new incarnation of the stream: fresh analysis, seq from 0
   kNeutral,    // `count` neutral frames (idle between utterances, a lost device)
+  kOrigin,     // before a stream's first audio: its media time starts at sample a (16 kHz), not at 0
 };
 
 struct Command {

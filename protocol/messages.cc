@@ -158,6 +158,7 @@ IngestMsg DecodeIngest(std::span<const std::uint8_t> bytes, std::size_t max_pcm_
       m.pcm.resize(pcm.via.bin.size / 2);
       // s16le on the wire; this code assumes a little-endian host, as Debian's amd64 and arm64 are.
       if (!m.pcm.empty()) std::memcpy(m.pcm.data(), pcm.via.bin.ptr, pcm.via.bin.size);
+      if (r.Has("t0")) m.t0 = FiniteTime(r, "t0", "audio");
       return m;
     }
     if (type == "phonemes") {
@@ -208,10 +209,10 @@ IngestMsg DecodeIngest(std::span<const std::uint8_t> bytes, std::size_t max_pcm_
 }
 
 std::string EncodeAudio(std::string_view stream, int sample_rate, std::int64_t seq,
-                        std::span<const std::int16_t> pcm) {
+                        std::span<const std::int16_t> pcm, double t0) {
   msgpack::sbuffer b;
   Packer p(b);
-  PackHeader(p, 4, "audio");
+  PackHeader(p, t0 >= 0.0 ? 5 : 4, "audio");
   Key(p, "stream");
   p.pack(std::string(stream));
   Key(p, "sample_rate");
@@ -220,10 +221,16 @@ std::string EncodeAudio(std::string_view stream, int sample_rate, std::int64_t s
   p.pack(seq);
   Key(p, "pcm");
   Bin(p, pcm.data(), pcm.size());
+  if (t0 >= 0.0) {
+    Key(p, "t0");
+    p.pack(t0);
+  }
   return Done(b);
 }
 
-std::string EncodeAudio(const AudioMsg& m) { return EncodeAudio(m.stream, m.sample_rate, m.seq, m.pcm); }
+std::string EncodeAudio(const AudioMsg& m) {
+  return EncodeAudio(m.stream, m.sample_rate, m.seq, m.pcm, m.t0);
+}
 
 std::string EncodePhonemes(const PhonemesMsg& m) {
   msgpack::sbuffer b;
@@ -596,7 +603,7 @@ StreamStatus DecodeStreamStatus(std::span<const std::uint8_t> bytes) {
 std::string EncodeDaemonStatus(const DaemonStatus& s) {
   msgpack::sbuffer b;
   Packer p(b);
-  PackHeader(p, 11, "status");
+  PackHeader(p, s.daemons > 0 ? 13 : 11, "status");
   Key(p, "version");
   p.pack(s.version);
   Key(p, "model_sha256");
@@ -617,6 +624,12 @@ std::string EncodeDaemonStatus(const DaemonStatus& s) {
   p.pack(s.frame_cost_us);
   Key(p, "inference_load");
   p.pack(s.inference_load);
+  if (s.daemons > 0) {
+    Key(p, "daemons");
+    p.pack(s.daemons);
+    Key(p, "daemons_up");
+    p.pack(s.daemons_up);
+  }
   Key(p, "streams");
   p.pack_array(static_cast<std::uint32_t>(s.streams.size()));
   for (const auto& st : s.streams) {
@@ -660,6 +673,8 @@ DaemonStatus DecodeDaemonStatus(std::span<const std::uint8_t> bytes) {
         }
       }
     }
+    if (r.Has("daemons")) s.daemons = r.Int("daemons");
+    if (r.Has("daemons_up")) s.daemons_up = r.Int("daemons_up");
     const msgpack::object& arr = r.Get("streams");
     if (arr.type != msgpack::type::ARRAY) throw DecodeError(ErrorKind::kMalformed, "status reply: 'streams'");
     for (std::uint32_t i = 0; i < arr.via.array.size; ++i) {

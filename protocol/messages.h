@@ -53,6 +53,9 @@ struct AudioMsg {
   int sample_rate = 16000;
   std::int64_t seq = 0;
   std::vector<std::int16_t> pcm;  // mono
+  // Media time (s) of the first sample, or < 0 when absent: read on a stream's first audio only, where it
+  // starts the stream there instead of at 0 (a proxy that moves a live stream to another daemon).
+  double t0 = -1.0;
 };
 struct PhonemeEventMsg {
   std::string phoneme;
@@ -74,7 +77,7 @@ IngestMsg DecodeIngest(std::span<const std::uint8_t> bytes, std::size_t max_pcm_
 
 std::string EncodeAudio(const AudioMsg& m);
 std::string EncodeAudio(std::string_view stream, int sample_rate, std::int64_t seq,
-                        std::span<const std::int16_t> pcm);
+                        std::span<const std::int16_t> pcm, double t0 = -1.0);
 std::string EncodePhonemes(const PhonemesMsg& m);
 std::string EncodeEnd(std::string_view stream);
 
@@ -196,6 +199,8 @@ struct DaemonStatus {
   std::int64_t capacity = 0;           // streams the daemon admits at once
   double frame_cost_us = 0.0;          // one frame's synthesis with the serving model, measured at its load
   std::vector<double> inference_load;  // per inference thread: share of wall time spent working (0..1)
+  // A proxy's reply (speechmesh proxy): the daemons behind it and how many answered; 0 from a daemon.
+  std::int64_t daemons = 0, daemons_up = 0;
   std::vector<StreamStatus> streams;
 };
 std::string EncodeStreamStatus(const StreamStatus& s);

@@ -32,9 +32,13 @@ step "release build and tests" bash scripts/test.sh
 step "asan + ubsan" bash scripts/sanitize.sh asan -E "$release_only|$decode_heavy"
 # The soak runs a minute of media per stream under TSan (5 in the release run).
 export SPEECHMESH_SOAK_MINUTES=1
-# Only the programs those tests need are built.
+# Only the programs those tests need are built: not the `speechmesh` command line (nor the web gateway it
+# links), so the three tests that run it are left to the release and ASan steps (training there is the
+# forest's thread pool, which Forest.* covers under TSan in-process).
 export SANITIZE_TARGETS="daemon_test daemon_config_test fault_test soak_test stream_synth_test forest_test
-  realtime_alloc_test capture_test speechmeshd speechmesh"
-step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|VoiceQueue' -E "$release_only"
+  realtime_alloc_test capture_test speechmeshd"
+runs_cli="Daemon.AMissingRecogniserModel|Daemon.ThePythonClient|Fault.AKilledOrStarvedTraining"
+step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|VoiceQueue' \
+  -E "$release_only|$runs_cli"
 step "fuzz ${FUZZ_SECONDS:-20} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-20}"
 echo "=== ci: all passed in $SECONDS s"

@@ -80,7 +80,10 @@ speechmesh_test(daemon_config_test daemon_config_test.cc)
 target_link_libraries(daemon_config_test PRIVATE speechmesh_daemon)
 speechmesh_test(daemon_test daemon_test.cc)
 target_link_libraries(daemon_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_recognizers)
-add_dependencies(daemon_test speechmeshd speechmesh)
+# Three tests run the `speechmesh` program (a c model's training, the Python client, a killed training run):
+# it is built with everything, not for these programs alone, so that the threaded tests under
+# ThreadSanitizer (scripts/ci.sh) build neither the command line nor the web gateway.
+add_dependencies(daemon_test speechmeshd)
 # One JACK server at a time, and nothing else loading the machine while devices are timed.
 speechmesh_test(audio_device_test audio_device_test.cc SERIAL)
 speechmesh_test(capture_test capture_test.cc)
@@ -91,18 +94,21 @@ target_link_libraries(audio_device_test PRIVATE speechmesh_clients speechmesh_de
 target_compile_definitions(audio_device_test PRIVATE SPEECHMESH_FAKE_CAPTURE="$<TARGET_FILE:fake_capture>")
 add_dependencies(audio_device_test speechmeshd fake_capture)
 speechmesh_test(web_gateway_test web_gateway_test.cc)
-target_link_libraries(web_gateway_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_beast
+target_link_libraries(web_gateway_test PRIVATE speechmesh_web speechmesh_demo speechmesh_beast
                       nlohmann_json::nlohmann_json)
 add_dependencies(web_gateway_test speechmeshd)
 if(SPEECHMESH_FUZZ OR SPEECHMESH_FUZZ_REPLAY)
   add_subdirectory(fuzz)
 endif()
+speechmesh_test(proxy_test proxy_test.cc)
+target_link_libraries(proxy_test PRIVATE speechmesh_proxy speechmesh_clients speechmesh_demo)
+add_dependencies(proxy_test speechmeshd)
 speechmesh_test(soak_test soak_test.cc)
 target_link_libraries(soak_test PRIVATE speechmesh_clients speechmesh_demo)
 add_dependencies(soak_test speechmeshd)
 speechmesh_test(fault_test fault_test.cc)
 target_link_libraries(fault_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_daemon)
-add_dependencies(fault_test speechmeshd speechmesh)
+add_dependencies(fault_test speechmeshd)
 # The Khronos glTF validator on what `speechmesh synth` and `speechmesh sub` write: it runs under node
 # (clients/viewer/node_modules, installed by scripts/install-deps.sh), so the test exists only where node
 # does. Release step only in CI (scripts/ci.sh): node is not instrumented.
@@ -115,7 +121,7 @@ if(NODE_EXECUTABLE AND SPEECHMESH_BROWSER_TESTS)
   # The viewer in headless chromium (tests/web/viewer_test.mjs, puppeteer-core); screenshots kept in
   # test-artifacts/web_viewer/. Release step only in CI (scripts/ci.sh), like every browser test.
   speechmesh_test(web_viewer_test web_viewer_test.cc)
-  target_link_libraries(web_viewer_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_exporters speechmesh_beast
+  target_link_libraries(web_viewer_test PRIVATE speechmesh_web speechmesh_demo speechmesh_exporters speechmesh_beast
                         nlohmann_json::nlohmann_json)
   target_compile_definitions(web_viewer_test PRIVATE SPEECHMESH_NODE="${NODE_EXECUTABLE}"
                              SPEECHMESH_ARTIFACT_DIR="${PROJECT_BINARY_DIR}/test-artifacts")

@@ -19,6 +19,7 @@
 #include "core/speech/labels.h"
 #include "recognizers/phone_recognizer.h"
 #include "tests/daemon_util.h"
+#include "tests/offline_reference.h"
 #include "tests/trained_model.h"
 
 namespace speechmesh {
@@ -28,58 +29,11 @@ namespace fs = std::filesystem;
 using test::PrivateDaemon;
 using test::Record;
 
-struct Input {
-  std::string audio, labels;
-  std::int64_t frames = 0;
-  Tracks offline;  // synth --causal
-  std::vector<float> samples;
-};
-
-Input Prepare(const std::string& audio, const std::string& labels) {
-  const auto& m = test::SharedTrainedModel().model;
-  Input in{audio, labels, 0, {}, {}};
-  in.samples = ReadAudioFile(audio).samples;
-  const LabelSequence l = ReadLabelFile(labels, test::DefaultInventory());
-  SynthOptions so;
-  so.causal = true;
-  in.offline = Synthesize(m, in.samples, &l, test::DefaultInventory(), so);
-  in.frames = 1 + static_cast<std::int64_t>(in.samples.size()) / 320;
-  return in;
-}
-
-const Input& HeldOutSentence() {
-  static const Input in = [] {
-    const std::string dir = test::SharedTrainedModel().corpus + "/sentences/s008/";
-    return Prepare(dir + "audio.wav", dir + "labels.lab");
-  }();
-  return in;
-}
-
-clients::ReplayOptions ReplayOf(const PrivateDaemon& d, const Input& in, const std::string& stream) {
-  clients::ReplayOptions r;
-  r.audio = in.audio;
-  r.labels = in.labels;
-  r.to = d.ingest;
-  r.stream = stream;
-  r.speed = 0.0;
-  return r;
-}
-
-// Frames complete, in order, and equal to the offline path.
-void ExpectMatchesOffline(const clients::SubscribeResult& r, const Input& in, const std::string& what) {
-  ASSERT_EQ(static_cast<std::int64_t>(r.frames.size()), in.frames) << what;
-  double worst = 0.0;
-  for (std::size_t i = 0; i < r.frames.size(); ++i) {
-    ASSERT_EQ(r.frames[i].seq, static_cast<std::int64_t>(i)) << what;
-    EXPECT_NEAR(r.frames[i].t_media, 0.02 * static_cast<double>(i), 1e-9);
-    for (int d = 0; d < in.offline.cols(); ++d) {
-      worst = std::max(worst, std::abs(static_cast<double>(r.frames[i].coeffs[static_cast<std::size_t>(d)]) -
-                                       in.offline(static_cast<Eigen::Index>(i), d)));
-    }
-  }
-  EXPECT_LE(worst, 1e-4) << what;
-  EXPECT_EQ(r.gaps, 0);
-}
+using test::ExpectMatchesOffline;
+using test::HeldOutSentence;
+using test::Input;
+using test::Prepare;
+using test::ReplayOf;
 
 TEST(Daemon, ReplayedSpeechEqualsSynthCausalAndTheMouthFollowsTheAudio) {
   const auto& t = test::SharedTrainedModel();
@@ -744,7 +698,7 @@ TEST(Daemon, AMissingRecogniserModelIsNamedAtStartAndACModelNeedsNone) {
       << test::ReadText(dir / "out.txt");
   // A c model trained on the same corpus: the same configuration is valid.
   const std::string c_model = dir / "c.smm";
-  const std::string train = std::string(SPEECHMESH_BINARY) + " train --corpus " +
+  const std::string train = test::CliBinary() + " train --corpus " +
                             test::SharedTrainedModel().corpus + " --features c --trees 2 --out " + c_model +
                             " > /dev/null 2>&1";
   ASSERT_EQ(std::system(train.c_str()), 0);
@@ -768,7 +722,7 @@ TEST(Daemon, ThePythonClientRebuildsTheSameVertices) {
   const std::int64_t shape[] = {t.model.pca.size() / 3, 3};
   WriteNpy(npy, shape, v);
   const std::string cmd = "SPEECHMESH_PUBLISH=" + d.publish + " SPEECHMESH_CONTROL=" + d.control +
-                          " SPEECHMESH_INGEST=" + d.ingest + " SPEECHMESH_BIN=" + SPEECHMESH_BINARY +
+                          " SPEECHMESH_INGEST=" + d.ingest + " SPEECHMESH_BIN=" + test::CliBinary() +
                           " SPEECHMESH_AUDIO=" + in.audio + " SPEECHMESH_LABELS=" + in.labels +
                           " SPEECHMESH_EXPECT_FRAMES=" + std::to_string(in.frames) +
                           " SPEECHMESH_VERTICES_NPY=" + npy + " /usr/bin/python3 " + SPEECHMESH_SOURCE_DIR +

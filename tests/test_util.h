@@ -10,6 +10,7 @@
 #include <functional>
 #include <random>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 
 #include "core/base/error.h"
@@ -73,6 +74,16 @@ class TempDir {
 
 inline void WriteText(const std::string& path, const std::string& text) {
   std::ofstream(path, std::ios::binary) << text;
+}
+
+// The `speechmesh` program, for the tests that run it. Those whose own program does not depend on it
+// (daemon_test, fault_test: see tests/CMakeLists.txt) fail with this message where it was not built.
+inline std::string CliBinary() {
+  if (!std::filesystem::exists(SPEECHMESH_BINARY)) {
+    throw std::runtime_error(std::string(SPEECHMESH_BINARY) +
+                             " is not built: this test runs it (cmake --build <dir> --target speechmesh)");
+  }
+  return SPEECHMESH_BINARY;
 }
 
 inline std::string ReadText(const std::string& path) {

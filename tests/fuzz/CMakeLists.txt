@@ -12,11 +12,21 @@ foreach(t ${SPEECHMESH_FUZZ_TARGETS})
     add_executable(fuzz_${t} fuzz_${t}.cc replay_main.cc)
     set(replay_args)
   endif()
-  target_link_libraries(fuzz_${t} PRIVATE speechmesh_core speechmesh_protocol speechmesh_daemon)
-  target_compile_definitions(fuzz_${t} PRIVATE SPEECHMESH_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}")
-  if(t STREQUAL "web")  # the gateway's routing and Boost.Beast's HTTP parser
-    target_link_libraries(fuzz_${t} PRIVATE speechmesh_clients speechmesh_beast)
+  # Each links the one library it reads with (scripts/fuzz.sh builds only these, under clang's sanitizers).
+  if(t STREQUAL "protocol")
+    target_link_libraries(fuzz_${t} PRIVATE speechmesh_protocol)
+  elseif(t STREQUAL "config")
+    target_link_libraries(fuzz_${t} PRIVATE speechmesh_speech speechmesh_daemon_config)
+  elseif(t STREQUAL "mesh")
+    target_link_libraries(fuzz_${t} PRIVATE speechmesh_face)
+  elseif(t STREQUAL "model")
+    target_link_libraries(fuzz_${t} PRIVATE speechmesh_model)
+  elseif(t STREQUAL "web")  # the gateway's routing and Boost.Beast's HTTP parser
+    target_link_libraries(fuzz_${t} PRIVATE speechmesh_web speechmesh_beast)
+  else()  # audio, labels
+    target_link_libraries(fuzz_${t} PRIVATE speechmesh_speech)
   endif()
+  target_compile_definitions(fuzz_${t} PRIVATE SPEECHMESH_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}")
   add_test(NAME fuzz_replay_${t}
            COMMAND fuzz_${t} ${replay_args} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${t}
                    ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${t})
@@ -24,6 +34,6 @@ endforeach()
 
 if(NOT SPEECHMESH_FUZZ)
   add_executable(fuzz_make_seeds make_seeds.cc)
-  target_link_libraries(fuzz_make_seeds PRIVATE speechmesh_core speechmesh_protocol speechmesh_daemon)
+  target_link_libraries(fuzz_make_seeds PRIVATE speechmesh_core speechmesh_protocol speechmesh_daemon_config)
   target_compile_definitions(fuzz_make_seeds PRIVATE SPEECHMESH_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}")
 endif()

@@ -3,6 +3,7 @@
 #include <signal.h>
 #include <time.h>
 
+#include <cctype>
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -10,7 +11,9 @@
 #include "clients/clients.h"
 #include "clients/web_gateway.h"
 #include "core/base/error.h"
+#include "core/base/text.h"
 #include "core/model/model_io.h"
+#include "daemon/proxy.h"
 #include "exporters/gltf.h"
 
 namespace speechmesh::cli {
@@ -129,6 +132,12 @@ Runner AddStatusCommand(CLI::App& app) {
                 s.version.c_str(), s.uptime_s, s.model_sha256.substr(0, 16).c_str(),
                 static_cast<long long>(s.protocol_errors), static_cast<long long>(s.reloads),
                 static_cast<long long>(s.reload_failures));
+    std::printf("capacity %lld streams, one frame %.1f us, %lld refused\n", static_cast<long long>(s.capacity),
+                s.frame_cost_us, static_cast<long long>(s.streams_refused));
+    if (s.daemons > 0) {
+      std::printf("a proxy: %lld of %lld daemons answered\n", static_cast<long long>(s.daemons_up),
+                  static_cast<long long>(s.daemons));
+    }
     for (const auto& st : s.streams) {
       std::printf(
           "  %-16s %-8s %s labels %s frames %lld t %.2f s degraded %lld overruns %lld dropped %lld errors "
@@ -201,6 +210,70 @@ Runner AddWebCommand(CLI::App& app) {
     };
     while (sigtimedwait(&signals, nullptr, &every) < 0) report();
     gateway.Stop();
+    report();
+  };
+}
+
+Runner AddProxyCommand(CLI::App& app) {
+  auto o = std::make_shared<daemon::ProxyOptions>();
+  auto backends = std::make_shared<std::vector<std::string>>();
+  auto secret_file = std::make_shared<std::string>();
+  CLI::App* cmd = app.add_subcommand(
+      "proxy",
+      "One set of endpoints for several daemons: their frames on one PUB, producers' streams sharded over "
+      "them by stream id (consistent hashing; a stream whose daemon goes down moves on its next message), "
+      "their status merged");
+  cmd->add_option("--daemon", *backends,
+                  "A daemon behind the proxy: PUBLISH,INGEST,CONTROL (its three endpoints); once per daemon")
+      ->required();
+  cmd->add_option("--publish", o->publish, "The proxy's PUB endpoint (for render clients)")->capture_default_str();
+  cmd->add_option("--ingest", o->ingest, "The proxy's PULL endpoint (for producers)")->capture_default_str();
+  cmd->add_option("--control", o->control, "The proxy's control endpoint (status, model)")
+      ->capture_default_str();
+  cmd->add_option("--server-key", o->server_key, "The daemons' CURVE public key (Z85), if CURVE is on");
+  cmd->add_option("--curve-secret-file", *secret_file,
+                  "A file holding the proxy's own CURVE secret key (Z85): its endpoints then need CURVE");
+  cmd->add_flag("--allow-insecure-remote", o->allow_insecure_remote,
+                "Allow a non-loopback endpoint without CURVE encryption");
+  cmd->add_option("--max-streams", o->max_streams, "Live streams routed at once")->capture_default_str();
+  cmd->add_option("--block-ms", o->block_ms, "How long a daemon's full queue may hold the proxy's ingest")
+      ->capture_default_str();
+  cmd->add_option("--status-timeout-ms", o->status_timeout_ms, "How long status waits for the daemons")
+      ->capture_default_str();
+  return [cmd, o, backends, secret_file] {
+    if (!cmd->parsed()) return;
+    for (const std::string& b : *backends) o->daemons.push_back(daemon::ParseBackend(b));
+    if (!secret_file->empty()) {
+      std::string key = ReadFileBytes(*secret_file, "CURVE secret key");
+      while (!key.empty() && std::isspace(static_cast<unsigned char>(key.back()))) key.pop_back();
+      o->curve_secret_key = key;
+    }
+    sigset_t signals;
+    sigemptyset(&signals);
+    sigaddset(&signals, SIGINT);
+    sigaddset(&signals, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+    daemon::Proxy proxy(*o);
+    proxy.Start();
+    std::printf("speechmesh proxy: %zu daemons; frames on %s, ingest on %s, control on %s; Ctrl-C stops\n",
+                o->daemons.size(), o->publish.c_str(), o->ingest.c_str(), o->control.c_str());
+    std::fflush(stdout);
+    const timespec every{10, 0};
+    auto report = [&proxy] {
+      const daemon::ProxyStats s = proxy.stats();
+      std::string up;
+      for (bool u : s.up) up += u ? '+' : '-';
+      std::printf(
+          "speechmesh proxy: daemons up [%s], %lld streams, messages %lld, forwarded %lld, moves %lld, "
+          "dropped %lld, protocol errors %lld, refused %lld\n",
+          up.c_str(), static_cast<long long>(s.streams), static_cast<long long>(s.messages),
+          static_cast<long long>(s.forwarded), static_cast<long long>(s.moves),
+          static_cast<long long>(s.dropped), static_cast<long long>(s.protocol_errors),
+          static_cast<long long>(s.refused));
+      std::fflush(stdout);
+    };
+    while (sigtimedwait(&signals, nullptr, &every) < 0) report();
+    proxy.Stop();
     report();
   };
 }

@@ -10,5 +10,6 @@ Runner AddReplayCommand(CLI::App& app);
 Runner AddSayCommand(CLI::App& app);
 Runner AddStatusCommand(CLI::App& app);
 Runner AddWebCommand(CLI::App& app);
+Runner AddProxyCommand(CLI::App& app);
 
 }  // namespace speechmesh::cli

@@ -1,0 +1,236 @@
+// speechmesh proxy (daemon/proxy.h): the consistent-hash ring, the merged status, and three real daemons
+// behind one proxy on loopback, one of them killed mid-run.
+#include "daemon/proxy.h"
+
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <map>
+#include <set>
+#include <thread>
+
+#include "core/base/error.h"
+#include "tests/daemon_util.h"
+#include "tests/offline_reference.h"
+
+namespace speechmesh {
+namespace {
+
+using daemon::HashRing;
+
+std::vector<std::string> Keys(int n) {
+  std::vector<std::string> k;
+  for (int i = 0; i < n; ++i) k.push_back("stream-" + std::to_string(i));
+  return k;
+}
+
+TEST(HashRing, SpreadsKeysEvenlyAndAnAddedNodeTakesOnlyItsShare) {
+  const std::vector<std::string> three = {"tcp://10.0.0.1:5571", "tcp://10.0.0.2:5571", "tcp://10.0.0.3:5571"};
+  std::vector<std::string> four = three;
+  four.push_back("tcp://10.0.0.4:5571");
+  const HashRing r3(three), r4(four);
+  const std::vector<bool> up3(3, true), up4(4, true);
+  const auto keys = Keys(20000);
+  std::vector<int> count(3, 0);
+  int moved = 0, moved_elsewhere = 0;
+  for (const std::string& k : keys) {
+    const int a = r3.Owner(k, up3), b = r4.Owner(k, up4);
+    ASSERT_GE(a, 0);
+    ++count[static_cast<std::size_t>(a)];
+    if (a != b) {
+      ++moved;
+      if (b != 3) ++moved_elsewhere;  // a key that moved went to the new node, nowhere else
+    }
+  }
+  // Each node about a third (160 points each: within 15 % of it).
+  for (int c : count) EXPECT_NEAR(c, 20000 / 3, 20000 / 3 * 0.15) << c;
+  // A fourth node takes about a quarter of the keys, and only keys it now owns move.
+  EXPECT_NEAR(moved, 20000 / 4, 20000 / 4 * 0.2);
+  EXPECT_EQ(moved_elsewhere, 0);
+}
+
+TEST(HashRing, ANodeDownHandsOnlyItsOwnKeysToTheOthers) {
+  const std::vector<std::string> nodes = {"a:1", "b:2", "c:3"};
+  const HashRing ring(nodes);
+  const std::vector<bool> all(3, true);
+  const std::vector<bool> b_down = {true, false, true};
+  int of_b = 0;
+  for (const std::string& k : Keys(5000)) {
+    const int before = ring.Owner(k, all), after = ring.Owner(k, b_down);
+    ASSERT_NE(after, 1);
+    if (before == 1) {
+      ++of_b;
+    } else {
+      EXPECT_EQ(after, before) << k;  // nobody else's key moves
+    }
+  }
+  EXPECT_GT(of_b, 1000);
+  EXPECT_EQ(ring.Owner("x", {false, false, false}), -1);
+  EXPECT_EQ(HashRing({}).Owner("x", {}), -1);
+}
+
+TEST(Proxy, ParsesABackendAndNamesWhatIsWrong) {
+  const auto b = daemon::ParseBackend("tcp://h:1,tcp://h:2,ipc:///tmp/c");
+  EXPECT_EQ(b.publish, "tcp://h:1");
+  EXPECT_EQ(b.ingest, "tcp://h:2");
+  EXPECT_EQ(b.control, "ipc:///tmp/c");
+  for (const char* bad : {"tcp://h:1,tcp://h:2", "tcp://h:1,tcp://h:2,tcp://h:3,tcp://h:4", "tcp://h:1,h:2,tcp://h:3"}) {
+    const std::string e = test::ErrorOf([&] { daemon::ParseBackend(bad); });
+    EXPECT_NE(e.find(bad), std::string::npos) << e;
+  }
+  daemon::ProxyOptions o;
+  EXPECT_NE(test::ErrorOf([&] { daemon::Proxy p(o); }).find("no daemon"), std::string::npos);
+  o.daemons.push_back(b);
+  o.publish = "tcp://0.0.0.0:0";
+  EXPECT_NE(test::ErrorOf([&] { daemon::Proxy p(o); }).find("'tcp://0.0.0.0:0' is not a loopback address"),
+            std::string::npos);
+}
+
+TEST(Proxy, MergesTheDaemonsStatusAndCountsTheSilentOnes) {
+  protocol::DaemonStatus a, b, own;
+  a.model_sha256 = b.model_sha256 = "abc";
+  a.protocol_errors = 2;
+  b.protocol_errors = 3;
+  a.capacity = 100;
+  b.capacity = 50;
+  a.frame_cost_us = 9.0;
+  b.frame_cost_us = 12.0;
+  a.streams_refused = 1;
+  a.inference_load = {0.5};
+  b.inference_load = {0.25, 0.125};
+  a.streams.resize(2);
+  b.streams.resize(1);
+  own.version = "proxy";
+  own.protocol_errors = 1;
+  own.streams_refused = 4;
+  const auto m = daemon::MergeStatus({a, std::nullopt, b}, own);
+  EXPECT_EQ(m.daemons, 3);
+  EXPECT_EQ(m.daemons_up, 2);
+  EXPECT_EQ(m.version, "proxy");
+  EXPECT_EQ(m.model_sha256, "abc");
+  EXPECT_EQ(m.protocol_errors, 6);
+  EXPECT_EQ(m.streams_refused, 5);
+  EXPECT_EQ(m.capacity, 150);
+  EXPECT_EQ(m.frame_cost_us, 12.0);
+  EXPECT_EQ(m.inference_load, (std::vector<double>{0.5, 0.25, 0.125}));
+  EXPECT_EQ(m.streams.size(), 3u);
+  b.model_sha256 = "def";
+  EXPECT_EQ(daemon::MergeStatus({a, b}, own).model_sha256, "mixed");
+  // Through the wire and back: a daemon's reply has no daemons keys, the proxy's has both.
+  const auto back = protocol::DecodeDaemonStatus(protocol::Bytes(protocol::EncodeDaemonStatus(m)));
+  EXPECT_EQ(back.daemons, 3);
+  EXPECT_EQ(back.daemons_up, 2);
+  EXPECT_EQ(protocol::DecodeDaemonStatus(protocol::Bytes(protocol::EncodeDaemonStatus(a))).daemons, 0);
+}
+
+// Three daemons behind one proxy; nine streams replayed in real time through its ingest and recorded from
+// its PUB. Mid-run the daemon serving the most streams is killed (SIGKILL). The other daemons' streams are
+// complete, in order and equal to synth --causal; the killed daemon's streams move on their next message
+// and go on to their last frame, their seq and media time running on, no frame twice.
+TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
+  const auto& t = test::SharedTrainedModel();
+  const test::Input& in = test::HeldOutSentence();
+  std::vector<std::unique_ptr<test::PrivateDaemon>> daemons;
+  daemon::ProxyOptions o;
+  for (int i = 0; i < 3; ++i) {
+    daemons.push_back(std::make_unique<test::PrivateDaemon>(t.model_path));
+    o.daemons.push_back({daemons.back()->publish, daemons.back()->ingest, daemons.back()->control});
+  }
+  o.publish = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  o.ingest = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  o.control = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  daemon::Proxy proxy(o);
+  proxy.Start();
+  for (int i = 0; i < 200; ++i) {
+    const auto up = proxy.stats().up;
+    if (std::count(up.begin(), up.end(), true) == 3) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(proxy.stats().up, std::vector<bool>(3, true));
+
+  constexpr int kStreams = 9;
+  std::set<std::string> victim_streams;
+  int victim = -1;
+  clients::SubscribeOptions so;
+  so.endpoint = o.publish;
+  so.timeout_s = 120;
+  so.idle_timeout_s = 3;
+  so.quiet = true;
+  std::vector<std::thread> feeders;
+  std::thread killer;
+  so.on_subscribed = [&] {
+    for (int s = 0; s < kStreams; ++s) {
+      feeders.emplace_back([&, s] {
+        auto r = test::ReplayOf(o.ingest, in, "p" + std::to_string(s));
+        r.speed = 1.0;  // real time: the kill lands mid-sentence
+        clients::Replay(r);
+      });
+    }
+    killer = std::thread([&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(700));
+      // The daemon serving the most streams, by its own status.
+      std::size_t most = 0;
+      std::vector<std::set<std::string>> held(3);
+      for (int i = 0; i < 3; ++i) {
+        for (const auto& st : daemons[static_cast<std::size_t>(i)]->Status().streams)
+          held[static_cast<std::size_t>(i)].insert(st.stream);
+        if (held[static_cast<std::size_t>(i)].size() > most) {
+          most = held[static_cast<std::size_t>(i)].size();
+          victim = i;
+        }
+      }
+      victim_streams = held[static_cast<std::size_t>(victim)];
+      daemons[static_cast<std::size_t>(victim)]->Signal(SIGKILL);
+    });
+  };
+  const clients::SubscribeResult r = clients::Subscribe(so);
+  for (auto& f : feeders) f.join();
+  killer.join();
+  ASSERT_GE(victim, 0);
+  ASSERT_GE(victim_streams.size(), 1u);
+  ASSERT_LT(victim_streams.size(), static_cast<std::size_t>(kStreams)) << "every stream on one daemon";
+
+  std::map<std::string, clients::SubscribeResult> per;
+  for (const auto& f : r.frames) per[f.stream].frames.push_back(f);
+  ASSERT_EQ(per.size(), static_cast<std::size_t>(kStreams));
+  for (auto& [id, one] : per) {
+    if (!victim_streams.count(id)) {
+      test::ExpectMatchesOffline(one, in, "stream " + id + " (its daemon lived)");
+      continue;
+    }
+    // Moved: frames before the kill from the victim, then from the next daemon from where the stream
+    // resumed to its last frame; seq strictly rising, each frame at its seq's media time.
+    const auto& f = one.frames;
+    ASSERT_FALSE(f.empty()) << id;
+    std::int64_t jumps = 0;
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      EXPECT_NEAR(f[i].t_media, 0.02 * static_cast<double>(f[i].seq), 1e-9) << id;
+      if (i > 0) {
+        ASSERT_GT(f[i].seq, f[i - 1].seq) << id << ": a frame twice or out of order";
+        if (f[i].seq != f[i - 1].seq + 1) ++jumps;
+      }
+    }
+    EXPECT_EQ(f.front().seq, 0) << id;
+    EXPECT_EQ(f.back().seq, in.frames - 1) << id << ": the moved stream did not reach its end";
+    EXPECT_LE(jumps, 1) << id << ": one gap at most, where it moved";
+    // After the move the frames are whole again: the last second is complete.
+    EXPECT_GE(static_cast<std::int64_t>(f.size()), in.frames / 3) << id;
+  }
+  const daemon::ProxyStats ps = proxy.stats();
+  EXPECT_EQ(ps.moves, static_cast<std::int64_t>(victim_streams.size()));
+  EXPECT_EQ(ps.up[static_cast<std::size_t>(victim)], false);
+  EXPECT_EQ(ps.protocol_errors, 0);
+  // The proxy's status: two daemons of three answer, and they hold every stream.
+  const auto st = protocol::DecodeDaemonStatus(
+      protocol::Bytes(clients::Request(o.control, protocol::EncodeStatusRequest())));
+  EXPECT_EQ(st.daemons, 3);
+  EXPECT_EQ(st.daemons_up, 2);
+  std::set<std::string> listed;
+  for (const auto& s : st.streams) listed.insert(s.stream);
+  EXPECT_EQ(listed.size(), static_cast<std::size_t>(kStreams));
+  EXPECT_EQ(st.model_sha256, daemons[static_cast<std::size_t>((victim + 1) % 3)]->Status().model_sha256);
+  proxy.Stop();
+}
+
+}  // namespace
+}  // namespace speechmesh
