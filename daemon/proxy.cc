@@ -35,23 +35,29 @@ std::uint64_t Hash(std::string_view s) {
 }  // namespace
 
 ProxyBackend ParseBackend(std::string_view text) {
-  ProxyBackend b;
-  std::string* parts[] = {&b.publish, &b.ingest, &b.control};
-  std::size_t from = 0;
-  for (int i = 0; i < 3; ++i) {
+  std::vector<std::string> parts;
+  for (std::size_t from = 0;;) {
     const std::size_t comma = text.find(',', from);
-    if ((i < 2) == (comma == std::string_view::npos)) {
-      throw Error("--daemon '" + std::string(text) +
-                  "': three endpoints expected, PUBLISH,INGEST,CONTROL (e.g. "
-                  "tcp://10.0.0.2:5570,tcp://10.0.0.2:5571,tcp://10.0.0.2:5572)");
-    }
-    *parts[i] = std::string(text.substr(from, i < 2 ? comma - from : std::string_view::npos));
-    if (parts[i]->find("://") == std::string::npos) {
-      throw Error("--daemon '" + std::string(text) + "': '" + *parts[i] + "' is not a ZeroMQ endpoint");
-    }
+    parts.emplace_back(text.substr(from, comma == std::string_view::npos ? comma : comma - from));
+    if (comma == std::string_view::npos) break;
     from = comma + 1;
   }
-  return b;
+  if (parts.size() != 3 && parts.size() != 4) {
+    throw Error("--daemon '" + std::string(text) +
+                "': PUBLISH,INGEST,CONTROL[,SERVER_KEY] expected (e.g. "
+                "tcp://10.0.0.2:5570,tcp://10.0.0.2:5571,tcp://10.0.0.2:5572)");
+  }
+  for (int i = 0; i < 3; ++i) {
+    if (parts[static_cast<std::size_t>(i)].find("://") == std::string::npos) {
+      throw Error("--daemon '" + std::string(text) + "': '" + parts[static_cast<std::size_t>(i)] +
+                  "' is not a ZeroMQ endpoint");
+    }
+  }
+  if (parts.size() == 4 && parts[3].size() != 40) {
+    throw Error("--daemon '" + std::string(text) + "': a Z85 CURVE public key has 40 characters, this one " +
+                std::to_string(parts[3].size()));
+  }
+  return {parts[0], parts[1], parts[2], parts.size() == 4 ? parts[3] : std::string()};
 }
 
 HashRing::HashRing(const std::vector<std::string>& nodes, int replicas) : nodes_(nodes.size()) {
@@ -127,7 +133,14 @@ Proxy::Proxy(ProxyOptions options)
                 "' is not a loopback address: give --curve-secret-file (CURVE encryption) or "
                 "--allow-insecure-remote");
   }
-  const clients::Security to_daemons{o_.server_key};
+  // Each daemon's CURVE key (its own, or the shared one): all of them CURVE, or none.
+  for (ProxyBackend& b : o_.daemons) {
+    if (b.server_key.empty()) b.server_key = o_.server_key;
+    if (b.server_key.empty() != o_.daemons.front().server_key.empty()) {
+      throw Error("proxy: some daemons have a CURVE key and some not: give every daemon one, or none");
+    }
+  }
+  auto key_of = [](const ProxyBackend& b) { return clients::Security{b.server_key}; };
   auto serve = [&](zmq::socket_t& s, int max_bytes) {
     s.set(zmq::sockopt::linger, o_.linger_ms);
     if (max_bytes > 0) s.set(zmq::sockopt::maxmsgsize, static_cast<std::int64_t>(max_bytes));
@@ -142,7 +155,6 @@ Proxy::Proxy(ProxyOptions options)
   serve(router_, o_.max_message_bytes);
   xsub_.set(zmq::sockopt::linger, 0);
   xsub_.set(zmq::sockopt::rcvhwm, o_.publish_hwm);
-  clients::SecureSocket(xsub_, to_daemons);
   const std::pair<zmq::socket_t*, const std::string*> binds[] = {
       {&xpub_, &o_.publish}, {&pull_, &o_.ingest}, {&router_, &o_.control}};
   for (const auto& [sock, ep] : binds) {
@@ -159,6 +171,8 @@ Proxy::Proxy(ProxyOptions options)
   for (std::size_t i = 0; i < o_.daemons.size(); ++i) {
     const ProxyBackend& b = o_.daemons[i];
     try {
+      // CURVE is set per socket and taken by each connect: the key of this daemon for this connection.
+      clients::SecureSocket(xsub_, key_of(b));
       xsub_.connect(b.publish);
       pushes_.emplace_back(ctx_, zmq::socket_type::push);
       zmq::socket_t& push = pushes_.back();
@@ -167,7 +181,7 @@ Proxy::Proxy(ProxyOptions options)
       push.set(zmq::sockopt::immediate, 1);
       push.set(zmq::sockopt::reconnect_ivl, 100);
       push.set(zmq::sockopt::reconnect_ivl_max, 1000);
-      clients::SecureSocket(push, to_daemons);
+      clients::SecureSocket(push, key_of(b));
       // Connection up and down, read by the ingest thread.
       const std::string mon = "inproc://speechmesh-proxy-monitor-" + std::to_string(i);
       if (zmq_socket_monitor(push.handle(), mon.c_str(), ZMQ_EVENT_CONNECTED | ZMQ_EVENT_DISCONNECTED) != 0)
@@ -263,7 +277,7 @@ void Proxy::Handle(zmq::message_t& m) {
   } catch (const protocol::DecodeError& e) {
     protocol_errors_.fetch_add(1, std::memory_order_relaxed);
     log_.Warn(std::string("proxy: ingest: ") + std::string(protocol::ErrorKindName(e.kind())) + ": " +
-                    e.what());
+              e.what());
     return;
   }
   const std::string& id = std::visit([](const auto& x) -> const std::string& { return x.stream; }, msg);
@@ -272,7 +286,7 @@ void Proxy::Handle(zmq::message_t& m) {
     if (routes_.size() >= static_cast<std::size_t>(o_.max_streams)) {
       refused_.fetch_add(1, std::memory_order_relaxed);
       log_.Warn("proxy: stream '" + id + "' refused: " + std::to_string(o_.max_streams) +
-                      " streams are live (--max-streams)");
+                " streams are live (--max-streams)");
       return;
     }
     it = routes_.emplace(id, Route{}).first;
@@ -320,10 +334,10 @@ void Proxy::Handle(zmq::message_t& m) {
   if (!sent) {
     dropped_.fetch_add(1, std::memory_order_relaxed);
     log_.Warn("proxy: stream '" + id + "': " +
-                    (target < 0 ? std::string("no daemon is up")
-                                : "daemon " + std::to_string(target) + " took nothing for " +
-                                      std::to_string(o_.block_ms) + " ms") +
-                    ": message dropped");
+              (target < 0 ? std::string("no daemon is up")
+                          : "daemon " + std::to_string(target) + " took nothing for " +
+                                std::to_string(o_.block_ms) + " ms") +
+              ": message dropped");
     return;
   }
   forwarded_.fetch_add(1, std::memory_order_relaxed);
@@ -372,7 +386,7 @@ std::string Proxy::HandleControl(std::span<const std::uint8_t> bytes) {
   for (const ProxyBackend& b : o_.daemons) {
     reqs.emplace_back(ctx_, zmq::socket_type::req);
     reqs.back().set(zmq::sockopt::linger, 0);
-    clients::SecureSocket(reqs.back(), clients::Security{o_.server_key});
+    clients::SecureSocket(reqs.back(), clients::Security{b.server_key});
     reqs.back().connect(b.control);
     (void)reqs.back().send(zmq::buffer(request), zmq::send_flags::dontwait);
   }

@@ -31,11 +31,13 @@
 
 namespace speechmesh::daemon {
 
-// One daemon behind the proxy: its three endpoints.
+// One daemon behind the proxy: its three endpoints, and its CURVE public key ("" = the proxy's
+// server_key).
 struct ProxyBackend {
-  std::string publish, ingest, control;
+  std::string publish, ingest, control, server_key;
 };
-// "PUBLISH,INGEST,CONTROL" (the daemon's three endpoints, in its configuration's order). Throws Error.
+// "PUBLISH,INGEST,CONTROL[,SERVER_KEY]" (the daemon's three endpoints, in its configuration's order, and
+// its CURVE public key). Throws Error.
 ProxyBackend ParseBackend(std::string_view text);
 
 struct ProxyOptions {
@@ -43,8 +45,8 @@ struct ProxyOptions {
   std::string ingest = "tcp://127.0.0.1:5581";
   std::string control = "tcp://127.0.0.1:5582";
   std::vector<ProxyBackend> daemons;
-  std::string server_key;        // the daemons' CURVE public key (Z85); "" = plain TCP to them
-  std::string curve_secret_key;  // the proxy's own CURVE secret key for its endpoints; "" = plain
+  std::string server_key;              // the daemons' CURVE public key (Z85); "" = plain TCP to them
+  std::string curve_secret_key;        // the proxy's own CURVE secret key for its endpoints; "" = plain
   bool allow_insecure_remote = false;  // a non-loopback bind without curve_secret_key
   int max_message_bytes = 262144;      // per inbound message (ingest, control)
   int max_chunk_samples = 48000;       // per audio message, as the daemons' ingest.max_chunk_samples

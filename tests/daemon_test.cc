@@ -698,9 +698,8 @@ TEST(Daemon, AMissingRecogniserModelIsNamedAtStartAndACModelNeedsNone) {
       << test::ReadText(dir / "out.txt");
   // A c model trained on the same corpus: the same configuration is valid.
   const std::string c_model = dir / "c.smm";
-  const std::string train = test::CliBinary() + " train --corpus " +
-                            test::SharedTrainedModel().corpus + " --features c --trees 2 --out " + c_model +
-                            " > /dev/null 2>&1";
+  const std::string train = test::CliBinary() + " train --corpus " + test::SharedTrainedModel().corpus +
+                            " --features c --trees 2 --out " + c_model + " > /dev/null 2>&1";
   ASSERT_EQ(std::system(train.c_str()), 0);
   test::WriteText(
       cfg, "[daemon]\nmodel = \"" + c_model + "\"\n[recognizer]\nhmm = \"/nonexistent/acoustic-model\"\n");

@@ -226,8 +226,7 @@ TEST(Fault, AKilledOrStarvedTrainingRunNeverLeavesAPartialModel) {
   const std::string out = dir / "model.smm";
   const std::string old = test::ReadText(t.model_path);
   test::WriteText(out, old);
-  const std::string train =
-      test::CliBinary() + " train --corpus " + t.corpus + " --trees 20 --out " + out;
+  const std::string train = test::CliBinary() + " train --corpus " + t.corpus + " --trees 20 --out " + out;
   // A file-size limit smaller than the model (what a full disk does to the write): a clear error, and
   // the old model stays as it was.
   const int code = Shell("ulimit -f 64; " + train + " > " + (dir / "log.txt") + " 2>&1");

@@ -61,7 +61,8 @@ inline clients::ReplayOptions ReplayOf(const PrivateDaemon& d, const Input& in, 
 }
 
 // Frames complete, in order, and equal to the offline path.
-inline void ExpectMatchesOffline(const clients::SubscribeResult& r, const Input& in, const std::string& what) {
+inline void ExpectMatchesOffline(const clients::SubscribeResult& r, const Input& in,
+                                 const std::string& what) {
   ASSERT_EQ(static_cast<std::int64_t>(r.frames.size()), in.frames) << what;
   double worst = 0.0;
   for (std::size_t i = 0; i < r.frames.size(); ++i) {

@@ -37,6 +37,12 @@ TEST(Protocol, IngestMessagesRoundTrip) {
   EXPECT_EQ(a.sample_rate, 16000);
   EXPECT_EQ(a.seq, 7);
   EXPECT_EQ(a.pcm, pcm);
+  EXPECT_LT(a.t0, 0.0);  // absent
+  // The optional start time (a proxy's moved stream), and an empty chunk that carries only it.
+  const auto moved = std::get<AudioMsg>(
+      DecodeIngest(Bytes(EncodeAudio("mic-1", 48000, 9, std::span<const std::int16_t>(), 1.25))));
+  EXPECT_DOUBLE_EQ(moved.t0, 1.25);
+  EXPECT_TRUE(moved.pcm.empty());
   PhonemesMsg pm{"s", {{"p", 0.1, 0.2}, {"aa", 0.2, 0.35}}, 0.35};
   const auto b = std::get<PhonemesMsg>(DecodeIngest(Bytes(EncodePhonemes(pm))));
   ASSERT_EQ(b.events.size(), 2u);
@@ -190,6 +196,27 @@ TEST(Protocol, BadIngestMessagesAreRejectedByKind) {
   const std::vector<std::int16_t> big(48001);
   EXPECT_EQ(KindOf(EncodeAudio("s", 16000, 0, big)), ErrorKind::kOversized);
   EXPECT_EQ(KindOf(EncodeAudio("s", 100, 0, big)), ErrorKind::kInvalid);
+  // A t0 that is not a time >= 0.
+  for (const double t0 : {-1.0, std::nan(""), 1e9}) {
+    const std::string bad = Raw([&](auto& p) {
+      p.pack_map(7);
+      p.pack(std::string("v"));
+      p.pack(1);
+      p.pack(std::string("type"));
+      p.pack(std::string("audio"));
+      p.pack(std::string("stream"));
+      p.pack(std::string("s"));
+      p.pack(std::string("sample_rate"));
+      p.pack(16000);
+      p.pack(std::string("seq"));
+      p.pack(0);
+      p.pack(std::string("pcm"));
+      p.pack_bin(0);
+      p.pack(std::string("t0"));
+      p.pack(t0);
+    });
+    EXPECT_EQ(KindOf(bad), ErrorKind::kInvalid) << t0;
+  }
   EXPECT_EQ(KindOf(EncodePhonemes({"s", {{"p", 0.3, 0.2}}, -1})), ErrorKind::kInvalid);  // ends before start
   EXPECT_EQ(KindOf(EncodePhonemes({"s", std::vector<PhonemeEventMsg>(4097, {"p", 0, 0}), -1})),
             ErrorKind::kOversized);

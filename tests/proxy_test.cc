@@ -5,11 +5,13 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 
+#include <cmath>
 #include <map>
 #include <set>
 #include <thread>
 
 #include "core/base/error.h"
+#include "daemon/daemon.h"
 #include "tests/daemon_util.h"
 #include "tests/offline_reference.h"
 
@@ -25,7 +27,8 @@ std::vector<std::string> Keys(int n) {
 }
 
 TEST(HashRing, SpreadsKeysEvenlyAndAnAddedNodeTakesOnlyItsShare) {
-  const std::vector<std::string> three = {"tcp://10.0.0.1:5571", "tcp://10.0.0.2:5571", "tcp://10.0.0.3:5571"};
+  const std::vector<std::string> three = {"tcp://10.0.0.1:5571", "tcp://10.0.0.2:5571",
+                                          "tcp://10.0.0.3:5571"};
   std::vector<std::string> four = three;
   four.push_back("tcp://10.0.0.4:5571");
   const HashRing r3(three), r4(four);
@@ -74,13 +77,24 @@ TEST(Proxy, ParsesABackendAndNamesWhatIsWrong) {
   EXPECT_EQ(b.publish, "tcp://h:1");
   EXPECT_EQ(b.ingest, "tcp://h:2");
   EXPECT_EQ(b.control, "ipc:///tmp/c");
-  for (const char* bad : {"tcp://h:1,tcp://h:2", "tcp://h:1,tcp://h:2,tcp://h:3,tcp://h:4", "tcp://h:1,h:2,tcp://h:3"}) {
+  for (const char* bad :
+       {"tcp://h:1,tcp://h:2", "tcp://h:1,tcp://h:2,tcp://h:3,tcp://h:4", "tcp://h:1,h:2,tcp://h:3"}) {
     const std::string e = test::ErrorOf([&] { daemon::ParseBackend(bad); });
     EXPECT_NE(e.find(bad), std::string::npos) << e;
   }
+  const std::string key(40, 'k');
+  EXPECT_EQ(daemon::ParseBackend("tcp://h:1,tcp://h:2,tcp://h:3," + key).server_key, key);
+  EXPECT_NE(test::ErrorOf([&] {
+              daemon::ParseBackend("tcp://h:1,tcp://h:2,tcp://h:3,short");
+            }).find("40 characters"),
+            std::string::npos);
   daemon::ProxyOptions o;
   EXPECT_NE(test::ErrorOf([&] { daemon::Proxy p(o); }).find("no daemon"), std::string::npos);
   o.daemons.push_back(b);
+  o.daemons.push_back(daemon::ParseBackend("tcp://h:1,tcp://h:2,tcp://h:3," + key));
+  EXPECT_NE(test::ErrorOf([&] { daemon::Proxy p(o); }).find("some daemons have a CURVE key and some not"),
+            std::string::npos);
+  o.daemons.pop_back();
   o.publish = "tcp://0.0.0.0:0";
   EXPECT_NE(test::ErrorOf([&] { daemon::Proxy p(o); }).find("'tcp://0.0.0.0:0' is not a loopback address"),
             std::string::npos);
@@ -134,7 +148,7 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
   daemon::ProxyOptions o;
   for (int i = 0; i < 3; ++i) {
     daemons.push_back(std::make_unique<test::PrivateDaemon>(t.model_path));
-    o.daemons.push_back({daemons.back()->publish, daemons.back()->ingest, daemons.back()->control});
+    o.daemons.push_back({daemons.back()->publish, daemons.back()->ingest, daemons.back()->control, ""});
   }
   o.publish = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
   o.ingest = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
@@ -215,6 +229,27 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
     EXPECT_LE(jumps, 1) << id << ": one gap at most, where it moved";
     // After the move the frames are whole again: the last second is complete.
     EXPECT_GE(static_cast<std::int64_t>(f.size()), in.frames / 3) << id;
+    // And, once the new daemon has a full window of the stream's own audio and labels again, they are the
+    // offline path's frames: compared from 600 ms (320 ms of context, the labels' 500 ms lead lost with the
+    // killed daemon) after the first resumed frame.
+    std::int64_t resumed = 0;  // the first frame from the new daemon
+    for (std::size_t i = 1; i < f.size(); ++i)
+      if (f[i].seq != f[i - 1].seq + 1) resumed = f[i].seq;
+    double diff = 0.0, ref = 0.0;
+    int compared = 0;
+    for (const auto& fr : f) {
+      if (fr.seq < resumed + 30) continue;
+      ++compared;
+      for (int d = 0; d < in.offline.cols(); ++d) {
+        const double o = in.offline(static_cast<Eigen::Index>(fr.seq), d);
+        diff += (fr.coeffs[static_cast<std::size_t>(d)] - o) * (fr.coeffs[static_cast<std::size_t>(d)] - o);
+        ref += o * o;
+      }
+    }
+    // (Measured: 2.1 % relative RMS difference. Without the proxy's t0 the new daemon would start the
+    // stream at seq 0 again, which the order check above refuses.)
+    EXPECT_GE(compared, 50) << id;
+    EXPECT_LT(std::sqrt(diff / ref), 0.06) << id << " resumed at seq " << resumed;
   }
   const daemon::ProxyStats ps = proxy.stats();
   EXPECT_EQ(ps.moves, static_cast<std::int64_t>(victim_streams.size()));
@@ -230,6 +265,67 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
   EXPECT_EQ(listed.size(), static_cast<std::size_t>(kStreams));
   EXPECT_EQ(st.model_sha256, daemons[static_cast<std::size_t>((victim + 1) % 3)]->Status().model_sha256);
   proxy.Stop();
+}
+
+// The `speechmesh proxy` command in front of two daemons that require CURVE (one key pair, the proxy
+// their client; its own endpoints plain on loopback): a stream replayed through it arrives whole and equal
+// to synth --causal, its status merges both daemons, and SIGTERM stops it with status 0.
+TEST(Proxy, TheCommandServesTwoCurveDaemons) {
+  const auto& t = test::SharedTrainedModel();
+  const test::Input& in = test::HeldOutSentence();
+  const auto [pub, sec] = daemon::CurveKeypair();
+  std::vector<std::unique_ptr<test::PrivateDaemon>> daemons;
+  std::vector<std::string> args = {test::CliBinary(), "proxy", "--server-key", pub};
+  for (int i = 0; i < 2; ++i) {
+    daemons.push_back(std::make_unique<test::PrivateDaemon>(
+        t.model_path, "[security]\ncurve_secret_key = \"" + sec + "\"\n", /*wait=*/false));
+    args.push_back("--daemon");
+    args.push_back(daemons.back()->publish + "," + daemons.back()->ingest + "," + daemons.back()->control);
+  }
+  const std::string publish = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  const std::string ingest = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  const std::string control = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  args.insert(args.end(), {"--publish", publish, "--ingest", ingest, "--control", control});
+  test::TempDir dir;
+  const pid_t proxy = clients::SpawnProcess(args, dir / "proxy.log");
+  protocol::DaemonStatus st;
+  for (int i = 0; i < 100 && st.daemons_up < 2; ++i) {
+    try {
+      st = protocol::DecodeDaemonStatus(
+          protocol::Bytes(clients::Request(control, protocol::EncodeStatusRequest(), 0.5)));
+    } catch (const std::exception&) {
+    }
+    if (st.daemons_up < 2) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ASSERT_EQ(st.daemons_up, 2) << test::ReadText(dir / "proxy.log");
+  EXPECT_EQ(st.daemons, 2);
+  EXPECT_EQ(st.version.rfind("proxy ", 0), 0u) << st.version;
+  clients::SubscribeOptions so;
+  so.endpoint = publish;
+  so.stream = "curve";
+  so.count = in.frames;
+  so.timeout_s = 60;
+  so.quiet = true;
+  std::thread feeder;
+  so.on_subscribed = [&] {
+    feeder = std::thread([&] { clients::Replay(test::ReplayOf(ingest, in, "curve")); });
+  };
+  const auto r = clients::Subscribe(so);
+  if (feeder.joinable()) feeder.join();
+  test::ExpectMatchesOffline(r, in, "through the proxy to a CURVE daemon");
+  // The model request goes to a daemon; say does not.
+  EXPECT_EQ(
+      protocol::DecodeModelReply(protocol::Bytes(clients::Request(control, protocol::EncodeModelRequest())))
+          .dim,
+      t.model.pca.dim());
+  EXPECT_NE(protocol::DecodeReplyHeader(protocol::Bytes(clients::Request(control, protocol::EncodeSay("hi"))))
+                .error.find("send say to a daemon"),
+            std::string::npos);
+  ::kill(proxy, SIGTERM);
+  int status = 0;
+  ::waitpid(proxy, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << test::ReadText(dir / "proxy.log");
+  EXPECT_NE(test::ReadText(dir / "proxy.log").find("forwarded"), std::string::npos);
 }
 
 }  // namespace

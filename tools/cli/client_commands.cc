@@ -132,8 +132,9 @@ Runner AddStatusCommand(CLI::App& app) {
                 s.version.c_str(), s.uptime_s, s.model_sha256.substr(0, 16).c_str(),
                 static_cast<long long>(s.protocol_errors), static_cast<long long>(s.reloads),
                 static_cast<long long>(s.reload_failures));
-    std::printf("capacity %lld streams, one frame %.1f us, %lld refused\n", static_cast<long long>(s.capacity),
-                s.frame_cost_us, static_cast<long long>(s.streams_refused));
+    std::printf("capacity %lld streams, one frame %.1f us, %lld refused\n",
+                static_cast<long long>(s.capacity), s.frame_cost_us,
+                static_cast<long long>(s.streams_refused));
     if (s.daemons > 0) {
       std::printf("a proxy: %lld of %lld daemons answered\n", static_cast<long long>(s.daemons_up),
                   static_cast<long long>(s.daemons));
@@ -223,14 +224,18 @@ Runner AddProxyCommand(CLI::App& app) {
       "One set of endpoints for several daemons: their frames on one PUB, producers' streams sharded over "
       "them by stream id (consistent hashing; a stream whose daemon goes down moves on its next message), "
       "their status merged");
-  cmd->add_option("--daemon", *backends,
-                  "A daemon behind the proxy: PUBLISH,INGEST,CONTROL (its three endpoints); once per daemon")
+  cmd->add_option(
+         "--daemon", *backends,
+         "A daemon behind the proxy: PUBLISH,INGEST,CONTROL[,SERVER_KEY] (its three endpoints, and its CURVE "
+         "public key if it has its own); once per daemon")
       ->required();
-  cmd->add_option("--publish", o->publish, "The proxy's PUB endpoint (for render clients)")->capture_default_str();
+  cmd->add_option("--publish", o->publish, "The proxy's PUB endpoint (for render clients)")
+      ->capture_default_str();
   cmd->add_option("--ingest", o->ingest, "The proxy's PULL endpoint (for producers)")->capture_default_str();
   cmd->add_option("--control", o->control, "The proxy's control endpoint (status, model)")
       ->capture_default_str();
-  cmd->add_option("--server-key", o->server_key, "The daemons' CURVE public key (Z85), if CURVE is on");
+  cmd->add_option("--server-key", o->server_key,
+                  "The daemons' CURVE public key (Z85), if they share one (a key in --daemon overrides it)");
   cmd->add_option("--curve-secret-file", *secret_file,
                   "A file holding the proxy's own CURVE secret key (Z85): its endpoints then need CURVE");
   cmd->add_flag("--allow-insecure-remote", o->allow_insecure_remote,
