@@ -122,10 +122,17 @@ Runner AddStatusCommand(CLI::App& app) {
   cmd->add_option("--to", *to, "The daemon's control endpoint")->capture_default_str();
   return [cmd, to] {
     if (!cmd->parsed()) return;
+    // An error reply (a proxy with no daemon up) is said as such, not as a malformed reply.
+    auto ask = [&](const std::string& request) {
+      std::string reply = clients::Request(*to, request);
+      const protocol::ReplyHeader h = protocol::DecodeReplyHeader(protocol::Bytes(reply));
+      if (h.type == "error") throw Error("'" + *to + "' answered: " + h.error);
+      return reply;
+    };
     const protocol::DaemonStatus s =
-        protocol::DecodeDaemonStatus(protocol::Bytes(clients::Request(*to, protocol::EncodeStatusRequest())));
+        protocol::DecodeDaemonStatus(protocol::Bytes(ask(protocol::EncodeStatusRequest())));
     const protocol::ModelInfo m =
-        protocol::DecodeModelReply(protocol::Bytes(clients::Request(*to, protocol::EncodeModelRequest())));
+        protocol::DecodeModelReply(protocol::Bytes(ask(protocol::EncodeModelRequest())));
     std::printf("model: %s, D = %d, %d vertices, %.0f fps, look-ahead %.0f ms\n", m.feature_set.c_str(),
                 m.dim, m.vertices, m.fps, m.lookahead_ms);
     std::printf("speechmeshd %s, up %.1f s, model %s, protocol errors %lld, reloads %lld (%lld rejected)\n",
