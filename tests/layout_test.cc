@@ -41,7 +41,7 @@ const std::map<std::string, std::set<std::string>>& Rules() {
         {"clients", {"core/base", "core/speech", "core/face", "core/model", "protocol", "platform"}},
         {"daemon",
          {"core/base", "core/speech", "core/face", "core/model", "protocol", "platform", "voices",
-          "recognizers"}},
+          "recognizers", "clients"}},  // clients: the proxy (daemon/proxy.h) is a client of other daemons
         {"tools", anything},
     };
     // Tests and benchmarks may use every library (and tests their own helpers).
