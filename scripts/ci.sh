@@ -2,7 +2,7 @@
 # What CI runs (.ci/run): the whole matrix, each in its own build directory.
 #   1. the test suite on the Release build (NDEBUG, -Werror): scripts/test.sh
 #   2. the test suite under AddressSanitizer + UndefinedBehaviorSanitizer: scripts/sanitize.sh asan
-#   3. the threaded tests under ThreadSanitizer (the daemon, faults, soak, streaming, the forest's pool,
+#   3. the threaded tests under ThreadSanitizer (the daemon, the proxy, faults, soak, streaming, the forest's pool,
 #      the playback queue): scripts/sanitize.sh tsan -R '...'. Not the web gateway: it hands work between
 #      threads through Boost.Asio, whose std::atomic_thread_fence GCC's ThreadSanitizer does not support
 #      (-Wtsan), so TSan could neither trust nor refute a report there; its tests run under ASan.
@@ -36,9 +36,9 @@ export SPEECHMESH_SOAK_MINUTES=1
 # links), so the three tests that run it are left to the release and ASan steps (training there is the
 # forest's thread pool, which Forest.* covers under TSan in-process).
 export SANITIZE_TARGETS="daemon_test daemon_config_test fault_test soak_test stream_synth_test forest_test
-  realtime_alloc_test capture_test speechmeshd"
-runs_cli="Daemon.AMissingRecogniserModel|Daemon.ThePythonClient|Fault.AKilledOrStarvedTraining"
-step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|VoiceQueue' \
+  realtime_alloc_test capture_test proxy_test speechmeshd"
+runs_cli="Daemon.AMissingRecogniserModel|Daemon.ThePythonClient|Fault.AKilledOrStarvedTraining|Proxy.TheCommand"
+step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|StreamSynth|Forest|Realtime|VoiceQueue|Proxy' \
   -E "$release_only|$runs_cli"
 step "fuzz ${FUZZ_SECONDS:-20} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-20}"
 echo "=== ci: all passed in $SECONDS s"
