@@ -51,6 +51,7 @@ find_package(OpenSSL REQUIRED)
 find_package(TinyGLTF REQUIRED)
 pkg_check_modules(ZMQ REQUIRED IMPORTED_TARGET libzmq)
 pkg_check_modules(PORTAUDIO REQUIRED IMPORTED_TARGET portaudio-2.0)
+pkg_check_modules(LIBLO REQUIRED IMPORTED_TARGET liblo)  # OSC, for the VMC bridge
 find_package(cppzmq REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Boost 1.74 REQUIRED)  # Beast and Asio (speechmesh web): header-only

@@ -6,6 +6,10 @@ target_include_directories(speechmesh_clients PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(speechmesh_clients PUBLIC speechmesh_protocol cppzmq PkgConfig::ZMQ
                       PRIVATE speechmesh_speech speechmesh_platform pthread)
 
+# The VMC bridge (vmc.h): frames as avatar blendshape weights over OSC (liblo).
+add_library(speechmesh_vmc STATIC vmc.cc)
+target_link_libraries(speechmesh_vmc PUBLIC speechmesh_clients speechmesh_face PRIVATE PkgConfig::LIBLO)
+
 add_library(speechmesh_web STATIC web_gateway.cc)
 target_link_libraries(speechmesh_web PUBLIC speechmesh_clients
                       PRIVATE speechmesh_beast nlohmann_json::nlohmann_json pthread)

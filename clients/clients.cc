@@ -26,7 +26,6 @@ std::int64_t NowNs() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
-
 double Percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
@@ -111,7 +110,7 @@ SubscribeResult Subscribe(const SubscribeOptions& o) {
     if (o.idle_timeout_s > 0 && subscribed &&
         static_cast<double>(now - last_frame_ns) / 1e9 > o.idle_timeout_s)
       break;
-    if (o.count > 0 && static_cast<std::int64_t>(r.frames.size()) >= o.count) break;
+    if (o.count > 0 && r.received >= o.count) break;
     zmq::pollitem_t items[] = {{static_cast<void*>(sub), 0, ZMQ_POLLIN, 0}};
     zmq::poll(items, 1, std::chrono::milliseconds(20));
     if (!(items[0].revents & ZMQ_POLLIN)) continue;
@@ -179,22 +178,29 @@ SubscribeResult Subscribe(const SubscribeOptions& o) {
           out << "}\n";
         }
       }
-      r.frames.push_back(std::move(f));
+      ++r.received;
+      if (o.on_frame) o.on_frame(f);
+      if (o.keep_frames) {
+        r.frames.push_back(std::move(f));
+      } else if (latency.size() > 100000) {  // a long run keeps the recent latencies only
+        latency.erase(latency.begin(), latency.begin() + 50000);
+        transit.erase(transit.begin(), transit.begin() + 50000);
+      }
       ++since_print;
-      if (o.count > 0 && static_cast<std::int64_t>(r.frames.size()) >= o.count) break;
+      if (o.count > 0 && r.received >= o.count) break;
     }
     if (!o.quiet && NowNs() - last_print > 1000000000LL) {
       const double dt = static_cast<double>(NowNs() - last_print) / 1e9;
-      std::fprintf(stderr, "\rsub: %zu frames, %.1f fps, %lld gaps, latency p50 %.0f us p99 %.0f us   ",
-                   r.frames.size(), static_cast<double>(since_print) / dt, static_cast<long long>(r.gaps),
-                   Percentile(latency, 50), Percentile(latency, 99));
+      std::fprintf(stderr, "\rsub: %lld frames, %.1f fps, %lld gaps, latency p50 %.0f us p99 %.0f us   ",
+                   static_cast<long long>(r.received), static_cast<double>(since_print) / dt,
+                   static_cast<long long>(r.gaps), Percentile(latency, 50), Percentile(latency, 99));
       last_print = NowNs();
       since_print = 0;
     }
     // A stream reported inactive after it has sent frames has ended.
     if (o.count == 0 && !o.stream.empty()) {
       auto st = status.find(o.stream);
-      if (st != status.end() && !st->second.active && !r.frames.empty() && st->second.frames > 0 &&
+      if (st != status.end() && !st->second.active && r.received > 0 && st->second.frames > 0 &&
           next_seq[o.stream] >= st->second.frames) {
         break;
       }

@@ -26,7 +26,8 @@ struct Security {
   std::string server_key;
 };
 
-// Sets a socket up as a CURVE client of `sec.server_key` with a fresh key pair; nothing when the key is empty.
+// Sets a socket up as a CURVE client of `sec.server_key` with a fresh key pair; nothing when the key is
+// empty.
 void SecureSocket(zmq::socket_t& s, const Security& sec);
 
 struct SubscribeOptions {
@@ -42,10 +43,14 @@ struct SubscribeOptions {
   Security security;
   // Called once the subscription is in place (the tests start their input then).
   std::function<void()> on_subscribed;
+  // Called with every frame as it arrives (the VMC bridge); keep_frames = false keeps none in the result.
+  std::function<void(const protocol::FrameMsg&)> on_frame;
+  bool keep_frames = true;
 };
 
 struct SubscribeResult {
-  std::vector<protocol::FrameMsg> frames;
+  std::vector<protocol::FrameMsg> frames;                             // (none with keep_frames = false)
+  std::int64_t received = 0;                                          // frames received
   std::int64_t gaps = 0;                                              // seq jumps
   std::int64_t duplicates = 0;                                        // seq repeated or going back
   double latency_p50_us = 0, latency_p99_us = 0, latency_max_us = 0;  // t_publish - t_capture

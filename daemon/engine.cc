@@ -87,6 +87,7 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
   info.sha256 = m->sha256;
   info.feature_set = m->model.feature_set;
   info.lookahead_ms = m->lookahead_ms;
+  info.neutral.assign(m->model.neutral.data(), m->model.neutral.data() + m->model.neutral.size());
   m->model_reply = protocol::EncodeModelReply(info);
   return m;
 }

@@ -315,7 +315,7 @@ std::string EncodeSay(std::string_view text, std::string_view voice) {
 std::string EncodeModelReply(const ModelInfo& m) {
   msgpack::sbuffer b;
   Packer p(b);
-  PackHeader(p, 10, "model");
+  PackHeader(p, m.neutral.empty() ? 10 : 11, "model");
   Key(p, "D");
   p.pack(m.dim);
   Key(p, "fps");
@@ -340,6 +340,10 @@ std::string EncodeModelReply(const ModelInfo& m) {
   p.pack(m.feature_set);
   Key(p, "lookahead_ms");
   p.pack(m.lookahead_ms);
+  if (!m.neutral.empty()) {
+    Key(p, "neutral");
+    Bin(p, m.neutral.data(), m.neutral.size());
+  }
   return Done(b);
 }
 
@@ -369,6 +373,7 @@ ModelInfo DecodeModelReply(std::span<const std::uint8_t> bytes) {
     m.sha256 = r.Str("sha256");
     m.feature_set = r.Str("feature_set");
     m.lookahead_ms = r.Num("lookahead_ms");
+    if (r.Has("neutral")) m.neutral = r.BinVec<float>("neutral", static_cast<std::size_t>(m.dim));
     return m;
   });
 }

@@ -15,7 +15,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libespeak-ng-dev espeak-ng-data flite1-dev libarchive-dev
   libpocketsphinx-dev libsphinxbase-dev pocketsphinx-en-us
-  libmsgpack-cxx-dev libtinygltf-dev libssl-dev libboost-dev
+  libmsgpack-cxx-dev libtinygltf-dev libssl-dev libboost-dev liblo-dev
   portaudio19-dev libzmq3-dev cppzmq-dev jackd2 jack-tools
   python3 python3-zmq python3-msgpack python3-numpy
   clang-format clang libclang-rt-14-dev

@@ -13,7 +13,7 @@ target_link_libraries(speechmesh_cli
   PUBLIC CLI11::CLI11 speechmesh_speech
   PRIVATE nlohmann_json::nlohmann_json
   PRIVATE speechmesh_eval speechmesh_demo speechmesh_exporters speechmesh_importers speechmesh_platform
-          speechmesh_clients speechmesh_web speechmesh_proxy speechmesh_recognizers)
+          speechmesh_clients speechmesh_web speechmesh_vmc speechmesh_proxy speechmesh_recognizers)
 
 add_executable(speechmesh speechmesh_main.cc)
 target_link_libraries(speechmesh PRIVATE speechmesh_cli)

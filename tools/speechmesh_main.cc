@@ -20,7 +20,7 @@ int main(int argc, char** argv) {
       speechmesh::cli::AddSubCommand(app),       speechmesh::cli::AddReplayCommand(app),
       speechmesh::cli::AddSayCommand(app),       speechmesh::cli::AddStatusCommand(app),
       speechmesh::cli::AddRecognizeCommand(app), speechmesh::cli::AddWebCommand(app),
-      speechmesh::cli::AddProxyCommand(app),
+      speechmesh::cli::AddProxyCommand(app),     speechmesh::cli::AddVmcCommand(app),
   };
   try {
     app.parse(argc, argv);

@@ -9,6 +9,7 @@
 #include <memory>
 
 #include "clients/clients.h"
+#include "clients/vmc.h"
 #include "clients/web_gateway.h"
 #include "core/base/error.h"
 #include "core/base/text.h"
@@ -287,6 +288,44 @@ Runner AddProxyCommand(CLI::App& app) {
     while (sigtimedwait(&signals, nullptr, &every) < 0) report();
     proxy.Stop();
     report();
+  };
+}
+
+Runner AddVmcCommand(CLI::App& app) {
+  auto o = std::make_shared<clients::VmcOptions>();
+  auto to = std::make_shared<std::string>("127.0.0.1:39539");
+  auto channels = std::make_shared<std::string>("vrm");
+  CLI::App* cmd = app.add_subcommand(
+      "vmc",
+      "Drive a VMC avatar app (VSeeFace, VNyan, Warudo, ...): one stream's frames as blendshape weights "
+      "(VRM's A I U E O, or ARKit's names) over OSC/UDP, /VMC/Ext/Blend/Val and /Apply per frame");
+  cmd->add_option("--stream", o->stream, "The stream that drives the avatar")->required();
+  cmd->add_option("--to", *to, "host:port of the avatar app's VMC receiver")->capture_default_str();
+  cmd->add_option("--channels", *channels, "vrm (A, I, U, E, O) or arkit (jawOpen, mouthClose, ...)")
+      ->capture_default_str();
+  cmd->add_option("--endpoint", o->endpoint, "The daemon's (or proxy's) PUB endpoint")->capture_default_str();
+  cmd->add_option("--control", o->control, "The daemon's (or proxy's) control endpoint, for the model")
+      ->capture_default_str();
+  cmd->add_option("--server-key", o->security.server_key,
+                  "The daemon's CURVE public key (Z85), if CURVE is on");
+  cmd->add_option("--count", o->count, "Stop after this many frames (0: never)")->capture_default_str();
+  cmd->add_option("--timeout", o->timeout_s, "Stop after this many seconds (0: never)")
+      ->capture_default_str();
+  return [cmd, o, to, channels] {
+    if (!cmd->parsed()) return;
+    o->channels = ParseChannelSet(*channels);
+    const std::size_t colon = to->rfind(':');
+    if (colon == std::string::npos || colon == 0) throw Error("vmc --to '" + *to + "': host:port expected");
+    o->host = to->substr(0, colon);
+    try {
+      o->port = std::stoi(to->substr(colon + 1));
+    } catch (const std::exception&) {
+      throw Error("vmc --to '" + *to + "': the port is not a number");
+    }
+    const clients::VmcResult r = clients::RunVmc(*o);
+    std::printf("speechmesh vmc: %lld frames, %lld bundles sent to %s, %lld send errors\n",
+                static_cast<long long>(r.frames), static_cast<long long>(r.bundles), to->c_str(),
+                static_cast<long long>(r.send_errors));
   };
 }
 

@@ -11,5 +11,6 @@ Runner AddSayCommand(CLI::App& app);
 Runner AddStatusCommand(CLI::App& app);
 Runner AddWebCommand(CLI::App& app);
 Runner AddProxyCommand(CLI::App& app);
+Runner AddVmcCommand(CLI::App& app);
 
 }  // namespace speechmesh::cli

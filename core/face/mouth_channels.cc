@@ -1,0 +1,56 @@
+#include "core/face/mouth_channels.h"
+
+#include <algorithm>
+#include <array>
+#include <string>
+
+#include "core/base/error.h"
+
+namespace speechmesh {
+namespace {
+
+constexpr std::array<std::string_view, 8> kArkit = {
+    "jawOpen",          "mouthClose",        "mouthFunnel",        "mouthPucker",
+    "mouthStretchLeft", "mouthStretchRight", "mouthLowerDownLeft", "mouthLowerDownRight"};
+constexpr std::array<std::string_view, 5> kVrm = {"A", "I", "U", "E", "O"};
+
+double Clamp01(double v) { return std::clamp(v, 0.0, 1.0); }
+
+}  // namespace
+
+ChannelSet ParseChannelSet(std::string_view name) {
+  if (name == "arkit") return ChannelSet::kArkit;
+  if (name == "vrm") return ChannelSet::kVrm;
+  throw Error("channels '" + std::string(name) + "': arkit or vrm");
+}
+
+std::span<const std::string_view> ChannelNames(ChannelSet set) {
+  if (set == ChannelSet::kArkit) return kArkit;
+  return kVrm;
+}
+
+void MouthWeights(ChannelSet set, const MouthPoints& f, const MouthPoints& n, std::span<float> out,
+                  const MouthScale& k) {
+  const double w0 = std::max(1e-9, static_cast<double>((n.mouth_left - n.mouth_right).norm()));
+  const auto rel = [&](const Eigen::Vector3f& a, const Eigen::Vector3f& b, const Eigen::Vector3f& na,
+                       const Eigen::Vector3f& nb) {
+    return (static_cast<double>((a - b).norm()) - static_cast<double>((na - nb).norm())) / w0;
+  };
+  const double lips = rel(f.upper_lip, f.lower_lip, n.upper_lip, n.lower_lip);
+  const double jaw = rel(f.chin, f.upper_lip, n.chin, n.upper_lip);
+  const double spread = rel(f.mouth_left, f.mouth_right, n.mouth_left, n.mouth_right);
+  const double o = Clamp01(lips / k.lips_full), j = Clamp01(jaw / k.jaw_full);
+  const double r = Clamp01(-spread / k.round_full), s = Clamp01(spread / k.stretch_full);
+  const auto names = ChannelNames(set);
+  if (out.size() != names.size()) throw Error("mouth weights: " + std::to_string(names.size()) + " channels");
+  if (set == ChannelSet::kArkit) {
+    const double values[] = {j, Clamp01(j - o), r * o, r * (1.0 - o), s, s, Clamp01(o - j), Clamp01(o - j)};
+    static_assert(std::size(values) == kArkit.size());
+    for (std::size_t i = 0; i < out.size(); ++i) out[i] = static_cast<float>(values[i]);
+    return;
+  }
+  const double values[] = {o * (1.0 - r) * (1.0 - s), (1.0 - o) * s, (1.0 - o) * r, o * s, o * r};
+  for (std::size_t i = 0; i < out.size(); ++i) out[i] = static_cast<float>(Clamp01(values[i]));
+}
+
+}  // namespace speechmesh

@@ -1,0 +1,52 @@
+// Blendshape weights for avatars from a face's mouth: what a VRM or ARKit-rigged avatar needs, measured
+// on the five lip landmarks of any speechmesh face (a mesh model's output, back-projected).
+//
+// The measurements, each divided by the neutral face's mouth width w0 (so the mapping does not depend on
+// the face's size or units), and taken against the neutral face (what silence shows):
+//   lips   = (|upper_lip - lower_lip| - neutral's) / w0        how far the lips are apart
+//   jaw    = (|chin - upper_lip| - neutral's) / w0             how far the jaw has dropped
+//   spread = (|mouth_left - mouth_right| - neutral's) / w0     wider (> 0) or rounded (< 0)
+// and each is brought to [0, 1] by its full-scale value (MouthScale; the defaults are the largest values
+// the demo face reaches in speech, 95th percentile, rounded):
+//   o = clamp(lips / lips_full), j = clamp(jaw / jaw_full),
+//   r = clamp(-spread / round_full), s = clamp(spread / stretch_full).
+// The channels:
+//   ARKit (the names Apple's ARFaceAnchor and Live Link Face use):
+//     jawOpen = j; mouthClose = clamp(j - o) (lips held together while the jaw is open: p, b, m);
+//     mouthFunnel = r * o; mouthPucker = r * (1 - o); mouthStretchLeft = mouthStretchRight = s;
+//     mouthLowerDownLeft = mouthLowerDownRight = clamp(o - j) (the lower lip lowered beyond the jaw).
+//   VRM 0.x visemes (BlendShapePreset A, I, U, E, O, as VSeeFace and other VMC receivers name them):
+//     A = o (1 - r)(1 - s); E = o s; I = (1 - o) s; O = o r; U = (1 - o) r.
+// Every weight is in [0, 1]; a neutral face gives 0 on every channel.
+//
+// Pure functions: thread-safe, no allocation but ChannelNames' static table.
+#pragma once
+
+#include <Eigen/Core>
+#include <span>
+#include <string_view>
+
+namespace speechmesh {
+
+enum class ChannelSet { kArkit, kVrm };
+// "arkit" or "vrm"; throws speechmesh::Error naming the text otherwise.
+ChannelSet ParseChannelSet(std::string_view name);
+std::span<const std::string_view> ChannelNames(ChannelSet set);
+
+// The five lip landmarks' positions.
+struct MouthPoints {
+  Eigen::Vector3f upper_lip, lower_lip, mouth_left, mouth_right, chin;
+};
+
+struct MouthScale {
+  double lips_full = 0.15;
+  double jaw_full = 0.17;
+  double round_full = 0.10;
+  double stretch_full = 0.03;
+};
+
+// The weights of `set`'s channels (out.size() == ChannelNames(set).size()) for `face` against `neutral`.
+void MouthWeights(ChannelSet set, const MouthPoints& face, const MouthPoints& neutral, std::span<float> out,
+                  const MouthScale& scale = {});
+
+}  // namespace speechmesh

@@ -1,0 +1,196 @@
+// Avatar channels (core/face/mouth_channels.h) by hand, and the VMC bridge (clients/vmc.h) end to end: a
+// private daemon, a sentence replayed in real time, and a liblo OSC server on loopback as the avatar app.
+#include "clients/vmc.h"
+
+#include <gtest/gtest.h>
+#include <lo/lo.h>
+
+#include <atomic>
+#include <mutex>
+#include <numeric>
+#include <thread>
+
+#include "core/face/mouth_channels.h"
+#include "tests/daemon_util.h"
+#include "tests/offline_reference.h"
+
+namespace speechmesh {
+namespace {
+
+// A neutral mouth 5 units wide (w0 = 5), lips 0.1 apart, chin 3 below the upper lip.
+MouthPoints Neutral() {
+  return {{0, 0, 0}, {0, -0.1f, 0}, {-2.5f, -0.05f, 0}, {2.5f, -0.05f, 0}, {0, -3, 0}};
+}
+
+std::vector<float> Weights(ChannelSet set, const MouthPoints& face) {
+  std::vector<float> w(ChannelNames(set).size());
+  MouthWeights(set, face, Neutral(), w);
+  return w;
+}
+
+TEST(MouthChannels, HandComputedWeightsOfOpenRoundedAndClosedMouths) {
+  EXPECT_EQ(ChannelNames(ChannelSet::kVrm).size(), 5u);
+  EXPECT_EQ(ChannelNames(ChannelSet::kArkit)[0], "jawOpen");
+  EXPECT_NE(test::ErrorOf([] { ParseChannelSet("visemes"); }).find("'visemes'"), std::string::npos);
+  for (const auto set : {ChannelSet::kVrm, ChannelSet::kArkit}) {
+    for (float w : Weights(set, Neutral())) EXPECT_EQ(w, 0.0f);  // silence shows nothing
+  }
+  // Lips 0.375 further apart (0.075 w0: o = 0.5) and the chin 0.425 lower (0.085 w0: j = 0.5).
+  MouthPoints open = Neutral();
+  open.lower_lip.y() -= 0.375f;
+  open.chin.y() -= 0.425f;
+  const auto a = Weights(ChannelSet::kArkit, open);  // jawOpen, mouthClose, funnel, pucker, stretch L/R, ...
+  EXPECT_NEAR(a[0], 0.5, 1e-5);
+  for (std::size_t i = 1; i < a.size(); ++i) EXPECT_NEAR(a[i], 0.0, 1e-5) << i;
+  const auto v = Weights(ChannelSet::kVrm, open);  // A I U E O
+  EXPECT_NEAR(v[0], 0.5, 1e-5);
+  for (std::size_t i = 1; i < v.size(); ++i) EXPECT_NEAR(v[i], 0.0, 1e-5) << i;
+  // The same opening, the corners 0.25 in (spread -0.05 w0: r = 0.5): rounded, O and U.
+  MouthPoints round = open;
+  round.mouth_left.x() += 0.125f;
+  round.mouth_right.x() -= 0.125f;
+  const auto vr = Weights(ChannelSet::kVrm, round);
+  EXPECT_NEAR(vr[0], 0.25, 1e-5);  // A = o (1 - r)
+  EXPECT_NEAR(vr[2], 0.25, 1e-5);  // U = (1 - o) r
+  EXPECT_NEAR(vr[4], 0.25, 1e-5);  // O = o r
+  const auto ar = Weights(ChannelSet::kArkit, round);
+  EXPECT_NEAR(ar[2], 0.25, 1e-5);  // mouthFunnel = r o
+  EXPECT_NEAR(ar[3], 0.25, 1e-5);  // mouthPucker = r (1 - o)
+  // Lips together with the jaw dropped (a p, b or m): mouthClose = j - o = 0.5.
+  MouthPoints closed = Neutral();
+  closed.chin.y() -= 0.425f;
+  closed.lower_lip.y() += 0.1f;  // the lips touch
+  const auto ac = Weights(ChannelSet::kArkit, closed);
+  EXPECT_NEAR(ac[0], 0.5, 1e-5);
+  EXPECT_NEAR(ac[1], 0.5, 1e-5);
+  // A wide mouth (corners 0.15 out: s = 1) with the lips apart: E; with them at rest: I. Weights stay in [0,
+  // 1].
+  MouthPoints wide = open;
+  wide.mouth_left.x() -= 0.075f;
+  wide.mouth_right.x() += 0.075f;
+  EXPECT_NEAR(Weights(ChannelSet::kVrm, wide)[3], 0.5, 1e-5);
+  MouthPoints smile = Neutral();
+  smile.mouth_left.x() -= 0.5f;
+  smile.mouth_right.x() += 0.5f;
+  EXPECT_NEAR(Weights(ChannelSet::kVrm, smile)[1], 1.0, 1e-5);
+}
+
+// What the avatar app receives: every bundle's Val messages in order, then Apply.
+struct Receiver {
+  std::mutex mu;
+  std::vector<std::pair<std::string, float>> pending;
+  std::vector<std::vector<std::pair<std::string, float>>> frames;
+  std::vector<std::int64_t> at_ns;
+  std::int64_t malformed = 0;
+};
+
+int OnVal(const char*, const char* types, lo_arg** argv, int argc, lo_message, void* user) {
+  auto* r = static_cast<Receiver*>(user);
+  std::lock_guard<std::mutex> lock(r->mu);
+  if (argc != 2 || std::string(types) != "sf") {
+    ++r->malformed;
+    return 0;
+  }
+  r->pending.emplace_back(&argv[0]->s, argv[1]->f);
+  return 0;
+}
+
+int OnApply(const char*, const char*, lo_arg**, int, lo_message, void* user) {
+  auto* r = static_cast<Receiver*>(user);
+  std::lock_guard<std::mutex> lock(r->mu);
+  r->frames.push_back(std::move(r->pending));
+  r->pending.clear();
+  r->at_ns.push_back(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                         std::chrono::steady_clock::now().time_since_epoch())
+                         .count());
+  return 0;
+}
+
+// A VMC receiver on loopback gets one bundle per frame of the stream, at the stream's pace, with the
+// channel set's names in order and weights in [0, 1]; the mouth opens less at the sentence's p, b and m
+// than at its open vowels.
+TEST(Vmc, AnAvatarAppOnLoopbackGetsEveryFramesWeights) {
+  const auto& t = test::SharedTrainedModel();
+  const test::Input& in = test::HeldOutSentence();
+  test::PrivateDaemon d(t.model_path);
+  const LabelSequence labels = ReadLabelFile(in.labels, test::DefaultInventory());
+  for (const auto set : {ChannelSet::kVrm, ChannelSet::kArkit}) {
+    Receiver rx;
+    lo_server server = lo_server_new_with_proto(nullptr, LO_UDP, nullptr);
+    ASSERT_NE(server, nullptr);
+    lo_server_add_method(server, "/VMC/Ext/Blend/Val", nullptr, OnVal, &rx);
+    lo_server_add_method(server, "/VMC/Ext/Blend/Apply", "", OnApply, &rx);
+    std::atomic<bool> stop{false};
+    std::thread serve([&] {
+      while (!stop.load()) lo_server_recv_noblock(server, 20);
+    });
+    clients::VmcOptions o;
+    o.endpoint = d.publish;
+    o.control = d.control;
+    o.stream = "avatar";
+    o.port = lo_server_get_port(server);
+    o.channels = set;
+    o.count = in.frames;
+    o.timeout_s = 60;
+    o.quiet = true;
+    std::thread feeder;
+    o.on_subscribed = [&] {
+      feeder = std::thread([&] {
+        auto r = test::ReplayOf(d, in, "avatar");
+        r.speed = 1.0;
+        clients::Replay(r);
+      });
+    };
+    const clients::VmcResult result = clients::RunVmc(o);
+    if (feeder.joinable()) feeder.join();
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the last datagrams
+    stop.store(true);
+    serve.join();
+    lo_server_free(server);
+    const auto names = ChannelNames(set);
+    EXPECT_EQ(result.frames, in.frames);
+    EXPECT_EQ(result.bundles, in.frames);
+    EXPECT_EQ(rx.malformed, 0);
+    ASSERT_EQ(static_cast<std::int64_t>(rx.frames.size()), in.frames);
+    for (const auto& f : rx.frames) {
+      ASSERT_EQ(f.size(), names.size());
+      for (std::size_t i = 0; i < f.size(); ++i) {
+        EXPECT_EQ(f[i].first, names[i]);
+        EXPECT_GE(f[i].second, 0.0f);
+        EXPECT_LE(f[i].second, 1.0f);
+      }
+    }
+    // Real-time pace: the bundles span (nearly) the sentence's length, not a burst.
+    const double span_s = static_cast<double>(rx.at_ns.back() - rx.at_ns.front()) / 1e9;
+    EXPECT_GT(span_s, 0.8 * 0.02 * static_cast<double>(in.frames - 1)) << span_s;
+    // The mouth's opening channels: A + E + O (VRM), or jawOpen - mouthClose (ARKit: the lips' own).
+    auto opening = [&](std::size_t k) {
+      const auto& f = rx.frames[k];
+      return set == ChannelSet::kVrm ? f[0].second + f[3].second + f[4].second : f[0].second - f[1].second;
+    };
+    double bilabial = 0.0, vowel = 0.0;
+    int nb = 0, nv = 0;
+    for (const PhoneLabel& l : labels.labels) {
+      const auto k =
+          static_cast<std::size_t>(std::llround(static_cast<double>(l.start + l.end) / 2.0 / 20000.0));
+      if (k >= rx.frames.size()) continue;
+      const std::string& name = test::DefaultInventory().Name(l.phone);
+      if (test::DefaultInventory().IsBilabial(l.phone)) {
+        bilabial += opening(k);
+        ++nb;
+      } else if (name == "aa" || name == "ae" || name == "ah" || name == "ao" || name == "aw" ||
+                 name == "ay") {
+        vowel += opening(k);
+        ++nv;
+      }
+    }
+    ASSERT_GT(nb, 0);
+    ASSERT_GT(nv, 0);
+    EXPECT_LT(bilabial / nb, vowel / nv) << "p/b/m " << bilabial / nb << ", open vowels " << vowel / nv;
+    std::printf("%s: opening at p/b/m %.3f, at open vowels %.3f (%d, %d)\n",
+                set == ChannelSet::kVrm ? "vrm" : "arkit", bilabial / nb, vowel / nv, nb, nv);
+  }
+}
+
+}  // namespace
+}  // namespace speechmesh
