@@ -14,9 +14,64 @@ constexpr std::array<std::string_view, 8> kArkit = {
     "mouthStretchLeft", "mouthStretchRight", "mouthLowerDownLeft", "mouthLowerDownRight"};
 constexpr std::array<std::string_view, 5> kVrm = {"A", "I", "U", "E", "O"};
 
+constexpr std::array<std::string_view, 52> kArkitAll = {"eyeBlinkLeft",
+                                                        "eyeLookDownLeft",
+                                                        "eyeLookInLeft",
+                                                        "eyeLookOutLeft",
+                                                        "eyeLookUpLeft",
+                                                        "eyeSquintLeft",
+                                                        "eyeWideLeft",
+                                                        "eyeBlinkRight",
+                                                        "eyeLookDownRight",
+                                                        "eyeLookInRight",
+                                                        "eyeLookOutRight",
+                                                        "eyeLookUpRight",
+                                                        "eyeSquintRight",
+                                                        "eyeWideRight",
+                                                        "jawForward",
+                                                        "jawRight",
+                                                        "jawLeft",
+                                                        "jawOpen",
+                                                        "mouthClose",
+                                                        "mouthFunnel",
+                                                        "mouthPucker",
+                                                        "mouthRight",
+                                                        "mouthLeft",
+                                                        "mouthSmileLeft",
+                                                        "mouthSmileRight",
+                                                        "mouthFrownLeft",
+                                                        "mouthFrownRight",
+                                                        "mouthDimpleLeft",
+                                                        "mouthDimpleRight",
+                                                        "mouthStretchLeft",
+                                                        "mouthStretchRight",
+                                                        "mouthRollLower",
+                                                        "mouthRollUpper",
+                                                        "mouthShrugLower",
+                                                        "mouthShrugUpper",
+                                                        "mouthPressLeft",
+                                                        "mouthPressRight",
+                                                        "mouthLowerDownLeft",
+                                                        "mouthLowerDownRight",
+                                                        "mouthUpperUpLeft",
+                                                        "mouthUpperUpRight",
+                                                        "browDownLeft",
+                                                        "browDownRight",
+                                                        "browInnerUp",
+                                                        "browOuterUpLeft",
+                                                        "browOuterUpRight",
+                                                        "cheekPuff",
+                                                        "cheekSquintLeft",
+                                                        "cheekSquintRight",
+                                                        "noseSneerLeft",
+                                                        "noseSneerRight",
+                                                        "tongueOut"};
+
 double Clamp01(double v) { return std::clamp(v, 0.0, 1.0); }
 
 }  // namespace
+
+std::span<const std::string_view> ArkitBlendshapeNames() { return kArkitAll; }
 
 ChannelSet ParseChannelSet(std::string_view name) {
   if (name == "arkit") return ChannelSet::kArkit;
@@ -27,6 +82,14 @@ ChannelSet ParseChannelSet(std::string_view name) {
 std::span<const std::string_view> ChannelNames(ChannelSet set) {
   if (set == ChannelSet::kArkit) return kArkit;
   return kVrm;
+}
+
+MouthPoints MouthPointsOf(const PcaModel& pca, const Landmarks& l, std::span<const float> y) {
+  for (int v : {l.upper_lip, l.lower_lip, l.mouth_left, l.mouth_right, l.chin}) {
+    if (v < 0) throw Error("mouth weights: the model lacks one of its five lip landmarks");
+  }
+  return {pca.Vertex(y, l.upper_lip), pca.Vertex(y, l.lower_lip), pca.Vertex(y, l.mouth_left),
+          pca.Vertex(y, l.mouth_right), pca.Vertex(y, l.chin)};
 }
 
 void MouthWeights(ChannelSet set, const MouthPoints& f, const MouthPoints& n, std::span<float> out,

@@ -26,7 +26,14 @@
 #include <span>
 #include <string_view>
 
+#include "core/face/corpus.h"
+#include "core/face/pca.h"
+
 namespace speechmesh {
+
+// ARKit's 52 blendshape names (ARFaceAnchor.BlendShapeLocation), in the order Live Link Face writes them,
+// spelled as ARKit does (jawOpen); Live Link Face's CSV capitalises the first letter (JawOpen).
+std::span<const std::string_view> ArkitBlendshapeNames();
 
 enum class ChannelSet { kArkit, kVrm };
 // "arkit" or "vrm"; throws speechmesh::Error naming the text otherwise.
@@ -37,6 +44,9 @@ std::span<const std::string_view> ChannelNames(ChannelSet set);
 struct MouthPoints {
   Eigen::Vector3f upper_lip, lower_lip, mouth_left, mouth_right, chin;
 };
+
+// The five landmarks of the face with parameters `y`. Throws speechmesh::Error when one is missing.
+MouthPoints MouthPointsOf(const PcaModel& pca, const Landmarks& landmarks, std::span<const float> y);
 
 struct MouthScale {
   double lips_full = 0.15;

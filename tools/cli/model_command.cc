@@ -6,10 +6,12 @@
 #include <sstream>
 
 #include "core/base/error.h"
+#include "core/face/mouth_channels.h"
 #include "core/model/model_io.h"
 #include "core/model/stream_synth.h"
 #include "core/speech/audio.h"
 #include "core/speech/feature_config.h"
+#include "exporters/livelink.h"
 #include "exporters/tracks.h"
 #include "platform/config_paths.h"
 #include "platform/thread_pool.h"
@@ -79,7 +81,7 @@ void RunTrain(const TrainCliOptions& c) {
 }
 
 struct SynthCliOptions {
-  std::string model, audio, labels, out;
+  std::string model, audio, labels, out, livelink;
   bool no_post = false, causal = false, recognize = false;
   std::vector<std::string> recognizer_settings;
   int smoother_frames = -1;
@@ -107,6 +109,21 @@ void RunSynth(const SynthCliOptions& c) {
   const Tracks y = Synthesize(m, audio.samples, have_labels ? &labels : nullptr, inv, so);
   try {
     WriteTracks(c.out, m, y);
+    if (!c.livelink.empty()) {
+      // ARKit weights of every frame (core/face/mouth_channels.h), as Live Link Face's CSV at 60 fps.
+      const auto names = ChannelNames(ChannelSet::kArkit);
+      const std::span<const float> neutral(m.neutral.data(), static_cast<std::size_t>(m.neutral.size()));
+      const MouthPoints rest = MouthPointsOf(m.pca, m.landmarks, neutral);
+      FeatureMatrix w(y.rows(), static_cast<Eigen::Index>(names.size()));
+      std::vector<float> row(names.size()), frame(static_cast<std::size_t>(y.cols()));
+      for (Eigen::Index k = 0; k < y.rows(); ++k) {
+        for (Eigen::Index d = 0; d < y.cols(); ++d) frame[static_cast<std::size_t>(d)] = y(k, d);
+        MouthWeights(ChannelSet::kArkit, MouthPointsOf(m.pca, m.landmarks, frame), rest, row);
+        for (std::size_t i = 0; i < row.size(); ++i) w(k, static_cast<Eigen::Index>(i)) = row[i];
+      }
+      WriteLiveLinkCsv(c.livelink, std::vector<std::string>(names.begin(), names.end()), w, m.visual_fps);
+      std::printf("synth: wrote %s: ARKit weights in Live Link Face's CSV at 60 fps\n", c.livelink.c_str());
+    }
   } catch (const Error& e) {
     throw Error(std::string("synth: ") + e.what());
   }
@@ -241,6 +258,10 @@ Runner AddModelCommands(CLI::App& app) {
       ->add_option("--out", s->out,
                    ".csv (t,y1..yD), .npy, .glb (glTF with morph targets), or a directory of OBJ")
       ->required();
+  synth->add_option(
+      "--livelink", s->livelink,
+      "Also write ARKit blendshape weights (jawOpen, mouthClose, ...; core/face/mouth_channels.h) "
+      "as Live Link Face's CSV at 60 fps");
 
   auto path = std::make_shared<std::string>();
   CLI::App* model = app.add_subcommand("model", "Inspect model files");
