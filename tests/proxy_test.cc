@@ -229,16 +229,17 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
     EXPECT_LE(jumps, 1) << id << ": one gap at most, where it moved";
     // After the move the frames are whole again: the last second is complete.
     EXPECT_GE(static_cast<std::int64_t>(f.size()), in.frames / 3) << id;
-    // And, once the new daemon has a full window of the stream's own audio and labels again, they are the
-    // offline path's frames: compared from 600 ms (320 ms of context, the labels' 500 ms lead lost with the
-    // killed daemon) after the first resumed frame.
+    // And, once the new daemon has the stream's own audio and labels again, they are the offline path's
+    // frames: compared from 1 s after the first resumed frame. (The killed daemon took with it the labels
+    // sent ahead of the audio: an event that starts up to 500 ms after the move, and lasts, never reaches
+    // the new daemon, and each frame's labels reach 140 ms around it.)
     std::int64_t resumed = 0;  // the first frame from the new daemon
     for (std::size_t i = 1; i < f.size(); ++i)
       if (f[i].seq != f[i - 1].seq + 1) resumed = f[i].seq;
     double diff = 0.0, ref = 0.0;
     int compared = 0;
     for (const auto& fr : f) {
-      if (fr.seq < resumed + 30) continue;
+      if (fr.seq < resumed + 50) continue;
       ++compared;
       for (int d = 0; d < in.offline.cols(); ++d) {
         const double o = in.offline(static_cast<Eigen::Index>(fr.seq), d);
@@ -246,10 +247,13 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
         ref += o * o;
       }
     }
-    // (Measured: 2.1 % relative RMS difference. Without the proxy's t0 the new daemon would start the
-    // stream at seq 0 again, which the order check above refuses.)
-    EXPECT_GE(compared, 50) << id;
-    EXPECT_LT(std::sqrt(diff / ref), 0.06) << id << " resumed at seq " << resumed;
+    // (Without the proxy's t0 the new daemon would start the stream at seq 0 again, which the order check
+    // above refuses.)
+    std::printf(
+        "stream %s: moved at seq %lld, frames from 1 s later within %.3f %% (relative RMS) of offline\n",
+        id.c_str(), static_cast<long long>(resumed), 100.0 * std::sqrt(diff / ref));
+    EXPECT_GE(compared, 30) << id;
+    EXPECT_LT(std::sqrt(diff / ref), 0.02) << id << " resumed at seq " << resumed;
   }
   const daemon::ProxyStats ps = proxy.stats();
   EXPECT_EQ(ps.moves, static_cast<std::int64_t>(victim_streams.size()));
