@@ -52,6 +52,8 @@ namespace {
 TEST(RealtimeAllocation, CountingWorks) {
   const long before = g_allocations.load();
   auto* v = new std::vector<int>(100);
+  // Both allocations escape (the compiler may otherwise elide a new-expression paired with its delete).
+  asm volatile("" : : "g"(v), "g"(v->data()) : "memory");
   delete v;
   EXPECT_GE(g_allocations.load() - before, 2);
 }
