@@ -2,7 +2,7 @@
 # What CI runs (.ci/run): the whole matrix, each in its own build directory.
 #   1. the test suite on the Release build (NDEBUG, -Werror): scripts/test.sh
 #   2. the test suite under AddressSanitizer + UndefinedBehaviorSanitizer: scripts/sanitize.sh asan
-#   3. the threaded tests under ThreadSanitizer (the daemon, the proxy, faults, soak, streaming, the forest's pool,
+#   3. the threaded tests under ThreadSanitizer (the daemon, the proxy, faults, soak, the forest's pool,
 #      the playback queue): scripts/sanitize.sh tsan -R '...'. Not the web gateway: it hands work between
 #      threads through Boost.Asio, whose std::atomic_thread_fence GCC's ThreadSanitizer does not support
 #      (-Wtsan), so TSan could neither trust nor refute a report there; its tests run under ASan.
