@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <string>
+#include <vector>
 
 #include "core/base/error.h"
 
@@ -114,6 +115,21 @@ void MouthWeights(ChannelSet set, const MouthPoints& f, const MouthPoints& n, st
   }
   const double values[] = {o * (1.0 - r) * (1.0 - s), (1.0 - o) * s, (1.0 - o) * r, o * s, o * r};
   for (std::size_t i = 0; i < out.size(); ++i) out[i] = static_cast<float>(Clamp01(values[i]));
+}
+
+FeatureMatrix MouthWeightTracks(ChannelSet set, const PcaModel& pca, const Landmarks& landmarks,
+                                std::span<const float> neutral, const Eigen::MatrixXf& y,
+                                const MouthScale& scale) {
+  const MouthPoints rest = MouthPointsOf(pca, landmarks, neutral);
+  const auto names = ChannelNames(set);
+  FeatureMatrix w(y.rows(), static_cast<Eigen::Index>(names.size()));
+  std::vector<float> row(names.size()), frame(static_cast<std::size_t>(y.cols()));
+  for (Eigen::Index k = 0; k < y.rows(); ++k) {
+    for (Eigen::Index d = 0; d < y.cols(); ++d) frame[static_cast<std::size_t>(d)] = y(k, d);
+    MouthWeights(set, MouthPointsOf(pca, landmarks, frame), rest, row, scale);
+    for (std::size_t i = 0; i < row.size(); ++i) w(k, static_cast<Eigen::Index>(i)) = row[i];
+  }
+  return w;
 }
 
 }  // namespace speechmesh

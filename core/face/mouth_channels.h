@@ -26,6 +26,7 @@
 #include <span>
 #include <string_view>
 
+#include "core/base/matrix.h"
 #include "core/face/corpus.h"
 #include "core/face/pca.h"
 
@@ -58,5 +59,10 @@ struct MouthScale {
 // The weights of `set`'s channels (out.size() == ChannelNames(set).size()) for `face` against `neutral`.
 void MouthWeights(ChannelSet set, const MouthPoints& face, const MouthPoints& neutral, std::span<float> out,
                   const MouthScale& scale = {});
+
+// Every frame of `y` (frames x D) as `set`'s weights (frames x channels), against the neutral face `neutral`.
+FeatureMatrix MouthWeightTracks(ChannelSet set, const PcaModel& pca, const Landmarks& landmarks,
+                                std::span<const float> neutral, const Eigen::MatrixXf& y,
+                                const MouthScale& scale = {});
 
 }  // namespace speechmesh

@@ -11,6 +11,7 @@
 #include "core/model/stream_synth.h"
 #include "core/speech/audio.h"
 #include "core/speech/feature_config.h"
+#include "exporters/avatar.h"
 #include "exporters/livelink.h"
 #include "exporters/tracks.h"
 #include "platform/config_paths.h"
@@ -81,7 +82,7 @@ void RunTrain(const TrainCliOptions& c) {
 }
 
 struct SynthCliOptions {
-  std::string model, audio, labels, out, livelink;
+  std::string model, audio, labels, out, livelink, avatar;
   bool no_post = false, causal = false, recognize = false;
   std::vector<std::string> recognizer_settings;
   int smoother_frames = -1;
@@ -108,20 +109,32 @@ void RunSynth(const SynthCliOptions& c) {
   so.closure = ParseClosureRule(c.closure);
   const Tracks y = Synthesize(m, audio.samples, have_labels ? &labels : nullptr, inv, so);
   try {
-    WriteTracks(c.out, m, y);
+    const std::span<const float> neutral(m.neutral.data(), static_cast<std::size_t>(m.neutral.size()));
+    if (!c.avatar.empty()) {
+      // The user's avatar, its morph targets named like the mouth's channels (ARKit's and VRM's) animated.
+      if (c.out.size() < 4 || c.out.substr(c.out.size() - 4) != ".glb")
+        throw Error("--avatar writes the animated avatar to --out, which must end in .glb");
+      std::vector<std::string> names;
+      FeatureMatrix w(y.rows(), 0);
+      for (const ChannelSet set : {ChannelSet::kArkit, ChannelSet::kVrm}) {
+        const FeatureMatrix part = MouthWeightTracks(set, m.pca, m.landmarks, neutral, y);
+        for (std::string_view n : ChannelNames(set)) names.emplace_back(n);
+        FeatureMatrix both(y.rows(), w.cols() + part.cols());
+        both << w, part;
+        w = both;
+      }
+      const AvatarResult r = AnimateAvatar(c.avatar, c.out, names, w, m.visual_fps);
+      std::string driven;
+      for (const std::string& d : r.driven) driven += (driven.empty() ? "" : ", ") + d;
+      std::printf("synth: wrote %s: %s animated (%s)\n", c.out.c_str(), c.avatar.c_str(), driven.c_str());
+    } else {
+      WriteTracks(c.out, m, y);
+    }
     if (!c.livelink.empty()) {
       // ARKit weights of every frame (core/face/mouth_channels.h), as Live Link Face's CSV at 60 fps.
       const auto names = ChannelNames(ChannelSet::kArkit);
-      const std::span<const float> neutral(m.neutral.data(), static_cast<std::size_t>(m.neutral.size()));
-      const MouthPoints rest = MouthPointsOf(m.pca, m.landmarks, neutral);
-      FeatureMatrix w(y.rows(), static_cast<Eigen::Index>(names.size()));
-      std::vector<float> row(names.size()), frame(static_cast<std::size_t>(y.cols()));
-      for (Eigen::Index k = 0; k < y.rows(); ++k) {
-        for (Eigen::Index d = 0; d < y.cols(); ++d) frame[static_cast<std::size_t>(d)] = y(k, d);
-        MouthWeights(ChannelSet::kArkit, MouthPointsOf(m.pca, m.landmarks, frame), rest, row);
-        for (std::size_t i = 0; i < row.size(); ++i) w(k, static_cast<Eigen::Index>(i)) = row[i];
-      }
-      WriteLiveLinkCsv(c.livelink, std::vector<std::string>(names.begin(), names.end()), w, m.visual_fps);
+      WriteLiveLinkCsv(c.livelink, std::vector<std::string>(names.begin(), names.end()),
+                       MouthWeightTracks(ChannelSet::kArkit, m.pca, m.landmarks, neutral, y), m.visual_fps);
       std::printf("synth: wrote %s: ARKit weights in Live Link Face's CSV at 60 fps\n", c.livelink.c_str());
     }
   } catch (const Error& e) {
@@ -258,6 +271,10 @@ Runner AddModelCommands(CLI::App& app) {
       ->add_option("--out", s->out,
                    ".csv (t,y1..yD), .npy, .glb (glTF with morph targets), or a directory of OBJ")
       ->required();
+  synth->add_option(
+      "--avatar", s->avatar,
+      "Animate this .glb/.gltf instead: its morph targets named like the mouth's channels (ARKit's "
+      "jawOpen, mouthClose, ...; VRM's A I U E O) get the weights; --out is then the .glb written");
   synth->add_option(
       "--livelink", s->livelink,
       "Also write ARKit blendshape weights (jawOpen, mouthClose, ...; core/face/mouth_channels.h) "

@@ -1,13 +1,16 @@
-// Live Link Face's CSV: the writer (exporters/livelink.h) against the app's layout as its public
-// description gives it, the reader (importers/livelink.h) on takes written here in that layout, and
-// synth --livelink on the demo model.
+// Avatars people have: Live Link Face's CSV, the writer (exporters/livelink.h) against the app's layout as
+// its public description gives it, the reader (importers/livelink.h) on takes written here in that layout,
+// and synth --livelink on the demo model; a glTF avatar's named morph targets animated by synth --avatar
+// (exporters/avatar.h).
 #include "exporters/livelink.h"
 
 #include <gtest/gtest.h>
+#include <tiny_gltf.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <sstream>
 
 #include "core/face/mouth_channels.h"
@@ -65,6 +68,26 @@ std::string Take(int frames, int fps, int h, int m, int s, int ff, const std::st
     t += eol;
   }
   return t;
+}
+
+// The mouth's weights recomputed here, frame by frame, from the tracks synth wrote (y.csv's lines).
+std::vector<std::vector<float>> ReferenceWeights(const test::TrainedModel& t,
+                                                 const std::vector<std::string>& y_lines, ChannelSet set) {
+  std::vector<std::vector<float>> w;
+  const std::span<const float> neutral(t.model.neutral.data(),
+                                       static_cast<std::size_t>(t.model.neutral.size()));
+  const MouthPoints rest = MouthPointsOf(t.model.pca, t.model.landmarks, neutral);
+  for (std::size_t k = 1; k < y_lines.size(); ++k) {
+    std::vector<float> y;
+    std::stringstream row(y_lines[k]);
+    std::string field;
+    std::getline(row, field, ',');  // t
+    while (std::getline(row, field, ',')) y.push_back(std::stof(field));
+    std::vector<float> out(ChannelNames(set).size());
+    MouthWeights(set, MouthPointsOf(t.model.pca, t.model.landmarks, y), rest, out);
+    w.push_back(out);
+  }
+  return w;
 }
 
 TEST(LiveLink, ReadsATakeInTheAppsLayoutAndInfersItsFrameRate) {
@@ -150,20 +173,7 @@ TEST(LiveLink, SynthWritesTheAppsLayoutAndItReadsBack) {
   const int out_rows = static_cast<int>(std::floor((frames - 1) / 50.0 * 60.0 + 1e-9)) + 1;
   ASSERT_EQ(static_cast<int>(lines.size()) - 1, out_rows);
   const auto names = ChannelNames(ChannelSet::kArkit);
-  std::vector<std::vector<float>> w;
-  const std::span<const float> neutral(t.model.neutral.data(),
-                                       static_cast<std::size_t>(t.model.neutral.size()));
-  const MouthPoints rest = MouthPointsOf(t.model.pca, t.model.landmarks, neutral);
-  for (int k = 0; k < frames; ++k) {
-    std::vector<float> y;
-    std::stringstream row(y_lines[static_cast<std::size_t>(k) + 1]);
-    std::string field;
-    std::getline(row, field, ',');  // t
-    while (std::getline(row, field, ',')) y.push_back(std::stof(field));
-    std::vector<float> out(names.size());
-    MouthWeights(ChannelSet::kArkit, MouthPointsOf(t.model.pca, t.model.landmarks, y), rest, out);
-    w.push_back(out);
-  }
+  const std::vector<std::vector<float>> w = ReferenceWeights(t, y_lines, ChannelSet::kArkit);
   const LiveLinkTake back = ReadLiveLinkCsv(dir / "ll.csv");
   EXPECT_EQ(back.fps, 60.0);
   ASSERT_EQ(back.weights.rows(), out_rows);
@@ -189,6 +199,120 @@ TEST(LiveLink, SynthWritesTheAppsLayoutAndItReadsBack) {
   }
   EXPECT_LE(worst, 1e-4);   // six decimals here, seven significant digits in y.csv
   EXPECT_GT(jaw_max, 0.3);  // the jaw moves
+}
+
+// A user's avatar: a triangle whose four morph targets are named (in extras.targetNames) JawOpen,
+// mouthClose, browInnerUp and O. synth --avatar animates the first two with the ARKit weights, O with
+// VRM's, and leaves browInnerUp at its default weight; the mesh, its targets and the file stay valid glTF.
+TEST(Avatar, SynthAnimatesTheMorphTargetsNamedLikeTheMouthsChannels) {
+  const auto& t = test::SharedTrainedModel();
+  test::TempDir dir;
+  tinygltf::Model g;
+  g.asset.version = "2.0";
+  g.buffers.resize(1);
+  const std::vector<float> pos = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  auto add = [&](const std::vector<float>& v, int type, std::size_t count) {
+    auto& b = g.buffers[0].data;
+    const std::size_t off = b.size();
+    b.resize(off + v.size() * 4);
+    std::memcpy(b.data() + off, v.data(), v.size() * 4);
+    tinygltf::BufferView bv;
+    bv.buffer = 0;
+    bv.byteOffset = off;
+    bv.byteLength = v.size() * 4;
+    g.bufferViews.push_back(bv);
+    tinygltf::Accessor a;
+    a.bufferView = static_cast<int>(g.bufferViews.size() - 1);
+    a.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
+    a.type = type;
+    a.count = count;
+    a.minValues = {0, 0, 0};
+    a.maxValues = {1, 1, 0};
+    g.accessors.push_back(a);
+    return static_cast<int>(g.accessors.size() - 1);
+  };
+  tinygltf::Primitive prim;
+  prim.attributes["POSITION"] = add(pos, TINYGLTF_TYPE_VEC3, 3);
+  for (int k = 0; k < 4; ++k)
+    prim.targets.push_back(
+        {{"POSITION", add({0, 0, 0, 0, 0, 0, 0, 0.1f * (k + 1), 0}, TINYGLTF_TYPE_VEC3, 3)}});
+  tinygltf::Mesh mesh;
+  mesh.name = "face";
+  mesh.primitives.push_back(prim);
+  mesh.weights = {0.0, 0.0, 0.25, 0.0};
+  tinygltf::Value::Array names;
+  for (const char* n : {"JawOpen", "mouthClose", "browInnerUp", "O"}) names.emplace_back(std::string(n));
+  tinygltf::Value::Object extras;
+  extras["targetNames"] = tinygltf::Value(names);
+  mesh.extras = tinygltf::Value(extras);
+  g.meshes.push_back(mesh);
+  tinygltf::Node node;
+  node.mesh = 0;
+  g.nodes.push_back(node);
+  g.scenes.push_back({});
+  g.scenes[0].nodes = {0};
+  g.defaultScene = 0;
+  tinygltf::TinyGLTF io;
+  ASSERT_TRUE(io.WriteGltfSceneToFile(&g, dir / "face.glb", true, true, false, true));
+
+  const std::string s = t.corpus + "/sentences/s008/";
+  const std::string synth = test::CliBinary() + " synth --model " + t.model_path + " --audio " + s +
+                            "audio.wav --labels " + s + "labels.lab --out ";
+  ASSERT_EQ(std::system((synth + (dir / "y.csv") + " > /dev/null 2>&1").c_str()), 0);
+  ASSERT_EQ(std::system((synth + (dir / "talking.glb") + " --avatar " + (dir / "face.glb") + " > " +
+                         (dir / "log.txt") + " 2>&1")
+                            .c_str()),
+            0)
+      << test::ReadText(dir / "log.txt");
+  EXPECT_NE(test::ReadText(dir / "log.txt").find("face/JawOpen, face/mouthClose, face/O"), std::string::npos)
+      << test::ReadText(dir / "log.txt");
+  tinygltf::Model out;
+  std::string err, warn;
+  ASSERT_TRUE(io.LoadBinaryFromFile(&out, &err, &warn, dir / "talking.glb")) << err;
+  ASSERT_EQ(out.meshes.size(), 1u);
+  EXPECT_EQ(out.meshes[0].primitives[0].targets.size(), 4u);
+  ASSERT_EQ(out.animations.size(), 1u);
+  const tinygltf::Animation& a = out.animations[0];
+  EXPECT_EQ(a.name, "speechmesh");
+  ASSERT_EQ(a.channels.size(), 1u);
+  EXPECT_EQ(a.channels[0].target_path, "weights");
+  EXPECT_EQ(a.channels[0].target_node, 0);
+  const tinygltf::Accessor& in_acc = out.accessors[static_cast<std::size_t>(a.samplers[0].input)];
+  const tinygltf::Accessor& out_acc = out.accessors[static_cast<std::size_t>(a.samplers[0].output)];
+  auto floats = [&](const tinygltf::Accessor& acc) {
+    const tinygltf::BufferView& bv = out.bufferViews[static_cast<std::size_t>(acc.bufferView)];
+    const float* p = reinterpret_cast<const float*>(
+        out.buffers[static_cast<std::size_t>(bv.buffer)].data.data() + bv.byteOffset + acc.byteOffset);
+    return std::vector<float>(p, p + bv.byteLength / 4);
+  };
+  const std::vector<float> times = floats(in_acc), weights = floats(out_acc);
+  const std::vector<std::string> y_lines = Lines(test::ReadText(dir / "y.csv"));
+  const auto arkit = ReferenceWeights(t, y_lines, ChannelSet::kArkit);
+  const auto vrm = ReferenceWeights(t, y_lines, ChannelSet::kVrm);
+  ASSERT_EQ(times.size(), arkit.size());
+  ASSERT_EQ(weights.size(), 4 * arkit.size());
+  double worst = 0.0, jaw_max = 0.0, o_max = 0.0;
+  for (std::size_t k = 0; k < arkit.size(); ++k) {
+    EXPECT_NEAR(times[k], 0.02 * static_cast<double>(k), 1e-6);
+    worst = std::max({worst, std::abs(weights[4 * k] - arkit[k][0]),
+                      std::abs(weights[4 * k + 1] - arkit[k][1]), std::abs(weights[4 * k + 3] - vrm[k][4])});
+    EXPECT_EQ(weights[4 * k + 2], 0.25f);  // browInnerUp: its default, not driven
+    jaw_max = std::max(jaw_max, static_cast<double>(weights[4 * k]));
+    o_max = std::max(o_max, static_cast<double>(weights[4 * k + 3]));
+  }
+  EXPECT_LE(worst, 1e-4);  // y.csv's seven significant digits
+  EXPECT_GT(jaw_max, 0.3);
+  EXPECT_GT(o_max, 0.05);
+  // An avatar with no target named like a channel is refused, naming the file.
+  g.meshes[0].extras = tinygltf::Value();
+  ASSERT_TRUE(io.WriteGltfSceneToFile(&g, dir / "plain.glb", true, true, false, true));
+  const int st = std::system(
+      (synth + (dir / "x.glb") + " --avatar " + (dir / "plain.glb") + " > " + (dir / "log2.txt") + " 2>&1")
+          .c_str());
+  EXPECT_NE(st, 0);
+  EXPECT_NE(test::ReadText(dir / "log2.txt").find("plain.glb': none of its morph targets is named like"),
+            std::string::npos)
+      << test::ReadText(dir / "log2.txt");
 }
 
 }  // namespace
