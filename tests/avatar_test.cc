@@ -2,8 +2,6 @@
 // its public description gives it, the reader (importers/livelink.h) on takes written here in that layout,
 // and synth --livelink on the demo model; a glTF avatar's named morph targets animated by synth --avatar
 // (exporters/avatar.h).
-#include "exporters/livelink.h"
-
 #include <gtest/gtest.h>
 #include <tiny_gltf.h>
 
@@ -14,6 +12,7 @@
 #include <sstream>
 
 #include "core/face/mouth_channels.h"
+#include "exporters/livelink.h"
 #include "importers/livelink.h"
 #include "tests/test_util.h"
 #include "tests/trained_model.h"
@@ -294,8 +293,9 @@ TEST(Avatar, SynthAnimatesTheMorphTargetsNamedLikeTheMouthsChannels) {
   double worst = 0.0, jaw_max = 0.0, o_max = 0.0;
   for (std::size_t k = 0; k < arkit.size(); ++k) {
     EXPECT_NEAR(times[k], 0.02 * static_cast<double>(k), 1e-6);
-    worst = std::max({worst, std::abs(weights[4 * k] - arkit[k][0]),
-                      std::abs(weights[4 * k + 1] - arkit[k][1]), std::abs(weights[4 * k + 3] - vrm[k][4])});
+    for (const double d :
+         {weights[4 * k] - arkit[k][0], weights[4 * k + 1] - arkit[k][1], weights[4 * k + 3] - vrm[k][4]})
+      worst = std::max(worst, std::abs(d));
     EXPECT_EQ(weights[4 * k + 2], 0.25f);  // browInnerUp: its default, not driven
     jaw_max = std::max(jaw_max, static_cast<double>(weights[4 * k]));
     o_max = std::max(o_max, static_cast<double>(weights[4 * k + 3]));
