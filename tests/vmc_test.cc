@@ -6,6 +6,7 @@
 #include <lo/lo.h>
 
 #include <atomic>
+#include <cstring>
 #include <mutex>
 #include <numeric>
 #include <thread>
@@ -91,7 +92,10 @@ int OnVal(const char*, const char* types, lo_arg** argv, int argc, lo_message, v
     ++r->malformed;
     return 0;
   }
-  r->pending.emplace_back(&argv[0]->s, argv[1]->f);
+  // liblo's arguments are packed at 4-byte offsets, below lo_arg's own alignment: read them as bytes.
+  float value = 0.0f;
+  std::memcpy(&value, static_cast<const void*>(argv[1]), sizeof value);
+  r->pending.emplace_back(reinterpret_cast<const char*>(static_cast<const void*>(argv[0])), value);
   return 0;
 }
 
