@@ -1,5 +1,6 @@
 #include "daemon/control_router.h"
 
+#include <chrono>
 #include <vector>
 
 #include "protocol/messages.h"
@@ -38,6 +39,16 @@ int AnswerPendingRequests(zmq::socket_t& router,
                         zmq::send_flags::sndmore | zmq::send_flags::dontwait);
     }
     (void)router.send(zmq::buffer(reply), zmq::send_flags::dontwait);
+  }
+}
+
+void ServeRequests(zmq::socket_t& router, const std::atomic<bool>& stop,
+                   const std::function<std::string(std::span<const std::uint8_t>)>& handle,
+                   const std::function<void(const std::string&)>& bad) {
+  while (!stop.load()) {
+    zmq::pollitem_t items[] = {{static_cast<void*>(router), 0, ZMQ_POLLIN, 0}};
+    zmq::poll(items, 1, std::chrono::milliseconds(50));
+    if (items[0].revents & ZMQ_POLLIN) AnswerPendingRequests(router, handle, bad);
   }
 }
 

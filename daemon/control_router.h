@@ -3,6 +3,7 @@
 // wedge it by sending half a conversation. The daemon's and the proxy's control loops share it.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <span>
@@ -17,5 +18,10 @@ namespace speechmesh::daemon {
 int AnswerPendingRequests(zmq::socket_t& router,
                           const std::function<std::string(std::span<const std::uint8_t>)>& handle,
                           const std::function<void(const std::string&)>& bad);
+
+// The control thread: answers requests on `router` as they come (polling every 50 ms) until `stop`.
+void ServeRequests(zmq::socket_t& router, const std::atomic<bool>& stop,
+                   const std::function<std::string(std::span<const std::uint8_t>)>& handle,
+                   const std::function<void(const std::string&)>& bad);
 
 }  // namespace speechmesh::daemon

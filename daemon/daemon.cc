@@ -283,17 +283,12 @@ void Daemon::ForwardFrames() {
 // The control endpoint (daemon/control_router.h): every well-formed request from any REQ client gets
 // exactly one reply.
 void Daemon::ControlLoop() {
-  while (!stop_io_.load()) {
-    zmq::pollitem_t items[] = {{static_cast<void*>(rep_), 0, ZMQ_POLLIN, 0}};
-    zmq::poll(items, 1, std::chrono::milliseconds(50));
-    if (!(items[0].revents & ZMQ_POLLIN)) continue;
-    AnswerPendingRequests(
-        rep_, [this](std::span<const std::uint8_t> body) { return HandleControl(body); },
-        [this](const std::string& what) {
-          engine_->protocol_errors.fetch_add(1);
-          log_.Warn("control: " + what + ": dropped");
-        });
-  }
+  ServeRequests(
+      rep_, stop_io_, [this](std::span<const std::uint8_t> body) { return HandleControl(body); },
+      [this](const std::string& what) {
+        engine_->protocol_errors.fetch_add(1);
+        log_.Warn("control: " + what + ": dropped");
+      });
 }
 
 }  // namespace speechmesh::daemon

@@ -428,17 +428,12 @@ std::string Proxy::HandleControl(std::span<const std::uint8_t> bytes) {
 }
 
 void Proxy::ControlLoop() {
-  while (!stop_.load()) {
-    zmq::pollitem_t items[] = {{static_cast<void*>(router_), 0, ZMQ_POLLIN, 0}};
-    zmq::poll(items, 1, std::chrono::milliseconds(50));
-    if (!(items[0].revents & ZMQ_POLLIN)) continue;
-    AnswerPendingRequests(
-        router_, [this](std::span<const std::uint8_t> body) { return HandleControl(body); },
-        [this](const std::string& what) {
-          protocol_errors_.fetch_add(1, std::memory_order_relaxed);
-          log_.Warn("proxy: control: " + what + ": dropped");
-        });
-  }
+  ServeRequests(
+      router_, stop_, [this](std::span<const std::uint8_t> body) { return HandleControl(body); },
+      [this](const std::string& what) {
+        protocol_errors_.fetch_add(1, std::memory_order_relaxed);
+        log_.Warn("proxy: control: " + what + ": dropped");
+      });
 }
 
 }  // namespace speechmesh::daemon
