@@ -8,6 +8,7 @@
 
 #include "core/base/atomic_file.h"
 #include "core/base/error.h"
+#include "exporters/gltf_buffers.h"
 
 namespace speechmesh {
 namespace {
@@ -34,28 +35,11 @@ std::vector<std::string> TargetNames(const tinygltf::Mesh& mesh) {
   return out;
 }
 
-int AddFloats(tinygltf::Model& g, const std::vector<float>& data, int type, std::size_t count,
+int AddFloats(tinygltf::Model& g, const std::vector<float>& data, std::size_t count,
               const std::vector<double>& min = {}, const std::vector<double>& max = {}) {
   if (g.buffers.empty()) g.buffers.emplace_back();
-  auto& buf = g.buffers[0].data;
-  while (buf.size() % 4 != 0) buf.push_back(0);
-  const std::size_t offset = buf.size();
-  buf.resize(offset + data.size() * sizeof(float));
-  std::memcpy(buf.data() + offset, data.data(), data.size() * sizeof(float));
-  tinygltf::BufferView v;
-  v.buffer = 0;
-  v.byteOffset = offset;
-  v.byteLength = data.size() * sizeof(float);
-  g.bufferViews.push_back(v);
-  tinygltf::Accessor a;
-  a.bufferView = static_cast<int>(g.bufferViews.size() - 1);
-  a.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
-  a.type = type;
-  a.count = count;
-  a.minValues = min;
-  a.maxValues = max;
-  g.accessors.push_back(a);
-  return static_cast<int>(g.accessors.size() - 1);
+  const int view = AddView(g, data.data(), data.size() * sizeof(float), 0);
+  return AddAccessor(g, view, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, count, min, max);
 }
 
 }  // namespace
@@ -104,11 +88,11 @@ AvatarResult AnimateAvatar(const std::string& avatar, const std::string& out,
       }
     }
     if (input < 0) {
-      input = AddFloats(g, times, TINYGLTF_TYPE_SCALAR, frames, {0.0}, {static_cast<double>(times.back())});
+      input = AddFloats(g, times, frames, {0.0}, {static_cast<double>(times.back())});
     }
     tinygltf::AnimationSampler sampler;
     sampler.input = input;
-    sampler.output = AddFloats(g, out_weights, TINYGLTF_TYPE_SCALAR, out_weights.size());
+    sampler.output = AddFloats(g, out_weights, out_weights.size());
     sampler.interpolation = "LINEAR";
     anim.samplers.push_back(sampler);
     for (std::size_t n = 0; n < g.nodes.size(); ++n) {
