@@ -115,14 +115,12 @@ void RunSynth(const SynthCliOptions& c) {
       if (c.out.size() < 4 || c.out.substr(c.out.size() - 4) != ".glb")
         throw Error("--avatar writes the animated avatar to --out, which must end in .glb");
       std::vector<std::string> names;
-      FeatureMatrix w(y.rows(), 0);
-      for (const ChannelSet set : {ChannelSet::kArkit, ChannelSet::kVrm}) {
-        const FeatureMatrix part = MouthWeightTracks(set, m.pca, m.landmarks, neutral, y);
+      for (const ChannelSet set : {ChannelSet::kArkit, ChannelSet::kVrm})
         for (std::string_view n : ChannelNames(set)) names.emplace_back(n);
-        FeatureMatrix both(y.rows(), w.cols() + part.cols());
-        both << w, part;
-        w = both;
-      }
+      const FeatureMatrix arkit = MouthWeightTracks(ChannelSet::kArkit, m.pca, m.landmarks, neutral, y);
+      const FeatureMatrix vrm = MouthWeightTracks(ChannelSet::kVrm, m.pca, m.landmarks, neutral, y);
+      FeatureMatrix w(y.rows(), arkit.cols() + vrm.cols());
+      w << arkit, vrm;
       const AvatarResult r = AnimateAvatar(c.avatar, c.out, names, w, m.visual_fps);
       std::string driven;
       for (const std::string& d : r.driven) driven += (driven.empty() ? "" : ", ") + d;
