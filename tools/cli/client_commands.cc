@@ -5,6 +5,7 @@
 
 #include <cctype>
 #include <cstdio>
+#include <functional>
 #include <iostream>
 #include <memory>
 
@@ -18,6 +19,26 @@
 #include "exporters/gltf.h"
 
 namespace speechmesh::cli {
+
+namespace {
+
+// SIGINT and SIGTERM, blocked in this thread (and in every thread it starts after), for ReportUntil.
+sigset_t BlockStopSignals() {
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  return signals;
+}
+
+// Calls `report` every 10 s until one of `signals` arrives.
+void ReportUntil(const sigset_t& signals, const std::function<void()>& report) {
+  const timespec every{10, 0};
+  while (sigtimedwait(&signals, nullptr, &every) < 0) report();
+}
+
+}  // namespace
 
 Runner AddSubCommand(CLI::App& app) {
   auto o = std::make_shared<clients::SubscribeOptions>();
@@ -195,17 +216,12 @@ Runner AddWebCommand(CLI::App& app) {
   return [cmd, o] {
     if (!cmd->parsed()) return;
     // SIGINT and SIGTERM end the gateway: blocked here, before its threads start, and taken by sigtimedwait.
-    sigset_t signals;
-    sigemptyset(&signals);
-    sigaddset(&signals, SIGINT);
-    sigaddset(&signals, SIGTERM);
-    pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+    const sigset_t signals = BlockStopSignals();
     clients::WebGateway gateway(*o);
     gateway.Start();
     std::printf("speechmesh web: viewer at %s (daemon %s, frames %s); Ctrl-C stops\n", gateway.url().c_str(),
                 o->control.c_str(), o->publish.c_str());
     std::fflush(stdout);
-    const timespec every{10, 0};
     auto report = [&gateway] {
       const clients::WebGatewayStats s = gateway.stats();
       std::printf(
@@ -217,7 +233,7 @@ Runner AddWebCommand(CLI::App& app) {
           s.send_latency_p50_us, s.send_latency_p99_us, s.send_latency_max_us);
       std::fflush(stdout);
     };
-    while (sigtimedwait(&signals, nullptr, &every) < 0) report();
+    ReportUntil(signals, report);
     gateway.Stop();
     report();
   };
@@ -261,17 +277,12 @@ Runner AddProxyCommand(CLI::App& app) {
       while (!key.empty() && std::isspace(static_cast<unsigned char>(key.back()))) key.pop_back();
       o->curve_secret_key = key;
     }
-    sigset_t signals;
-    sigemptyset(&signals);
-    sigaddset(&signals, SIGINT);
-    sigaddset(&signals, SIGTERM);
-    pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+    const sigset_t signals = BlockStopSignals();
     daemon::Proxy proxy(*o);
     proxy.Start();
     std::printf("speechmesh proxy: %zu daemons; frames on %s, ingest on %s, control on %s; Ctrl-C stops\n",
                 o->daemons.size(), o->publish.c_str(), o->ingest.c_str(), o->control.c_str());
     std::fflush(stdout);
-    const timespec every{10, 0};
     auto report = [&proxy] {
       const daemon::ProxyStats s = proxy.stats();
       std::string up;
@@ -285,7 +296,7 @@ Runner AddProxyCommand(CLI::App& app) {
           static_cast<long long>(s.refused));
       std::fflush(stdout);
     };
-    while (sigtimedwait(&signals, nullptr, &every) < 0) report();
+    ReportUntil(signals, report);
     proxy.Stop();
     report();
   };
