@@ -231,6 +231,7 @@ TEST(Avatar, SynthAnimatesTheMorphTargetsNamedLikeTheMouthsChannels) {
     return static_cast<int>(g.accessors.size() - 1);
   };
   tinygltf::Primitive prim;
+  prim.mode = TINYGLTF_MODE_TRIANGLES;  // a valid glTF fixture (the validator requires a mode)
   prim.attributes["POSITION"] = add(pos, TINYGLTF_TYPE_VEC3, 3);
   for (int k = 0; k < 4; ++k)
     prim.targets.push_back(
