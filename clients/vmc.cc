@@ -2,7 +2,9 @@
 
 #include <lo/lo.h>
 
+#include <functional>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "core/base/error.h"
@@ -53,17 +55,38 @@ VmcResult RunVmc(const VmcOptions& o) {
   if (o.port <= 0 || o.port > 65535) throw Error("vmc: port " + std::to_string(o.port) + " is not 1..65535");
   const protocol::ModelInfo model = protocol::DecodeModelReply(
       protocol::Bytes(Request(o.control, protocol::EncodeModelRequest(), 5.0, o.security)));
-  const LipProjector lips(model);
-  // The neutral face (an older daemon sends none: then the PCA mean stands in for it).
-  std::vector<float> neutral = model.neutral;
-  neutral.resize(static_cast<std::size_t>(model.dim), 0.0f);
-  const MouthPoints rest = lips.Points(neutral);
   const std::unique_ptr<std::remove_pointer_t<lo_address>, void (*)(lo_address)> addr(
       lo_address_new(o.host.c_str(), std::to_string(o.port).c_str()), lo_address_free);
   if (!addr) throw Error("vmc: cannot address '" + o.host + ":" + std::to_string(o.port) + "'");
-  const auto names = ChannelNames(o.channels);
-  std::vector<std::string> name_strings(names.begin(), names.end());
-  std::vector<float> weights(names.size());
+  const std::vector<std::string> name_strings = AvatarChannels(model.channels, o.channels);
+  std::vector<float> weights(name_strings.size());
+  // A frame's weights into `weights`: a blendshape model's own (point k's x is weight k), or a mesh
+  // model's measured on its lips against the neutral face.
+  std::function<void(std::span<const float>)> weigh;
+  std::optional<LipProjector> lips;
+  MouthPoints rest;
+  std::vector<float> model_weights(model.channels.size());
+  if (!model.channels.empty()) {
+    const auto dim = static_cast<std::size_t>(model.dim);
+    weigh = [&, dim](std::span<const float> c) {
+      for (std::size_t k = 0; k < model_weights.size(); ++k) {
+        float x = model.mean[3 * k];
+        const float* row = model.basis.data() + 3 * k * dim;
+        for (std::size_t d = 0; d < dim && d < c.size(); ++d) x += row[d] * c[d];
+        model_weights[k] = x;
+      }
+      BlendshapeAvatarWeights(o.channels, model.channels, model_weights, weights);
+    };
+  } else {
+    lips.emplace(model);
+    // The neutral face (an older daemon sends none: then the PCA mean stands in for it).
+    std::vector<float> neutral = model.neutral;
+    neutral.resize(static_cast<std::size_t>(model.dim), 0.0f);
+    rest = lips->Points(neutral);
+    weigh = [&](std::span<const float> c) {
+      MouthWeights(o.channels, lips->Points(c), rest, weights, o.scale);
+    };
+  }
   VmcResult result;
   SubscribeOptions so;
   so.endpoint = o.endpoint;
@@ -76,7 +99,7 @@ VmcResult RunVmc(const VmcOptions& o) {
   so.on_subscribed = o.on_subscribed;
   so.keep_frames = false;
   so.on_frame = [&](const protocol::FrameMsg& f) {
-    MouthWeights(o.channels, lips.Points(f.coeffs), rest, weights, o.scale);
+    weigh(f.coeffs);
     lo_bundle b = lo_bundle_new(LO_TT_IMMEDIATE);
     for (std::size_t i = 0; i < weights.size(); ++i) {
       lo_message m = lo_message_new();

@@ -88,6 +88,7 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
   info.feature_set = m->model.feature_set;
   info.lookahead_ms = m->lookahead_ms;
   info.neutral.assign(m->model.neutral.data(), m->model.neutral.data() + m->model.neutral.size());
+  info.channels = m->model.channels;
   m->model_reply = protocol::EncodeModelReply(info);
   return m;
 }

@@ -8,6 +8,7 @@
 #include "core/base/error.h"
 #include "core/base/random.h"
 #include "core/face/corpus.h"
+#include "demo/arkit_rig.h"
 #include "demo/articulation.h"
 #include "demo/face_rig.h"
 #include "platform/config_paths.h"
@@ -69,6 +70,9 @@ DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& o,
                                        const std::function<void(const std::string&)>& progress) {
   if (o.sentences < 1) throw Error("corpus synth: --sentences must be at least 1");
   if (o.mesh.empty() != o.landmarks.empty()) throw Error("corpus synth: --mesh and --landmarks go together");
+  if (!o.channels.empty() && o.channels != "arkit")
+    throw Error("corpus synth: --channels '" + o.channels + "': the demo rig emits arkit");
+  const bool arkit = o.channels == "arkit";
   const PhonemeInventory inventory = LoadInventory();
   const auto texts = ReadSentences(
       o.text_file.empty() ? (std::filesystem::path(ConfigDir()) / "harvard-sentences.txt").string()
@@ -101,13 +105,23 @@ DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& o,
   for (const auto& v : voices) voice_list += (voice_list.empty() ? "" : ",") + v.ToString();
   m.info["voice"] = voice_list;
   m.info["face"] = o.mesh.empty() ? "procedural" : o.mesh;
-  CorpusWriter writer(o.out, m, face);
-  writer.SetMouthRegion(rig.MouthRegion());
+  if (arkit) {
+    m.units = "weight";
+    m.info["channels"] = "arkit (demo/arkit_rig.h)";
+    m.SetChannels(DemoArkitChannels(), "corpus synth");
+  }
+  CorpusWriter writer = arkit ? CorpusWriter::Channels(o.out, m) : CorpusWriter(o.out, m, face);
+  if (!arkit) writer.SetMouthRegion(rig.MouthRegion());
+  const auto jaw_open = std::find(DemoArkitChannels().begin(), DemoArkitChannels().end(), "jawOpen");
+  const auto mouth_close = std::find(DemoArkitChannels().begin(), DemoArkitChannels().end(), "mouthClose");
+  const auto open_at = static_cast<std::size_t>(jaw_open - DemoArkitChannels().begin());
+  const auto close_at = static_cast<std::size_t>(mouth_close - DemoArkitChannels().begin());
+  std::vector<float> weights(DemoArkitChannels().size());
 
   std::vector<TtsVoiceEngine> engines;
   for (const auto& v : voices) engines.emplace_back(v);
   DemoCorpusSummary sum;
-  sum.vertices = face.num_vertices();
+  sum.vertices = arkit ? static_cast<int>(weights.size()) : face.num_vertices();
   sum.voices = static_cast<int>(voices.size());
   const double track_fps = kTrackFps;
   const int total = o.sentences * static_cast<int>(voices.size());
@@ -147,17 +161,34 @@ DemoCorpusSummary SynthesizeDemoCorpus(const DemoCorpusOptions& o,
     std::vector<double> lip50(static_cast<std::size_t>(visual_frames));
     for (int k = 0; k < visual_frames; ++k) {
       truth50[static_cast<std::size_t>(k)] = SampleTrack(truth, track_fps, k / 50.0);
-      lip50[static_cast<std::size_t>(k)] = rig.LipDistance(rig.Pose(truth50[static_cast<std::size_t>(k)]));
+      const Articulation& a = truth50[static_cast<std::size_t>(k)];
+      if (arkit) {
+        // The true lip opening on the weights' scale: jawOpen - mouthClose.
+        DemoArkitWeights(a, weights);
+        lip50[static_cast<std::size_t>(k)] = weights[open_at] - weights[close_at];
+      } else {
+        lip50[static_cast<std::size_t>(k)] = rig.LipDistance(rig.Pose(a));
+      }
     }
 
     // The capture: temporal smoothing, 25 fps sampling with timing jitter, per-vertex noise, face jitter.
     const auto captured = SmoothTrack(truth, track_fps, o.smoothing_ms / 1000.0);
     const int frames = static_cast<int>(std::lround(duration * o.mesh_fps));
     MeshSequence seq;
-    seq.num_vertices = face.num_vertices();
+    seq.num_vertices = arkit ? static_cast<int>(weights.size()) : face.num_vertices();
     seq.frames.resize(frames, 3 * seq.num_vertices);
+    if (arkit) seq.frames.setZero();
     for (int f = 0; f < frames; ++f) {
       const double t = f / o.mesh_fps + rng.Uniform(-0.003, 0.003);
+      if (arkit) {
+        // The capture app's weights: the rig's, with per-channel noise, in [0, 1].
+        DemoArkitWeights(SampleTrack(captured, track_fps, t), weights);
+        for (std::size_t c = 0; c < weights.size(); ++c) {
+          const double v = weights[c] + o.noise * rng.Normal();
+          seq.frames(f, static_cast<Eigen::Index>(3 * c)) = static_cast<float>(std::clamp(v, 0.0, 1.0));
+        }
+        continue;
+      }
       Vertices v = rig.Pose(SampleTrack(captured, track_fps, t));
       const Eigen::RowVector3f shake(static_cast<float>(o.jitter * W * rng.Normal()),
                                      static_cast<float>(o.jitter * W * rng.Normal()),

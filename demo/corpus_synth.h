@@ -25,6 +25,9 @@ struct DemoCorpusOptions {
   std::string mesh;       // an OBJ face; empty builds the procedural head
   std::string landmarks;  // TOML landmarks of `mesh`
   std::string text_file;  // one sentence per line; empty: config/harvard-sentences.txt
+  // "arkit": a channels corpus of the rig's ARKit weights (demo/arkit_rig.h) instead of meshes, with the
+  // same speech, labels, motion and capture (smoothing, timing jitter, `noise` as weight noise).
+  std::string channels;
   double mesh_fps = 25.0;
   int audio_rate = 16000;
   double noise = 0.01;            // per-vertex capture noise, as a share of the mouth width

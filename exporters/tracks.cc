@@ -14,6 +14,20 @@ namespace speechmesh {
 void WriteTracks(const std::string& path, const FaceModel& m, const Tracks& y) {
   namespace fs = std::filesystem;
   const std::string ext = fs::path(path).extension().string();
+  if (m.is_channels()) {
+    // A blendshape model: its weights, named.
+    const FeatureMatrix w = ChannelWeights(m, y);
+    if (ext == ".csv") {
+      WriteFeatureCsv(path, m.channels, w, 1.0 / m.visual_fps);
+    } else if (ext == ".npy") {
+      const std::int64_t shape[] = {w.rows(), w.cols()};
+      WriteNpy(path, shape, {w.data(), static_cast<std::size_t>(w.size())});
+    } else {
+      throw Error("output '" + path +
+                  "': a blendshape model's output is its weights: .csv or .npy (or --livelink, --avatar)");
+    }
+    return;
+  }
   if (ext == ".csv") {
     std::vector<std::string> names;
     for (int k = 0; k < m.pca.dim(); ++k) {

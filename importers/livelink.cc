@@ -4,11 +4,16 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
+#include <filesystem>
 #include <optional>
 
 #include "core/base/error.h"
 #include "core/base/text.h"
+#include "core/face/corpus.h"
 #include "core/face/mouth_channels.h"
+#include "core/speech/audio.h"
+#include "core/speech/labels.h"
+#include "platform/config_paths.h"
 
 namespace speechmesh {
 namespace {
@@ -177,6 +182,86 @@ LiveLinkTake ReadLiveLinkCsv(const std::string& path, double fps) {
     }
   }
   return take;
+}
+
+LiveLinkImportResult ImportLiveLinkTake(const LiveLinkImportOptions& o) {
+  const PhonemeInventory inventory = LoadInventory();
+  const LiveLinkTake take = ReadLiveLinkCsv(o.csv, o.fps);
+  LiveLinkImportResult r;
+  r.name = o.name.empty() ? std::filesystem::path(o.csv).stem().string() : o.name;
+  r.fps = take.fps;
+  std::vector<std::string> names = take.names;
+  if (o.rotations) names.insert(names.end(), take.rotations.begin(), take.rotations.end());
+  r.channels = static_cast<int>(names.size());
+
+  AudioReadOptions ao;
+  ao.target_rate = 0;
+  const Audio audio = ReadAudioFile(o.audio, ao);
+  LabelReadOptions lo;
+  lo.format = ParseLabelFormat(o.label_format);
+  lo.symbol_set = o.symbol_set;
+  lo.lenient = o.lenient;
+  const LabelSequence labels = ReadLabelFile(o.labels, inventory, lo);
+  r.warnings = labels.warnings;
+
+  // The uniform grid k / fps over the audio's length, each frame from the take's by its time.
+  const double audio_s = static_cast<double>(audio.samples.size()) / audio.sample_rate;
+  const int frames = std::max(1, static_cast<int>(std::lround(audio_s * take.fps)));
+  const auto n = static_cast<Eigen::Index>(take.times.size());
+  FeatureMatrix w(frames, static_cast<Eigen::Index>(names.size()));
+  const auto value = [&](Eigen::Index f, std::size_t c) {
+    return c < take.names.size() ? take.weights(f, static_cast<Eigen::Index>(c))
+                                 : take.rotation_values(f, static_cast<Eigen::Index>(c - take.names.size()));
+  };
+  Eigen::Index j = 0;
+  for (int k = 0; k < frames; ++k) {
+    const double t = k / take.fps;
+    while (j + 1 < n && take.times[static_cast<std::size_t>(j + 1)] <= t + 1e-9) ++j;
+    const double t0 = take.times[static_cast<std::size_t>(j)];
+    double a = 0.0;
+    Eigen::Index j1 = j;
+    if (j + 1 < n && t > t0) {
+      j1 = j + 1;
+      a = std::clamp((t - t0) / (take.times[static_cast<std::size_t>(j1)] - t0), 0.0, 1.0);
+    }
+    for (std::size_t c = 0; c < names.size(); ++c)
+      w(k, static_cast<Eigen::Index>(c)) = static_cast<float>((1.0 - a) * value(j, c) + a * value(j1, c));
+  }
+  const double take_s = take.times.back() + 1.0 / take.fps;
+  const int stored = static_cast<int>(std::lround(take_s * take.fps));
+  r.filled = std::max(0, std::min(stored, frames) - static_cast<int>(n));
+  r.padded = std::max(0, frames - stored);
+  r.trimmed = std::max(0, stored - frames);
+  r.frames = frames;
+
+  std::error_code ec;
+  if (!std::filesystem::exists(std::filesystem::path(o.corpus) / kManifestName, ec)) {
+    CorpusManifest m;
+    m.name = std::filesystem::path(o.corpus).filename().string();
+    m.mesh_fps = take.fps;
+    m.audio_rate = o.audio_rate;
+    m.units = "weight";
+    m.inventory = inventory.name();
+    m.info["source"] = "speechmesh corpus import-livelink";
+    m.SetChannels(names, "corpus '" + o.corpus + "'");
+    CorpusWriter::Channels(o.corpus, m);
+  }
+  CorpusWriter writer = CorpusWriter::Append(o.corpus);
+  const CorpusManifest& m = writer.manifest();
+  if (!m.is_channels())
+    throw Error("corpus '" + o.corpus + "' is a mesh corpus: a Live Link take goes into a channels corpus");
+  if (m.channels != names) {
+    throw Error("take '" + o.csv + "': its " + std::to_string(names.size()) + " channels are not corpus '" +
+                o.corpus + "''s " + std::to_string(m.channels.size()) +
+                (o.rotations ? "" : " (rotations dropped; --rotations keeps them)"));
+  }
+  if (std::abs(m.mesh_fps - take.fps) > 1e-6) {
+    throw Error("take '" + o.csv + "': " + std::to_string(take.fps) + " fps, corpus '" + o.corpus +
+                "' is at " + std::to_string(m.mesh_fps) + " fps");
+  }
+  writer.AddSentence(r.name, audio.samples, audio.sample_rate, labels, inventory, ChannelFramesAsPoints(w),
+                     "", "", o.voice);
+  return r;
 }
 
 }  // namespace speechmesh

@@ -315,7 +315,7 @@ std::string EncodeSay(std::string_view text, std::string_view voice) {
 std::string EncodeModelReply(const ModelInfo& m) {
   msgpack::sbuffer b;
   Packer p(b);
-  PackHeader(p, m.neutral.empty() ? 10 : 11, "model");
+  PackHeader(p, (m.neutral.empty() ? 10 : 11) + (m.channels.empty() ? 0 : 1), "model");
   Key(p, "D");
   p.pack(m.dim);
   Key(p, "fps");
@@ -343,6 +343,10 @@ std::string EncodeModelReply(const ModelInfo& m) {
   if (!m.neutral.empty()) {
     Key(p, "neutral");
     Bin(p, m.neutral.data(), m.neutral.size());
+  }
+  if (!m.channels.empty()) {
+    Key(p, "channels");
+    p.pack(m.channels);
   }
   return Done(b);
 }
@@ -374,6 +378,13 @@ ModelInfo DecodeModelReply(std::span<const std::uint8_t> bytes) {
     m.feature_set = r.Str("feature_set");
     m.lookahead_ms = r.Num("lookahead_ms");
     if (r.Has("neutral")) m.neutral = r.BinVec<float>("neutral", static_cast<std::size_t>(m.dim));
+    if (r.Has("channels")) {
+      m.channels = r.Convert<std::vector<std::string>>("channels");
+      if (m.channels.size() != static_cast<std::size_t>(m.vertices))
+        throw DecodeError(ErrorKind::kInvalid,
+                          "model reply: 'channels' names " + std::to_string(m.channels.size()) +
+                              " weights, the model has " + std::to_string(m.vertices) + " points");
+    }
     return m;
   });
 }

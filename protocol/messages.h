@@ -108,7 +108,10 @@ struct ModelInfo {
   std::string sha256;
   std::string feature_set;
   double lookahead_ms = 0.0;
-  std::vector<float> neutral;  // D: the coefficients of the model's neutral (silent) face; empty from older daemons
+  // A blendshape model's weight names (point k's x is weight k); empty for a mesh model and older daemons.
+  std::vector<std::string> channels;
+  std::vector<float>
+      neutral;  // D: the coefficients of the model's neutral (silent) face; empty from older daemons
 };
 std::string EncodeModelReply(const ModelInfo& m);
 ModelInfo DecodeModelReply(std::span<const std::uint8_t> bytes);  // throws DecodeError

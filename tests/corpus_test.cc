@@ -54,8 +54,11 @@ struct Fixture {
     m.landmarks = lm;
     CorpusWriter w(path(), m, topo);
     for (int i = 0; i < sentences; ++i) {
-      w.AddSentence("s" + std::to_string(i), std::vector<float>(16000, 0.1f), 16000, Labels(),
-                    DefaultInventory(), Frames(25), "", "text " + std::to_string(i));
+      std::string name = "s", text = "text ";  // (+= not +: GCC 12's false -Wrestrict)
+      name += std::to_string(i);
+      text += std::to_string(i);
+      w.AddSentence(name, std::vector<float>(16000, 0.1f), 16000, Labels(), DefaultInventory(), Frames(25),
+                    "", text);
     }
     return w;
   }

@@ -194,6 +194,8 @@ std::vector<double> MouthOpening(const PcaModel& pca, LipVertices lips, const Tr
 
 double ClosedThreshold(const FaceModel& m, double share) {
   const std::span<const float> neutral(m.neutral.data(), static_cast<std::size_t>(m.neutral.size()));
+  // A blendshape model's lip distance is |jawOpen - mouthClose|, on the weights' own scale of 1.
+  if (m.is_channels()) return share;
   if (m.landmarks.mouth_left < 0 || m.landmarks.mouth_right < 0 || neutral.empty())
     throw Error("closure threshold: the model has no mouth corners or no neutral face");
   const double width =

@@ -11,6 +11,7 @@
 
 #include "core/base/atomic_file.h"
 #include "core/base/error.h"
+#include "core/face/mouth_channels.h"
 
 namespace speechmesh {
 namespace fs = std::filesystem;
@@ -87,6 +88,68 @@ void ValidateName(const std::string& name) {
   }
 }
 
+bool IsArkitName(const std::string& name) {
+  const auto all = ArkitBlendshapeNames();
+  return std::find(all.begin(), all.end(), name) != all.end();
+}
+
+// Live Link Face's head and eye rotation columns (normalised to [-1, 1]).
+bool IsRotationName(const std::string& name) {
+  for (const char* r : {"HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw", "LeftEyePitch", "LeftEyeRoll",
+                        "RightEyeYaw", "RightEyePitch", "RightEyeRoll"}) {
+    if (name == r) return true;
+  }
+  return false;
+}
+
+// A channel named like an ARKit blendshape but spelled otherwise (JawOpen, jaw_open) is a mistake that
+// would leave the avatar's jawOpen unanimated; other names (a custom rig's) are the user's.
+void CheckChannelNames(const std::vector<std::string>& names, std::vector<CorpusProblem>* problems) {
+  const auto squash = [](const std::string& s) {
+    std::string out;
+    for (char c : s) {
+      if (c != '_' && c != '-' && c != ' ')
+        out += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    }
+    return out;
+  };
+  for (const std::string& n : names) {
+    if (IsArkitName(n) || IsRotationName(n)) continue;
+    for (std::string_view a : ArkitBlendshapeNames()) {
+      if (squash(n) == squash(std::string(a))) {
+        problems->push_back(
+            {"", kManifestName,
+             "channel '" + n + "' is not spelled as ARKit spells it: '" + std::string(a) + "'"});
+      }
+    }
+  }
+}
+
+// ARKit weights lie in [0, 1], rotations in [-1, 1] (a little rounding allowed).
+// One problem per channel out of range, with its worst frame.
+void CheckChannelRanges(const CorpusSentence& s, const std::vector<std::string>& names,
+                        const std::string& file, std::vector<CorpusProblem>* problems) {
+  const FeatureMatrix w = PointsAsChannelFrames(s.mesh.frames);
+  constexpr float kSlack = 1e-3f;
+  for (Eigen::Index c = 0; c < w.cols(); ++c) {
+    const std::string& n = names[static_cast<std::size_t>(c)];
+    const float lo = IsRotationName(n) ? -1.0f : 0.0f;
+    if (!IsArkitName(n) && !IsRotationName(n)) continue;  // a custom channel's range is its own
+    Eigen::Index fmin = 0, fmax = 0;
+    const float vmin = w.col(c).minCoeff(&fmin), vmax = w.col(c).maxCoeff(&fmax);
+    char msg[200];
+    if (vmin < lo - kSlack) {
+      std::snprintf(msg, sizeof(msg), "channel '%s' is %.4g at frame %ld, below %g", n.c_str(),
+                    static_cast<double>(vmin), static_cast<long>(fmin), static_cast<double>(lo));
+      problems->push_back({s.name, file, msg});
+    } else if (vmax > 1.0f + kSlack) {
+      std::snprintf(msg, sizeof(msg), "channel '%s' is %.4g at frame %ld, above 1", n.c_str(),
+                    static_cast<double>(vmax), static_cast<long>(fmax));
+      problems->push_back({s.name, file, msg});
+    }
+  }
+}
+
 }  // namespace
 
 bool NaturalLess(const std::string& a, const std::string& b) {
@@ -159,13 +222,13 @@ std::string Landmarks::ToToml() const {
   return out;
 }
 
-void Landmarks::Validate(int num_vertices, const std::string& where) const {
+void Landmarks::Validate(int num_vertices, const std::string& where, bool lips_only) const {
   const std::pair<const char*, int> required[] = {{"upper_lip", upper_lip},
                                                   {"lower_lip", lower_lip},
                                                   {"mouth_left", mouth_left},
                                                   {"mouth_right", mouth_right},
                                                   {"chin", chin}};
-  for (const auto& [name, v] : required) {
+  for (const auto& [name, v] : std::span(required, lips_only ? 2 : 5)) {
     if (v < 0) throw Error(where + ": landmark '" + name + "' is missing");
     if (v >= num_vertices) {
       throw Error(where + ": landmark '" + std::string(name) + "' = " + std::to_string(v) +
@@ -193,6 +256,12 @@ CorpusManifest CorpusManifest::Parse(std::string_view text, const std::string& s
     throw Error(where + ": unsupported version " + std::to_string(version) + " (this build reads 1)");
   CorpusManifest m;
   m.name = t["name"].value_or(m.name);
+  const std::string kind = t["kind"].value_or(std::string("mesh"));
+  if (kind == "channels") {
+    m.kind = CorpusKind::kChannels;
+  } else if (kind != "mesh") {
+    throw Error(where + ": 'kind' is '" + kind + "': mesh or channels");
+  }
   m.mesh_fps = t["mesh_fps"].value_or(m.mesh_fps);
   if (!(m.mesh_fps > 0.0 && m.mesh_fps <= 1000.0)) throw Error(where + ": 'mesh_fps' must be in (0, 1000]");
   m.audio_rate = static_cast<int>(t["audio_rate"].value_or(std::int64_t{m.audio_rate}));
@@ -209,11 +278,25 @@ CorpusManifest CorpusManifest::Parse(std::string_view text, const std::string& s
   m.symbol_set = t["symbol_set"].value_or(std::string());
   m.mouth_region = t["mouth_region"].value_or(std::string());
   m.neutral_frame = t["neutral_frame"].value_or(std::string());
-  const toml::table* lt = t["landmarks"].as_table();
-  if (lt == nullptr) throw Error(where + ": the [landmarks] table is missing");
-  std::ostringstream ls;
-  ls << *lt;
-  m.landmarks = Landmarks::ParseToml(ls.str(), source);
+  if (m.is_channels()) {
+    m.lip_open = t["lip_open"].value_or(m.lip_open);
+    m.lip_close = t["lip_close"].value_or(m.lip_close);
+    const toml::array* names = t["channels"].as_array();
+    if (names == nullptr || names->empty())
+      throw Error(where + ": a channels corpus needs 'channels', the list of its weight names");
+    std::vector<std::string> list;
+    for (const auto& n : *names) {
+      if (!n.is_string()) throw Error(where + ": 'channels' must hold names (strings)");
+      list.push_back(*n.value<std::string>());
+    }
+    m.SetChannels(std::move(list), where);
+  } else {
+    const toml::table* lt = t["landmarks"].as_table();
+    if (lt == nullptr) throw Error(where + ": the [landmarks] table is missing");
+    std::ostringstream ls;
+    ls << *lt;
+    m.landmarks = Landmarks::ParseToml(ls.str(), source);
+  }
   if (const toml::table* info = t["info"].as_table()) {
     for (const auto& [k, v] : *info) m.info[std::string(k.str())] = v.value_or(std::string());
   }
@@ -243,16 +326,23 @@ std::string CorpusManifest::ToToml() const {
   std::string o = "# speechmesh corpus manifest (docs/corpus-format.md)\n";
   o += "format = \"speechmesh-corpus\"\nversion = 1\n";
   o += "name = " + Quote(name) + "\n";
+  if (is_channels()) o += "kind = \"channels\"\n";
   o += "mesh_fps = " + Num(mesh_fps) + "\n";
   o += "audio_rate = " + std::to_string(audio_rate) + "\n";
-  o += "topology = " + Quote(topology) + "\n";
+  if (!is_channels()) o += "topology = " + Quote(topology) + "\n";
   o += "units = " + Quote(units) + "\n";
   o += "label_format = " + Quote(std::string(LabelFormatName(label_format))) + "\n";
   o += "inventory = " + Quote(inventory) + "\n";
   if (!symbol_set.empty()) o += "symbol_set = " + Quote(symbol_set) + "\n";
   if (!mouth_region.empty()) o += "mouth_region = " + Quote(mouth_region) + "\n";
   if (!neutral_frame.empty()) o += "neutral_frame = " + Quote(neutral_frame) + "\n";
-  o += "\n[landmarks]\n" + landmarks.ToToml();
+  if (is_channels()) {
+    o += "lip_open = " + Quote(lip_open) + "\nlip_close = " + Quote(lip_close) + "\nchannels = [";
+    for (std::size_t i = 0; i < channels.size(); ++i) o += (i ? ", " : "") + Quote(channels[i]);
+    o += "]\n";
+  } else {
+    o += "\n[landmarks]\n" + landmarks.ToToml();
+  }
   if (!info.empty()) {
     o += "\n[info]\n";
     for (const auto& [k, v] : info) o += k + " = " + Quote(v) + "\n";
@@ -265,6 +355,44 @@ std::string CorpusManifest::ToToml() const {
     if (!s.voice.empty()) o += "voice = " + Quote(s.voice) + "\n";
   }
   return o;
+}
+
+void CorpusManifest::SetChannels(std::vector<std::string> names, const std::string& where) {
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    if (names[i].empty()) throw Error(where + ": channel " + std::to_string(i) + " has no name");
+    for (std::size_t j = 0; j < i; ++j) {
+      if (names[j] == names[i]) throw Error(where + ": channel '" + names[i] + "' is listed twice");
+    }
+  }
+  const auto index = [&](const std::string& n, const char* key) {
+    const auto it = std::find(names.begin(), names.end(), n);
+    if (it == names.end()) {
+      throw Error(where + ": the lip channel " + key + " = '" + n +
+                  "' is not among the channels (the closure rule needs it)");
+    }
+    return static_cast<int>(it - names.begin());
+  };
+  kind = CorpusKind::kChannels;
+  landmarks = Landmarks{};
+  landmarks.upper_lip = index(lip_open, "lip_open");
+  landmarks.lower_lip = index(lip_close, "lip_close");
+  if (landmarks.upper_lip == landmarks.lower_lip)
+    throw Error(where + ": lip_open and lip_close are the same channel");
+  channels = std::move(names);
+}
+
+MeshSequence ChannelFramesAsPoints(const FeatureMatrix& weights) {
+  MeshSequence seq;
+  seq.num_vertices = static_cast<int>(weights.cols());
+  seq.frames = FeatureMatrix::Zero(weights.rows(), 3 * weights.cols());
+  for (Eigen::Index k = 0; k < weights.cols(); ++k) seq.frames.col(3 * k) = weights.col(k);
+  return seq;
+}
+
+FeatureMatrix PointsAsChannelFrames(const FeatureMatrix& points) {
+  FeatureMatrix w(points.rows(), points.cols() / 3);
+  for (Eigen::Index k = 0; k < w.cols(); ++k) w.col(k) = points.col(3 * k);
+  return w;
 }
 
 std::string CorpusProblem::ToString() const {
@@ -323,6 +451,34 @@ std::vector<std::string> ListFrameFiles(const std::string& path_or_glob) {
   return files;
 }
 
+MeshSequence ReadChannelFrames(const std::string& path, const std::vector<std::string>& channels,
+                               const std::string& sentence) {
+  NpyArray a;
+  try {
+    a = ReadNpy(path);
+  } catch (const Error& e) {
+    throw Error("sentence '" + sentence + "': " + e.what());
+  }
+  const auto k = static_cast<std::int64_t>(channels.size());
+  if (a.shape.size() != 2 || a.shape[1] != k) {
+    std::string shape;
+    for (auto d : a.shape) shape += (shape.empty() ? "" : ", ") + std::to_string(d);
+    throw Error("sentence '" + sentence + "', frames '" + path + "': shape (" + shape + "), the corpus has " +
+                std::to_string(k) + " channels: (frames, " + std::to_string(k) + ") expected");
+  }
+  if (a.shape[0] == 0) throw Error("sentence '" + sentence + "', frames '" + path + "': no frames");
+  const FeatureMatrix w = Eigen::Map<const FeatureMatrix>(a.data.data(), a.shape[0], k);
+  for (Eigen::Index f = 0; f < w.rows(); ++f) {
+    for (Eigen::Index c = 0; c < k; ++c) {
+      if (!std::isfinite(w(f, c))) {
+        throw Error("sentence '" + sentence + "', frames '" + path + "': frame " + std::to_string(f) +
+                    ", channel '" + channels[static_cast<std::size_t>(c)] + "': not a finite number");
+      }
+    }
+  }
+  return ChannelFramesAsPoints(w);
+}
+
 MeshSequence ReadMeshFrames(const std::string& path, int expected, const std::string& sentence) {
   MeshSequence seq;
   std::string ext = fs::path(path).extension().string();
@@ -379,6 +535,11 @@ Corpus Corpus::Open(const std::string& dir) {
   if (!fs::exists(mpath, ec))
     throw Error("corpus '" + dir + "': no " + kManifestName + " (not a speechmesh corpus)");
   c.manifest_ = CorpusManifest::Parse(ReadFileBytes(mpath, "corpus manifest"), mpath);
+  if (c.manifest_.is_channels()) {
+    // One point per channel, at rest: a topology without faces.
+    c.topology_.vertices = Vertices::Zero(static_cast<Eigen::Index>(c.manifest_.channels.size()), 3);
+    return c;
+  }
   const std::string topo = c.PathOf(c.manifest_.topology);
   c.topology_ = ReadMesh(topo);
   c.manifest_.landmarks.Validate(c.topology_.num_vertices(), "corpus manifest '" + mpath + "'");
@@ -395,6 +556,14 @@ std::size_t Corpus::IndexOf(const std::string& name) const {
 }
 
 std::vector<int> Corpus::MouthRegion() const {
+  if (manifest_.mouth_region.empty() && manifest_.is_channels()) {
+    std::vector<int> mouth;
+    for (std::size_t i = 0; i < manifest_.channels.size(); ++i) {
+      const std::string n = AsciiLower(manifest_.channels[i]);
+      if (n.rfind("jaw", 0) == 0 || n.rfind("mouth", 0) == 0) mouth.push_back(static_cast<int>(i));
+    }
+    return mouth;
+  }
   if (manifest_.mouth_region.empty()) return {};
   const std::string path = PathOf(manifest_.mouth_region);
   auto idx = ParseIndexList(ReadFileBytes(path, "mouth region"), path);
@@ -410,6 +579,7 @@ std::vector<int> Corpus::MouthRegion() const {
 MeshSequence Corpus::LoadFrames(std::size_t i) const {
   const SentenceEntry& e = manifest_.sentences.at(i);
   if (e.frames.empty()) throw Error("sentence '" + e.name + "': no mesh frames recorded");
+  if (manifest_.is_channels()) return ReadChannelFrames(PathOf(e.frames), manifest_.channels, e.name);
   return ReadMeshFrames(PathOf(e.frames), num_vertices(), e.name);
 }
 
@@ -440,6 +610,7 @@ CorpusSentence Corpus::Load(std::size_t i, const PhonemeInventory& inventory, in
 CorpusReport Corpus::Check(const PhonemeInventory& inventory) const {
   CorpusReport r;
   r.name = manifest_.name;
+  r.channels = manifest_.channels;
   r.vertices = num_vertices();
   r.faces = static_cast<int>(topology_.faces.size());
   r.mesh_fps = manifest_.mesh_fps;
@@ -449,12 +620,14 @@ CorpusReport Corpus::Check(const PhonemeInventory& inventory) const {
     r.problems.push_back({"", manifest_.mouth_region, e.what()});
   }
   if (manifest_.sentences.empty()) r.problems.push_back({"", kManifestName, "the corpus has no sentences"});
+  if (manifest_.is_channels()) CheckChannelNames(manifest_.channels, &r.problems);
   for (std::size_t i = 0; i < manifest_.sentences.size(); ++i) {
     const SentenceEntry& e = manifest_.sentences[i];
     SentenceSummary sum;
     sum.name = e.name;
     try {
       const CorpusSentence s = Load(i, inventory);
+      if (manifest_.is_channels()) CheckChannelRanges(s, manifest_.channels, e.frames, &r.problems);
       sum.frames = s.mesh.num_frames();
       sum.audio_seconds = static_cast<double>(s.audio.samples.size()) / s.audio.sample_rate;
       sum.labels = static_cast<int>(s.labels.labels.size());
@@ -468,16 +641,34 @@ CorpusReport Corpus::Check(const PhonemeInventory& inventory) const {
 
 CorpusWriter::CorpusWriter(const std::string& dir, CorpusManifest manifest, const Mesh& topology)
     : dir_(dir), manifest_(std::move(manifest)), num_vertices_(topology.num_vertices()) {
-  std::error_code ec;
-  if (fs::exists(fs::path(dir) / kManifestName, ec)) {
-    throw Error("corpus '" + dir + "': already holds a corpus (" + kManifestName + ")");
-  }
-  fs::create_directories(dir, ec);
-  if (ec) throw Error("corpus '" + dir + "': cannot create: " + ec.message());
+  if (manifest_.is_channels()) throw Error("corpus '" + dir + "': a channels corpus has no topology");
   manifest_.landmarks.Validate(num_vertices_, "corpus '" + dir + "'");
-  manifest_.sentences.clear();
+  Create();
   WriteObj((fs::path(dir) / manifest_.topology).string(), topology);
   WriteManifest();
+}
+
+CorpusWriter CorpusWriter::Channels(const std::string& dir, CorpusManifest manifest) {
+  if (!manifest.is_channels() || manifest.channels.empty())
+    throw Error("corpus '" + dir + "': a channels corpus needs its channel names");
+  CorpusWriter w;
+  w.dir_ = dir;
+  w.manifest_ = std::move(manifest);
+  w.manifest_.SetChannels(w.manifest_.channels, "corpus '" + dir + "'");
+  w.num_vertices_ = static_cast<int>(w.manifest_.channels.size());
+  w.Create();
+  w.WriteManifest();
+  return w;
+}
+
+void CorpusWriter::Create() {
+  std::error_code ec;
+  if (fs::exists(fs::path(dir_) / kManifestName, ec)) {
+    throw Error("corpus '" + dir_ + "': already holds a corpus (" + kManifestName + ")");
+  }
+  fs::create_directories(dir_, ec);
+  if (ec) throw Error("corpus '" + dir_ + "': cannot create: " + ec.message());
+  manifest_.sentences.clear();
 }
 
 CorpusWriter CorpusWriter::Append(const std::string& dir) {
@@ -544,7 +735,13 @@ void CorpusWriter::AddSentence(const std::string& name, std::span<const float> a
   e.voice = voice;
   WriteWavFile((fs::path(dir_) / e.audio).string(), resampled, manifest_.audio_rate);
   WriteFileAtomically((fs::path(dir_) / e.labels).string(), FormatPlainLabels(labels, inventory));
-  WriteSequenceNpy((fs::path(dir_) / e.frames).string(), mesh);
+  if (manifest_.is_channels()) {
+    const FeatureMatrix w = PointsAsChannelFrames(mesh.frames);
+    const std::int64_t shape[] = {w.rows(), w.cols()};
+    WriteNpy((fs::path(dir_) / e.frames).string(), shape, {w.data(), static_cast<std::size_t>(w.size())});
+  } else {
+    WriteSequenceNpy((fs::path(dir_) / e.frames).string(), mesh);
+  }
   if (!tracks_csv.empty()) {
     e.tracks = (rel / "tracks.csv").string();
     WriteFileAtomically((fs::path(dir_) / e.tracks).string(), tracks_csv);

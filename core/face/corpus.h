@@ -2,6 +2,13 @@
 // folder per sentence holding its audio, its phoneme labels and its mesh frames (one .npy array, or a folder
 // of OBJ / PLY / .vl frames), plus optional true articulator tracks.
 //
+// A corpus is of one of two kinds. A mesh corpus holds registered meshes. A channels corpus holds named
+// blendshape weights per frame (ARKit's jawOpen, mouthClose, ...; a Live Link Face take), stored as a
+// (frames, channels) .npy. Inside speechmesh a channels frame is held as a mesh of one point per channel,
+// the channel's weight its x (y = z = 0): the PCA face model, the low-pass and the evaluation then treat
+// both kinds alike, and the "lips" whose distance the closure rule drives to closed are the lip_open and
+// lip_close channels (|jawOpen - mouthClose|, how far ARKit's lips are apart).
+//
 // Reading allocates and blocks on file I/O; every error names the sentence and the file. CorpusWriter writes
 // each file atomically and rewrites the manifest atomically after each sentence, so an interrupted build
 // leaves a valid corpus of the sentences completed. Not thread-safe.
@@ -33,7 +40,8 @@ struct Landmarks {
   static Landmarks ParseToml(std::string_view text, const std::string& source);
   std::string ToToml() const;  // key = value lines
   // Throws speechmesh::Error naming the landmark when one is missing or outside [0, num_vertices).
-  void Validate(int num_vertices, const std::string& where) const;
+  // `lips_only`: only upper_lip and lower_lip are required (a channels corpus's two lip channels).
+  void Validate(int num_vertices, const std::string& where, bool lips_only = false) const;
   std::optional<int> Find(const std::string& name) const;
 };
 
@@ -47,8 +55,16 @@ struct SentenceEntry {
   std::string voice;   // optional: who speaks it (a speaker, or a TTS voice such as "flite:slt")
 };
 
+enum class CorpusKind { kMesh, kChannels };
+
 struct CorpusManifest {
   std::string name = "corpus";
+  CorpusKind kind = CorpusKind::kMesh;
+  // A channels corpus: the weight names, in the frames' column order, and the two whose difference is how
+  // far the lips are apart (its landmarks' upper_lip and lower_lip are their indices).
+  std::vector<std::string> channels;
+  std::string lip_open = "jawOpen";
+  std::string lip_close = "mouthClose";
   double mesh_fps = 25.0;
   int audio_rate = 16000;
   std::string topology = "topology.obj";  // faces and the reference (neutral) vertices
@@ -64,7 +80,15 @@ struct CorpusManifest {
 
   static CorpusManifest Parse(std::string_view text, const std::string& source);
   std::string ToToml() const;
+  bool is_channels() const { return kind == CorpusKind::kChannels; }
+  // For a channels manifest: sets `channels` and the landmarks from lip_open / lip_close. Throws Error
+  // naming `where` when a name is empty or repeated, or a lip channel is not among them.
+  void SetChannels(std::vector<std::string> names, const std::string& where);
 };
+
+// A channels frame as the points speechmesh holds (channel k is point k's x) and back.
+MeshSequence ChannelFramesAsPoints(const FeatureMatrix& weights);  // frames x K -> frames x 3K
+FeatureMatrix PointsAsChannelFrames(const FeatureMatrix& points);  // frames x 3K -> frames x K
 
 inline constexpr const char* kManifestName = "corpus.toml";
 
@@ -84,6 +108,7 @@ struct SentenceSummary {
 
 struct CorpusReport {
   std::string name;
+  std::vector<std::string> channels;  // a channels corpus's
   int vertices = 0;
   int faces = 0;
   double mesh_fps = 0.0;
@@ -118,7 +143,8 @@ class Corpus {
   // Loads a sentence; throws speechmesh::Error naming the sentence and the file at the first problem.
   CorpusSentence Load(std::size_t i, const PhonemeInventory& inventory, int audio_rate = 0) const;
   MeshSequence LoadFrames(std::size_t i) const;
-  std::vector<int> MouthRegion() const;  // empty when none is recorded
+  // Empty when none is recorded; a channels corpus without one: its jaw* and mouth* channels.
+  std::vector<int> MouthRegion() const;
 
   // Checks every sentence and collects every problem instead of stopping at the first.
   CorpusReport Check(const PhonemeInventory& inventory) const;
@@ -134,10 +160,13 @@ class CorpusWriter {
  public:
   // Creates `dir` (which must not hold a corpus yet unless `append`), writes the topology.
   CorpusWriter(const std::string& dir, CorpusManifest manifest, const Mesh& topology);
+  // A channels corpus (manifest.channels set by SetChannels): no topology.
+  static CorpusWriter Channels(const std::string& dir, CorpusManifest manifest);
   // Opens an existing corpus to add sentences.
   static CorpusWriter Append(const std::string& dir);
 
-  // Writes sentences/<name>/{audio.wav, labels.lab, frames.npy[, tracks.csv]} and records it.
+  // Writes sentences/<name>/{audio.wav, labels.lab, frames.npy[, tracks.csv]} and records it. A channels
+  // corpus's `mesh` is its weights as points (ChannelFramesAsPoints); its frames.npy is (frames, K).
   void AddSentence(const std::string& name, std::span<const float> audio, int audio_rate,
                    const LabelSequence& labels, const PhonemeInventory& inventory, const MeshSequence& mesh,
                    const std::string& tracks_csv = "", const std::string& text = "",
@@ -148,6 +177,7 @@ class CorpusWriter {
 
  private:
   CorpusWriter() = default;
+  void Create();
   void WriteManifest() const;
   std::string dir_;
   CorpusManifest manifest_;
@@ -156,6 +186,9 @@ class CorpusWriter {
 
 // Reads a mesh sequence from a .npy file or a folder (or glob pattern "dir/*.obj") of OBJ/PLY/.vl frames,
 // sorted in natural order (frame2 before frame10). Every frame must have `expected_vertices` (if > 0).
+// A channels corpus's frames: a (frames, channels.size()) .npy, every value finite, as points.
+MeshSequence ReadChannelFrames(const std::string& path, const std::vector<std::string>& channels,
+                               const std::string& sentence);
 MeshSequence ReadMeshFrames(const std::string& path_or_glob, int expected_vertices,
                             const std::string& sentence);
 // The files a folder or glob names, in natural order.

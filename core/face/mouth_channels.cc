@@ -93,8 +93,7 @@ MouthPoints MouthPointsOf(const PcaModel& pca, const Landmarks& l, std::span<con
           pca.Vertex(y, l.mouth_right), pca.Vertex(y, l.chin)};
 }
 
-void MouthWeights(ChannelSet set, const MouthPoints& f, const MouthPoints& n, std::span<float> out,
-                  const MouthScale& k) {
+MouthShape MouthShapeOf(const MouthPoints& f, const MouthPoints& n, const MouthScale& k) {
   const double w0 = std::max(1e-9, static_cast<double>((n.mouth_left - n.mouth_right).norm()));
   const auto rel = [&](const Eigen::Vector3f& a, const Eigen::Vector3f& b, const Eigen::Vector3f& na,
                        const Eigen::Vector3f& nb) {
@@ -103,8 +102,24 @@ void MouthWeights(ChannelSet set, const MouthPoints& f, const MouthPoints& n, st
   const double lips = rel(f.upper_lip, f.lower_lip, n.upper_lip, n.lower_lip);
   const double jaw = rel(f.chin, f.upper_lip, n.chin, n.upper_lip);
   const double spread = rel(f.mouth_left, f.mouth_right, n.mouth_left, n.mouth_right);
-  const double o = Clamp01(lips / k.lips_full), j = Clamp01(jaw / k.jaw_full);
-  const double r = Clamp01(-spread / k.round_full), s = Clamp01(spread / k.stretch_full);
+  return {Clamp01(lips / k.lips_full), Clamp01(jaw / k.jaw_full), Clamp01(-spread / k.round_full),
+          Clamp01(spread / k.stretch_full)};
+}
+
+MouthShape MouthShapeOfArkit(std::span<const std::string> names, std::span<const float> weights) {
+  const auto w = [&](std::string_view name) {
+    for (std::size_t i = 0; i < names.size() && i < weights.size(); ++i)
+      if (names[i] == name) return static_cast<double>(weights[i]);
+    return 0.0;
+  };
+  const double jaw = Clamp01(w("jawOpen"));
+  const double lower = 0.5 * (w("mouthLowerDownLeft") + w("mouthLowerDownRight"));
+  return {Clamp01(jaw - w("mouthClose") + lower), jaw, Clamp01(w("mouthFunnel") + w("mouthPucker")),
+          Clamp01(0.5 * (w("mouthStretchLeft") + w("mouthStretchRight")))};
+}
+
+void ShapeWeights(ChannelSet set, const MouthShape& m, std::span<float> out) {
+  const double o = m.open, j = m.jaw, r = m.round, s = m.stretch;
   const auto names = ChannelNames(set);
   if (out.size() != names.size()) throw Error("mouth weights: " + std::to_string(names.size()) + " channels");
   if (set == ChannelSet::kArkit) {
@@ -115,6 +130,39 @@ void MouthWeights(ChannelSet set, const MouthPoints& f, const MouthPoints& n, st
   }
   const double values[] = {o * (1.0 - r) * (1.0 - s), (1.0 - o) * s, (1.0 - o) * r, o * s, o * r};
   for (std::size_t i = 0; i < out.size(); ++i) out[i] = static_cast<float>(Clamp01(values[i]));
+}
+
+void MouthWeights(ChannelSet set, const MouthPoints& f, const MouthPoints& n, std::span<float> out,
+                  const MouthScale& k) {
+  ShapeWeights(set, MouthShapeOf(f, n, k), out);
+}
+
+std::vector<std::string> AvatarChannels(std::span<const std::string> model_channels, ChannelSet set) {
+  std::vector<std::string> out;
+  if (model_channels.empty() || set != ChannelSet::kArkit) {
+    for (std::string_view n : ChannelNames(set)) out.emplace_back(n);
+    return out;
+  }
+  for (const std::string& n : model_channels)
+    if (std::find(kArkitAll.begin(), kArkitAll.end(), n) != kArkitAll.end()) out.push_back(n);
+  return out;
+}
+
+void BlendshapeAvatarWeights(ChannelSet set, std::span<const std::string> model_channels,
+                             std::span<const float> weights, std::span<float> out) {
+  if (set != ChannelSet::kArkit) {
+    ShapeWeights(set, MouthShapeOfArkit(model_channels, weights), out);
+    return;
+  }
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < model_channels.size() && i < weights.size(); ++i) {
+    if (std::find(kArkitAll.begin(), kArkitAll.end(), model_channels[i]) == kArkitAll.end()) continue;
+    if (k >= out.size()) throw Error("avatar weights: more ARKit channels than the output holds");
+    out[k++] = static_cast<float>(Clamp01(weights[i]));
+  }
+  if (k != out.size())
+    throw Error("avatar weights: " + std::to_string(k) + " ARKit channels, not " +
+                std::to_string(out.size()));
 }
 
 FeatureMatrix MouthWeightTracks(ChannelSet set, const PcaModel& pca, const Landmarks& landmarks,

@@ -18,13 +18,20 @@
 //   VRM 0.x visemes (BlendShapePreset A, I, U, E, O, as VSeeFace and other VMC receivers name them):
 //     A = o (1 - r)(1 - s); E = o s; I = (1 - o) s; O = o r; U = (1 - o) r.
 // Every weight is in [0, 1]; a neutral face gives 0 on every channel.
+// A blendshape model (one trained on ARKit weights) has its own channels: its ARKit output is its own
+// ARKit-named weights, and its VRM output comes from the same (o, j, r, s) read back from them, the
+// inverse of the mapping above: j = jawOpen, o = clamp(jawOpen - mouthClose + mouthLowerDown (the mean
+// of left and right)), r = clamp(mouthFunnel + mouthPucker), s = clamp(mouthStretch (the mean)); an
+// absent channel reads 0.
 //
 // Pure functions: thread-safe, no allocation but ChannelNames' static table.
 #pragma once
 
 #include <Eigen/Core>
 #include <span>
+#include <string>
 #include <string_view>
+#include <vector>
 
 #include "core/base/matrix.h"
 #include "core/face/corpus.h"
@@ -56,9 +63,26 @@ struct MouthScale {
   double stretch_full = 0.03;
 };
 
+// The four measurements, each in [0, 1]: o (lips apart), j (jaw), r (rounded), s (stretched).
+struct MouthShape {
+  double open = 0.0, jaw = 0.0, round = 0.0, stretch = 0.0;
+};
+MouthShape MouthShapeOf(const MouthPoints& face, const MouthPoints& neutral, const MouthScale& scale = {});
+MouthShape MouthShapeOfArkit(std::span<const std::string> names, std::span<const float> weights);
+// `set`'s channels (out.size() == ChannelNames(set).size()) of a shape.
+void ShapeWeights(ChannelSet set, const MouthShape& shape, std::span<float> out);
+
 // The weights of `set`'s channels (out.size() == ChannelNames(set).size()) for `face` against `neutral`.
 void MouthWeights(ChannelSet set, const MouthPoints& face, const MouthPoints& neutral, std::span<float> out,
                   const MouthScale& scale = {});
+
+// What an avatar is sent for `set` by a model with these channels (empty: a mesh model): a mesh model's
+// ChannelNames(set); a blendshape model's own ARKit-named channels for kArkit, VRM's five for kVrm.
+std::vector<std::string> AvatarChannels(std::span<const std::string> model_channels, ChannelSet set);
+// A blendshape model's frame (its weights, in model_channels' order) as AvatarChannels(model_channels,
+// set), each clamped to [0, 1]. out.size() == that list's size.
+void BlendshapeAvatarWeights(ChannelSet set, std::span<const std::string> model_channels,
+                             std::span<const float> weights, std::span<float> out);
 
 // Every frame of `y` (frames x D) as `set`'s weights (frames x channels), against the neutral face `neutral`.
 FeatureMatrix MouthWeightTracks(ChannelSet set, const PcaModel& pca, const Landmarks& landmarks,

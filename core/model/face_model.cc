@@ -11,6 +11,27 @@
 
 namespace speechmesh {
 
+FeatureMatrix ChannelWeights(const FaceModel& model, const Tracks& y) {
+  if (!model.is_channels()) throw Error("model: not a blendshape model (it has no channels)");
+  return PointsAsChannelFrames(model.pca.Reconstruct(y));
+}
+
+FeatureMatrix AvatarWeightTracks(const FaceModel& model, ChannelSet set, const Tracks& y) {
+  if (!model.is_channels()) {
+    const std::span<const float> neutral(model.neutral.data(),
+                                         static_cast<std::size_t>(model.neutral.size()));
+    return MouthWeightTracks(set, model.pca, model.landmarks, neutral, y);
+  }
+  const FeatureMatrix w = ChannelWeights(model, y);
+  const std::vector<std::string> names = AvatarChannels(model.channels, set);
+  FeatureMatrix out(w.rows(), static_cast<Eigen::Index>(names.size()));
+  for (Eigen::Index k = 0; k < w.rows(); ++k) {
+    BlendshapeAvatarWeights(set, model.channels, {w.row(k).data(), static_cast<std::size_t>(w.cols())},
+                            {out.row(k).data(), static_cast<std::size_t>(out.cols())});
+  }
+  return out;
+}
+
 void CheckInventory(const FaceModel& model, const PhonemeInventory& inventory) {
   bool same = static_cast<int>(model.inventory.size()) == inventory.size();
   for (int i = 0; same && i < inventory.size(); ++i)
@@ -87,7 +108,24 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
     at += s.mesh.num_frames();
   }
   FaceModel m;
-  m.pca = PcaModel::Fit(all, o.pca);
+  const bool channels = corpus.manifest().is_channels();
+  if (channels) {
+    // K weights span at most K dimensions, fewer when channels move together (a rig's left and right):
+    // components without variance would only add noise to the regression.
+    PcaOptions po = o.pca;
+    po.components = std::min(po.components, static_cast<int>(corpus.num_vertices()));
+    m.pca = PcaModel::Fit(all, po);
+    int rank = 0;
+    for (Eigen::Index d = 0; d < m.pca.variances().size(); ++d)
+      rank += m.pca.variances()[d] > 1e-6 * m.pca.total_variance() ? 1 : 0;
+    if (rank < m.pca.dim() && po.explained_fraction <= 0.0) {
+      po.components = std::max(1, rank);
+      m.pca = PcaModel::Fit(all, po);
+    }
+    m.channels = corpus.manifest().channels;
+  } else {
+    m.pca = PcaModel::Fit(all, o.pca);
+  }
   all.resize(0, 0);
   if (progress) progress("pca", 1, 1);
   m.feature_set = std::string(FeatureSetName(o.features.set));
@@ -130,6 +168,9 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
     }
   }
   if (silent > 0) m.neutral /= static_cast<float>(silent);
+  if (!corpus.manifest().neutral_frame.empty() && channels) {
+    throw Error("train: corpus '" + corpus.dir() + "' is a channels corpus: its neutral_frame is not read");
+  }
   if (!corpus.manifest().neutral_frame.empty()) {
     // A neutral face given by the corpus: its projection replaces the mean of the silent frames.
     const std::string path = corpus.PathOf(corpus.manifest().neutral_frame);

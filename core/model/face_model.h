@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "core/face/corpus.h"
+#include "core/face/mouth_channels.h"
 #include "core/face/pca.h"
 #include "core/face/visual.h"
 #include "core/model/regressor.h"
@@ -89,8 +90,12 @@ struct FaceModel {
   // The labels it was trained on and so expects: "reference" (the corpus's) or "recognized" (a phone
   // recogniser's, `train --recognized-labels`); the daemon recognises every stream for the latter.
   std::string label_source = "reference";
+  // A blendshape model (trained on a channels corpus, core/face/corpus.h): the weight names; the PCA
+  // back-projects to one point per channel, its x the weight (ChannelWeights). Empty for a mesh model.
+  std::vector<std::string> channels;
   TrainingSummary summary;
   bool needs_labels() const { return feature_set != "c"; }
+  bool is_channels() const { return !channels.empty(); }
   LipVertices lips() const { return {landmarks.upper_lip, landmarks.lower_lip}; }
 };
 
@@ -124,6 +129,13 @@ struct SynthOptions {
 // "p" model without labels is an error that says so.
 Tracks Synthesize(const FaceModel& model, std::span<const float> audio_16k, const LabelSequence* labels,
                   const PhonemeInventory& inventory, const SynthOptions& options = {});
+
+// A blendshape model's weights of every frame of `y` (frames x D): frames x channels.size().
+FeatureMatrix ChannelWeights(const FaceModel& model, const Tracks& y);
+// What an avatar gets for `set` (core/face/mouth_channels.h) from any model, every frame of `y`:
+// frames x AvatarChannels(model.channels, set).size(). A mesh model's are measured on its lips; a
+// blendshape model's are its own weights (ARKit) or read from them (VRM).
+FeatureMatrix AvatarWeightTracks(const FaceModel& model, ChannelSet set, const Tracks& y);
 
 // The inventory of a model: the one it was trained with must match by names.
 void CheckInventory(const FaceModel& model, const PhonemeInventory& inventory);

@@ -26,7 +26,7 @@ std::string PackPayload(const FaceModel& m) {
   msgpack::sbuffer buf;
   Packer p(buf);
   const bool prior = !m.features.norm.prior_mean.empty();
-  p.pack_map(prior ? 18 : 17);
+  p.pack_map((prior ? 18 : 17) + (m.is_channels() ? 1 : 0));
   Key(p, "kind");
   p.pack(m.regressor->kind());
   Key(p, "feature_set");
@@ -115,6 +115,10 @@ std::string PackPayload(const FaceModel& m) {
     Bin(p, m.features.norm.prior_mean.data(), m.features.norm.prior_mean.size());
     Key(p, "var");
     Bin(p, m.features.norm.prior_var.data(), m.features.norm.prior_var.size());
+  }
+  if (m.is_channels()) {
+    Key(p, "channels");
+    p.pack(m.channels);
   }
   Key(p, "summary");
   const TrainingSummary& s = m.summary;
@@ -223,11 +227,13 @@ FaceModel UnpackPayload(std::string_view payload, const std::string& name) {
     else
       m.landmarks.extra[k] = v;
   }
-  try {
-    m.landmarks.Validate(static_cast<int>(size / 3), "model '" + name + "'");
-  } catch (const Error& e) {
-    throw Error(e.what());
+  if (r.Has("channels")) {  // a blendshape model
+    m.channels = r.Convert<std::vector<std::string>>("channels");
+    if (m.channels.empty() || m.channels.size() * 3 != size)
+      r.Fail("'channels' names " + std::to_string(m.channels.size()) + " weights, the PCA has " +
+             std::to_string(size / 3) + " points");
   }
+  m.landmarks.Validate(static_cast<int>(size / 3), "model '" + name + "'", m.is_channels());
   const auto faces = r.BinVec<std::array<int, 3>>("faces");
   for (const auto& f : faces) {
     for (int v : f) {

@@ -8,6 +8,7 @@
 #include "core/face/corpus.h"
 #include "demo/corpus_synth.h"
 #include "importers/biwi.h"
+#include "importers/livelink.h"
 #include "platform/config_paths.h"
 #include "tools/cli/commands.h"
 
@@ -25,14 +26,21 @@ void RunInfo(const InfoOptions& o) {
   std::printf("corpus '%s' (%s)\n", m.name.c_str(), o.dir.c_str());
   std::printf("  sentences: %zu, frames: %d at %.4g fps, audio: %.2f s at %d Hz\n", r.sentences.size(),
               r.total_frames(), m.mesh_fps, r.total_seconds(), m.audio_rate);
-  std::printf("  mesh: %d vertices, %d triangles (%s), units %s\n", r.vertices, r.faces, m.topology.c_str(),
-              m.units.c_str());
-  std::printf("  landmarks: upper_lip %d, lower_lip %d, mouth_left %d, mouth_right %d, chin %d",
-              m.landmarks.upper_lip, m.landmarks.lower_lip, m.landmarks.mouth_left, m.landmarks.mouth_right,
-              m.landmarks.chin);
-  for (const auto& [k, v] : m.landmarks.extra) std::printf(", %s %d", k.c_str(), v);
-  std::printf("\n");
-  std::printf("  mouth region: %s\n", m.mouth_region.empty() ? "none" : m.mouth_region.c_str());
+  if (m.is_channels()) {
+    std::printf("  channels: %zu (lips: %s - %s):", m.channels.size(), m.lip_open.c_str(),
+                m.lip_close.c_str());
+    for (const auto& n : m.channels) std::printf(" %s", n.c_str());
+    std::printf("\n");
+  } else {
+    std::printf("  mesh: %d vertices, %d triangles (%s), units %s\n", r.vertices, r.faces, m.topology.c_str(),
+                m.units.c_str());
+    std::printf("  landmarks: upper_lip %d, lower_lip %d, mouth_left %d, mouth_right %d, chin %d",
+                m.landmarks.upper_lip, m.landmarks.lower_lip, m.landmarks.mouth_left, m.landmarks.mouth_right,
+                m.landmarks.chin);
+    for (const auto& [k, v] : m.landmarks.extra) std::printf(", %s %d", k.c_str(), v);
+    std::printf("\n");
+    std::printf("  mouth region: %s\n", m.mouth_region.empty() ? "none" : m.mouth_region.c_str());
+  }
   // Voices (speakers), in order of first appearance, with their sentence counts.
   std::vector<std::pair<std::string, int>> voices;
   for (const auto& e : m.sentences) {
@@ -165,6 +173,27 @@ Runner AddCorpusCommand(CLI::App& app) {
   cb->add_option("--sequences", biwi->sequences, "Only these sequences (e.g. 01 02 e05)");
   cb->add_option("--audio-rate", biwi->audio_rate, "Audio sample rate of the corpus")->capture_default_str();
 
+  auto ll = std::make_shared<LiveLinkImportOptions>();
+  CLI::App* cl = corpus->add_subcommand(
+      "import-livelink",
+      "Add a Live Link Face take (its CSV of ARKit blendshape weights, its audio, its phoneme labels) to a "
+      "channels corpus, created at the take's frame rate if it does not exist");
+  cl->add_option("--corpus", ll->corpus, "Corpus directory")->required();
+  cl->add_option("--csv", ll->csv, "The take's CSV (Timecode,BlendShapeCount,EyeBlinkLeft,...)")->required();
+  cl->add_option("--audio", ll->audio, "The take's audio (WAV, FLAC, OGG; e.g. extracted from its .mov)")
+      ->required();
+  cl->add_option("--labels", ll->labels, "The take's phoneme labels (any supported format)")->required();
+  cl->add_option("--name", ll->name, "Sentence name (default: the CSV's stem)");
+  cl->add_option("--fps", ll->fps, "The take's frame rate (default: inferred from its timecodes)");
+  cl->add_flag("--rotations", ll->rotations,
+               "Keep the head and eye rotations (HeadYaw, ..., RightEyeRoll) as channels (default: dropped)");
+  cl->add_option("--label-format", ll->label_format, "auto, htk, plain, textgrid or json")
+      ->capture_default_str();
+  cl->add_option("--symbol-set", ll->symbol_set, "Symbol set of the labels (default: detected)");
+  cl->add_option("--voice", ll->voice, "Who speaks it, for `eval --test-voices`");
+  cl->add_flag("--lenient", ll->lenient, "Skip unknown phonemes in the labels with a warning");
+  cl->add_option("--audio-rate", ll->audio_rate, "Audio sample rate of a new corpus")->capture_default_str();
+
   auto syn = std::make_shared<DemoCorpusOptions>();
   CLI::App* cs =
       corpus->add_subcommand("synth", "Generate the demo corpus: TTS speech, a face, a rig and a capture");
@@ -185,10 +214,22 @@ Runner AddCorpusCommand(CLI::App& app) {
       ->capture_default_str();
   cs->add_option("--smoothing-ms", syn->smoothing_ms, "Capture's temporal smoothing (sigma, ms)")
       ->capture_default_str();
+  cs->add_option("--channels", syn->channels,
+                 "arkit: a channels corpus of the rig's ARKit blendshape weights (demo/arkit_rig.h) instead "
+                 "of meshes; --noise is then weight noise")
+      ->check(CLI::IsMember({"arkit"}));
 
   return [=] {
     if (ci->parsed()) RunInfo(*info);
     if (cm->parsed()) RunImport(*imp);
+    if (cl->parsed()) {
+      const LiveLinkImportResult r = ImportLiveLinkTake(*ll);
+      for (const auto& w : r.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+      std::printf(
+          "corpus import-livelink: added '%s' to %s: %d frames of %d channels at %.4g fps (%d dropped frames "
+          "interpolated, %d held to the audio's end, %d past it cut)\n",
+          r.name.c_str(), ll->corpus.c_str(), r.frames, r.channels, r.fps, r.filled, r.padded, r.trimmed);
+    }
     if (cb->parsed()) {
       BiwiImportOptions o = *biwi;
       o.emotional = *emotional_flag;
@@ -206,9 +247,9 @@ Runner AddCorpusCommand(CLI::App& app) {
         std::printf("%s\n", line.c_str());
         std::fflush(stdout);
       });
-      std::printf(
-          "corpus synth: wrote %d sentences in %d voice(s) (%.1f s, %d frames of %d vertices) to %s\n",
-          s.sentences, s.voices, s.seconds, s.frames, s.vertices, syn->out.c_str());
+      std::printf("corpus synth: wrote %d sentences in %d voice(s) (%.1f s, %d frames of %d %s) to %s\n",
+                  s.sentences, s.voices, s.seconds, s.frames, s.vertices,
+                  syn->channels.empty() ? "vertices" : "ARKit channels", syn->out.c_str());
     }
   };
 }

@@ -109,16 +109,14 @@ void RunSynth(const SynthCliOptions& c) {
   so.closure = ParseClosureRule(c.closure);
   const Tracks y = Synthesize(m, audio.samples, have_labels ? &labels : nullptr, inv, so);
   try {
-    const std::span<const float> neutral(m.neutral.data(), static_cast<std::size_t>(m.neutral.size()));
     if (!c.avatar.empty()) {
       // The user's avatar, its morph targets named like the mouth's channels (ARKit's and VRM's) animated.
       if (c.out.size() < 4 || c.out.substr(c.out.size() - 4) != ".glb")
         throw Error("--avatar writes the animated avatar to --out, which must end in .glb");
-      std::vector<std::string> names;
-      for (const ChannelSet set : {ChannelSet::kArkit, ChannelSet::kVrm})
-        for (std::string_view n : ChannelNames(set)) names.emplace_back(n);
-      const FeatureMatrix arkit = MouthWeightTracks(ChannelSet::kArkit, m.pca, m.landmarks, neutral, y);
-      const FeatureMatrix vrm = MouthWeightTracks(ChannelSet::kVrm, m.pca, m.landmarks, neutral, y);
+      std::vector<std::string> names = AvatarChannels(m.channels, ChannelSet::kArkit);
+      for (const std::string& n : AvatarChannels(m.channels, ChannelSet::kVrm)) names.push_back(n);
+      const FeatureMatrix arkit = AvatarWeightTracks(m, ChannelSet::kArkit, y);
+      const FeatureMatrix vrm = AvatarWeightTracks(m, ChannelSet::kVrm, y);
       FeatureMatrix w(y.rows(), arkit.cols() + vrm.cols());
       w << arkit, vrm;
       const AvatarResult r = AnimateAvatar(c.avatar, c.out, names, w, m.visual_fps);
@@ -130,9 +128,8 @@ void RunSynth(const SynthCliOptions& c) {
     }
     if (!c.livelink.empty()) {
       // ARKit weights of every frame (core/face/mouth_channels.h), as Live Link Face's CSV at 60 fps.
-      const auto names = ChannelNames(ChannelSet::kArkit);
-      WriteLiveLinkCsv(c.livelink, std::vector<std::string>(names.begin(), names.end()),
-                       MouthWeightTracks(ChannelSet::kArkit, m.pca, m.landmarks, neutral, y), m.visual_fps);
+      WriteLiveLinkCsv(c.livelink, AvatarChannels(m.channels, ChannelSet::kArkit),
+                       AvatarWeightTracks(m, ChannelSet::kArkit, y), m.visual_fps);
       std::printf("synth: wrote %s: ARKit weights in Live Link Face's CSV at 60 fps\n", c.livelink.c_str());
     }
   } catch (const Error& e) {
