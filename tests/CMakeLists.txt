@@ -136,3 +136,5 @@ else()
   message(STATUS "node not found or SPEECHMESH_BROWSER_TESTS off: the glTF validator and browser tests "
                  "(Gltf.*, WebViewer.*) are off")
 endif()
+speechmesh_test(blendshape_test blendshape_test.cc)
+target_link_libraries(blendshape_test PRIVATE speechmesh_importers speechmesh_demo)
