@@ -103,6 +103,10 @@ void RunImport(const ImportOptions& o) {
     CorpusWriter w(o.corpus, m, t);
   }
   CorpusWriter w = CorpusWriter::Append(o.corpus);
+  if (w.manifest().is_channels()) {
+    throw Error("corpus import: '" + o.corpus +
+                "' is a channels corpus (blendshape weights): its takes come in by import-livelink");
+  }
   const int n = Corpus::Open(o.corpus).num_vertices();
   const std::string name = o.name.empty() ? std::filesystem::path(o.audio).stem().string() : o.name;
   const MeshSequence mesh = ReadMeshFrames(o.frames, n, name);

@@ -176,7 +176,15 @@ void RunInfo(const std::string& path) {
                 m.label_source == "recognized" ? "the phone recogniser's" : "the corpus's (reference)",
                 m.label_source == "recognized" ? " (speechmeshd recognises every stream for it)" : "");
   }
-  std::printf("  PCA: %d components of %d vertices, explaining", m.pca.dim(), m.pca.size() / 3);
+  if (m.is_channels()) {
+    std::printf("  blendshape model: %zu channels (lips: %s - %s):", m.channels.size(),
+                m.channels[static_cast<std::size_t>(m.landmarks.upper_lip)].c_str(),
+                m.channels[static_cast<std::size_t>(m.landmarks.lower_lip)].c_str());
+    for (const auto& n : m.channels) std::printf(" %s", n.c_str());
+    std::printf("\n");
+  }
+  std::printf("  PCA: %d components of %d %s, explaining", m.pca.dim(), m.pca.size() / 3,
+              m.is_channels() ? "channels" : "vertices");
   double acc = 0;
   for (double e : s.explained) acc += e;
   std::printf(" %.1f %% of the variance; per component (%%):", 100.0 * acc);
