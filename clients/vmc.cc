@@ -62,20 +62,21 @@ VmcResult RunVmc(const VmcOptions& o) {
   std::vector<float> weights(name_strings.size());
   // A frame's weights into `weights`: a blendshape model's own (point k's x is weight k), or a mesh
   // model's measured on its lips against the neutral face.
-  std::function<void(std::span<const float>)> weigh;
+  std::function<void(const protocol::FrameMsg&)> weigh;
   std::optional<LipProjector> lips;
   MouthPoints rest;
   std::vector<float> model_weights(model.channels.size());
   if (!model.channels.empty()) {
     const auto dim = static_cast<std::size_t>(model.dim);
-    weigh = [&, dim](std::span<const float> c) {
+    weigh = [&, dim](const protocol::FrameMsg& f) {
+      const std::span<const float> c = f.coeffs;
       for (std::size_t k = 0; k < model_weights.size(); ++k) {
         float x = model.mean[3 * k];
         const float* row = model.basis.data() + 3 * k * dim;
         for (std::size_t d = 0; d < dim && d < c.size(); ++d) x += row[d] * c[d];
         model_weights[k] = x;
       }
-      BlendshapeAvatarWeights(o.channels, model.channels, model_weights, weights);
+      BlendshapeAvatarWeights(o.channels, model.channels, model_weights, weights, f.phone, f.closure);
     };
   } else {
     lips.emplace(model);
@@ -83,8 +84,12 @@ VmcResult RunVmc(const VmcOptions& o) {
     std::vector<float> neutral = model.neutral;
     neutral.resize(static_cast<std::size_t>(model.dim), 0.0f);
     rest = lips->Points(neutral);
-    weigh = [&](std::span<const float> c) {
-      MouthWeights(o.channels, lips->Points(c), rest, weights, o.scale);
+    weigh = [&](const protocol::FrameMsg& f) {
+      if (o.channels == ChannelSet::kMeta) {
+        MetaWeights(MouthShapeOf(lips->Points(f.coeffs), rest, o.scale), f.phone, f.closure, weights);
+      } else {
+        MouthWeights(o.channels, lips->Points(f.coeffs), rest, weights, o.scale);
+      }
     };
   }
   VmcResult result;
@@ -99,7 +104,7 @@ VmcResult RunVmc(const VmcOptions& o) {
   so.on_subscribed = o.on_subscribed;
   so.keep_frames = false;
   so.on_frame = [&](const protocol::FrameMsg& f) {
-    weigh(f.coeffs);
+    weigh(f);
     lo_bundle b = lo_bundle_new(LO_TT_IMMEDIATE);
     for (std::size_t i = 0; i < weights.size(); ++i) {
       lo_message m = lo_message_new();

@@ -1,7 +1,8 @@
 // The VMC bridge (`speechmesh vmc`): a stream's frames from the daemon (or a proxy) as blendshape weights
 // for avatar apps that speak the VMC protocol (OSC over UDP: VSeeFace, VNyan, Warudo, ...). For every
-// frame it back-projects the five lip landmarks, turns them into the chosen channels' weights
-// (core/face/mouth_channels.h: VRM's A I U E O or ARKit's names) and sends one OSC bundle to host:port:
+// frame it back-projects the five lip landmarks (a blendshape model: its weights), turns them into the
+// chosen channels' weights (core/face/mouth_channels.h: VRM's A I U E O, ARKit's names, or Meta's 15
+// visemes, which also read the frame's `phone` and `closure`) and sends one OSC bundle to host:port:
 // `/VMC/Ext/Blend/Val <name> <float>` per channel, then `/VMC/Ext/Blend/Apply`. UDP: a receiver that is
 // not there loses the frames, which is harmless (counted in send_errors when the host reports it).
 //

@@ -221,14 +221,19 @@ std::int64_t ArrivalOf(Stream::EngineState& e, std::int64_t pos) {
 }
 
 void Engine::Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool degraded, bool neutral,
-                     float closure) {
+                     float closure, PhoneId phone) {
   Stream::EngineState& e = s.engine();
   StreamCounters& c = s.counters();
   const std::int64_t seq = e.seq++;
   const double t_media = static_cast<double>(seq * hop_us_) / 1e6;
   const std::int64_t t_pub = MonotonicNs();
   const std::int64_t t_cap = e.last_arrival_ns > 0 ? e.last_arrival_ns : t_pub;
-  const auto payload = w.encoder.Encode(s.id(), seq, t_media, t_cap, t_pub, degraded, coeffs, closure);
+  // The phoneme's name is the inventory's own string: no copy.
+  const std::string_view phone_name = phone >= 0 && phone < w.current->inventory.size()
+                                          ? std::string_view(w.current->inventory.Name(phone))
+                                          : std::string_view();
+  const auto payload =
+      w.encoder.Encode(s.id(), seq, t_media, t_cap, t_pub, degraded, coeffs, closure, phone_name);
   bool sent = false;
   if (w.pub != nullptr) {
     // PUB never blocks: a subscriber at its high-water mark loses the message, not the daemon.
@@ -251,7 +256,7 @@ void Engine::Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool d
 void Engine::Drain(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
   SynthFrame f;
-  while (e.synth->Next(&f)) Publish(w, s, f.coeffs, f.degraded, false, f.closure);
+  while (e.synth->Next(&f)) Publish(w, s, f.coeffs, f.degraded, false, f.closure, f.phone);
 }
 
 void Engine::FinishSegment(Worker& w, Stream& s) {

@@ -1,11 +1,10 @@
-// The inference threads (daemon.inference_threads of them, default 1): each drains its own share of the streams'
-// queues into each stream's FrameSynthesizer and publishes each frame on its own PUB socket the moment it
-// is ready, plus a status.<stream> message every status interval. Stream i belongs to thread
-// i mod threads for its whole life, so its frames stay in order. A thread never blocks on a peer (PUB
-// sends are non-blocking; a refused frame is counted as dropped), never locks on the frame path, logs
-// nothing itself, and allocates only when a stream's synthesizer is (re)built: a new stream or a
-// reloaded model. Each thread measures its load: the share of wall time it spent working, over the last
-// status interval.
+// The inference threads (daemon.inference_threads of them, default 1): each drains its own share of the
+// streams' queues into each stream's FrameSynthesizer and publishes each frame on its own PUB socket the
+// moment it is ready, plus a status.<stream> message every status interval. Stream i belongs to thread i mod
+// threads for its whole life, so its frames stay in order. A thread never blocks on a peer (PUB sends are
+// non-blocking; a refused frame is counted as dropped), never locks on the frame path, logs nothing itself,
+// and allocates only when a stream's synthesizer is (re)built: a new stream or a reloaded model. Each thread
+// measures its load: the share of wall time it spent working, over the last status interval.
 //
 // Threading: Run() runs the inference threads (it starts all but the first, which is the calling
 // thread, and returns when all have stopped). AddStream(), FindStream(), SetModel(), Wake(),
@@ -101,7 +100,7 @@ class Engine {
   void FinishSegment(Worker& w, Stream& s);
   void StartSegment(Worker& w, Stream& s, bool restart);
   void Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool degraded, bool neutral,
-               float closure = 0.0f);
+               float closure = 0.0f, PhoneId phone = -1);
   void PublishStatus(Worker& w, Stream& s);
   void TakeOverModel(Worker& w, Stream& s);
   void SetOrigin(Stream& s, std::int64_t origin_samples);

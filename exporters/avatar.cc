@@ -70,8 +70,11 @@ AvatarResult AnimateAvatar(const std::string& avatar, const std::string& out,
     const std::vector<std::string> target_names = TargetNames(mesh);
     std::vector<int> source(targets, -1);  // which weight column drives each target
     for (std::size_t t = 0; t < targets && t < target_names.size(); ++t) {
+      // Meta's visemes are named viseme_PP, viseme_aa, ... on Ready Player Me and Oculus avatars.
+      const std::string& tn = target_names[t];
+      const std::string bare = tn.size() > 7 && SameName(tn.substr(0, 7), "viseme_") ? tn.substr(7) : tn;
       for (std::size_t c = 0; c < names.size(); ++c) {
-        if (SameName(target_names[t], names[c])) source[t] = static_cast<int>(c);
+        if (SameName(tn, names[c]) || SameName(bare, names[c])) source[t] = static_cast<int>(c);
       }
       if (source[t] >= 0)
         result.driven.push_back((mesh.name.empty() ? "mesh" + std::to_string(m) : mesh.name) + "/" +

@@ -2,7 +2,8 @@
 // (core/face/mouth_channels.h) drive the morph targets named after them, in a new animation
 // ("speechmesh") of the nodes' `weights`. A target's name is read from its mesh's `extras.targetNames`
 // (what Blender, three.js and VRoid write; glTF itself names no targets) and matched without regard to
-// case: ARKit's (jawOpen or JawOpen, mouthClose, ...) and VRM's visemes (A, I, U, E, O). Every other
+// case: ARKit's (jawOpen or JawOpen, mouthClose, ...), VRM's visemes (A, I, U, E, O) and Meta's (sil, PP,
+// ..., ou, also as viseme_PP, the Ready Player Me and Oculus spelling). Every other
 // target keeps the mesh's default weight. The rest of the file (meshes, skins, materials, other
 // animations) is kept as it was.
 #pragma once

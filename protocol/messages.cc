@@ -427,10 +427,11 @@ void MsgBuffer::write(const char* data, std::size_t n) {
 
 std::span<const char> FrameEncoder::Encode(std::string_view stream, std::int64_t seq, double t_media,
                                            std::int64_t t_capture_ns, std::int64_t t_publish_ns,
-                                           bool degraded, std::span<const float> coeffs, float closure) {
+                                           bool degraded, std::span<const float> coeffs, float closure,
+                                           std::string_view phone) {
   buf_.clear();
   msgpack::packer<MsgBuffer> p(buf_);
-  p.pack_map(10);
+  p.pack_map(phone.empty() ? 10 : 11);
   Key(p, "v");
   p.pack(kVersion);
   Key(p, "type");
@@ -449,6 +450,10 @@ std::span<const char> FrameEncoder::Encode(std::string_view stream, std::int64_t
   p.pack(degraded);
   Key(p, "closure");
   p.pack_float(closure);
+  if (!phone.empty()) {
+    Key(p, "phone");
+    Key(p, phone);  // a str, like a key
+  }
   Key(p, "coeffs");
   p.pack_array(static_cast<std::uint32_t>(coeffs.size()));
   for (float c : coeffs) p.pack_float(c);
@@ -472,6 +477,11 @@ FrameMsg DecodeFrame(std::span<const std::uint8_t> bytes) {
       if (!(w >= 0.0 && w <= 1.0))
         throw DecodeError(ErrorKind::kInvalid, "frame: 'closure' is not in [0, 1]");
       f.closure = static_cast<float>(w);
+    }
+    if (r.Has("phone")) {
+      f.phone = r.Str("phone");
+      if (f.phone.empty() || f.phone.size() > 32)
+        throw DecodeError(ErrorKind::kInvalid, "frame: 'phone' must be a phoneme name of 1 to 32 bytes");
     }
     f.coeffs = r.Convert<std::vector<float>>("coeffs");
     return f;

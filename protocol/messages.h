@@ -137,6 +137,7 @@ struct FrameMsg {
   std::int64_t t_publish_ns = 0;
   bool degraded = false;
   float closure = 0.0f;  // the bilabial rule's weight (0 when absent: an older daemon)
+  std::string phone;     // the phoneme labelled at t_media (inventory name); empty when absent
   std::vector<float> coeffs;
 };
 FrameMsg DecodeFrame(std::span<const std::uint8_t> bytes);  // throws DecodeError
@@ -161,7 +162,8 @@ class FrameEncoder {
  public:
   std::span<const char> Encode(std::string_view stream, std::int64_t seq, double t_media,
                                std::int64_t t_capture_ns, std::int64_t t_publish_ns, bool degraded,
-                               std::span<const float> coeffs, float closure = 0.0f);
+                               std::span<const float> coeffs, float closure = 0.0f,
+                               std::string_view phone = {});
 
  private:
   MsgBuffer buf_;

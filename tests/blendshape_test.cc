@@ -202,6 +202,50 @@ TEST(MouthShape, ArkitWeightsReadBackTheShapeTheyWereMadeFrom) {
   EXPECT_EQ(AvatarChannels(names, ChannelSet::kArkit), names);  // its own ARKit channels
 }
 
+TEST(MetaVisemes, HandComputedFromTheMouthsShapeAndThePhonemeAtTheFrame) {
+  const auto names = ChannelNames(ChannelSet::kMeta);
+  ASSERT_EQ(names.size(), 15u);
+  const auto at = [&](const std::vector<float>& w, std::string_view n) {
+    return w[static_cast<std::size_t>(std::find(names.begin(), names.end(), n) - names.begin())];
+  };
+  std::vector<float> w(15);
+  // Wide open, neither round nor stretched, during "aa": aa = o = 0.8 (VRM's A), no consonant, sil 0.2.
+  MetaWeights({0.8, 0.6, 0.0, 0.0}, "aa", 0.0f, w);
+  EXPECT_NEAR(at(w, "aa"), 0.8, 1e-6);
+  EXPECT_NEAR(at(w, "sil"), 0.2, 1e-6);
+  for (const char* c : {"PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR", "E", "ih", "oh", "ou"})
+    EXPECT_EQ(at(w, c), 0.0f) << c;
+  // Nearly closed and stretched during "s": SS = 1 - o = 0.9; ih = (1 - o) s = 0.45 (VRM's I); E = o s
+  // = 0.05; sil = 1 - 0.9 - 0.45 - 0.05 < 0 -> 0.
+  MetaWeights({0.1, 0.1, 0.0, 0.5}, "s", 0.0f, w);
+  EXPECT_NEAR(at(w, "SS"), 0.9, 1e-6);
+  EXPECT_NEAR(at(w, "ih"), 0.45, 1e-6);
+  EXPECT_NEAR(at(w, "E"), 0.05, 1e-6);
+  EXPECT_EQ(at(w, "sil"), 0.0f);
+  // No phoneme: PP is the frame's closure weight; the closure is ignored when the phoneme is known.
+  MetaWeights({0.0, 0.3, 0.0, 0.0}, "", 0.75f, w);
+  EXPECT_NEAR(at(w, "PP"), 0.75, 1e-6);
+  EXPECT_NEAR(at(w, "sil"), 0.25, 1e-6);
+  MetaWeights({0.0, 0.3, 0.0, 0.0}, "t", 0.75f, w);
+  EXPECT_EQ(at(w, "PP"), 0.0f);
+  EXPECT_NEAR(at(w, "DD"), 1.0, 1e-6);
+  // An unknown name adds no viseme; every phoneme of the inventory has one.
+  MetaWeights({0.0, 0.0, 0.0, 0.0}, "xx", 0.0f, w);
+  EXPECT_NEAR(at(w, "sil"), 1.0, 1e-6);
+  for (const std::string& p : test::DefaultInventory().names()) EXPECT_GE(MetaVisemeOf(p), 0) << p;
+  EXPECT_EQ(MetaVisemeOf("m"), 1);
+  EXPECT_EQ(MetaVisemeOf("zh"), 6);
+  EXPECT_EQ(MetaVisemeOf("ow"), 13);
+  // FramePhones: the label at t_k = k / fps (silence outside every label).
+  LabelSequence l = OneSecondOfLabels();
+  l.labels.pop_back();  // nothing after 0.6 s
+  const auto phones = FramePhones(l, test::DefaultInventory(), 50.0, 40);
+  EXPECT_EQ(phones[14], "sil");  // 0.28 s
+  EXPECT_EQ(phones[15], "m");    // 0.30 s: a label starts at its start
+  EXPECT_EQ(phones[29], "m");    // 0.58 s
+  EXPECT_EQ(phones[30], "sil");  // 0.60 s: and ends before its end
+}
+
 TEST(BlendshapeModel, TrainedOnTheDemosArkitCorpusItsJawOpenAndMouthCloseCloseTheLipsAtPbm) {
   test::TempDir dir;
   DemoCorpusOptions d;

@@ -169,6 +169,33 @@ TEST(Protocol, TheFramesClosureWeightRoundTripsExactlyAndAnOlderFrameReadsZero) 
   }
 }
 
+TEST(Protocol, TheFramesPhonemeRoundTripsAndIsAbsentWhenUnknown) {
+  FrameEncoder enc;
+  const std::vector<float> c = {0.25f, -1.0f};
+  const auto with = enc.Encode("s", 7, 0.14, 1, 2, false, c, 0.5f, "sh");
+  const FrameMsg f = DecodeFrame({reinterpret_cast<const std::uint8_t*>(with.data()), with.size()});
+  EXPECT_EQ(f.phone, "sh");
+  EXPECT_EQ(f.closure, 0.5f);
+  EXPECT_EQ(f.coeffs, c);
+  const auto h = msgpack::unpack(with.data(), with.size());
+  using Map = std::map<std::string, msgpack::object>;
+  EXPECT_EQ(h.get().as<Map>().at("phone").as<std::string>(), "sh");
+  // No phoneme (a model that uses no labels): no key, read as empty.
+  const auto without = enc.Encode("s", 7, 0.14, 1, 2, false, c, 0.5f);
+  const auto h2 = msgpack::unpack(without.data(), without.size());
+  EXPECT_EQ(h2.get().as<Map>().count("phone"), 0u);
+  EXPECT_EQ(DecodeFrame({reinterpret_cast<const std::uint8_t*>(without.data()), without.size()}).phone, "");
+  // An oversized name is refused, naming the key.
+  const auto big = enc.Encode("s", 7, 0.14, 1, 2, false, c, 0.5f, std::string(40, 'x'));
+  try {
+    DecodeFrame({reinterpret_cast<const std::uint8_t*>(big.data()), big.size()});
+    ADD_FAILURE() << "a 40-byte phone decoded";
+  } catch (const DecodeError& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::kInvalid);
+    EXPECT_NE(std::string(e.what()).find("'phone'"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Protocol, BadIngestMessagesAreRejectedByKind) {
   EXPECT_EQ(KindOf(""), ErrorKind::kMalformed);
   EXPECT_EQ(KindOf("\xc1"), ErrorKind::kMalformed);  // a reserved byte

@@ -118,7 +118,7 @@ TEST(Vmc, AnAvatarAppOnLoopbackGetsEveryFramesWeights) {
   const test::Input& in = test::HeldOutSentence();
   test::PrivateDaemon d(t.model_path);
   const LabelSequence labels = ReadLabelFile(in.labels, test::DefaultInventory());
-  for (const auto set : {ChannelSet::kVrm, ChannelSet::kArkit}) {
+  for (const auto set : {ChannelSet::kVrm, ChannelSet::kArkit, ChannelSet::kMeta}) {
     Receiver rx;
     lo_server server = lo_server_new_with_proto(nullptr, LO_UDP, nullptr);
     ASSERT_NE(server, nullptr);
@@ -170,6 +170,7 @@ TEST(Vmc, AnAvatarAppOnLoopbackGetsEveryFramesWeights) {
     // The mouth's opening channels: A + E + O (VRM), or jawOpen - mouthClose (ARKit: the lips' own).
     auto opening = [&](std::size_t k) {
       const auto& f = rx.frames[k];
+      if (set == ChannelSet::kMeta) return f[10].second + f[11].second + f[13].second;  // aa + E + oh
       return set == ChannelSet::kVrm ? f[0].second + f[3].second + f[4].second : f[0].second - f[1].second;
     };
     double bilabial = 0.0, vowel = 0.0;
@@ -190,9 +191,33 @@ TEST(Vmc, AnAvatarAppOnLoopbackGetsEveryFramesWeights) {
     }
     ASSERT_GT(nb, 0);
     ASSERT_GT(nv, 0);
+    if (set == ChannelSet::kMeta) {
+      // The daemon's frames name their phoneme: at the middle of every consonant of 40 ms or more, that
+      // consonant's viseme (core/face/mouth_channels.h's table) is the one consonant viseme on, at 1 - o.
+      int checked = 0;
+      for (const PhoneLabel& l : labels.labels) {
+        if (l.end - l.start < 40000) continue;
+        const int v = MetaVisemeOf(test::DefaultInventory().Name(l.phone));
+        const auto k =
+            static_cast<std::size_t>(std::llround(static_cast<double>(l.start + l.end) / 2.0 / 20000.0));
+        if (v < 1 || v > 9 || k >= rx.frames.size()) continue;
+        for (int c = 1; c <= 9; ++c) {
+          if (c == v) {
+            EXPECT_GT(rx.frames[k][static_cast<std::size_t>(c)].second, 0.2f)
+                << test::DefaultInventory().Name(l.phone) << " at frame " << k;
+          } else {
+            EXPECT_EQ(rx.frames[k][static_cast<std::size_t>(c)].second, 0.0f)
+                << names[static_cast<std::size_t>(c)] << " during " << test::DefaultInventory().Name(l.phone);
+          }
+        }
+        ++checked;
+      }
+      EXPECT_GE(checked, 5);
+    }
     EXPECT_LT(bilabial / nb, vowel / nv) << "p/b/m " << bilabial / nb << ", open vowels " << vowel / nv;
     std::printf("%s: opening at p/b/m %.3f, at open vowels %.3f (%d, %d)\n",
-                set == ChannelSet::kVrm ? "vrm" : "arkit", bilabial / nb, vowel / nv, nb, nv);
+                set == ChannelSet::kVrm ? "vrm" : (set == ChannelSet::kArkit ? "arkit" : "meta"),
+                bilabial / nb, vowel / nv, nb, nv);
   }
 }
 

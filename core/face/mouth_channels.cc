@@ -14,6 +14,15 @@ constexpr std::array<std::string_view, 8> kArkit = {
     "jawOpen",          "mouthClose",        "mouthFunnel",        "mouthPucker",
     "mouthStretchLeft", "mouthStretchRight", "mouthLowerDownLeft", "mouthLowerDownRight"};
 constexpr std::array<std::string_view, 5> kVrm = {"A", "I", "U", "E", "O"};
+constexpr std::array<std::string_view, 15> kMeta = {"sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS",
+                                                    "nn",  "RR", "aa", "E",  "ih", "oh", "ou"};
+// ARPAbet (arpabet39) -> Meta viseme index.
+constexpr std::pair<std::string_view, int> kMetaOf[] = {
+    {"sil", 0}, {"p", 1},   {"b", 1},   {"m", 1},   {"f", 2},   {"v", 2},   {"th", 3},  {"dh", 3},
+    {"t", 4},   {"d", 4},   {"k", 5},   {"g", 5},   {"ng", 5},  {"ch", 6},  {"jh", 6},  {"sh", 6},
+    {"zh", 6},  {"s", 7},   {"z", 7},   {"n", 8},   {"l", 8},   {"r", 9},   {"er", 9},  {"aa", 10},
+    {"ae", 10}, {"ah", 10}, {"aw", 10}, {"ay", 10}, {"hh", 10}, {"eh", 11}, {"ey", 11}, {"ih", 12},
+    {"iy", 12}, {"y", 12},  {"ao", 13}, {"ow", 13}, {"oy", 13}, {"uh", 14}, {"uw", 14}, {"w", 14}};
 
 constexpr std::array<std::string_view, 52> kArkitAll = {"eyeBlinkLeft",
                                                         "eyeLookDownLeft",
@@ -77,11 +86,13 @@ std::span<const std::string_view> ArkitBlendshapeNames() { return kArkitAll; }
 ChannelSet ParseChannelSet(std::string_view name) {
   if (name == "arkit") return ChannelSet::kArkit;
   if (name == "vrm") return ChannelSet::kVrm;
-  throw Error("channels '" + std::string(name) + "': arkit or vrm");
+  if (name == "meta") return ChannelSet::kMeta;
+  throw Error("channels '" + std::string(name) + "': arkit, vrm or meta");
 }
 
 std::span<const std::string_view> ChannelNames(ChannelSet set) {
   if (set == ChannelSet::kArkit) return kArkit;
+  if (set == ChannelSet::kMeta) return kMeta;
   return kVrm;
 }
 
@@ -118,7 +129,35 @@ MouthShape MouthShapeOfArkit(std::span<const std::string> names, std::span<const
           Clamp01(0.5 * (w("mouthStretchLeft") + w("mouthStretchRight")))};
 }
 
+int MetaVisemeOf(std::string_view phone) {
+  for (const auto& [name, v] : kMetaOf)
+    if (name == phone) return v;
+  return -1;
+}
+
+void MetaWeights(const MouthShape& m, std::string_view phone, float closure, std::span<float> out) {
+  if (out.size() != kMeta.size()) throw Error("meta visemes: 15 channels");
+  float vrm[5];
+  ShapeWeights(ChannelSet::kVrm, m, vrm);  // A I U E O
+  std::fill(out.begin(), out.end(), 0.0f);
+  out[10] = vrm[0];
+  out[11] = vrm[3];
+  out[12] = vrm[1];
+  out[13] = vrm[4];
+  out[14] = vrm[2];
+  const int v = phone.empty() ? -1 : MetaVisemeOf(phone);
+  if (v >= 1 && v <= 9) out[static_cast<std::size_t>(v)] = static_cast<float>(Clamp01(1.0 - m.open));
+  if (phone.empty()) out[1] = static_cast<float>(Clamp01(closure));
+  double rest = 1.0;
+  for (std::size_t i = 1; i < out.size(); ++i) rest -= out[i];
+  out[0] = static_cast<float>(Clamp01(rest));
+}
+
 void ShapeWeights(ChannelSet set, const MouthShape& m, std::span<float> out) {
+  if (set == ChannelSet::kMeta) {
+    MetaWeights(m, {}, 0.0f, out);
+    return;
+  }
   const double o = m.open, j = m.jaw, r = m.round, s = m.stretch;
   const auto names = ChannelNames(set);
   if (out.size() != names.size()) throw Error("mouth weights: " + std::to_string(names.size()) + " channels");
@@ -149,7 +188,12 @@ std::vector<std::string> AvatarChannels(std::span<const std::string> model_chann
 }
 
 void BlendshapeAvatarWeights(ChannelSet set, std::span<const std::string> model_channels,
-                             std::span<const float> weights, std::span<float> out) {
+                             std::span<const float> weights, std::span<float> out, std::string_view phone,
+                             float closure) {
+  if (set == ChannelSet::kMeta) {
+    MetaWeights(MouthShapeOfArkit(model_channels, weights), phone, closure, out);
+    return;
+  }
   if (set != ChannelSet::kArkit) {
     ShapeWeights(set, MouthShapeOfArkit(model_channels, weights), out);
     return;
@@ -167,14 +211,21 @@ void BlendshapeAvatarWeights(ChannelSet set, std::span<const std::string> model_
 
 FeatureMatrix MouthWeightTracks(ChannelSet set, const PcaModel& pca, const Landmarks& landmarks,
                                 std::span<const float> neutral, const Eigen::MatrixXf& y,
-                                const MouthScale& scale) {
+                                const MouthScale& scale, std::span<const std::string> phones) {
   const MouthPoints rest = MouthPointsOf(pca, landmarks, neutral);
   const auto names = ChannelNames(set);
   FeatureMatrix w(y.rows(), static_cast<Eigen::Index>(names.size()));
   std::vector<float> row(names.size()), frame(static_cast<std::size_t>(y.cols()));
   for (Eigen::Index k = 0; k < y.rows(); ++k) {
     for (Eigen::Index d = 0; d < y.cols(); ++d) frame[static_cast<std::size_t>(d)] = y(k, d);
-    MouthWeights(set, MouthPointsOf(pca, landmarks, frame), rest, row, scale);
+    const MouthPoints face = MouthPointsOf(pca, landmarks, frame);
+    if (set == ChannelSet::kMeta) {
+      const auto at = static_cast<std::size_t>(k);
+      MetaWeights(MouthShapeOf(face, rest, scale), at < phones.size() ? std::string_view(phones[at]) : "",
+                  0.0f, row);
+    } else {
+      MouthWeights(set, face, rest, row, scale);
+    }
     for (std::size_t i = 0; i < row.size(); ++i) w(k, static_cast<Eigen::Index>(i)) = row[i];
   }
   return w;

@@ -18,6 +18,17 @@
 //   VRM 0.x visemes (BlendShapePreset A, I, U, E, O, as VSeeFace and other VMC receivers name them):
 //     A = o (1 - r)(1 - s); E = o s; I = (1 - o) s; O = o r; U = (1 - o) r.
 // Every weight is in [0, 1]; a neutral face gives 0 on every channel.
+//   Meta's 15 visemes (Oculus LipSync: sil PP FF TH DD kk CH SS nn RR aa E ih oh ou) from the face and the
+//   phoneme labelled at the frame (the phoneme stream): the face says how open and how round the mouth
+//   is, the phoneme says which consonant it makes (the tongue and teeth, which the face does not show):
+//     aa = A, E = E, ih = I, oh = O, ou = U (VRM's, above);
+//     the phoneme's consonant viseme (MetaVisemeOf: p b m -> PP; f v -> FF; th dh -> TH; t d -> DD;
+//       k g ng -> kk; ch jh sh zh -> CH; s z -> SS; n l -> nn; r er -> RR) = 1 - o, so it never fights an
+//       open mouth; a vowel, silence or no phoneme adds none;
+//     without a phoneme (a model that uses no labels), PP = the frame's closure weight (the bilabial
+//       rule's, protocol frame `closure`);
+//     sil = clamp(1 - the sum of the others).
+//   The weights switch at a label's edges within one frame; the face's own motion is smooth.
 // A blendshape model (one trained on ARKit weights) has its own channels: its ARKit output is its own
 // ARKit-named weights, and its VRM output comes from the same (o, j, r, s) read back from them, the
 // inverse of the mapping above: j = jawOpen, o = clamp(jawOpen - mouthClose + mouthLowerDown (the mean
@@ -43,8 +54,8 @@ namespace speechmesh {
 // spelled as ARKit does (jawOpen); Live Link Face's CSV capitalises the first letter (JawOpen).
 std::span<const std::string_view> ArkitBlendshapeNames();
 
-enum class ChannelSet { kArkit, kVrm };
-// "arkit" or "vrm"; throws speechmesh::Error naming the text otherwise.
+enum class ChannelSet { kArkit, kVrm, kMeta };
+// "arkit", "vrm" or "meta"; throws speechmesh::Error naming the text otherwise.
 ChannelSet ParseChannelSet(std::string_view name);
 std::span<const std::string_view> ChannelNames(ChannelSet set);
 
@@ -69,8 +80,17 @@ struct MouthShape {
 };
 MouthShape MouthShapeOf(const MouthPoints& face, const MouthPoints& neutral, const MouthScale& scale = {});
 MouthShape MouthShapeOfArkit(std::span<const std::string> names, std::span<const float> weights);
-// `set`'s channels (out.size() == ChannelNames(set).size()) of a shape.
+// `set`'s channels (out.size() == ChannelNames(set).size()) of a shape. Meta's: with no phoneme and no
+// closure (MetaWeights has them).
 void ShapeWeights(ChannelSet set, const MouthShape& shape, std::span<float> out);
+
+// The index in ChannelNames(kMeta) of an ARPAbet phoneme's viseme (1..9 for a consonant's, 10..14 for a
+// vowel's: aa ae ah aw ay hh -> aa; eh ey -> E; ih iy y -> ih; ao ow oy -> oh; uh uw w -> ou), 0 for silence;
+// -1 for a name it does not know (then it adds no viseme).
+int MetaVisemeOf(std::string_view phone);
+// Meta's 15 weights of a shape, the phoneme labelled at the frame (empty: none known) and the frame's
+// closure weight (used only without a phoneme).
+void MetaWeights(const MouthShape& shape, std::string_view phone, float closure, std::span<float> out);
 
 // The weights of `set`'s channels (out.size() == ChannelNames(set).size()) for `face` against `neutral`.
 void MouthWeights(ChannelSet set, const MouthPoints& face, const MouthPoints& neutral, std::span<float> out,
@@ -80,13 +100,15 @@ void MouthWeights(ChannelSet set, const MouthPoints& face, const MouthPoints& ne
 // ChannelNames(set); a blendshape model's own ARKit-named channels for kArkit, VRM's five for kVrm.
 std::vector<std::string> AvatarChannels(std::span<const std::string> model_channels, ChannelSet set);
 // A blendshape model's frame (its weights, in model_channels' order) as AvatarChannels(model_channels,
-// set), each clamped to [0, 1]. out.size() == that list's size.
+// set), each clamped to [0, 1]. out.size() == that list's size. `phone` and `closure` serve kMeta.
 void BlendshapeAvatarWeights(ChannelSet set, std::span<const std::string> model_channels,
-                             std::span<const float> weights, std::span<float> out);
+                             std::span<const float> weights, std::span<float> out,
+                             std::string_view phone = {}, float closure = 0.0f);
 
 // Every frame of `y` (frames x D) as `set`'s weights (frames x channels), against the neutral face `neutral`.
+// `phones` (kMeta): the phoneme labelled at each frame (empty: none known).
 FeatureMatrix MouthWeightTracks(ChannelSet set, const PcaModel& pca, const Landmarks& landmarks,
                                 std::span<const float> neutral, const Eigen::MatrixXf& y,
-                                const MouthScale& scale = {});
+                                const MouthScale& scale = {}, std::span<const std::string> phones = {});
 
 }  // namespace speechmesh

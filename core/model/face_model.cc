@@ -16,18 +16,35 @@ FeatureMatrix ChannelWeights(const FaceModel& model, const Tracks& y) {
   return PointsAsChannelFrames(model.pca.Reconstruct(y));
 }
 
-FeatureMatrix AvatarWeightTracks(const FaceModel& model, ChannelSet set, const Tracks& y) {
+std::vector<std::string> FramePhones(const LabelSequence& labels, const PhonemeInventory& inventory,
+                                     double fps, int frames) {
+  std::vector<std::string> out(static_cast<std::size_t>(std::max(frames, 0)),
+                               inventory.Name(inventory.silence()));
+  std::size_t i = 0;
+  for (int k = 0; k < frames; ++k) {
+    const auto t = static_cast<Micros>(std::llround(k * 1e6 / fps));
+    while (i < labels.labels.size() && labels.labels[i].end <= t) ++i;
+    if (i < labels.labels.size() && labels.labels[i].start <= t)
+      out[static_cast<std::size_t>(k)] = inventory.Name(labels.labels[i].phone);
+  }
+  return out;
+}
+
+FeatureMatrix AvatarWeightTracks(const FaceModel& model, ChannelSet set, const Tracks& y,
+                                 std::span<const std::string> phones) {
   if (!model.is_channels()) {
     const std::span<const float> neutral(model.neutral.data(),
                                          static_cast<std::size_t>(model.neutral.size()));
-    return MouthWeightTracks(set, model.pca, model.landmarks, neutral, y);
+    return MouthWeightTracks(set, model.pca, model.landmarks, neutral, y, {}, phones);
   }
   const FeatureMatrix w = ChannelWeights(model, y);
   const std::vector<std::string> names = AvatarChannels(model.channels, set);
   FeatureMatrix out(w.rows(), static_cast<Eigen::Index>(names.size()));
   for (Eigen::Index k = 0; k < w.rows(); ++k) {
+    const auto at = static_cast<std::size_t>(k);
     BlendshapeAvatarWeights(set, model.channels, {w.row(k).data(), static_cast<std::size_t>(w.cols())},
-                            {out.row(k).data(), static_cast<std::size_t>(out.cols())});
+                            {out.row(k).data(), static_cast<std::size_t>(out.cols())},
+                            at < phones.size() ? std::string_view(phones[at]) : std::string_view());
   }
   return out;
 }

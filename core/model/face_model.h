@@ -135,7 +135,12 @@ FeatureMatrix ChannelWeights(const FaceModel& model, const Tracks& y);
 // What an avatar gets for `set` (core/face/mouth_channels.h) from any model, every frame of `y`:
 // frames x AvatarChannels(model.channels, set).size(). A mesh model's are measured on its lips; a
 // blendshape model's are its own weights (ARKit) or read from them (VRM).
-FeatureMatrix AvatarWeightTracks(const FaceModel& model, ChannelSet set, const Tracks& y);
+// `phones` (kMeta): the phoneme labelled at each frame (FramePhones), or empty.
+FeatureMatrix AvatarWeightTracks(const FaceModel& model, ChannelSet set, const Tracks& y,
+                                 std::span<const std::string> phones = {});
+// The phoneme labelled at t_k = k / fps for k = 0 .. frames - 1 (silence where none is), by name.
+std::vector<std::string> FramePhones(const LabelSequence& labels, const PhonemeInventory& inventory,
+                                     double fps, int frames);
 
 // The inventory of a model: the one it was trained with must match by names.
 void CheckInventory(const FaceModel& model, const PhonemeInventory& inventory);

@@ -239,6 +239,7 @@ bool FrameSynthesizer::Next(SynthFrame* frame) {
       frame->coeffs = out_;
       frame->degraded = degraded_[Index(next_out_, raw_frames_)] != 0;
       frame->closure = closure_out_;
+      frame->phone = uses_labels_ ? features_.labels().PhoneAt(next_out_ * hop_us_) : -1;
       ++next_out_;
       ++counters_.frames;
       return true;

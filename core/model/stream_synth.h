@@ -40,6 +40,8 @@ struct SynthFrame {
   std::span<const float> coeffs;  // D values, valid until the next call
   bool degraded = false;          // computed before its labels were all in
   float closure = 0.0f;           // the bilabial rule's weight on it: 1 held shut at a p/b/m, 0 untouched
+  PhoneId phone = -1;             // the phoneme labelled at t_k (silence where none is); -1: the model
+                                  // uses no labels
 };
 
 struct StreamCounters {

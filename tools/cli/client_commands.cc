@@ -309,10 +309,15 @@ Runner AddVmcCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "vmc",
       "Drive a VMC avatar app (VSeeFace, VNyan, Warudo, ...): one stream's frames as blendshape weights "
-      "(VRM's A I U E O, or ARKit's names) over OSC/UDP, /VMC/Ext/Blend/Val and /Apply per frame");
+      "(VRM's A I U E O, ARKit's names, or Meta's 15 visemes) over OSC/UDP, /VMC/Ext/Blend/Val and /Apply "
+      "per frame");
   cmd->add_option("--stream", o->stream, "The stream that drives the avatar")->required();
   cmd->add_option("--to", *to, "host:port of the avatar app's VMC receiver")->capture_default_str();
-  cmd->add_option("--channels", *channels, "vrm (A, I, U, E, O) or arkit (jawOpen, mouthClose, ...)")
+  cmd->add_option("--channels", *channels,
+                  "vrm (A, I, U, E, O), arkit (jawOpen, mouthClose, ...; a blendshape model's own), or meta "
+                  "(sil, PP, FF, TH, DD, kk, CH, SS, nn, RR, aa, E, ih, oh, ou: the face and the phoneme "
+                  "stream)")
+      ->check(CLI::IsMember({"vrm", "arkit", "meta"}))
       ->capture_default_str();
   cmd->add_option("--endpoint", o->endpoint, "The daemon's (or proxy's) PUB endpoint")->capture_default_str();
   cmd->add_option("--control", o->control, "The daemon's (or proxy's) control endpoint, for the model")

@@ -12,6 +12,7 @@
 #include "core/speech/audio.h"
 #include "core/speech/feature_config.h"
 #include "exporters/avatar.h"
+#include "exporters/csv.h"
 #include "exporters/livelink.h"
 #include "exporters/tracks.h"
 #include "platform/config_paths.h"
@@ -82,7 +83,7 @@ void RunTrain(const TrainCliOptions& c) {
 }
 
 struct SynthCliOptions {
-  std::string model, audio, labels, out, livelink, avatar;
+  std::string model, audio, labels, out, livelink, avatar, weights, channels = "meta";
   bool no_post = false, causal = false, recognize = false;
   std::vector<std::string> recognizer_settings;
   int smoother_frames = -1;
@@ -109,16 +110,29 @@ void RunSynth(const SynthCliOptions& c) {
   so.closure = ParseClosureRule(c.closure);
   const Tracks y = Synthesize(m, audio.samples, have_labels ? &labels : nullptr, inv, so);
   try {
+    // The phoneme at each frame, for Meta's visemes (none without labels).
+    const std::vector<std::string> phones =
+        have_labels ? FramePhones(labels, inv, m.visual_fps, static_cast<int>(y.rows()))
+                    : std::vector<std::string>{};
+    if (!c.weights.empty()) {
+      const ChannelSet set = ParseChannelSet(c.channels);
+      WriteFeatureCsv(c.weights, AvatarChannels(m.channels, set), AvatarWeightTracks(m, set, y, phones),
+                      1.0 / m.visual_fps);
+      std::printf("synth: wrote %s: %s weights at %.0f fps\n", c.weights.c_str(), c.channels.c_str(),
+                  m.visual_fps);
+    }
     if (!c.avatar.empty()) {
       // The user's avatar, its morph targets named like the mouth's channels (ARKit's and VRM's) animated.
       if (c.out.size() < 4 || c.out.substr(c.out.size() - 4) != ".glb")
         throw Error("--avatar writes the animated avatar to --out, which must end in .glb");
-      std::vector<std::string> names = AvatarChannels(m.channels, ChannelSet::kArkit);
-      for (const std::string& n : AvatarChannels(m.channels, ChannelSet::kVrm)) names.push_back(n);
-      const FeatureMatrix arkit = AvatarWeightTracks(m, ChannelSet::kArkit, y);
-      const FeatureMatrix vrm = AvatarWeightTracks(m, ChannelSet::kVrm, y);
-      FeatureMatrix w(y.rows(), arkit.cols() + vrm.cols());
-      w << arkit, vrm;
+      std::vector<std::string> names;
+      FeatureMatrix w(y.rows(), 0);
+      for (const ChannelSet set : {ChannelSet::kArkit, ChannelSet::kVrm, ChannelSet::kMeta}) {
+        for (const std::string& n : AvatarChannels(m.channels, set)) names.push_back(n);
+        const FeatureMatrix part = AvatarWeightTracks(m, set, y, phones);
+        w.conservativeResize(Eigen::NoChange, w.cols() + part.cols());
+        w.rightCols(part.cols()) = part;
+      }
       const AvatarResult r = AnimateAvatar(c.avatar, c.out, names, w, m.visual_fps);
       std::string driven;
       for (const std::string& d : r.driven) driven += (driven.empty() ? "" : ", ") + d;
@@ -277,7 +291,16 @@ Runner AddModelCommands(CLI::App& app) {
   synth->add_option(
       "--avatar", s->avatar,
       "Animate this .glb/.gltf instead: its morph targets named like the mouth's channels (ARKit's "
-      "jawOpen, mouthClose, ...; VRM's A I U E O) get the weights; --out is then the .glb written");
+      "jawOpen, mouthClose, ...; VRM's A I U E O; Meta's sil, PP, ..., ou or viseme_PP, ...) get the "
+      "weights; --out is then the .glb written");
+  synth->add_option("--weights", s->weights,
+                    "Also write the avatar weights of --channels as CSV (t, then the channel names), 50 fps");
+  synth
+      ->add_option(
+          "--channels", s->channels,
+          "The set --weights writes: arkit, vrm or meta (Meta's 15 visemes, from the face and --labels)")
+      ->check(CLI::IsMember({"arkit", "vrm", "meta"}))
+      ->capture_default_str();
   synth->add_option(
       "--livelink", s->livelink,
       "Also write ARKit blendshape weights (jawOpen, mouthClose, ...; core/face/mouth_channels.h) "
