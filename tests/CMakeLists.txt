@@ -121,7 +121,7 @@ add_dependencies(fault_test speechmeshd)
 find_program(NODE_EXECUTABLE node)
 if(NODE_EXECUTABLE AND SPEECHMESH_BROWSER_TESTS)
   speechmesh_test(gltf_validator_test gltf_validator_test.cc)
-  target_link_libraries(gltf_validator_test PRIVATE speechmesh_clients speechmesh_demo)
+  target_link_libraries(gltf_validator_test PRIVATE speechmesh_clients speechmesh_demo TinyGLTF::TinyGLTF)
   target_compile_definitions(gltf_validator_test PRIVATE SPEECHMESH_NODE="${NODE_EXECUTABLE}")
   add_dependencies(gltf_validator_test speechmeshd speechmesh)
   # The viewer in headless chromium (tests/web/viewer_test.mjs, puppeteer-core); screenshots kept in

@@ -14,6 +14,7 @@
 #include "core/face/mouth_channels.h"
 #include "exporters/livelink.h"
 #include "importers/livelink.h"
+#include "tests/avatar_fixture.h"
 #include "tests/test_util.h"
 #include "tests/trained_model.h"
 
@@ -206,54 +207,9 @@ TEST(LiveLink, SynthWritesTheAppsLayoutAndItReadsBack) {
 TEST(Avatar, SynthAnimatesTheMorphTargetsNamedLikeTheMouthsChannels) {
   const auto& t = test::SharedTrainedModel();
   test::TempDir dir;
-  tinygltf::Model g;
-  g.asset.version = "2.0";
-  g.buffers.resize(1);
-  const std::vector<float> pos = {0, 0, 0, 1, 0, 0, 0, 1, 0};
-  auto add = [&](const std::vector<float>& v, int type, std::size_t count) {
-    auto& b = g.buffers[0].data;
-    const std::size_t off = b.size();
-    b.resize(off + v.size() * 4);
-    std::memcpy(b.data() + off, v.data(), v.size() * 4);
-    tinygltf::BufferView bv;
-    bv.buffer = 0;
-    bv.byteOffset = off;
-    bv.byteLength = v.size() * 4;
-    g.bufferViews.push_back(bv);
-    tinygltf::Accessor a;
-    a.bufferView = static_cast<int>(g.bufferViews.size() - 1);
-    a.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
-    a.type = type;
-    a.count = count;
-    a.minValues = {0, 0, 0};
-    a.maxValues = {1, 1, 0};
-    g.accessors.push_back(a);
-    return static_cast<int>(g.accessors.size() - 1);
-  };
-  tinygltf::Primitive prim;
-  prim.mode = TINYGLTF_MODE_TRIANGLES;  // a valid glTF fixture (the validator requires a mode)
-  prim.attributes["POSITION"] = add(pos, TINYGLTF_TYPE_VEC3, 3);
-  for (int k = 0; k < 4; ++k)
-    prim.targets.push_back(
-        {{"POSITION", add({0, 0, 0, 0, 0, 0, 0, 0.1f * (k + 1), 0}, TINYGLTF_TYPE_VEC3, 3)}});
-  tinygltf::Mesh mesh;
-  mesh.name = "face";
-  mesh.primitives.push_back(prim);
-  mesh.weights = {0.0, 0.0, 0.25, 0.0};
-  tinygltf::Value::Array names;
-  for (const char* n : {"JawOpen", "mouthClose", "browInnerUp", "O"}) names.emplace_back(std::string(n));
-  tinygltf::Value::Object extras;
-  extras["targetNames"] = tinygltf::Value(names);
-  mesh.extras = tinygltf::Value(extras);
-  g.meshes.push_back(mesh);
-  tinygltf::Node node;
-  node.mesh = 0;
-  g.nodes.push_back(node);
-  g.scenes.push_back({});
-  g.scenes[0].nodes = {0};
-  g.defaultScene = 0;
+  test::WriteAvatarFixture(dir / "face.glb", {"JawOpen", "mouthClose", "browInnerUp", "O"},
+                           {0.0, 0.0, 0.25, 0.0});
   tinygltf::TinyGLTF io;
-  ASSERT_TRUE(io.WriteGltfSceneToFile(&g, dir / "face.glb", true, true, false, true));
 
   const std::string s = t.corpus + "/sentences/s008/";
   const std::string synth = test::CliBinary() + " synth --model " + t.model_path + " --audio " + s +
@@ -305,8 +261,7 @@ TEST(Avatar, SynthAnimatesTheMorphTargetsNamedLikeTheMouthsChannels) {
   EXPECT_GT(jaw_max, 0.3);
   EXPECT_GT(o_max, 0.05);
   // An avatar with no target named like a channel is refused, naming the file.
-  g.meshes[0].extras = tinygltf::Value();
-  ASSERT_TRUE(io.WriteGltfSceneToFile(&g, dir / "plain.glb", true, true, false, true));
+  test::WriteAvatarFixture(dir / "plain.glb", {"hatTilt", "capeSway"}, {0.0, 0.0});
   const int st = std::system(
       (synth + (dir / "x.glb") + " --avatar " + (dir / "plain.glb") + " > " + (dir / "log2.txt") + " 2>&1")
           .c_str());

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <thread>
 
+#include "tests/avatar_fixture.h"
 #include "tests/daemon_util.h"
 #include "tests/trained_model.h"
 
@@ -78,12 +79,24 @@ TEST(Gltf, ValidatorAcceptsSynthAndSubOutput) {
   ASSERT_EQ(sub.status, 0) << sub.out << "\n" << d.Health();
   ASSERT_TRUE(fs::exists(sub_glb)) << sub.out;
 
-  const CmdResult v = RunCommand(std::string(SPEECHMESH_NODE) + " " + SPEECHMESH_SOURCE_DIR +
-                                 "/tests/web/validate_gltf.mjs " + synth_glb + " " + sub_glb);
+  // `synth --avatar`: a user's avatar with ARKit, VRM and Meta targets, animated.
+  const std::string face_glb = t.dir / "face.glb", talking_glb = t.dir / "talking.glb";
+  test::WriteAvatarFixture(face_glb, {"jawOpen", "mouthClose", "A", "viseme_PP", "viseme_aa"},
+                           {0.0, 0.0, 0.0, 0.0, 0.0});
+  const CmdResult avatar =
+      RunCommand(bin + " synth --model " + t.model_path + " --audio " + s + "audio.wav --labels " + s +
+                 "labels.lab --avatar " + face_glb + " --out " + talking_glb);
+  ASSERT_EQ(avatar.status, 0) << avatar.out;
+  EXPECT_NE(avatar.out.find("face/viseme_PP, face/viseme_aa"), std::string::npos) << avatar.out;
+
+  const CmdResult v =
+      RunCommand(std::string(SPEECHMESH_NODE) + " " + SPEECHMESH_SOURCE_DIR +
+                 "/tests/web/validate_gltf.mjs " + synth_glb + " " + sub_glb + " " + talking_glb);
   std::printf("%s", v.out.c_str());
   EXPECT_EQ(v.status, 0) << v.out;
   EXPECT_NE(v.out.find("synth.glb: validator"), std::string::npos) << v.out;
   EXPECT_NE(v.out.find("sub.glb: validator"), std::string::npos) << v.out;
+  EXPECT_NE(v.out.find("talking.glb: validator"), std::string::npos) << v.out;
 }
 
 }  // namespace
