@@ -111,6 +111,7 @@ SubscribeResult Subscribe(const SubscribeOptions& o) {
         static_cast<double>(now - last_frame_ns) / 1e9 > o.idle_timeout_s)
       break;
     if (o.count > 0 && r.received >= o.count) break;
+    if (o.stop != nullptr && o.stop->load(std::memory_order_relaxed)) break;
     zmq::pollitem_t items[] = {{static_cast<void*>(sub), 0, ZMQ_POLLIN, 0}};
     zmq::poll(items, 1, std::chrono::milliseconds(20));
     if (!(items[0].revents & ZMQ_POLLIN)) continue;

@@ -7,6 +7,7 @@
 // Each opens its own ZeroMQ context and sockets; none is thread-safe with itself.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -46,6 +47,7 @@ struct SubscribeOptions {
   // Called with every frame as it arrives (the VMC bridge); keep_frames = false keeps none in the result.
   std::function<void(const protocol::FrameMsg&)> on_frame;
   bool keep_frames = true;
+  const std::atomic<bool>* stop = nullptr;  // set: return (checked every 20 ms)
 };
 
 struct SubscribeResult {

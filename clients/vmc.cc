@@ -102,6 +102,7 @@ VmcResult RunVmc(const VmcOptions& o) {
   so.quiet = o.quiet;
   so.security = o.security;
   so.on_subscribed = o.on_subscribed;
+  so.stop = o.stop;
   so.keep_frames = false;
   so.on_frame = [&](const protocol::FrameMsg& f) {
     weigh(f);

@@ -10,6 +10,7 @@
 // Not thread-safe with itself; it opens its own sockets.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -33,6 +34,7 @@ struct VmcOptions {
   double idle_timeout_s = 0.0;
   bool quiet = false;
   std::function<void()> on_subscribed;
+  const std::atomic<bool>* stop = nullptr;  // set: RunVmc returns
 };
 
 struct VmcResult {

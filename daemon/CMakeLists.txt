@@ -15,11 +15,13 @@ add_library(speechmesh_daemon STATIC
   recognition.cc
   sources.cc
   stream.cc
+  vmc_output.cc
 )
 target_include_directories(speechmesh_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(speechmesh_daemon PUBLIC SPEECHMESH_VERSION="${PROJECT_VERSION}")
 target_link_libraries(speechmesh_daemon PUBLIC speechmesh_daemon_config speechmesh_model speechmesh_protocol cppzmq PkgConfig::ZMQ
-                      spdlog::spdlog speechmesh_recognizers PRIVATE speechmesh_voices speechmesh_platform PkgConfig::PORTAUDIO)
+                      spdlog::spdlog speechmesh_recognizers PRIVATE speechmesh_voices speechmesh_platform PkgConfig::PORTAUDIO
+                      speechmesh_vmc)
 
 # `speechmesh proxy` (proxy.h): one endpoint in front of several daemons; it uses the clients' CURVE setup.
 add_library(speechmesh_proxy STATIC proxy.cc)

@@ -10,6 +10,18 @@ void Validate(const DaemonConfig& c) {
   if (c.mic_retry_max_ms < c.mic_retry_initial_ms) {
     throw Error("'mic.retry_max_ms' must be at least 'mic.retry_initial_ms'");
   }
+  const std::size_t colon = c.vmc_to.rfind(':');
+  int port = 0;
+  if (colon != std::string::npos && colon > 0) {
+    try {
+      port = std::stoi(c.vmc_to.substr(colon + 1));
+    } catch (const std::exception&) {
+      port = 0;
+    }
+  }
+  if (port <= 0 || port > 65535)
+    throw Error("'vmc.to' is '" + c.vmc_to + "': host:port expected (port 1..65535)");
+  if (c.vmc_stream.empty()) throw Error("'vmc.stream' must name a stream");
   for (const std::string* e : {&c.publish, &c.ingest, &c.control}) {
     if (e->rfind("tcp://", 0) != 0 && e->rfind("ipc://", 0) != 0 && e->rfind("inproc://", 0) != 0) {
       throw Error("endpoint '" + *e + "' must start with tcp://, ipc:// or inproc://");
@@ -23,7 +35,7 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
   using C = DaemonConfig;
   static const ConfigSchema<C> kSchema = [] {
     ConfigSchema<C> s({"daemon", "source", "stream", "publish", "ingest", "control", "security", "mic",
-                       "file", "tts", "recognizer"},
+                       "file", "tts", "vmc", "recognizer"},
                       Validate);
     s.String(
         "daemon.model", "model file (from 'speechmesh train'); --model overrides", {},
@@ -192,6 +204,21 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.Number(
         "tts.idle_fps", "neutral frames per second published between utterances (0: the stream holds)", 0, 50,
         [](C & c) -> auto& { return c.tts_idle_fps; });
+    s.Bool(
+        "vmc.enabled",
+        "send one stream's frames to an avatar app as blendshape weights over VMC (OSC/UDP), from a thread "
+        "of the daemon (what `speechmesh vmc` does)",
+        [](C & c) -> auto& { return c.vmc_enabled; });
+    s.String(
+        "vmc.to", "host:port of the avatar app's VMC receiver (VSeeFace, VNyan, Warudo: 39539)", {},
+        [](C & c) -> auto& { return c.vmc_to; });
+    s.String(
+        "vmc.stream", "the stream that drives the avatar", {}, [](C & c) -> auto& { return c.vmc_stream; });
+    s.String(
+        "vmc.channels",
+        "vrm (A I U E O), arkit (jawOpen, mouthClose, ...; a blendshape model's own) or meta (Meta's 15 "
+        "visemes, from the face and the phoneme stream)",
+        {"vrm", "arkit", "meta"}, [](C & c) -> auto& { return c.vmc_channels; });
     s.String(
         "recognizer.mode",
         "auto: streams whose source brings no labels (mic, a file without labels, network audio without "

@@ -67,6 +67,11 @@ struct DaemonConfig {
   double tts_output_retry_initial_ms = 250.0;  // first wait before a new playback helper after a failure
   double tts_output_retry_max_ms = 5000.0;     // the wait doubles up to this while no device opens
   std::string tts_playback_command;            // the playback helper; "" = this speechmeshd --playback-helper
+  // [vmc]: the daemon's own VMC output (daemon/vmc_output.h)
+  bool vmc_enabled = false;
+  std::string vmc_to = "127.0.0.1:39539";
+  std::string vmc_stream = "default";
+  std::string vmc_channels = "vrm";
   // [recognizer]
   RecognizerConfig recognizer;
   std::string recognizer_mode = "auto";  // auto | always | off

@@ -10,6 +10,7 @@
 #include "core/base/error.h"
 #include "core/base/text.h"
 #include "daemon/control_router.h"
+#include "daemon/vmc_output.h"
 
 namespace speechmesh::daemon {
 
@@ -174,6 +175,10 @@ void Daemon::Start() {
   }
   ingest_thread_ = std::thread([this] { ingest_->Run(stop_io_); });
   control_thread_ = std::thread([this] { ControlLoop(); });
+  if (config_.vmc_enabled) {
+    vmc_ = std::make_unique<VmcOutput>(config_);
+    vmc_->Start();
+  }
   if (source_) source_->Start();
 }
 
@@ -190,6 +195,7 @@ void Daemon::Stop() {
   // Every inference thread has sent its last frame into the forwarder: it passes them all on, then stops.
   forward_stop_.store(true, std::memory_order_release);
   if (forward_thread_.joinable()) forward_thread_.join();
+  if (vmc_) vmc_->Stop();
   for (zmq::socket_t& t : thread_pubs_) t.close();
   if (xsub_) xsub_.close();
   pub_.close();

@@ -19,6 +19,8 @@
 
 namespace speechmesh::daemon {
 
+class VmcOutput;
+
 // The daemon's configuration as the command line built it: the file (optional), then --set
 // assignments and the named overrides, in that order. Reload builds it again the same way.
 struct ConfigRecipe {
@@ -65,6 +67,7 @@ class Daemon {
   TtsSource* tts_ = nullptr;
   std::atomic<bool> stop_io_{false};
   std::thread engine_thread_, ingest_thread_, control_thread_;
+  std::unique_ptr<VmcOutput> vmc_;  // [vmc] enabled
   bool started_ = false, stopped_ = false;
 };
 

@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "core/face/mouth_channels.h"
+#include "daemon/config.h"
 #include "tests/daemon_util.h"
 #include "tests/offline_reference.h"
 
@@ -219,6 +220,74 @@ TEST(Vmc, AnAvatarAppOnLoopbackGetsEveryFramesWeights) {
                 set == ChannelSet::kVrm ? "vrm" : (set == ChannelSet::kArkit ? "arkit" : "meta"),
                 bilabial / nb, vowel / nv, nb, nv);
   }
+}
+
+// [vmc] enabled = true: the daemon itself sends the stream's frames to the avatar app, from a thread
+// subscribed to its own PUB, here as Meta's visemes read from the frames' phonemes.
+TEST(Vmc, TheDaemonsOwnVmcOutputSendsEveryFrameOfItsStream) {
+  const auto& t = test::SharedTrainedModel();
+  const test::Input& in = test::HeldOutSentence();
+  Receiver rx;
+  lo_server server = lo_server_new_with_proto(nullptr, LO_UDP, nullptr);
+  ASSERT_NE(server, nullptr);
+  lo_server_add_method(server, "/VMC/Ext/Blend/Val", nullptr, OnVal, &rx);
+  lo_server_add_method(server, "/VMC/Ext/Blend/Apply", "", OnApply, &rx);
+  std::atomic<bool> stop{false};
+  std::thread serve([&] {
+    while (!stop.load()) lo_server_recv_noblock(server, 20);
+  });
+  {
+    test::PrivateDaemon d(t.model_path, "[vmc]\nenabled = true\nto = \"127.0.0.1:" +
+                                            std::to_string(lo_server_get_port(server)) +
+                                            "\"\nstream = \"avatar\"\nchannels = \"meta\"\n");
+    // The output's subscription is live within a status interval (100 ms) of the daemon's start.
+    std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+    auto r = test::ReplayOf(d, in, "avatar");
+    r.speed = 1.0;
+    clients::Replay(r);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the last frames and datagrams
+    {
+      std::lock_guard<std::mutex> lock(rx.mu);
+      ASSERT_EQ(static_cast<std::int64_t>(rx.frames.size()), in.frames) << d.Health();
+    }
+  }
+  stop.store(true);
+  serve.join();
+  lo_server_free(server);
+  const auto names = ChannelNames(ChannelSet::kMeta);
+  EXPECT_EQ(rx.malformed, 0);
+  int consonants = 0;  // FF .. RR: only the frames' phonemes can turn them on (PP could be the closure)
+  for (const auto& f : rx.frames) {
+    ASSERT_EQ(f.size(), names.size());
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      EXPECT_EQ(f[i].first, names[i]);
+      EXPECT_GE(f[i].second, 0.0f);
+      EXPECT_LE(f[i].second, 1.0f);
+    }
+    for (std::size_t c = 2; c <= 9; ++c) consonants += f[c].second > 0.2f ? 1 : 0;
+  }
+  EXPECT_GT(consonants, 10) << "the frames' phonemes did not reach the output";
+}
+
+TEST(Vmc, TheDaemonsVmcSettingsAreCheckedAtLoad) {
+  daemon::DaemonConfig c;
+  for (const char* bad : {"vmc.to=nohost", "vmc.to=host:0", "vmc.to=host:70000", "vmc.to=:39539"}) {
+    c = {};
+    const std::string e = test::ErrorOf([&] {
+      daemon::DaemonConfigSchema().ApplySetting(bad, &c);
+      daemon::DaemonConfigSchema().ApplySetting("vmc.enabled=true", &c);
+    });
+    EXPECT_NE(e.find("'vmc.to'"), std::string::npos) << bad << ": " << e;
+  }
+  c = {};
+  EXPECT_NE(test::ErrorOf([&] {
+              daemon::DaemonConfigSchema().ApplySetting("vmc.channels=visemes", &c);
+            }).find("vmc.channels"),
+            std::string::npos);
+  c = {};
+  daemon::DaemonConfigSchema().ApplySetting("vmc.to=192.168.1.20:39540", &c);
+  EXPECT_EQ(c.vmc_to, "192.168.1.20:39540");
+  EXPECT_FALSE(c.vmc_enabled);
 }
 
 }  // namespace
