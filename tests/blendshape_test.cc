@@ -311,5 +311,31 @@ TEST(BlendshapeModel, TrainedOnTheDemosArkitCorpusItsJawOpenAndMouthCloseCloseTh
   }
 }
 
+// The evaluation on a channels corpus, as on meshes: its metrics are then on the weights (the "lip
+// distance" |jawOpen - mouthClose|). The closure rule closes the model's p, b and m; C alone, without
+// labels, does not.
+TEST(BlendshapeModel, TheEvaluationRunsOnAChannelsCorpusAndTheClosureRuleCloses) {
+  test::TempDir dir;
+  DemoCorpusOptions d;
+  d.out = dir / "arkit";
+  d.sentences = 8;
+  d.channels = "arkit";
+  SynthesizeDemoCorpus(d, {});
+  EvalOptions o;
+  o.test_sentences = 2;
+  o.setups = {"gt", "xpost", "conly"};
+  o.jitter_ms = {0.0};
+  o.train.forest.n_trees = 10;
+  const EvalResult r = Evaluate(Corpus::Open(d.out), test::DefaultInventory(), o, {}, ThreadPoolFor(2));
+  const auto metric = [&](const char* setup, const char* m) {
+    return r.by_jitter.at(setup).at("0").at(m).mean;
+  };
+  EXPECT_EQ(metric("gt", "param_mse"), 0.0);
+  EXPECT_GT(metric("xpost", "param_mse"), 0.0);
+  EXPECT_EQ(metric("xpost", "closed_pct"), 100.0);  // every p/b/m closed at its centre
+  EXPECT_LT(metric("xpost", "closure_mm"), metric("conly", "closure_mm"));  // (in the corpus's units)
+  EXPECT_GT(metric("xpost", "open_corr"), 0.8);
+}
+
 }  // namespace
 }  // namespace speechmesh
