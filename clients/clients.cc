@@ -245,8 +245,9 @@ ReplayResult Replay(const ReplayOptions& o) {
     }
   };
   ReplayResult r;
-  const auto t0 = std::chrono::steady_clock::now();
-  r.start_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(t0.time_since_epoch()).count();
+  // The pace counts from the moment the daemon took the first chunk: a connection that is slow to come up
+  // delays the whole replay instead of turning its first second into a burst.
+  auto t0 = std::chrono::steady_clock::now();
   std::size_t next_label = 0;
   const std::size_t n_labels = labels ? labels->labels.size() : 0;
   const auto lead = MillisToMicros(o.label_lead_ms);
@@ -274,6 +275,10 @@ ReplayResult Replay(const ReplayOptions& o) {
       pcm[i] = static_cast<std::int16_t>(std::clamp(v, -32768L, 32767L));
     }
     send(protocol::EncodeAudio(o.stream, 16000, r.chunks, pcm));
+    if (r.chunks == 0) {
+      t0 = std::chrono::steady_clock::now();
+      r.start_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(t0.time_since_epoch()).count();
+    }
     ++r.chunks;
     r.samples += static_cast<std::int64_t>(n);
     if (o.speed > 0) {

@@ -13,6 +13,7 @@
 #include "core/face/mouth_channels.h"
 #include "core/speech/audio.h"
 #include "core/speech/labels.h"
+#include "importers/take.h"
 #include "platform/config_paths.h"
 
 namespace speechmesh {
@@ -194,14 +195,9 @@ LiveLinkImportResult ImportLiveLinkTake(const LiveLinkImportOptions& o) {
   if (o.rotations) names.insert(names.end(), take.rotations.begin(), take.rotations.end());
   r.channels = static_cast<int>(names.size());
 
-  AudioReadOptions ao;
-  ao.target_rate = 0;
-  const Audio audio = ReadAudioFile(o.audio, ao);
-  LabelReadOptions lo;
-  lo.format = ParseLabelFormat(o.label_format);
-  lo.symbol_set = o.symbol_set;
-  lo.lenient = o.lenient;
-  const LabelSequence labels = ReadLabelFile(o.labels, inventory, lo);
+  const Take t = ReadTake({o.audio, o.labels, o.label_format, o.symbol_set, o.lenient}, inventory);
+  const Audio& audio = t.audio;
+  const LabelSequence& labels = t.labels;
   r.warnings = labels.warnings;
 
   // The uniform grid k / fps over the audio's length, each frame from the take's by its time.

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <mutex>
 #include <numeric>
+#include <stdexcept>
 #include <thread>
 
 #include "core/face/mouth_channels.h"
@@ -111,6 +112,34 @@ int OnApply(const char*, const char*, lo_arg**, int, lo_message, void* user) {
   return 0;
 }
 
+// The avatar app: a liblo UDP server on an ephemeral loopback port, served by its own thread into `rx`
+// until Close() (or destruction).
+class OscServer {
+ public:
+  explicit OscServer(Receiver* rx) : server_(lo_server_new_with_proto(nullptr, LO_UDP, nullptr)) {
+    if (server_ == nullptr) throw std::runtime_error("liblo: cannot open a UDP server");
+    lo_server_add_method(server_, "/VMC/Ext/Blend/Val", nullptr, OnVal, rx);
+    lo_server_add_method(server_, "/VMC/Ext/Blend/Apply", "", OnApply, rx);
+    serve_ = std::thread([this] {
+      while (!stop_.load()) lo_server_recv_noblock(server_, 20);
+    });
+  }
+  ~OscServer() { Close(); }
+  int port() const { return lo_server_get_port(server_); }
+  void Close() {
+    if (server_ == nullptr) return;
+    stop_.store(true);
+    serve_.join();
+    lo_server_free(server_);
+    server_ = nullptr;
+  }
+
+ private:
+  lo_server server_;
+  std::atomic<bool> stop_{false};
+  std::thread serve_;
+};
+
 // A VMC receiver on loopback gets one bundle per frame of the stream, at the stream's pace, with the
 // channel set's names in order and weights in [0, 1]; the mouth opens less at the sentence's p, b and m
 // than at its open vowels.
@@ -121,19 +150,12 @@ TEST(Vmc, AnAvatarAppOnLoopbackGetsEveryFramesWeights) {
   const LabelSequence labels = ReadLabelFile(in.labels, test::DefaultInventory());
   for (const auto set : {ChannelSet::kVrm, ChannelSet::kArkit, ChannelSet::kMeta}) {
     Receiver rx;
-    lo_server server = lo_server_new_with_proto(nullptr, LO_UDP, nullptr);
-    ASSERT_NE(server, nullptr);
-    lo_server_add_method(server, "/VMC/Ext/Blend/Val", nullptr, OnVal, &rx);
-    lo_server_add_method(server, "/VMC/Ext/Blend/Apply", "", OnApply, &rx);
-    std::atomic<bool> stop{false};
-    std::thread serve([&] {
-      while (!stop.load()) lo_server_recv_noblock(server, 20);
-    });
+    OscServer server(&rx);
     clients::VmcOptions o;
     o.endpoint = d.publish;
     o.control = d.control;
     o.stream = "avatar";
-    o.port = lo_server_get_port(server);
+    o.port = server.port();
     o.channels = set;
     o.count = in.frames;
     o.timeout_s = 60;
@@ -149,9 +171,7 @@ TEST(Vmc, AnAvatarAppOnLoopbackGetsEveryFramesWeights) {
     const clients::VmcResult result = clients::RunVmc(o);
     if (feeder.joinable()) feeder.join();
     std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the last datagrams
-    stop.store(true);
-    serve.join();
-    lo_server_free(server);
+    server.Close();
     const auto names = ChannelNames(set);
     EXPECT_EQ(result.frames, in.frames);
     EXPECT_EQ(result.bundles, in.frames);
@@ -228,18 +248,11 @@ TEST(Vmc, TheDaemonsOwnVmcOutputSendsEveryFrameOfItsStream) {
   const auto& t = test::SharedTrainedModel();
   const test::Input& in = test::HeldOutSentence();
   Receiver rx;
-  lo_server server = lo_server_new_with_proto(nullptr, LO_UDP, nullptr);
-  ASSERT_NE(server, nullptr);
-  lo_server_add_method(server, "/VMC/Ext/Blend/Val", nullptr, OnVal, &rx);
-  lo_server_add_method(server, "/VMC/Ext/Blend/Apply", "", OnApply, &rx);
-  std::atomic<bool> stop{false};
-  std::thread serve([&] {
-    while (!stop.load()) lo_server_recv_noblock(server, 20);
-  });
+  OscServer server(&rx);
   {
-    test::PrivateDaemon d(t.model_path, "[vmc]\nenabled = true\nto = \"127.0.0.1:" +
-                                            std::to_string(lo_server_get_port(server)) +
-                                            "\"\nstream = \"avatar\"\nchannels = \"meta\"\n");
+    test::PrivateDaemon d(t.model_path,
+                          "[vmc]\nenabled = true\nto = \"127.0.0.1:" + std::to_string(server.port()) +
+                              "\"\nstream = \"avatar\"\nchannels = \"meta\"\n");
     // The output's subscription is live within a status interval (100 ms) of the daemon's start.
     std::this_thread::sleep_for(std::chrono::milliseconds(1000));
     auto r = test::ReplayOf(d, in, "avatar");
@@ -251,9 +264,7 @@ TEST(Vmc, TheDaemonsOwnVmcOutputSendsEveryFrameOfItsStream) {
       ASSERT_EQ(static_cast<std::int64_t>(rx.frames.size()), in.frames) << d.Health();
     }
   }
-  stop.store(true);
-  serve.join();
-  lo_server_free(server);
+  server.Close();
   const auto names = ChannelNames(ChannelSet::kMeta);
   EXPECT_EQ(rx.malformed, 0);
   int consonants = 0;  // FF .. RR: only the frames' phonemes can turn them on (PP could be the closure)

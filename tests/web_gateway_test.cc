@@ -342,15 +342,24 @@ TEST(WebGateway, AStalledPageLosesFramesAndIsClosedWithoutHoldingUpAnother) {
   std::thread feed([&] { clients::Replay(r); });
   std::int64_t next = 0;
   const std::int64_t expected = 1 + static_cast<std::int64_t>(ReadAudioFile(r.audio).samples.size()) / 320;
-  while (next < expected) {
+  std::string failure;  // (the feeder is joined before any assertion ends the test)
+  while (next < expected && failure.empty()) {
     const std::string m = page.Read();
-    ASSERT_FALSE(m.empty()) << "after " << next << " frames";
+    if (m.empty()) {
+      failure = "the page read nothing after " + std::to_string(next) + " frames";
+      break;
+    }
     if (protocol::DecodeReplyHeader(protocol::Bytes(m)).type != "frame") continue;
     const auto f = protocol::DecodeFrame(protocol::Bytes(m));
-    ASSERT_EQ(f.seq, next);
+    if (f.seq != next) failure = "frame " + std::to_string(f.seq) + " came after " + std::to_string(next - 1);
     ++next;
   }
+  const clients::WebGatewayStats at_failure = l.gateway->stats();
   feed.join();
+  ASSERT_TRUE(failure.empty()) << failure << " (gateway: " << at_failure.frames_in << " frames in, "
+                               << at_failure.frames_sent << " sent, " << at_failure.frames_dropped
+                               << " dropped at a page, " << at_failure.frames_dropped_server
+                               << " at the server, " << at_failure.ws_closed_stalled << " stalled closed)";
   const clients::WebGatewayStats s = l.gateway->stats();
   EXPECT_GT(s.frames_dropped + s.ws_closed_stalled, 0);
   EXPECT_EQ(s.ws_closed_stalled, 1);  // a full queue for over a second

@@ -9,6 +9,7 @@
 #include "demo/corpus_synth.h"
 #include "importers/biwi.h"
 #include "importers/livelink.h"
+#include "importers/take.h"
 #include "platform/config_paths.h"
 #include "tools/cli/commands.h"
 
@@ -110,14 +111,9 @@ void RunImport(const ImportOptions& o) {
   const int n = Corpus::Open(o.corpus).num_vertices();
   const std::string name = o.name.empty() ? std::filesystem::path(o.audio).stem().string() : o.name;
   const MeshSequence mesh = ReadMeshFrames(o.frames, n, name);
-  AudioReadOptions ao;
-  ao.target_rate = 0;
-  const Audio audio = ReadAudioFile(o.audio, ao);
-  LabelReadOptions lo;
-  lo.format = ParseLabelFormat(o.label_format);
-  lo.symbol_set = o.symbol_set;
-  lo.lenient = o.lenient;
-  const LabelSequence labels = ReadLabelFile(o.labels, inventory, lo);
+  const Take take = ReadTake({o.audio, o.labels, o.label_format, o.symbol_set, o.lenient}, inventory);
+  const Audio& audio = take.audio;
+  const LabelSequence& labels = take.labels;
   for (const auto& warn : labels.warnings) std::cerr << "warning: " << warn << "\n";
   w.AddSentence(name, audio.samples, audio.sample_rate, labels, inventory, mesh, "", "", o.voice);
   std::printf("corpus import: added '%s' to %s: %d frames of %d vertices, %.2f s of audio, %zu labels\n",

@@ -1,0 +1,18 @@
+#include "importers/take.h"
+
+namespace speechmesh {
+
+Take ReadTake(const TakeFiles& f, const PhonemeInventory& inventory) {
+  Take t;
+  AudioReadOptions ao;
+  ao.target_rate = 0;
+  t.audio = ReadAudioFile(f.audio, ao);
+  LabelReadOptions lo;
+  lo.format = ParseLabelFormat(f.label_format);
+  lo.symbol_set = f.symbol_set;
+  lo.lenient = f.lenient;
+  t.labels = ReadLabelFile(f.labels, inventory, lo);
+  return t;
+}
+
+}  // namespace speechmesh
