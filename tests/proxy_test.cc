@@ -224,16 +224,18 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
         if (f[i].seq != f[i - 1].seq + 1) ++jumps;
       }
     }
-    EXPECT_EQ(f.front().seq, 0) << id;
+    // A victim that had published none of the stream's frames when it died (under TSan it can be that far
+    // behind) leaves the stream's one gap at its start: its first frame is the new daemon's.
+    const bool gap_first = f.front().seq > 0;
+    EXPECT_LE(jumps + (gap_first ? 1 : 0), 1) << id << ": one gap at most, where it moved";
     EXPECT_EQ(f.back().seq, in.frames - 1) << id << ": the moved stream did not reach its end";
-    EXPECT_LE(jumps, 1) << id << ": one gap at most, where it moved";
     // After the move the frames are whole again: the last second is complete.
     EXPECT_GE(static_cast<std::int64_t>(f.size()), in.frames / 3) << id;
     // And, once the new daemon has the stream's own audio and labels again, they are the offline path's
     // frames: compared from 1 s after the first resumed frame. (The killed daemon took with it the labels
     // sent ahead of the audio: an event that starts up to 500 ms after the move, and lasts, never reaches
     // the new daemon, and each frame's labels reach 140 ms around it.)
-    std::int64_t resumed = 0;  // the first frame from the new daemon
+    std::int64_t resumed = f.front().seq;  // the first frame from the new daemon
     for (std::size_t i = 1; i < f.size(); ++i)
       if (f[i].seq != f[i - 1].seq + 1) resumed = f[i].seq;
     double diff = 0.0, ref = 0.0;
