@@ -85,11 +85,7 @@ VmcResult RunVmc(const VmcOptions& o) {
     neutral.resize(static_cast<std::size_t>(model.dim), 0.0f);
     rest = lips->Points(neutral);
     weigh = [&](const protocol::FrameMsg& f) {
-      if (o.channels == ChannelSet::kMeta) {
-        MetaWeights(MouthShapeOf(lips->Points(f.coeffs), rest, o.scale), f.phone, f.closure, weights);
-      } else {
-        MouthWeights(o.channels, lips->Points(f.coeffs), rest, weights, o.scale);
-      }
+      MouthWeights(o.channels, lips->Points(f.coeffs), rest, weights, o.scale, f.phone, f.closure);
     };
   }
   VmcResult result;

@@ -153,9 +153,10 @@ void MetaWeights(const MouthShape& m, std::string_view phone, float closure, std
   out[0] = static_cast<float>(Clamp01(rest));
 }
 
-void ShapeWeights(ChannelSet set, const MouthShape& m, std::span<float> out) {
+void ShapeWeights(ChannelSet set, const MouthShape& m, std::span<float> out, std::string_view phone,
+                  float closure) {
   if (set == ChannelSet::kMeta) {
-    MetaWeights(m, {}, 0.0f, out);
+    MetaWeights(m, phone, closure, out);
     return;
   }
   const double o = m.open, j = m.jaw, r = m.round, s = m.stretch;
@@ -172,8 +173,8 @@ void ShapeWeights(ChannelSet set, const MouthShape& m, std::span<float> out) {
 }
 
 void MouthWeights(ChannelSet set, const MouthPoints& f, const MouthPoints& n, std::span<float> out,
-                  const MouthScale& k) {
-  ShapeWeights(set, MouthShapeOf(f, n, k), out);
+                  const MouthScale& k, std::string_view phone, float closure) {
+  ShapeWeights(set, MouthShapeOf(f, n, k), out, phone, closure);
 }
 
 std::vector<std::string> AvatarChannels(std::span<const std::string> model_channels, ChannelSet set) {
@@ -190,12 +191,8 @@ std::vector<std::string> AvatarChannels(std::span<const std::string> model_chann
 void BlendshapeAvatarWeights(ChannelSet set, std::span<const std::string> model_channels,
                              std::span<const float> weights, std::span<float> out, std::string_view phone,
                              float closure) {
-  if (set == ChannelSet::kMeta) {
-    MetaWeights(MouthShapeOfArkit(model_channels, weights), phone, closure, out);
-    return;
-  }
   if (set != ChannelSet::kArkit) {
-    ShapeWeights(set, MouthShapeOfArkit(model_channels, weights), out);
+    ShapeWeights(set, MouthShapeOfArkit(model_channels, weights), out, phone, closure);
     return;
   }
   std::size_t k = 0;
@@ -218,14 +215,9 @@ FeatureMatrix MouthWeightTracks(ChannelSet set, const PcaModel& pca, const Landm
   std::vector<float> row(names.size()), frame(static_cast<std::size_t>(y.cols()));
   for (Eigen::Index k = 0; k < y.rows(); ++k) {
     for (Eigen::Index d = 0; d < y.cols(); ++d) frame[static_cast<std::size_t>(d)] = y(k, d);
-    const MouthPoints face = MouthPointsOf(pca, landmarks, frame);
-    if (set == ChannelSet::kMeta) {
-      const auto at = static_cast<std::size_t>(k);
-      MetaWeights(MouthShapeOf(face, rest, scale), at < phones.size() ? std::string_view(phones[at]) : "",
-                  0.0f, row);
-    } else {
-      MouthWeights(set, face, rest, row, scale);
-    }
+    const auto at = static_cast<std::size_t>(k);
+    MouthWeights(set, MouthPointsOf(pca, landmarks, frame), rest, row, scale,
+                 at < phones.size() ? std::string_view(phones[at]) : std::string_view());
     for (std::size_t i = 0; i < row.size(); ++i) w(k, static_cast<Eigen::Index>(i)) = row[i];
   }
   return w;

@@ -80,9 +80,10 @@ struct MouthShape {
 };
 MouthShape MouthShapeOf(const MouthPoints& face, const MouthPoints& neutral, const MouthScale& scale = {});
 MouthShape MouthShapeOfArkit(std::span<const std::string> names, std::span<const float> weights);
-// `set`'s channels (out.size() == ChannelNames(set).size()) of a shape. Meta's: with no phoneme and no
-// closure (MetaWeights has them).
-void ShapeWeights(ChannelSet set, const MouthShape& shape, std::span<float> out);
+// `set`'s channels (out.size() == ChannelNames(set).size()) of a shape; `phone` and `closure` serve kMeta
+// (MetaWeights), the others ignore them.
+void ShapeWeights(ChannelSet set, const MouthShape& shape, std::span<float> out, std::string_view phone = {},
+                  float closure = 0.0f);
 
 // The index in ChannelNames(kMeta) of an ARPAbet phoneme's viseme (1..9 for a consonant's, 10..14 for a
 // vowel's: aa ae ah aw ay hh -> aa; eh ey -> E; ih iy y -> ih; ao ow oy -> oh; uh uw w -> ou), 0 for silence;
@@ -94,7 +95,7 @@ void MetaWeights(const MouthShape& shape, std::string_view phone, float closure,
 
 // The weights of `set`'s channels (out.size() == ChannelNames(set).size()) for `face` against `neutral`.
 void MouthWeights(ChannelSet set, const MouthPoints& face, const MouthPoints& neutral, std::span<float> out,
-                  const MouthScale& scale = {});
+                  const MouthScale& scale = {}, std::string_view phone = {}, float closure = 0.0f);
 
 // What an avatar is sent for `set` by a model with these channels (empty: a mesh model): a mesh model's
 // ChannelNames(set); a blendshape model's own ARKit-named channels for kArkit, VRM's five for kVrm.
