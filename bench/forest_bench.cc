@@ -120,7 +120,8 @@ int main(int argc, char** argv) {
   // streams take turns: each frame's path is cold).
   std::vector<Eigen::Index> order(static_cast<std::size_t>(xte.rows()));
   std::iota(order.begin(), order.end(), 0);
-  auto one_frame = [&](bool exact, bool shuffled) {
+  enum class Walk { kExact, kPacked };
+  auto one_frame = [&](Walk walk, bool shuffled) {
     std::vector<double> lat;
     std::vector<float> out(17);
     std::mt19937 rng(7);
@@ -129,7 +130,7 @@ int main(int argc, char** argv) {
       for (Eigen::Index i : order) {
         const std::span<const float> xi(xte.row(i).data(), static_cast<std::size_t>(xte.cols()));
         const auto t0 = std::chrono::steady_clock::now();
-        if (exact) {
+        if (walk == Walk::kExact) {
           forest.PredictExact(xi, out);
         } else {
           forest.Predict(xi, out);
@@ -154,10 +155,10 @@ int main(int argc, char** argv) {
   }
   std::printf("mean path: %.1f tests per tree and frame\n",
               steps / static_cast<double>(xte.rows() * forest.n_trees()));
-  const auto [exact50, exact99] = one_frame(true, false);
-  const auto [one50, one99] = one_frame(false, false);
-  const auto [exact_cold50, exact_cold99] = one_frame(true, true);
-  const auto [cold50, cold99] = one_frame(false, true);
+  const auto [exact50, exact99] = one_frame(Walk::kExact, false);
+  const auto [one50, one99] = one_frame(Walk::kPacked, false);
+  const auto [exact_cold50, exact_cold99] = one_frame(Walk::kExact, true);
+  const auto [cold50, cold99] = one_frame(Walk::kPacked, true);
   auto t0 = std::chrono::steady_clock::now();
   FeatureMatrix batch;
   for (int rep = 0; rep < 5; ++rep) batch = forest.PredictBatch(xte);
@@ -184,6 +185,8 @@ int main(int argc, char** argv) {
       if (line.rfind("AnonHugePages:", 0) == 0) std::printf("huge pages in use: %s\n", line.c_str() + 14);
     }
   }
+  std::printf("leaves: %zu, %zu distinct values\n", forest.packed()->leaves(),
+              forest.packed()->distinct_leaf_values());
   std::printf("memory: exact nodes and leaves %.1f MB, packed %.1f MB\n",
               static_cast<double>(forest.nodes().size() * sizeof(RandomForest::Node) +
                                   forest.leaf_values().size() * sizeof(float)) /

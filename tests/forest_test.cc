@@ -3,6 +3,8 @@
 #include <cmath>
 #include <numeric>
 #include <random>
+#include <set>
+#include <vector>
 
 #include "core/base/error.h"
 #include "core/model/regressor.h"
@@ -256,6 +258,36 @@ TEST(PackedForest, PredictsWithinHalfAQuantisationStepOfTheExactForest) {
   o.n_trees = 700;
   o.max_features = 1.0;
   ExpectPackedWithinHalfAStep(RandomForest::Train(x, y, o), x);
+}
+
+TEST(PackedForest, EqualLeafValuesAreStoredOnce) {
+  // Fully grown trees: nearly every leaf is one training row, so 40 trees over 300 rows have thousands of
+  // leaves but at most 300 distinct values (a leaf of several rows adds its mean).
+  FeatureMatrix x, y;
+  RandomData(300, 6, 4, 41, &x, &y);
+  ForestOptions o;
+  o.n_trees = 40;
+  const RandomForest f = RandomForest::Train(x, y, o);
+  ASSERT_NE(f.packed(), nullptr);
+  const std::vector<double> step = ExpectedSteps(f);
+  std::set<std::vector<long>> distinct;  // the leaves' quantised values, computed here
+  std::size_t leaves = 0;
+  for (const RandomForest::Node& n : f.nodes()) {
+    if (n.feature >= 0) continue;
+    ++leaves;
+    std::vector<long> q;
+    for (std::size_t k = 0; k < 4; ++k) {
+      q.push_back(
+          std::lrint(static_cast<double>(f.leaf_values()[static_cast<std::size_t>(n.left) + k]) / step[k]));
+    }
+    distinct.insert(q);
+  }
+  EXPECT_EQ(f.packed()->leaves(), leaves);
+  EXPECT_EQ(f.packed()->distinct_leaf_values(), distinct.size());
+  EXPECT_GT(leaves, 40u * 150u);
+  EXPECT_LE(distinct.size(), 300u + leaves / 20);
+  std::printf("%zu leaves, %zu distinct values\n", leaves, distinct.size());
+  ExpectPackedWithinHalfAStep(f, x);
 }
 
 TEST(PackedForest, ManyFramesAtOnceGiveTheBitsOfOneAtATime) {

@@ -3,17 +3,19 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <string>
+#include <unordered_map>
 
 #include "core/base/error.h"
 
 namespace speechmesh {
 
 namespace {
-// The child an inner node's word leads to: the left child, or the right one `right` after it (the next
-// slot inside a block, the next block across a block's edge).
-inline std::uint32_t Child(std::uint32_t word, int feature_bits, bool right) {
+// How far after an inner node the child its word leads to is: the left child, or the right one `right`
+// after it (the next slot inside a block, the next block across a block's edge).
+inline std::uint32_t ChildOffset(std::uint32_t word, int feature_bits, bool right) {
   const std::uint32_t exit = (word >> feature_bits) & 1u;
-  return (word >> (feature_bits + 1)) + static_cast<std::uint32_t>(right) * (1u + 7u * exit);
+  return (word >> (feature_bits + 1)) + ((0u - static_cast<std::uint32_t>(right)) & (1u + 7u * exit));
 }
 }  // namespace
 
@@ -52,12 +54,11 @@ std::optional<PackedForest> PackedForest::Pack(int input_dim, int output_dim,
     // block for one leaf would be mostly empty). Blocks are handed out breadth first.
     const std::size_t base = packed.size();
     p.tree_nodes_.push_back(base);
-    p.tree_leaves_.push_back(leaf_offsets.size());
-    const std::size_t tree_leaf0 = leaf_offsets.size();
+    // A leaf holds its number in leaf_offsets in its threshold's bits until the values are deduplicated.
     auto leaf = [&](const ForestNode& n) {
-      const std::uint64_t number = leaf_offsets.size() - tree_leaf0;
+      const auto number = static_cast<std::uint32_t>(leaf_offsets.size());
       leaf_offsets.push_back(n.left);
-      return Node{0.0f, static_cast<std::uint32_t>(number << (p.feature_bits_ + 1)) | p.leaf_mark_};
+      return Node{std::bit_cast<float>(number), p.leaf_mark_};
     };
     std::uint64_t blocks = 1;
     packed.resize(base + kBlock, Node{0.0f, 0});
@@ -94,19 +95,18 @@ std::optional<PackedForest> PackedForest::Pack(int input_dim, int output_dim,
         queue.push_back({n.left, high});
         queue.push_back({n.right, high + (exit ? kBlock : 1)});
       }
-      packed[base + slot] = {n.threshold, static_cast<std::uint32_t>((high << 1 | exit) << p.feature_bits_) |
-                                              static_cast<std::uint32_t>(n.feature)};
+      // The word holds how far after this node its left child is (children always come later).
+      const std::uint64_t offset = exit == 1 || in_block < 3 ? high - slot : 0;
+      packed[base + slot] = {n.threshold,
+                             static_cast<std::uint32_t>((offset << 1 | exit) << p.feature_bits_) |
+                                 static_cast<std::uint32_t>(n.feature)};
     }
     const std::uint64_t pair0 = blocks * kBlock;
-    if (pair0 + pairs.size() >= index_limit || leaf_offsets.size() - tree_leaf0 >= index_limit) {
-      return std::nullopt;
-    }
+    if (pair0 + pairs.size() >= index_limit || leaf_offsets.size() >= 0xFFFFFFFFull) return std::nullopt;
     for (const auto& [slot, pair] : patches)
-      packed[base + slot].word |= static_cast<std::uint32_t>((pair0 + pair) << (p.feature_bits_ + 1));
+      packed[base + slot].word |= static_cast<std::uint32_t>((pair0 + pair - slot) << (p.feature_bits_ + 1));
     packed.insert(packed.end(), pairs.begin(), pairs.end());
   }
-
-  p.nodes_.assign(packed.begin(), packed.end());
 
   // One quantisation step per output, from the largest leaf value.
   std::vector<double> max_abs(d, 0.0);
@@ -124,21 +124,42 @@ std::optional<PackedForest> PackedForest::Pack(int input_dim, int output_dim,
     p.step_[k] = static_cast<float>(step[k]);
     p.factor_[k] = static_cast<float>(step[k] / static_cast<double>(trees));
   }
-  p.leaves_.assign(leaf_offsets.size() * d, 0);
+  // The leaves' values, quantised; equal ones are stored once (a fully grown tree's leaf is mostly one
+  // training frame, and every tree has leaves of the same frames), so that they fit in cache. A leaf node's
+  // word then holds its value's number.
+  std::vector<std::int16_t> q(d);
+  std::unordered_map<std::string, std::uint32_t> unique;  // a value's bytes -> its number
+  std::vector<std::uint32_t> value_of(leaf_offsets.size());
+  std::vector<std::int16_t> values;
+  unique.reserve(leaf_offsets.size());
   for (std::size_t l = 0; l < leaf_offsets.size(); ++l) {
     for (std::size_t k = 0; k < d; ++k) {
-      const double q = std::nearbyint(
+      const double v = std::nearbyint(
           static_cast<double>(leaf_values[static_cast<std::size_t>(leaf_offsets[l]) + k]) / step[k]);
-      p.leaves_[l * d + k] = static_cast<std::int16_t>(
-          std::clamp<double>(q, -static_cast<double>(qmax), static_cast<double>(qmax)));
+      q[k] = static_cast<std::int16_t>(
+          std::clamp<double>(v, -static_cast<double>(qmax), static_cast<double>(qmax)));
     }
+    const auto [it, added] =
+        unique.try_emplace(std::string(reinterpret_cast<const char*>(q.data()), d * sizeof(std::int16_t)),
+                           static_cast<std::uint32_t>(values.size() / d));
+    if (added) values.insert(values.end(), q.begin(), q.end());
+    value_of[l] = it->second;
   }
+  if (values.size() / d >= index_limit) return std::nullopt;
+  for (Node& n : packed) {
+    if ((n.word & p.leaf_mark_) != p.leaf_mark_) continue;
+    const std::uint32_t id = value_of[std::bit_cast<std::uint32_t>(n.threshold)];
+    n = Node{0.0f, id << (p.feature_bits_ + 1) | p.leaf_mark_};
+  }
+  p.nodes_.assign(packed.begin(), packed.end());
+  p.leaves_.assign(values.begin(), values.end());
+  p.n_leaves_ = leaf_offsets.size();
   return p;
 }
 
 std::size_t PackedForest::bytes() const {
   return nodes_.size() * sizeof(Node) + leaves_.size() * sizeof(std::int16_t) +
-         (tree_nodes_.size() + tree_leaves_.size()) * sizeof(std::size_t);
+         tree_nodes_.size() * sizeof(std::size_t);
 }
 
 void PackedForest::Predict(const float* x, float* y) const {
@@ -148,54 +169,62 @@ void PackedForest::Predict(const float* x, float* y) const {
   const int fb = feature_bits_;
   const std::uint32_t mark = leaf_mark_;
   // kLanes trees at a time, each lane taking the next tree as soon as its own reaches a leaf, so no lane
-  // idles while a deeper tree finishes. Each step prefetches the node it goes to, and a leaf is only
-  // prefetched when reached: its values are summed once every kLeafBatch leaves are known, so a missing
-  // leaf never holds up the walks. The order of the sums does not matter: they are exact.
-  constexpr std::size_t kLeafBatch = 32;
-  const std::int16_t* pending[kLeafBatch];
-  std::size_t n_pending = 0;
-  auto flush = [&] {
-    for (std::size_t i = 0; i < n_pending; ++i) {
-      const std::int16_t* q = pending[i];
-      for (std::size_t k = 0; k < d; ++k) y[k] += static_cast<float>(q[k]);
-    }
-    n_pending = 0;
+  // idles while a deeper tree finishes. Each step prefetches the node it goes to. A leaf's values (few
+  // distinct ones: they stay in cache) are added when it is reached; the order of the sums does not matter,
+  // they are exact.
+  auto add_leaf = [&](std::uint32_t word) {
+    const std::int16_t* q = leaves_.data() + (word >> (fb + 1)) * d;
+    for (std::size_t k = 0; k < d; ++k) y[k] += static_cast<float>(q[k]);
   };
   const Node* at[kLanes];
-  std::size_t tree_of[kLanes];
   std::size_t next = 0, active = 0;
-  for (; active < kLanes && next < trees; ++active, ++next) {
-    at[active] = nodes_.data() + tree_nodes_[next];
-    tree_of[active] = next;
+  for (; active < kLanes && next < trees; ++active, ++next) at[active] = nodes_.data() + tree_nodes_[next];
+  // While every lane has a tree, in a loop of fixed length (its lanes in registers).
+  bool full = active == kLanes;
+  while (full) {
+#pragma GCC unroll 16
+    for (std::size_t g = 0; g < kLanes; ++g) {
+      const Node n = *at[g];
+      const std::uint32_t f = n.word & mark;
+      if (f != mark) [[likely]] {
+        at[g] += ChildOffset(n.word, fb, !(x[f] <= n.threshold));
+        __builtin_prefetch(at[g]);
+        continue;
+      }
+      add_leaf(n.word);
+      if (next < trees) {
+        at[g] = nodes_.data() + tree_nodes_[next++];
+      } else {
+        at[g] = nullptr;  // done: the loop below finishes the others
+        full = false;
+      }
+    }
+  }
+  if (active == kLanes) {  // gather the lanes still walking
+    active = 0;
+    for (std::size_t g = 0; g < kLanes; ++g) {
+      if (at[g] != nullptr) at[active++] = at[g];
+    }
   }
   while (active > 0) {
     for (std::size_t g = 0; g < active;) {
       const Node n = *at[g];
       const std::uint32_t f = n.word & mark;
       if (f != mark) {
-        at[g] = nodes_.data() + tree_nodes_[tree_of[g]] + Child(n.word, fb, !(x[f] <= n.threshold));
+        at[g] += ChildOffset(n.word, fb, !(x[f] <= n.threshold));
         __builtin_prefetch(at[g]);
         ++g;
         continue;
       }
-      const std::int16_t* q = leaves_.data() + (tree_leaves_[tree_of[g]] + (n.word >> (fb + 1))) * d;
-      __builtin_prefetch(q);
-      __builtin_prefetch(q + d - 1);
-      pending[n_pending++] = q;
-      if (n_pending == kLeafBatch) flush();
+      add_leaf(n.word);
       if (next < trees) {
-        at[g] = nodes_.data() + tree_nodes_[next];
-        tree_of[g] = next++;
+        at[g] = nodes_.data() + tree_nodes_[next++];
         ++g;
       } else {
-        // No tree left: the last lane takes this one's place.
-        --active;
-        at[g] = at[active];
-        tree_of[g] = tree_of[active];
+        at[g] = at[--active];  // no tree left: the last lane takes this one's place
       }
     }
   }
-  flush();
   for (std::size_t k = 0; k < d; ++k) y[k] *= factor_[k];
 }
 
@@ -209,7 +238,6 @@ void PackedForest::PredictRows(std::span<const float* const> x, std::span<float*
   // reaches a leaf.
   for (std::size_t t = 0; t < tree_nodes_.size(); ++t) {
     const Node* base = nodes_.data() + tree_nodes_[t];
-    const std::int16_t* tree_leaves = leaves_.data() + tree_leaves_[t] * d;
     std::uint32_t at[kLanes];
     std::size_t frame[kLanes];
     std::size_t next = 0, active = 0;
@@ -222,12 +250,12 @@ void PackedForest::PredictRows(std::span<const float* const> x, std::span<float*
         const Node nd = base[at[g]];
         const std::uint32_t f = nd.word & mark;
         if (f != mark) {
-          at[g] = Child(nd.word, fb, !(x[frame[g]][f] <= nd.threshold));
+          at[g] += ChildOffset(nd.word, fb, !(x[frame[g]][f] <= nd.threshold));
           __builtin_prefetch(base + at[g]);
           ++g;
           continue;
         }
-        const std::int16_t* q = tree_leaves + (nd.word >> (fb + 1)) * d;
+        const std::int16_t* q = leaves_.data() + (nd.word >> (fb + 1)) * d;
         float* out = y[frame[g]];
         for (std::size_t k = 0; k < d; ++k) out[k] += static_cast<float>(q[k]);
         if (next < n) {

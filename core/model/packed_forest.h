@@ -2,8 +2,9 @@
 // stays the model file's format and the exact reference), repacked when a forest is built or loaded.
 //
 // - A node is 8 bytes: a float threshold and one 32-bit word holding the feature in its low bits, then a
-//   bit saying how far the right child is from the left, then the index of the left child. A leaf has the
-//   all-ones feature and its leaf number in the high bits.
+//   bit saying how far the right child is from the left, then how far after the node its left child is
+//   (children always come after their parent, so a walk needs no tree base). A leaf has the all-ones
+//   feature and the number of its value in the high bits.
 // - Each tree is cut into blocks of one cache line (8 nodes): three levels of a subtree in heap order,
 //   so one miss brings three levels of the walk. A node on a block's last level has its children at the
 //   start of two adjacent blocks (the right child 8 nodes after the left); inside a block the right
@@ -14,9 +15,14 @@
 //   So the prediction of output k differs from the exact forest's mean by at most step_k / 2 (the rounding
 //   of each leaf) plus float rounding of the mean (a few 1e-7 relative), and every way of evaluating it
 //   (one frame, many frames, trees in any order) gives the same bits.
+// - Equal quantised leaf values are stored once. A fully grown tree's leaf is mostly one training frame's
+//   parameters, and every tree has leaves of the same frames: the quick start's forest has 274,658 leaves
+//   and 5,222 distinct values (177 KB instead of 9.3 MB), which stay in cache.
 // - Traversal follows several trees (one frame) or several frames (one tree) in lockstep, so their
-//   memory accesses overlap instead of waiting on each other. Nodes and leaves sit on huge pages where
-//   the system allows (core/base/huge_pages.h): a forest is far larger than the TLB's reach.
+//   memory accesses overlap instead of waiting on each other; while all 16 lanes of one frame have a tree,
+//   the loop over them has a fixed length, unrolled. (An AVX-512 walk of 16 lanes by gathers was tried and
+//   measured slower here: 4.5 against 4.0 us a frame.) Nodes and leaves sit on huge pages where the
+//   system allows (core/base/huge_pages.h): a forest is far larger than the TLB's reach.
 //
 // Pure and immutable after Pack(); Predict() and PredictRows() are const, thread-safe and do not allocate.
 #pragma once
@@ -62,6 +68,11 @@ class PackedForest {
   // exact forest's mean.
   float step(int k) const { return step_[static_cast<std::size_t>(k)]; }
   std::size_t bytes() const;
+  // The forest's leaves, and how many distinct values they hold (each stored once).
+  std::size_t leaves() const { return n_leaves_; }
+  std::size_t distinct_leaf_values() const {
+    return output_dim_ > 0 ? leaves_.size() / static_cast<std::size_t>(output_dim_) : 0;
+  }
 
  private:
   struct Node {
@@ -75,9 +86,10 @@ class PackedForest {
   int feature_bits_ = 0;
   std::uint32_t leaf_mark_ = 0;
   std::vector<Node, HugePageAllocator<Node>> nodes_;
-  std::vector<std::size_t> tree_nodes_;   // first node of each tree
-  std::vector<std::size_t> tree_leaves_;  // first leaf of each tree (in leaves, not values)
-  std::vector<std::int16_t, HugePageAllocator<std::int16_t>> leaves_;  // output_dim values per leaf
+  std::vector<std::size_t> tree_nodes_;  // first node of each tree
+  // output_dim values per distinct leaf value (leaves of equal quantised values share one)
+  std::vector<std::int16_t, HugePageAllocator<std::int16_t>> leaves_;
+  std::size_t n_leaves_ = 0;
   std::vector<float> step_, factor_;  // per output: step_k and step_k / trees
 };
 
