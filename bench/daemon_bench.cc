@@ -55,7 +55,7 @@ struct Row {
 
 Row RunOnce(const std::string& daemon, const std::string& model, const std::vector<float>& audio,
             const LabelSequence& labels, const PhonemeInventory& inv, int n, double seconds, int rt,
-            int threads, bool measured_capacity) {
+            int threads, bool measured_capacity, bool timeline) {
   const std::string pub = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string ing = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string ctl = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
@@ -81,6 +81,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the subscription reaches the daemon
   std::atomic<bool> done{false};
   std::vector<double> latency, delivery;
+  std::map<int, std::vector<double>> by_second;  // latency by second of media (--timeline)
   std::int64_t degraded = 0, gaps = 0, frames = 0;
   std::map<std::string, std::int64_t> next;
   std::thread receiver([&] {
@@ -99,6 +100,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
       // Latency after a 1 s warm-up: every stream joins in the same 20 ms here, which real talkers do not.
       if (f.t_media < 1.0) continue;
       latency.push_back(static_cast<double>(f.t_publish_ns - f.t_capture_ns) / 1e3);
+      if (timeline) by_second[static_cast<int>(f.t_media)].push_back(latency.back());
       delivery.push_back(static_cast<double>(now - f.t_publish_ns) / 1e3);
     }
   });
@@ -158,6 +160,10 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
       protocol::DecodeDaemonStatus(protocol::Bytes(clients::Request(ctl, protocol::EncodeStatusRequest())));
   done.store(true);
   receiver.join();
+  for (auto& [sec, v] : by_second) {
+    std::printf("  media second %d: %zu frames, latency p50 %.0f us, p99 %.0f us\n", sec, v.size(),
+                Pct(v, 50), Pct(v, 99));
+  }
   ::kill(pid, SIGTERM);
   ::waitpid(pid, nullptr, 0);
   std::remove(cfg.c_str());
@@ -186,12 +192,13 @@ int main(int argc, char** argv) {
   std::vector<int> counts = {1, 50, 100, 200, 300};
   double seconds = 10;
   int rt = 0, threads = 0;
-  bool admission = false;
+  bool admission = false, timeline = false;
   app.add_option("--model", model, "model file")->required();
   app.add_option("--threads", threads, "the daemon's daemon.inference_threads (0: one per core)");
   app.add_flag("--admission", admission,
                "let the daemon refuse what its measured capacity cannot serve (daemon.capacity = 0); "
                "otherwise every stream is admitted");
+  app.add_flag("--timeline", timeline, "also print the latency of each second of media");
   app.add_option("--realtime-priority", rt, "the daemon's stream.realtime_priority (0: normal scheduling)");
   app.add_option("--audio", audio_path, "speech (16 kHz WAV)")->required();
   app.add_option("--labels", labels_path, "its labels")->required();
@@ -211,7 +218,7 @@ int main(int argc, char** argv) {
   int capacity = 0;
   double base_p99 = 0;
   for (int n : counts) {
-    const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads, admission);
+    const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads, admission, timeline);
     std::printf("%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld\n", r.streams, r.fps, r.p50,
                 r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
                 static_cast<long long>(r.gaps), static_cast<long long>(r.overruns));

@@ -522,8 +522,10 @@ void Engine::RunWorker(std::size_t k) {
   Worker& w = *workers_[k];
   const std::size_t stride = workers_.size();
   const auto interval_ns = static_cast<std::int64_t>(config_.status_interval_ms * 1e6);
-  std::int64_t next_status = MonotonicNs() + interval_ns;
+  // The status messages of a status interval are spread over it, in stream order, rather than all sent
+  // at its end: at a thousand streams, sending them at once would hold every frame due meanwhile.
   std::int64_t window_start = MonotonicNs(), busy_ns = 0;
+  std::size_t status_sent = 0;  // of this thread's streams, in this window
   for (;;) {
     const std::uint32_t seen = w.wake.load(std::memory_order_acquire);
     const bool stopping = stop_.load(std::memory_order_acquire);
@@ -538,14 +540,20 @@ void Engine::RunWorker(std::size_t k) {
     for (std::size_t i = k; i < n; i += stride) did |= Service(w, *slots_[i]);
     const std::int64_t now = MonotonicNs();
     if (did) busy_ns += now - t0;
-    if (now >= next_status) {
-      for (std::size_t i = k; i < n; i += stride) PublishStatus(w, *slots_[i]);
-      next_status = now + interval_ns;
-      w.load.store(
-          static_cast<double>(busy_ns) / static_cast<double>(std::max<std::int64_t>(1, now - window_start)),
-          std::memory_order_relaxed);
+    const std::size_t owned = n > k ? (n - k + stride - 1) / stride : 0;
+    const std::int64_t elapsed = now - window_start;
+    const auto due = elapsed >= interval_ns ? owned
+                                            : static_cast<std::size_t>(static_cast<double>(owned) *
+                                                                       static_cast<double>(elapsed) /
+                                                                       static_cast<double>(interval_ns));
+    for (; status_sent < std::min(due, owned); ++status_sent)
+      PublishStatus(w, *slots_[k + status_sent * stride]);
+    if (elapsed >= interval_ns) {
+      w.load.store(static_cast<double>(busy_ns) / static_cast<double>(std::max<std::int64_t>(1, elapsed)),
+                   std::memory_order_relaxed);
       window_start = now;
       busy_ns = 0;
+      status_sent = 0;
     }
     if (stopping && !did) {
       // Everything accepted has been consumed: publish the frames still owed, then stop.

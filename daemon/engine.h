@@ -1,6 +1,6 @@
 // The inference threads (daemon.inference_threads of them, default 1): each drains its own share of the
 // streams' queues into each stream's FrameSynthesizer and publishes each frame on its own PUB socket the
-// moment it is ready, plus a status.<stream> message every status interval. Stream i belongs to thread i mod
+// moment it is ready, plus a status.<stream> message every status interval (spread over it). Stream i belongs to thread i mod
 // threads for its whole life, so its frames stay in order. A thread never blocks on a peer (PUB sends are
 // non-blocking; a refused frame is counted as dropped), never locks on the frame path, logs nothing itself,
 // and allocates only when a stream's synthesizer is (re)built: a new stream or a reloaded model. Each thread

@@ -1,14 +1,21 @@
 // A preallocated lock-free single-producer single-consumer ring buffer (JACK's ring buffer discipline):
 // one thread pushes, one thread pops, neither ever blocks, locks or allocates after construction. A push
 // that does not fit is refused whole, so the caller can count what it dropped.
+//
+// The storage is written at construction (every page touched: no page fault later, as a real-time
+// producer needs), or with `touch_now` false left to the kernel to map as the producer first fills it: a
+// daemon's network streams each hold most of a megabyte of rings, and touching them all when a
+// thousand talkers join at once stalls ingest for seconds (page faults are costly in a VM), while their
+// producer (the ingest thread) is not a real-time one. The consumer only reads what was pushed.
 #pragma once
 
 #include <algorithm>
 #include <atomic>
 #include <cstddef>
+#include <memory>
 #include <new>
 #include <span>
-#include <vector>
+#include <type_traits>
 
 namespace speechmesh::daemon {
 
@@ -16,10 +23,11 @@ template <typename T>
 class SpscRing {
  public:
   // Holds up to `capacity` items (rounded up to a power of two).
-  explicit SpscRing(std::size_t capacity) {
+  explicit SpscRing(std::size_t capacity, bool touch_now = true) {
     std::size_t n = 1;
     while (n < capacity + 1) n <<= 1;
-    buf_.resize(n);
+    buf_.reset(static_cast<T*>(::operator new[](n * sizeof(T), std::align_val_t{alignof(T)})));
+    if (touch_now) std::fill(buf_.get(), buf_.get() + n, T{});
     mask_ = n - 1;
   }
   SpscRing(const SpscRing&) = delete;
@@ -69,7 +77,11 @@ class SpscRing {
   }
 
  private:
-  std::vector<T> buf_;
+  static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
+  struct Free {
+    void operator()(T* p) const { ::operator delete[](p, std::align_val_t{alignof(T)}); }
+  };
+  std::unique_ptr<T[], Free> buf_;
   std::size_t mask_ = 0;
   alignas(64) std::atomic<std::size_t> write_{0};
   alignas(64) std::atomic<std::size_t> read_{0};
