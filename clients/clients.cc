@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <thread>
 #include <zmq.hpp>
 
@@ -244,6 +245,27 @@ ReplayResult Replay(const ReplayOptions& o) {
                   " ms (is speechmeshd running there? does it need --server-key?)");
     }
   };
+  // The daemon's refusal, if it is listened for: ingest is one-way, so it comes on the PUB socket.
+  std::optional<zmq::socket_t> notices;
+  if (!o.notices.empty()) {
+    notices.emplace(ctx, zmq::socket_type::sub);
+    SecureSocket(*notices, o.security);
+    notices->set(zmq::sockopt::subscribe, protocol::RefusedTopic(o.stream));
+    notices->connect(o.notices);
+    std::this_thread::sleep_for(std::chrono::milliseconds(o.notice_wait_ms));  // the subscription travels
+  }
+  auto check_refused = [&](int wait_ms) {
+    if (!notices) return;
+    zmq::pollitem_t item{static_cast<void*>(*notices), 0, ZMQ_POLLIN, 0};
+    if (zmq::poll(&item, 1, std::chrono::milliseconds(wait_ms)) == 0) return;
+    zmq::message_t topic, payload;
+    if (!notices->recv(topic, zmq::recv_flags::dontwait) || !topic.more() ||
+        !notices->recv(payload, zmq::recv_flags::dontwait))
+      return;
+    const protocol::RefusedMsg m =
+        protocol::DecodeRefused({static_cast<const std::uint8_t*>(payload.data()), payload.size()});
+    throw Error("replay: the daemon refused stream '" + m.stream + "': " + m.reason);
+  };
   ReplayResult r;
   // The pace counts from the moment the daemon took the first chunk: a connection that is slow to come up
   // delays the whole replay instead of turning its first second into a burst.
@@ -281,12 +303,14 @@ ReplayResult Replay(const ReplayOptions& o) {
     }
     ++r.chunks;
     r.samples += static_cast<std::int64_t>(n);
+    check_refused(0);
     if (o.speed > 0) {
       std::this_thread::sleep_until(
           t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                    std::chrono::duration<double>(static_cast<double>(at + n) / 16000.0 / o.speed)));
     }
   }
+  check_refused(o.notice_wait_ms);
   if (o.send_end) send(protocol::EncodeEnd(o.stream));
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return r;

@@ -76,6 +76,11 @@ struct ReplayOptions {
   Security security;
   int linger_ms = 30000;        // how long the end waits for what is still queued to be delivered
   int send_timeout_ms = 30000;  // a send that cannot go out for this long is an error (no daemon there)
+  // The daemon's (or proxy's) PUB endpoint, to hear a refusal of the stream (refused.<stream>): the
+  // replay then stops with an Error giving the daemon's reason. It waits `notice_wait_ms` for its
+  // subscription before the first chunk and for a late refusal after the last. "" = not listened for.
+  std::string notices;
+  int notice_wait_ms = 300;
 };
 struct ReplayResult {
   // CLOCK_MONOTONIC (steady_clock) ns when the first chunk went out: at speed s, chunk i (media

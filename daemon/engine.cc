@@ -485,6 +485,36 @@ bool Engine::Service(Worker& w, Stream& s) {
   return did;
 }
 
+bool Engine::PostRefusal(std::string_view id, std::string_view reason) {
+  Notice n;
+  n.id_len = static_cast<std::uint8_t>(std::min<std::size_t>(id.size(), sizeof n.id));
+  n.reason_len = static_cast<std::uint8_t>(std::min<std::size_t>(reason.size(), sizeof n.reason));
+  std::copy_n(id.data(), n.id_len, n.id);
+  std::copy_n(reason.data(), n.reason_len, n.reason);
+  if (!notices_.Push(n)) {
+    notices_dropped.fetch_add(1, std::memory_order_relaxed);
+    return false;
+  }
+  workers_.front()->wake.fetch_add(1, std::memory_order_release);
+  workers_.front()->wake.notify_one();
+  return true;
+}
+
+void Engine::PublishNotices(Worker& w) {
+  Notice n;
+  while (notices_.Pop(&n)) {
+    if (w.pub == nullptr) continue;
+    char topic[8 + sizeof n.id];
+    std::copy_n("refused.", 8, topic);
+    std::copy_n(n.id, n.id_len, topic + 8);
+    const auto payload = protocol::EncodeRefused({n.id, n.id_len}, {n.reason, n.reason_len}, &w.status_buf);
+    if (w.pub->send(zmq::const_buffer(topic, 8u + n.id_len),
+                    zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
+      (void)w.pub->send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait);
+    }
+  }
+}
+
 void Engine::PublishStatus(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
   StreamCounters& c = s.counters();
@@ -537,6 +567,7 @@ void Engine::RunWorker(std::size_t k) {
     const std::int64_t t0 = MonotonicNs();
     bool did = false;
     const std::size_t n = count_.load(std::memory_order_acquire);
+    if (k == 0) PublishNotices(w);
     for (std::size_t i = k; i < n; i += stride) did |= Service(w, *slots_[i]);
     const std::int64_t now = MonotonicNs();
     if (did) busy_ns += now - t0;

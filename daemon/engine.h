@@ -1,10 +1,11 @@
 // The inference threads (daemon.inference_threads of them, default 1): each drains its own share of the
 // streams' queues into each stream's FrameSynthesizer and publishes each frame on its own PUB socket the
-// moment it is ready, plus a status.<stream> message every status interval (spread over it). Stream i belongs to thread i mod
-// threads for its whole life, so its frames stay in order. A thread never blocks on a peer (PUB sends are
-// non-blocking; a refused frame is counted as dropped), never locks on the frame path, logs nothing itself,
-// and allocates only when a stream's synthesizer is (re)built: a new stream or a reloaded model. Each thread
-// measures its load: the share of wall time it spent working, over the last status interval.
+// moment it is ready, plus a status.<stream> message every status interval (spread over it). Stream i belongs
+// to thread i mod threads for its whole life, so its frames stay in order. A thread never blocks on a peer
+// (PUB sends are non-blocking; a refused frame is counted as dropped), never locks on the frame path, logs
+// nothing itself, and allocates only when a stream's synthesizer is (re)built: a new stream or a reloaded
+// model. Each thread measures its load: the share of wall time it spent working, over the last status
+// interval.
 //
 // Threading: Run() runs the inference threads (it starts all but the first, which is the calling
 // thread, and returns when all have stopped). AddStream(), FindStream(), SetModel(), Wake(),
@@ -15,12 +16,14 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <string_view>
 #include <vector>
 #include <zmq.hpp>
 
 #include "core/model/face_model.h"
 #include "core/model/stream_synth.h"
 #include "daemon/config.h"
+#include "daemon/spsc_ring.h"
 #include "daemon/stream.h"
 #include "protocol/messages.h"
 
@@ -80,6 +83,11 @@ class Engine {
   std::atomic<std::int64_t> reloads{0}, reload_failures{0};
   std::atomic<std::int64_t> protocol_errors{0};  // messages that named no usable stream
   std::atomic<std::int64_t> streams_refused{0};  // distinct stream ids refused (max_streams, capacity)
+  // Tells the producer of a refused stream why, on refused.<id>: queued here and published by the first
+  // inference thread (on its socket, so that the message reaches the frames' subscribers, behind a proxy
+  // too). Called by one thread (ingest); false (and counted in notices_dropped) when the queue is full.
+  bool PostRefusal(std::string_view id, std::string_view reason);
+  std::atomic<std::int64_t> notices_dropped{0};
 
  private:
   // One inference thread's own state: nothing in it is shared with another thread but `wake` and `load`.
@@ -102,6 +110,7 @@ class Engine {
   void Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool degraded, bool neutral,
                float closure = 0.0f, PhoneId phone = -1);
   void PublishStatus(Worker& w, Stream& s);
+  void PublishNotices(Worker& w);
   void TakeOverModel(Worker& w, Stream& s);
   void SetOrigin(Stream& s, std::int64_t origin_samples);
   void PushLabel(Stream& s, PhonemeEvent ev, bool remember);
@@ -121,6 +130,13 @@ class Engine {
   std::int64_t hop_us_ = 20000;
   std::int64_t hop_samples_ = 320;
   std::int64_t start_ns_ = 0;
+  struct Notice {
+    std::uint8_t id_len = 0;
+    std::uint8_t reason_len = 0;
+    char id[64];
+    char reason[255];
+  };
+  SpscRing<Notice> notices_{64};
 };
 
 }  // namespace speechmesh::daemon

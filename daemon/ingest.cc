@@ -42,9 +42,16 @@ Ingest::Peer* Ingest::PeerFor(const std::string& id, std::string* why) {
   }
   Stream* s = engine_->AddStream(id, "network", recognizers_ != nullptr, why);
   if (s == nullptr) {
-    // Counted once per id (each of its messages is refused the same way); the set is bounded.
+    // Counted once per id (each of its messages is refused the same way); the set is bounded. Its
+    // producer is told why on refused.<id> at once and again each second while it keeps sending, so a
+    // producer that subscribes late still hears it.
     if (refused_.size() >= 65536) refused_.clear();
-    if (refused_.insert(id).second) engine_->streams_refused.fetch_add(1, std::memory_order_relaxed);
+    const auto [it, fresh] = refused_.try_emplace(id, 0);
+    if (fresh) engine_->streams_refused.fetch_add(1, std::memory_order_relaxed);
+    if (const std::int64_t now = MonotonicNs(); fresh || now - it->second >= 1000000000) {
+      engine_->PostRefusal(id, *why);
+      it->second = now;
+    }
     return nullptr;
   }
   refused_.erase(id);

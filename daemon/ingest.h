@@ -60,7 +60,8 @@ class Ingest {
   RecognizerPool* recognizers_;
   bool recognize_all_;
   std::unordered_map<std::string, Peer> peers_;
-  std::unordered_set<std::string> refused_;  // ids refused since (counted once each)
+  // Ids refused since (counted once each), and when their producer was last told why.
+  std::unordered_map<std::string, std::int64_t> refused_;
   std::atomic<std::int64_t> messages_{0};
   const std::atomic<bool>* stop_ = nullptr;
 };

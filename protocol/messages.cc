@@ -500,6 +500,43 @@ std::string StatusTopic(std::string_view stream) {
   return t;
 }
 
+std::string RefusedTopic(std::string_view stream) {
+  std::string t = "refused.";
+  t.append(stream);
+  return t;
+}
+
+std::span<const char> EncodeRefused(std::string_view stream, std::string_view reason, MsgBuffer* out) {
+  out->clear();
+  msgpack::packer<MsgBuffer> p(*out);
+  p.pack_map(4);
+  Key(p, "v");
+  p.pack(kVersion);
+  Key(p, "type");
+  Key(p, "refused");
+  Key(p, "stream");
+  p.pack_str(static_cast<std::uint32_t>(stream.size()));
+  p.pack_str_body(stream.data(), static_cast<std::uint32_t>(stream.size()));
+  Key(p, "reason");
+  p.pack_str(static_cast<std::uint32_t>(reason.size()));
+  p.pack_str_body(reason.data(), static_cast<std::uint32_t>(reason.size()));
+  return out->view();
+}
+
+RefusedMsg DecodeRefused(std::span<const std::uint8_t> bytes) {
+  const msgpack::object_handle h = Parse(bytes, "refused");
+  return Guard("refused", [&] {
+    const Reader r(h.get(), "refused");
+    if (const std::string type = Header(r, "refused", false); type != "refused") {
+      throw DecodeError(ErrorKind::kInvalid, "refused: type is '" + type + "', not 'refused'");
+    }
+    RefusedMsg m;
+    m.stream = StreamField(r, "refused");
+    m.reason = r.Str("reason");
+    return m;
+  });
+}
+
 namespace {
 
 template <typename P>

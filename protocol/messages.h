@@ -168,8 +168,20 @@ class FrameEncoder {
  private:
   MsgBuffer buf_;
 };
-std::string FrameTopic(std::string_view stream);   // "frame.<stream>"
-std::string StatusTopic(std::string_view stream);  // "status.<stream>"
+std::string FrameTopic(std::string_view stream);    // "frame.<stream>"
+std::string StatusTopic(std::string_view stream);   // "status.<stream>"
+std::string RefusedTopic(std::string_view stream);  // "refused.<stream>"
+
+// What the daemon publishes on refused.<stream> when it refuses a producer's stream (ingest is one-way:
+// this is how a producer hears why): {"v":1, "type":"refused", "stream":..., "reason":...}. Sent at the
+// first refused message and again at most once a second while the producer keeps sending.
+struct RefusedMsg {
+  std::string stream;
+  std::string reason;
+};
+// Into `out` (no allocation once it has grown): a view valid until its next use.
+std::span<const char> EncodeRefused(std::string_view stream, std::string_view reason, MsgBuffer* out);
+RefusedMsg DecodeRefused(std::span<const std::uint8_t> bytes);  // throws DecodeError
 
 // Per-stream counters and latency, published every second on status.<stream> and answered to
 // {"type":"status"} (one entry per stream).

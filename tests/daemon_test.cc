@@ -298,6 +298,7 @@ TEST(Daemon, AStreamBeyondCapacityIsRefusedAndCountedWhileTheAdmittedOnesAreServ
   o.timeout_s = 60;
   o.quiet = true;
   std::vector<std::thread> feeders;
+  std::string refusal;
   o.on_subscribed = [&] {
     for (const char* id : {"first", "second"}) {
       feeders.emplace_back([&, id] {
@@ -306,11 +307,18 @@ TEST(Daemon, AStreamBeyondCapacityIsRefusedAndCountedWhileTheAdmittedOnesAreServ
         clients::Replay(opt);
       });
     }
-    // The third comes once both are admitted, and is refused: twice over, counted once.
+    // The third comes once both are admitted, and is refused: twice over, counted once. The first time
+    // its producer listens on the daemon's PUB socket and hears why; the second time it does not listen.
     std::this_thread::sleep_for(std::chrono::milliseconds(300));
     auto third = ReplayOf(d, in, "third");
     third.speed = 0.0;
-    clients::Replay(third);
+    third.notices = d.publish;
+    try {
+      clients::Replay(third);
+    } catch (const Error& e) {
+      refusal = e.what();
+    }
+    third.notices.clear();
     clients::Replay(third);
   };
   const auto r = clients::Subscribe(o);
@@ -327,6 +335,9 @@ TEST(Daemon, AStreamBeyondCapacityIsRefusedAndCountedWhileTheAdmittedOnesAreServ
       test::ReadText(d.log).find("stream 'third' refused: the daemon is at capacity: 2 streams admitted"),
       std::string::npos)
       << test::ReadText(d.log);
+  EXPECT_EQ(refusal,
+            "replay: the daemon refused stream 'third': the daemon is at capacity: 2 streams admitted "
+            "(daemon.capacity)");
   // Both ended: a new stream is admitted again.
   const auto again = Record(d, "fourth", in.frames, [&] { clients::Replay(ReplayOf(d, in, "fourth")); });
   ExpectMatchesOffline(again, in, "after the others ended");

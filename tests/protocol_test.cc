@@ -4,6 +4,7 @@
 #include <limits>
 #include <map>
 #include <msgpack.hpp>
+#include <optional>
 #include <random>
 
 #include "protocol/messages.h"
@@ -194,6 +195,48 @@ TEST(Protocol, TheFramesPhonemeRoundTripsAndIsAbsentWhenUnknown) {
     EXPECT_EQ(e.kind(), ErrorKind::kInvalid);
     EXPECT_NE(std::string(e.what()).find("'phone'"), std::string::npos) << e.what();
   }
+}
+
+TEST(Protocol, ARefusalRoundTripsAndABadOneIsRejected) {
+  MsgBuffer buf;
+  const auto v = EncodeRefused("talker-7", "the daemon is at capacity: 2 streams admitted", &buf);
+  const auto h = msgpack::unpack(v.data(), v.size());
+  using Map = std::map<std::string, msgpack::object>;
+  const Map m = h.get().as<Map>();
+  EXPECT_EQ(m.size(), 4u);
+  EXPECT_EQ(m.at("v").as<int>(), 1);
+  EXPECT_EQ(m.at("type").as<std::string>(), "refused");
+  const RefusedMsg r = DecodeRefused({reinterpret_cast<const std::uint8_t*>(v.data()), v.size()});
+  EXPECT_EQ(r.stream, "talker-7");
+  EXPECT_EQ(r.reason, "the daemon is at capacity: 2 streams admitted");
+  EXPECT_EQ(RefusedTopic("talker-7"), "refused.talker-7");
+  // Another type, a bad stream id, a missing reason.
+  auto packed = [](const Map& fields) {
+    msgpack::sbuffer b;
+    msgpack::pack(b, fields);
+    return std::string(b.data(), b.size());
+  };
+  auto kind_of = [](const std::string& s) -> std::optional<ErrorKind> {
+    try {
+      DecodeRefused(Bytes(s));
+    } catch (const DecodeError& e) {
+      return e.kind();
+    }
+    return std::nullopt;
+  };
+  msgpack::zone z;
+  auto obj = [&z](auto v) { return msgpack::object(v, z); };
+  EXPECT_EQ(
+      kind_of(packed({{"v", obj(1)}, {"type", obj("status")}, {"stream", obj("a")}, {"reason", obj("r")}})),
+      ErrorKind::kInvalid);
+  EXPECT_EQ(kind_of(packed(
+                {{"v", obj(1)}, {"type", obj("refused")}, {"stream", obj("a b")}, {"reason", obj("r")}})),
+            ErrorKind::kInvalid);
+  EXPECT_EQ(kind_of(packed({{"v", obj(1)}, {"type", obj("refused")}, {"stream", obj("a")}})),
+            ErrorKind::kMalformed);
+  EXPECT_EQ(
+      kind_of(packed({{"v", obj(2)}, {"type", obj("refused")}, {"stream", obj("a")}, {"reason", obj("r")}})),
+      ErrorKind::kVersion);
 }
 
 TEST(Protocol, BadIngestMessagesAreRejectedByKind) {

@@ -109,6 +109,12 @@ Runner AddReplayCommand(CLI::App& app) {
   cmd->add_option("--inventory", o->inventory, "Phoneme inventory TOML for reading the labels");
   cmd->add_option("--server-key", o->security.server_key,
                   "The daemon's CURVE public key (Z85), if CURVE is on");
+  o->notices = "tcp://127.0.0.1:5570";
+  cmd->add_option("--publish", o->notices,
+                  "The daemon's (or proxy's) PUB endpoint, where a refusal of the stream (the daemon at "
+                  "capacity, say) is heard: the replay then stops with the daemon's reason. \"\" = not "
+                  "listened for")
+      ->capture_default_str();
   return [cmd, o] {
     if (!cmd->parsed()) return;
     const clients::ReplayResult r = clients::Replay(*o);
