@@ -9,6 +9,9 @@
 // with p99 <= 5 ms, no degraded frame and no gap. The baseline in the same run is N = 1.
 //
 // Usage: daemon_bench --model MODEL --audio WAV --labels LAB [--streams 1,50,100,200,300] [--seconds 10]
+//        [--threads N] [--admission | --capacity C] [--timeline]
+// With --admission or --capacity the daemon refuses what its capacity cannot serve: the row then says how
+// many streams were served and refused, and the latency is that of the served ones.
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -51,20 +54,21 @@ struct Row {
   int streams = 0;
   double fps = 0, p50 = 0, p99 = 0, max = 0, d50 = 0, d99 = 0;
   std::int64_t frames = 0, expected = 0, degraded = 0, gaps = 0, overruns = 0;
+  std::int64_t refused = 0, served = 0, capacity = 0;  // from the daemon's status; streams with frames
 };
 
 Row RunOnce(const std::string& daemon, const std::string& model, const std::vector<float>& audio,
             const LabelSequence& labels, const PhonemeInventory& inv, int n, double seconds, int rt,
-            int threads, bool measured_capacity, bool timeline) {
+            int threads, int capacity, bool timeline) {
   const std::string pub = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string ing = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string ctl = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string cfg = "/tmp/speechmesh-bench-" + std::to_string(getpid()) + ".toml";
-  // daemon.capacity: every stream admitted (the sweep finds where they fall behind), or the daemon's own
-  // measured capacity (--admission: the rest are refused).
+  // daemon.capacity: every stream admitted (the sweep finds where they fall behind; capacity < 0), the
+  // daemon's own measured capacity (0: --admission) or a given one (--capacity): the rest are refused.
   std::ofstream(cfg) << "[daemon]\nmodel = \"" << model << "\"\nlog_level = \"warn\"\nmax_streams = " << n + 1
                      << "\ninference_threads = " << threads
-                     << "\ncapacity = " << (measured_capacity ? 0 : n + 1) << "\n[publish]\nendpoint = \""
+                     << "\ncapacity = " << (capacity < 0 ? n + 1 : capacity) << "\n[publish]\nendpoint = \""
                      << pub << "\"\nhwm = 100000\n[ingest]\nendpoint = \"" << ing
                      << "\"\n[control]\nendpoint = \"" << ctl << "\"\n[stream]\nrealtime_priority = " << rt
                      << "\n";
@@ -172,7 +176,10 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   r.frames = frames;
   // Frames owed while the input is live: those whose look-ahead the audio already covers.
   for (const auto& st : status.streams) r.overruns += st.overruns;
-  r.expected = static_cast<std::int64_t>(n) * static_cast<std::int64_t>(chunks);
+  r.refused = status.streams_refused;
+  r.capacity = status.capacity;
+  r.served = static_cast<std::int64_t>(next.size());
+  r.expected = r.served * static_cast<std::int64_t>(chunks);
   r.fps = static_cast<double>(frames) / seconds;
   r.p50 = Pct(latency, 50);
   r.p99 = Pct(latency, 99);
@@ -191,13 +198,15 @@ int main(int argc, char** argv) {
   std::string model, audio_path, labels_path, daemon = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
   std::vector<int> counts = {1, 50, 100, 200, 300};
   double seconds = 10;
-  int rt = 0, threads = 0;
+  int rt = 0, threads = 0, capacity = -1;
   bool admission = false, timeline = false;
   app.add_option("--model", model, "model file")->required();
   app.add_option("--threads", threads, "the daemon's daemon.inference_threads (0: one per core)");
   app.add_flag("--admission", admission,
                "let the daemon refuse what its measured capacity cannot serve (daemon.capacity = 0); "
                "otherwise every stream is admitted");
+  app.add_option("--capacity", capacity,
+                 "the daemon's daemon.capacity: streams beyond it are refused (0: measured from the model)");
   app.add_flag("--timeline", timeline, "also print the latency of each second of media");
   app.add_option("--realtime-priority", rt, "the daemon's stream.realtime_priority (0: normal scheduling)");
   app.add_option("--audio", audio_path, "speech (16 kHz WAV)")->required();
@@ -213,21 +222,28 @@ int main(int argc, char** argv) {
       "speechmeshd at real-time pace, %.0f s of media per run, one 50 fps stream per talker, "
       "inference thread %s\n",
       seconds, rt > 0 ? ("SCHED_FIFO " + std::to_string(rt)).c_str() : "at normal priority");
-  std::printf("%8s %10s %10s %10s %10s %10s %10s %9s %6s %9s\n", "streams", "frames/s", "lat p50us",
-              "lat p99us", "lat max us", "deliv p50", "deliv p99", "degraded", "gaps", "overruns");
-  int capacity = 0;
+  std::printf("%8s %10s %10s %10s %10s %10s %10s %9s %6s %9s %7s %8s\n", "streams", "frames/s", "lat p50us",
+              "lat p99us", "lat max us", "deliv p50", "deliv p99", "degraded", "gaps", "overruns", "served",
+              "refused");
+  int best = 0;
   double base_p99 = 0;
   for (int n : counts) {
-    const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads, admission, timeline);
-    std::printf("%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld\n", r.streams, r.fps, r.p50,
-                r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
-                static_cast<long long>(r.gaps), static_cast<long long>(r.overruns));
+    const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads,
+                          admission ? 0 : capacity, timeline);
+    std::printf("%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld %7lld %8lld\n", r.streams,
+                r.fps, r.p50, r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
+                static_cast<long long>(r.gaps), static_cast<long long>(r.overruns),
+                static_cast<long long>(r.served), static_cast<long long>(r.refused));
+    if (capacity >= 0 || admission)
+      std::printf("         the daemon's capacity: %lld streams\n", static_cast<long long>(r.capacity));
     std::fflush(stdout);
     if (n == counts.front()) base_p99 = r.p99;
-    if (r.p99 <= 5000 && r.degraded == 0 && r.gaps == 0 && r.overruns == 0) capacity = std::max(capacity, n);
+    if (r.p99 <= 5000 && r.degraded == 0 && r.gaps == 0 && r.overruns == 0) best = std::max(best, n);
   }
   std::printf(
-      "capacity (p99 <= 5 ms, no degraded frame, no gap): %d streams; p99 at 1 stream %.0f us (baseline)\n",
-      capacity, base_p99);
+      "largest offered load served in time (p99 <= 5 ms of the served streams, no degraded frame, no gap): "
+      "%d "
+      "streams; p99 at %d streams %.0f us (baseline)\n",
+      best, counts.front(), base_p99);
   return 0;
 }

@@ -33,25 +33,30 @@ void Ingest::Error(Stream* s, const std::string& what) {
   log_->Warn("ingest: " + what);
 }
 
-Ingest::Peer* Ingest::PeerFor(const std::string& id, std::string* why) {
+Ingest::Peer* Ingest::PeerFor(const std::string& id, std::string* why, bool* report) {
+  *report = true;
   auto it = peers_.find(id);
   if (it != peers_.end()) return &it->second;
   if (id == reserved_) {
     *why = "it belongs to the local " + config_.source + " source";
     return nullptr;
   }
+  // A refused id is tried again once a second, not at each of its messages: a producer that keeps
+  // sending to a full daemon costs it little, and is admitted within a second of room appearing.
+  const std::int64_t now = MonotonicNs();
+  if (auto r = refused_.find(id); r != refused_.end() && now - r->second < 1000000000) {
+    *report = false;
+    return nullptr;
+  }
   Stream* s = engine_->AddStream(id, "network", recognizers_ != nullptr, why);
   if (s == nullptr) {
-    // Counted once per id (each of its messages is refused the same way); the set is bounded. Its
-    // producer is told why on refused.<id> at once and again each second while it keeps sending, so a
-    // producer that subscribes late still hears it.
+    // Counted once per id; the set is bounded. Its producer is told why on refused.<id> at once and at
+    // each try after (once a second while it keeps sending), so a producer that subscribes late still
+    // hears it.
     if (refused_.size() >= 65536) refused_.clear();
-    const auto [it, fresh] = refused_.try_emplace(id, 0);
+    const auto [r, fresh] = refused_.insert_or_assign(id, now);
     if (fresh) engine_->streams_refused.fetch_add(1, std::memory_order_relaxed);
-    if (const std::int64_t now = MonotonicNs(); fresh || now - it->second >= 1000000000) {
-      engine_->PostRefusal(id, *why);
-      it->second = now;
-    }
+    engine_->PostRefusal(id, *why);
     return nullptr;
   }
   refused_.erase(id);
@@ -112,9 +117,14 @@ void Ingest::Handle(std::span<const std::uint8_t> bytes) {
   }
   const std::string& id = std::visit([](const auto& m) -> const std::string& { return m.stream; }, msg);
   std::string why;
-  Peer* p = PeerFor(id, &why);
+  bool report = true;
+  Peer* p = PeerFor(id, &why, &report);
   if (p == nullptr) {
-    Error(nullptr, "stream '" + id + "' refused: " + why);
+    if (report) {
+      Error(nullptr, "stream '" + id + "' refused: " + why);
+    } else {
+      engine_->protocol_errors.fetch_add(1, std::memory_order_relaxed);  // refused again: logged at its try
+    }
     return;
   }
   Stream* s = p->stream;

@@ -47,7 +47,9 @@ class Ingest {
     std::vector<float> in, out;
   };
   void Handle(std::span<const std::uint8_t> bytes);
-  Peer* PeerFor(const std::string& id, std::string* why);
+  // The stream of `id`, created on its first message; nullptr when refused (`why` says why; `report`
+  // false when it was refused less than a second ago and not tried again).
+  Peer* PeerFor(const std::string& id, std::string* why, bool* report);
   void Error(Stream* s, const std::string& what);
   bool WaitForRoom(Stream* s, std::size_t samples, std::size_t commands);
   void Restart(Peer& p);
@@ -60,7 +62,7 @@ class Ingest {
   RecognizerPool* recognizers_;
   bool recognize_all_;
   std::unordered_map<std::string, Peer> peers_;
-  // Ids refused since (counted once each), and when their producer was last told why.
+  // Ids refused since (counted once each), and when they were last tried (and their producer told why).
   std::unordered_map<std::string, std::int64_t> refused_;
   std::atomic<std::int64_t> messages_{0};
   const std::atomic<bool>* stop_ = nullptr;

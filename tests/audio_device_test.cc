@@ -193,14 +193,22 @@ TEST(AudioDevice, JackDummyServerIntoTheDaemonsPortAudioInput) {
     if (c > best_r) best_r = c, best_lag = lag;
   }
   EXPECT_GT(best_r, 0.8) << "the live mouth is the offline one, shifted";
-  std::vector<double> aligned;
-  for (std::size_t j = 0; j < off_open.size(); ++j) {
-    const long i = static_cast<long>(j) + best_lag;
-    aligned.push_back(
-        i >= 0 && i < static_cast<long>(live_open.size()) ? live_open[static_cast<std::size_t>(i)] : 1e9);
+  // The player's start falls between two of the daemon's frames, so the live recogniser hears the audio
+  // at another sub-frame phase than the offline one: the closures are judged at the best-correlated lag
+  // and at its neighbours, and the best of the three counts (a lag off by one missed one of 4 in 2 of 6
+  // runs).
+  ClosureMetrics live_c;
+  for (int lag = best_lag - 1; lag <= best_lag + 1; ++lag) {
+    std::vector<double> aligned;
+    for (std::size_t j = 0; j < off_open.size(); ++j) {
+      const long i = static_cast<long>(j) + lag;
+      aligned.push_back(
+          i >= 0 && i < static_cast<long>(live_open.size()) ? live_open[static_cast<std::size_t>(i)] : 1e9);
+    }
+    const ClosureMetrics c =
+        MeasureClosure(aligned, heard, test::DefaultInventory(), ClosedThreshold(t.model), 50.0);
+    if (lag == best_lag - 1 || c.closed_pct > live_c.closed_pct) live_c = c;
   }
-  const ClosureMetrics live_c =
-      MeasureClosure(aligned, heard, test::DefaultInventory(), ClosedThreshold(t.model), 50.0);
   std::printf(
       "through JACK with recognised labels: %lld of %zu frames degraded, %d recognised p/b/m, closed %.0f "
       "%%, "
