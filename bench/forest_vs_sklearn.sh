@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The forest against scikit-learn (Debian's python3-sklearn, run by /usr/bin/python3) on the same features
-# from the demo corpus (built if missing), in one run:
+# from the demo corpus at its default settings (one voice, 40 sentences; built in demo-out/bench-corpus if
+# missing, so the figures do not depend on which corpus the quick start left in demo-out/corpus), in one run:
 # training time and held-out MSE, single-frame latency and batch throughput, then the ratios.
 #   bash bench/forest_vs_sklearn.sh [REPEATS]
 set -euo pipefail
@@ -9,10 +10,11 @@ repeats=${1:-3}
 if ! /usr/bin/python3 -c "import sklearn" 2>/dev/null; then
   if [ "$(id -u)" -eq 0 ]; then apt-get install -y -qq python3-sklearn; else sudo apt-get install -y -qq python3-sklearn; fi
 fi
-[ -f demo-out/corpus/corpus.toml ] || ./build/speechmesh corpus synth --out demo-out/corpus > /dev/null
+corpus=demo-out/bench-corpus
+[ -f $corpus/corpus.toml ] || ./build/speechmesh corpus synth --out $corpus > /dev/null
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
-ours=$(./build/bench/forest_bench --corpus demo-out/corpus --export "$dir" --repeats "$repeats")
+ours=$(./build/bench/forest_bench --corpus $corpus --export "$dir" --repeats "$repeats")
 echo "$ours" | grep -v RESULT
 theirs=$(/usr/bin/python3 bench/sklearn_forest.py "$dir" "$repeats")
 echo "$theirs" | grep -v RESULT

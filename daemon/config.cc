@@ -65,9 +65,11 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         0, 4096, [](C & c) -> auto& { return c.capacity; });
     s.Number(
         "daemon.max_load",
-        "share of the inference threads' time the measured capacity may fill (the rest is headroom for "
-        "ingest, "
-        "publishing and bursts)",
+        "share of the inference threads' time the measured capacity may fill with the synthesis it "
+        "measures (on noise, whose forest paths are shorter than speech's). The rest is for what that "
+        "leaves out: ingest, publishing, ZeroMQ's threads, bursts, producers on the same cores. On a "
+        "2-core machine with its producers on it, a frame of speech costs the machine about 4x the "
+        "measured synthesis",
         0.05, 1.0, [](C & c) -> auto& { return c.max_load; });
     s.String(
         "source.type", "where speech comes from", {"mic", "file", "network", "tts"},

@@ -37,29 +37,41 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
     m->lookahead_ms = static_cast<double>(probe.lookahead_us()) / 1000.0;
   }
   {
-    // What one frame costs here (features, regressor, post-processing): the faster of two passes of a
-    // probe synthesizer over 4 s of noise, without labels.
-    std::vector<float> noise(64000);
+    // What one frame costs here (features, regressor, post-processing), as it does among many streams:
+    // 16 probe synthesizers take turns hop by hop over 1.5 s of noise each, without labels, so that each
+    // frame finds the caches as cold as a loaded daemon leaves them (one synthesizer alone runs warm and
+    // measured up to 1.4x less). The median of three passes.
+    constexpr int kProbes = 16;
+    std::vector<float> noise(24000);
     Rng rng(12345);
     for (float& v : noise) v = static_cast<float>(rng.Uniform(-0.1, 0.1));
     const auto hop = static_cast<std::size_t>(m->model.features.mfcc.hop_samples());
-    double best = 1e300;
-    for (int pass = 0; pass < 2; ++pass) {
-      FrameSynthesizer probe(m->model, m->inventory, m->options);
-      probe.LabelsFinished();
+    std::vector<double> passes;
+    for (int pass = 0; pass < 3; ++pass) {
+      std::vector<std::unique_ptr<FrameSynthesizer>> probes;
+      for (int i = 0; i < kProbes; ++i) {
+        probes.push_back(std::make_unique<FrameSynthesizer>(m->model, m->inventory, m->options));
+        probes.back()->LabelsFinished();
+      }
       SynthFrame f;
       std::int64_t frames = 0;
       const std::int64_t t0 = MonotonicNs();
       for (std::size_t at = 0; at < noise.size(); at += hop) {
-        probe.AcceptWaveform(std::span<const float>(noise).subspan(at, std::min(hop, noise.size() - at)));
-        while (probe.Next(&f)) ++frames;
+        const auto chunk = std::span<const float>(noise).subspan(at, std::min(hop, noise.size() - at));
+        for (auto& p : probes) {
+          p->AcceptWaveform(chunk);
+          while (p->Next(&f)) ++frames;
+        }
       }
-      probe.InputFinished();
-      while (probe.Next(&f)) ++frames;
-      best = std::min(best, static_cast<double>(MonotonicNs() - t0) / 1e3 /
-                                static_cast<double>(std::max<std::int64_t>(1, frames)));
+      for (auto& p : probes) {
+        p->InputFinished();
+        while (p->Next(&f)) ++frames;
+      }
+      passes.push_back(static_cast<double>(MonotonicNs() - t0) / 1e3 /
+                       static_cast<double>(std::max<std::int64_t>(1, frames)));
     }
-    m->frame_cost_us = best;
+    std::sort(passes.begin(), passes.end());
+    m->frame_cost_us = passes[1];
   }
   protocol::ModelInfo info;
   const PcaModel& pca = m->model.pca;

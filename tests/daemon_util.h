@@ -33,8 +33,14 @@ class PrivateDaemon {
     // and a daemon replaying as fast as it can on both would starve the other test's real-time clients.
     const std::string threads =
         extra.find("inference_threads") == std::string::npos ? "inference_threads = 1\n" : "";
+    // Every stream admitted unless the test is about admission: under the sanitizers a frame costs 10 to
+    // 50 times more, and the capacity the daemon measures would refuse a test's streams.
+    const std::string admit =
+        extra.find("capacity") == std::string::npos && extra.find("max_load") == std::string::npos
+            ? "capacity = 4096\n"
+            : "";
     WriteText(config, "[daemon]\nmodel = \"" + model +
-                          "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" + threads + extra);
+                          "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" + threads + admit + extra);
     log = dir / "daemon.log";
     Spawn();
     if (wait) WaitReady();
