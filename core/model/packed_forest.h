@@ -16,8 +16,9 @@
 //   of each leaf) plus float rounding of the mean (a few 1e-7 relative), and every way of evaluating it
 //   (one frame, many frames, trees in any order) gives the same bits.
 // - Equal quantised leaf values are stored once. A fully grown tree's leaf is mostly one training frame's
-//   parameters, and every tree has leaves of the same frames: the quick start's forest has 274,658 leaves
-//   and 5,222 distinct values (177 KB instead of 9.3 MB), which stay in cache.
+//   parameters, and every tree has leaves of the same frames: the benchmark's forest (bench/
+//   forest_vs_sklearn.sh) has 274,712 leaves and 5,267 distinct values (179 KB instead of 9.3 MB), which
+//   stay in cache; the quick start's 2.1 M leaves hold 43,183 values (1.5 MB instead of 72 MB).
 // - Traversal follows several trees (one frame) or several frames (one tree) in lockstep, so their
 //   memory accesses overlap instead of waiting on each other; while all 16 lanes of one frame have a tree,
 //   the loop over them has a fixed length, unrolled. (An AVX-512 walk of 16 lanes by gathers was tried and
