@@ -53,7 +53,7 @@ double Pct(std::vector<double>& v, double p) {
 struct Row {
   int streams = 0;
   double fps = 0, p50 = 0, p99 = 0, max = 0, d50 = 0, d99 = 0;
-  std::int64_t frames = 0, expected = 0, degraded = 0, gaps = 0, overruns = 0;
+  std::int64_t frames = 0, degraded = 0, gaps = 0, overruns = 0;
   std::int64_t refused = 0, served = 0, capacity = 0;  // from the daemon's status; streams with frames
 };
 
@@ -174,12 +174,10 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   Row r;
   r.streams = n;
   r.frames = frames;
-  // Frames owed while the input is live: those whose look-ahead the audio already covers.
   for (const auto& st : status.streams) r.overruns += st.overruns;
   r.refused = status.streams_refused;
   r.capacity = status.capacity;
   r.served = static_cast<std::int64_t>(next.size());
-  r.expected = r.served * static_cast<std::int64_t>(chunks);
   r.fps = static_cast<double>(frames) / seconds;
   r.p50 = Pct(latency, 50);
   r.p99 = Pct(latency, 99);

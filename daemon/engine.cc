@@ -503,10 +503,7 @@ bool Engine::PostRefusal(std::string_view id, std::string_view reason) {
   n.reason_len = static_cast<std::uint8_t>(std::min<std::size_t>(reason.size(), sizeof n.reason));
   std::copy_n(id.data(), n.id_len, n.id);
   std::copy_n(reason.data(), n.reason_len, n.reason);
-  if (!notices_.Push(n)) {
-    notices_dropped.fetch_add(1, std::memory_order_relaxed);
-    return false;
-  }
+  if (!notices_.Push(n)) return false;
   workers_.front()->wake.fetch_add(1, std::memory_order_release);
   workers_.front()->wake.notify_one();
   return true;
@@ -516,11 +513,13 @@ void Engine::PublishNotices(Worker& w) {
   Notice n;
   while (notices_.Pop(&n)) {
     if (w.pub == nullptr) continue;
-    char topic[8 + sizeof n.id];
-    std::copy_n("refused.", 8, topic);
-    std::copy_n(n.id, n.id_len, topic + 8);
+    // The topic built here, not by protocol::RefusedTopic(), which allocates.
+    constexpr std::string_view prefix = protocol::kRefusedTopicPrefix;
+    char topic[prefix.size() + sizeof n.id];
+    std::copy_n(prefix.data(), prefix.size(), topic);
+    std::copy_n(n.id, n.id_len, topic + prefix.size());
     const auto payload = protocol::EncodeRefused({n.id, n.id_len}, {n.reason, n.reason_len}, &w.status_buf);
-    if (w.pub->send(zmq::const_buffer(topic, 8u + n.id_len),
+    if (w.pub->send(zmq::const_buffer(topic, prefix.size() + n.id_len),
                     zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
       (void)w.pub->send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait);
     }

@@ -85,9 +85,8 @@ class Engine {
   std::atomic<std::int64_t> streams_refused{0};  // distinct stream ids refused (max_streams, capacity)
   // Tells the producer of a refused stream why, on refused.<id>: queued here and published by the first
   // inference thread (on its socket, so that the message reaches the frames' subscribers, behind a proxy
-  // too). Called by one thread (ingest); false (and counted in notices_dropped) when the queue is full.
+  // too). Called by one thread (ingest); false when the queue (64 notices) is full.
   bool PostRefusal(std::string_view id, std::string_view reason);
-  std::atomic<std::int64_t> notices_dropped{0};
 
  private:
   // One inference thread's own state: nothing in it is shared with another thread but `wake` and `load`.

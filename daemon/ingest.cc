@@ -56,7 +56,11 @@ Ingest::Peer* Ingest::PeerFor(const std::string& id, std::string* why, bool* rep
     if (refused_.size() >= 65536) refused_.clear();
     const auto [r, fresh] = refused_.insert_or_assign(id, now);
     if (fresh) engine_->streams_refused.fetch_add(1, std::memory_order_relaxed);
-    engine_->PostRefusal(id, *why);
+    if (!engine_->PostRefusal(id, *why)) {
+      log_->Warn("stream '" + id +
+                 "': its refusal could not be queued for its producer (64 pending); it is "
+                 "sent at the next try, a second on");
+    }
     return nullptr;
   }
   refused_.erase(id);

@@ -501,7 +501,7 @@ std::string StatusTopic(std::string_view stream) {
 }
 
 std::string RefusedTopic(std::string_view stream) {
-  std::string t = "refused.";
+  std::string t(kRefusedTopicPrefix);
   t.append(stream);
   return t;
 }

@@ -171,6 +171,7 @@ class FrameEncoder {
 std::string FrameTopic(std::string_view stream);    // "frame.<stream>"
 std::string StatusTopic(std::string_view stream);   // "status.<stream>"
 std::string RefusedTopic(std::string_view stream);  // "refused.<stream>"
+inline constexpr std::string_view kRefusedTopicPrefix = "refused.";
 
 // What the daemon publishes on refused.<stream> when it refuses a producer's stream (ingest is one-way:
 // this is how a producer hears why): {"v":1, "type":"refused", "stream":..., "reason":...}. Sent at the
