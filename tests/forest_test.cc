@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numeric>
 #include <random>
@@ -7,6 +8,7 @@
 #include <vector>
 
 #include "core/base/error.h"
+#include "core/model/forest_bins.h"
 #include "core/model/regressor.h"
 #include "platform/thread_pool.h"
 
@@ -22,38 +24,37 @@ void RandomData(int n, int f, int d, unsigned seed, FeatureMatrix* x, FeatureMat
   for (Eigen::Index i = 0; i < y->size(); ++i) y->data()[i] = u(rng);
 }
 
-// Brute force: every threshold between distinct values of every feature, SSE summed over outputs.
-double BruteForceSse(const FeatureMatrix& x, const FeatureMatrix& y, const std::vector<int>& rows,
-                     int min_leaf, int* best_feature, float* best_threshold) {
+// The SSE summed over outputs of splitting `rows` at x(., f) <= t; a side with fewer than min_leaf rows: -1.
+double SplitSse(const FeatureMatrix& x, const FeatureMatrix& y, const std::vector<int>& rows, int f, float t,
+                int min_leaf) {
+  double sse = 0.0;
+  for (int side = 0; side < 2; ++side) {
+    Eigen::VectorXd mean = Eigen::VectorXd::Zero(y.cols());
+    int cnt = 0;
+    for (int r : rows) {
+      if ((x(r, f) <= t) == (side == 0)) {
+        mean += y.row(r).cast<double>().transpose();
+        ++cnt;
+      }
+    }
+    if (cnt < min_leaf || cnt == 0) return -1.0;
+    mean /= cnt;
+    for (int r : rows) {
+      if ((x(r, f) <= t) == (side == 0)) sse += (y.row(r).cast<double>().transpose() - mean).squaredNorm();
+    }
+  }
+  return sse;
+}
+
+// Brute force over given thresholds per feature: the first (feature, threshold) of least SSE.
+double BruteForceOver(const FeatureMatrix& x, const FeatureMatrix& y, const std::vector<int>& rows,
+                      const std::vector<std::vector<float>>& thresholds, int min_leaf, int* best_feature,
+                      float* best_threshold) {
   double best = 1e300;
   for (int f = 0; f < x.cols(); ++f) {
-    std::vector<float> vals;
-    for (int r : rows) vals.push_back(x(r, f));
-    std::sort(vals.begin(), vals.end());
-    for (std::size_t i = 0; i + 1 < vals.size(); ++i) {
-      if (!(vals[i] < vals[i + 1])) continue;
-      const float t = 0.5f * (vals[i] + vals[i + 1]);
-      double sse = 0.0;
-      int nl = 0, nr = 0;
-      for (int side = 0; side < 2; ++side) {
-        Eigen::VectorXd mean = Eigen::VectorXd::Zero(y.cols());
-        int cnt = 0;
-        for (int r : rows) {
-          if ((x(r, f) <= t) == (side == 0)) {
-            mean += y.row(r).cast<double>().transpose();
-            ++cnt;
-          }
-        }
-        (side == 0 ? nl : nr) = cnt;
-        if (cnt == 0) continue;
-        mean /= cnt;
-        for (int r : rows) {
-          if ((x(r, f) <= t) == (side == 0))
-            sse += (y.row(r).cast<double>().transpose() - mean).squaredNorm();
-        }
-      }
-      if (nl < min_leaf || nr < min_leaf) continue;
-      if (sse < best - 1e-9) {
+    for (float t : thresholds[static_cast<std::size_t>(f)]) {
+      const double sse = SplitSse(x, y, rows, f, t, min_leaf);
+      if (sse >= 0.0 && sse < best - 1e-9) {
         best = sse;
         *best_feature = f;
         *best_threshold = t;
@@ -63,44 +64,130 @@ double BruteForceSse(const FeatureMatrix& x, const FeatureMatrix& y, const std::
   return best;
 }
 
-TEST(Forest, SplitSearchMatchesBruteForce) {
-  for (unsigned seed = 1; seed <= 20; ++seed) {
-    FeatureMatrix x, y;
-    RandomData(25, 4, 3, seed, &x, &y);
-    std::vector<int> rows(25);
-    std::iota(rows.begin(), rows.end(), 0);
-    const std::vector<int> features = {0, 1, 2, 3};
-    const int min_leaf = 1 + static_cast<int>(seed % 3);
-    const Split s = FindBestSplit(x, y, rows, features, min_leaf);
-    int bf = -1;
-    float bt = 0.0f;
-    BruteForceSse(x, y, rows, min_leaf, &bf, &bt);
-    EXPECT_EQ(s.feature, bf) << "seed " << seed;
-    EXPECT_FLOAT_EQ(s.threshold, bt) << "seed " << seed;
+// Brute force: every threshold between distinct values of every feature, SSE summed over outputs.
+double BruteForceSse(const FeatureMatrix& x, const FeatureMatrix& y, const std::vector<int>& rows,
+                     int min_leaf, int* best_feature, float* best_threshold) {
+  std::vector<std::vector<float>> thresholds(static_cast<std::size_t>(x.cols()));
+  for (int f = 0; f < x.cols(); ++f) {
+    std::vector<float> vals;
+    for (int r : rows) vals.push_back(x(r, f));
+    std::sort(vals.begin(), vals.end());
+    for (std::size_t i = 0; i + 1 < vals.size(); ++i) {
+      if (vals[i] < vals[i + 1])
+        thresholds[static_cast<std::size_t>(f)].push_back(0.5f * (vals[i] + vals[i + 1]));
+    }
   }
+  return BruteForceOver(x, y, rows, thresholds, min_leaf, best_feature, best_threshold);
+}
+
+// Both searches: the exact one (max_bins 0) and the histograms, whose 256 bins hold one value each here.
+TEST(Forest, SplitSearchMatchesBruteForce) {
+  for (int max_bins : {0, 256})
+    for (unsigned seed = 1; seed <= 20; ++seed) {
+      FeatureMatrix x, y;
+      RandomData(25, 4, 3, seed, &x, &y);
+      std::vector<int> rows(25);
+      std::iota(rows.begin(), rows.end(), 0);
+      const std::vector<int> features = {0, 1, 2, 3};
+      const int min_leaf = 1 + static_cast<int>(seed % 3);
+      const Split s = FindBestSplit(x, y, rows, features, min_leaf, max_bins);
+      int bf = -1;
+      float bt = 0.0f;
+      BruteForceSse(x, y, rows, min_leaf, &bf, &bt);
+      EXPECT_EQ(s.feature, bf) << "seed " << seed << " max_bins " << max_bins;
+      EXPECT_FLOAT_EQ(s.threshold, bt) << "seed " << seed << " max_bins " << max_bins;
+    }
 }
 
 // A bootstrap sample (rows repeated) over features with many tied values: the split search counts each
 // repeat (the forest weights distinct rows by their count) and never splits between equal values.
 TEST(Forest, SplitSearchWithRepeatedRowsAndTiesMatchesBruteForce) {
-  for (unsigned seed = 1; seed <= 30; ++seed) {
-    FeatureMatrix x, y;
-    RandomData(40, 5, 3, seed, &x, &y);
-    for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = std::round(x.data()[i] * 3.0f) / 3.0f;
-    std::mt19937 rng(seed);
-    std::vector<int> rows(40);
-    for (int& r : rows) r = static_cast<int>(rng() % 40);
-    const std::vector<int> features = {0, 1, 2, 3, 4};
-    const int min_leaf = 1 + static_cast<int>(seed % 4);
-    const Split s = FindBestSplit(x, y, rows, features, min_leaf);
-    int bf = -1;
-    float bt = 0.0f;
-    BruteForceSse(x, y, rows, min_leaf, &bf, &bt);
-    EXPECT_EQ(s.feature, bf) << "seed " << seed;
-    if (bf >= 0) {
-      // The same partition of the rows (the threshold may sit anywhere between the same two values).
-      for (int r : rows)
-        EXPECT_EQ(x(r, bf) <= s.threshold, x(r, bf) <= bt) << "seed " << seed << " row " << r;
+  for (int max_bins : {0, 256})
+    for (unsigned seed = 1; seed <= 30; ++seed) {
+      FeatureMatrix x, y;
+      RandomData(40, 5, 3, seed, &x, &y);
+      for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = std::round(x.data()[i] * 3.0f) / 3.0f;
+      std::mt19937 rng(seed);
+      std::vector<int> rows(40);
+      for (int& r : rows) r = static_cast<int>(rng() % 40);
+      const std::vector<int> features = {0, 1, 2, 3, 4};
+      const int min_leaf = 1 + static_cast<int>(seed % 4);
+      const Split s = FindBestSplit(x, y, rows, features, min_leaf, max_bins);
+      int bf = -1;
+      float bt = 0.0f;
+      BruteForceSse(x, y, rows, min_leaf, &bf, &bt);
+      EXPECT_EQ(s.feature, bf) << "seed " << seed << " max_bins " << max_bins;
+      if (bf >= 0) {
+        // The same partition of the rows (the threshold may sit anywhere between the same two values).
+        for (int r : rows)
+          EXPECT_EQ(x(r, bf) <= s.threshold, x(r, bf) <= bt) << "seed " << seed << " row " << r;
+      }
+    }
+}
+
+// Bins of about equal counts: each holds floor or ceil of the rows per bin when values are distinct, equal
+// values share one, every training value falls in its bin by the stored thresholds, and a feature with
+// few values gets one bin per value.
+TEST(Forest, FeatureBinsAreEqualCountsAndTheirThresholdsSeparateThem) {
+  FeatureMatrix x, y;
+  RandomData(1000, 3, 1, 5, &x, &y);
+  for (int r = 0; r < 1000; ++r) x(r, 1) = static_cast<float>(r % 7);  // 7 values
+  for (int r = 0; r < 1000; ++r) x(r, 2) = r < 600 ? -2.0f : x(r, 0);  // 60 % one value, the least
+  const FeatureBins bins = ComputeFeatureBins(x, 16);
+  ASSERT_EQ(bins.bins(0), 16);
+  EXPECT_EQ(bins.bins(1), 7);
+  for (int f = 0; f < 3; ++f) {
+    const auto& up = bins.upper[static_cast<std::size_t>(f)];
+    for (std::size_t b = 1; b < up.size(); ++b) EXPECT_LT(up[b - 1], up[b]) << "feature " << f;
+    std::vector<int> count(static_cast<std::size_t>(bins.bins(f)), 0);
+    for (int r = 0; r < 1000; ++r) {
+      const int c = bins.code[static_cast<std::size_t>(f) * 1000 + static_cast<std::size_t>(r)];
+      ASSERT_EQ(bins.row_code[static_cast<std::size_t>(r) * 3 + static_cast<std::size_t>(f)], c);
+      ASSERT_LT(c, bins.bins(f));
+      ++count[static_cast<std::size_t>(c)];
+      for (std::size_t b = 0; b < up.size(); ++b)
+        ASSERT_EQ(x(r, f) <= up[b], c <= static_cast<int>(b))
+            << "feature " << f << " row " << r << " edge " << b;
+    }
+    if (f == 0) {
+      for (int c : count) EXPECT_TRUE(c == 62 || c == 63) << c;  // 1000 / 16 = 62.5
+    }
+    if (f == 2) {
+      EXPECT_EQ(count[0], 600);  // the tied value is one bin; the other 400 rows share the other 15
+      for (std::size_t b = 1; b < count.size(); ++b)
+        EXPECT_TRUE(count[b] == 26 || count[b] == 27) << count[b];
+    }
+  }
+  EXPECT_THROW(ComputeFeatureBins(x, 1), Error);
+  EXPECT_THROW(ComputeFeatureBins(x, 257), Error);
+}
+
+// With fewer bins than values, the histogram search finds the best split among the bins' edges: the
+// brute force over those thresholds, on a large node (the histogram scan) and on nodes of at most 8
+// samples (the search by sets of samples), bootstrap-weighted.
+TEST(Forest, BinnedSplitSearchIsTheBestAmongTheBinEdges) {
+  for (int n : {6, 8, 60}) {
+    for (unsigned seed = 1; seed <= 25; ++seed) {
+      FeatureMatrix x, y;
+      RandomData(n, 4, 3, seed * 7 + static_cast<unsigned>(n), &x, &y);
+      const int max_bins = n > 8 ? 8 : 4;
+      std::mt19937 rng(seed);
+      std::vector<int> rows(static_cast<std::size_t>(n));
+      for (int& r : rows) r = static_cast<int>(rng() % static_cast<unsigned>(n));
+      const int min_leaf = 1 + static_cast<int>(seed % 2);
+      const std::vector<int> features = {0, 1, 2, 3};
+      const Split s = FindBestSplit(x, y, rows, features, min_leaf, max_bins);
+      const FeatureBins bins = ComputeFeatureBins(x, max_bins);
+      int bf = -1;
+      float bt = 0.0f;
+      const double best = BruteForceOver(x, y, rows, bins.upper, min_leaf, &bf, &bt);
+      ASSERT_GE(bf, 0) << "n " << n << " seed " << seed;
+      ASSERT_GE(s.feature, 0) << "n " << n << " seed " << seed;
+      // The same SSE (a tie between two features may pick either), and a threshold among the edges.
+      EXPECT_NEAR(SplitSse(x, y, rows, s.feature, s.threshold, min_leaf), best, 1e-6 * (1.0 + best))
+          << "n " << n << " seed " << seed;
+      const auto& up = bins.upper[static_cast<std::size_t>(s.feature)];
+      EXPECT_NE(std::find(up.begin(), up.end(), s.threshold), up.end()) << "n " << n << " seed " << seed;
     }
   }
 }
@@ -154,6 +241,13 @@ TEST(Forest, LearnsANonLinearMultiOutputFunction) {
   const RidgeRegression r = RidgeRegression::Train(xt, yt, {});
   const double ridge_mse = (r.PredictBatch(xv) - yv).rowwise().squaredNorm().mean();
   EXPECT_GT(ridge_mse, 2.0 * mse);  // the linear baseline cannot fit it
+  // The exact search, the reference: the histograms' 256 bins over 2,000 rows cost little accuracy.
+  o.max_bins = 0;
+  const RandomForest exact = RandomForest::Train(xt, yt, o, {}, ThreadPoolFor(2));
+  const double exact_mse = (exact.PredictBatch(xv) - yv).rowwise().squaredNorm().mean();
+  std::printf("the same forest by the exact search: held-out MSE %.4f\n", exact_mse);
+  EXPECT_LT(mse, 1.1 * exact_mse);
+  EXPECT_GT(mse, 0.9 * exact_mse);
 }
 
 TEST(Forest, IdenticalAcrossThreadCounts) {

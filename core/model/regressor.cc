@@ -5,15 +5,12 @@
 #include <cmath>
 #include <cstring>
 #include <numeric>
+#include <optional>
 
+#include "core/base/cpu_clones.h"
 #include "core/base/error.h"
 #include "core/base/random.h"
-
-#if defined(__SANITIZE_THREAD__)
-#define SPEECHMESH_SWEEP_CLONES
-#else
-#define SPEECHMESH_SWEEP_CLONES __attribute__((target_clones("avx2", "default")))
-#endif
+#include "core/model/forest_bins.h"
 
 namespace speechmesh {
 
@@ -50,6 +47,9 @@ void ForestOptions::Validate() const {
   if (max_depth < 0) throw Error("forest.max_depth: must be >= 0 (0 = unlimited)");
   if (min_samples_leaf < 1) throw Error("forest.min_samples_leaf: must be >= 1");
   if (!(max_features > 0.0)) throw Error("forest.max_features: must be > 0");
+  if (max_bins != 0 && (max_bins < 2 || max_bins > 256))
+    throw Error("forest.max_bins: must be 0 (the exact search) or in [2, 256], not " +
+                std::to_string(max_bins));
 }
 
 namespace {
@@ -247,11 +247,9 @@ class TreeSamples {
   // (||S_L + v||^2 = ||S_L||^2 + 2 S_L.v + v.v), so each step costs one length-D pass, in 4-wide double
   // vectors (GCC's vector extensions: four independent sums instead of one chain of D dependent adds).
   // Returns the position p of the best split between list[p] and list[p + 1] if it beats *best, else
-  // kNone. Built for AVX2 too, chosen at run time; both builds do the same operations in the same order,
-  // so they give the same bits. (No clones under ThreadSanitizer, whose runtime is not up yet when the
-  // loader runs the clone's resolver.)
-  SPEECHMESH_SWEEP_CLONES std::size_t Sweep(const Entry* list, std::size_t b, std::size_t e, double min_leaf,
-                                            double* best) {
+  // kNone. Built for AVX2 too, chosen at run time (core/base/cpu_clones.h): the same bits either way.
+  SPEECHMESH_CPU_CLONES std::size_t Sweep(const Entry* list, std::size_t b, std::size_t e, double min_leaf,
+                                          double* best) {
     const std::size_t q = dp_ / 4;
     // Unaligned loads and stores (memcpy): a std::vector of vector-extension types is not guaranteed
     // their 32-byte alignment.
@@ -307,23 +305,30 @@ class TreeSamples {
   std::size_t split_pos_ = 0;
 };
 
-RandomForest::Tree GrowTreeRanked(const FeatureMatrix& x, const FeatureMatrix& y, const Ranks& ranks,
-                                  const ForestOptions& o, int tree_index) {
-  Rng rng(o.seed * 0x9E3779B97F4A7C15ULL + static_cast<std::uint64_t>(tree_index) + 1);
-  const int n = static_cast<int>(x.rows());
-  const int nf = static_cast<int>(x.cols());
+// A tree's bootstrap sample (or every row once) and its number of candidate features per split.
+std::vector<int> TreeRows(const ForestOptions& o, int n, Rng& rng) {
   std::vector<int> rows(static_cast<std::size_t>(n));
   if (o.bootstrap) {
     for (int& r : rows) r = static_cast<int>(rng.Next() % static_cast<std::uint64_t>(n));
   } else {
     std::iota(rows.begin(), rows.end(), 0);
   }
+  return rows;
+}
+
+Rng TreeRng(const ForestOptions& o, int tree_index) {
+  return Rng(o.seed * 0x9E3779B97F4A7C15ULL + static_cast<std::uint64_t>(tree_index) + 1);
+}
+
+// Grows one tree depth first over `samples` (TreeSamples: the exact search; BinnedSamples: the
+// histograms), drawing each node's candidate features from rng.
+template <class Samples>
+RandomForest::Tree GrowTreeWith(Samples& samples, int nf, const ForestOptions& o, Rng& rng) {
   const int mtry = std::clamp(o.max_features > 1.0 ? static_cast<int>(o.max_features)
                                                    : static_cast<int>(std::ceil(o.max_features * nf)),
                               1, nf);
   std::vector<int> all_features(static_cast<std::size_t>(nf));
   std::iota(all_features.begin(), all_features.end(), 0);
-  TreeSamples samples(x, y, ranks, rows);
   RandomForest::Tree t;
   struct Work {
     int node;
@@ -365,15 +370,45 @@ RandomForest::Tree GrowTreeRanked(const FeatureMatrix& x, const FeatureMatrix& y
   return t;
 }
 
+// What the trees share, computed once per forest: the presorted ranks (exact search) or the bins.
+struct SplitData {
+  std::optional<Ranks> ranks;
+  std::optional<FeatureBins> bins;
+  SplitData(const FeatureMatrix& x, int max_bins) {
+    if (max_bins > 0) {
+      bins = ComputeFeatureBins(x, max_bins);
+    } else {
+      ranks = ComputeRanks(x);
+    }
+  }
+};
+
+RandomForest::Tree GrowTreeShared(const FeatureMatrix& x, const FeatureMatrix& y, const SplitData& data,
+                                  const ForestOptions& o, int tree_index) {
+  Rng rng = TreeRng(o, tree_index);
+  const std::vector<int> rows = TreeRows(o, static_cast<int>(x.rows()), rng);
+  if (data.bins) {
+    BinnedSamples samples(*data.bins, y, rows);
+    return GrowTreeWith(samples, static_cast<int>(x.cols()), o, rng);
+  }
+  TreeSamples samples(x, y, *data.ranks, rows);
+  return GrowTreeWith(samples, static_cast<int>(x.cols()), o, rng);
+}
+
 }  // namespace
 
 RandomForest::Tree RandomForest::GrowTree(const FeatureMatrix& x, const FeatureMatrix& y,
                                           const ForestOptions& o, int tree_index) {
-  return GrowTreeRanked(x, y, ComputeRanks(x), o, tree_index);
+  return GrowTreeShared(x, y, SplitData(x, o.max_bins), o, tree_index);
 }
 
 Split FindBestSplit(const FeatureMatrix& x, const FeatureMatrix& y, std::span<const int> rows,
-                    std::span<const int> features, int min_leaf) {
+                    std::span<const int> features, int min_leaf, int max_bins) {
+  if (max_bins > 0) {
+    const FeatureBins bins = ComputeFeatureBins(x, max_bins);
+    BinnedSamples samples(bins, y, rows);
+    return samples.Best(0, 0, samples.size(), features, min_leaf);
+  }
   const Ranks ranks = ComputeRanks(x);
   TreeSamples samples(x, y, ranks, rows);
   return samples.Best(0, 0, samples.size(), features, min_leaf);
@@ -424,10 +459,10 @@ RandomForest RandomForest::Train(const FeatureMatrix& x, const FeatureMatrix& y,
   }
   if (!x.allFinite() || !y.allFinite()) throw Error("forest: the training data holds NaN or infinite values");
   std::vector<Tree> trees(static_cast<std::size_t>(o.n_trees));
-  const Ranks ranks = ComputeRanks(x);  // once, shared read-only by every tree
+  const SplitData data(x, o.max_bins);  // once, shared read-only by every tree
   int done = 0;
   parallel(
-      o.n_trees, [&](int t) { trees[static_cast<std::size_t>(t)] = GrowTreeRanked(x, y, ranks, o, t); },
+      o.n_trees, [&](int t) { trees[static_cast<std::size_t>(t)] = GrowTreeShared(x, y, data, o, t); },
       [&](int) {
         ++done;
         if (progress) progress(done, o.n_trees);

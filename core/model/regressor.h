@@ -44,19 +44,24 @@ struct ForestOptions {
   double max_features = 1.0 / 3.0;  // share of the features tried at each split (<= 1), or a count (> 1)
   bool bootstrap = true;
   std::uint64_t seed = 1;
+  // Split search: each feature cut into at most this many bins of about equal counts, a node's splits
+  // found from their histograms (core/model/forest_bins.h); 0: the exact search over every threshold
+  // between a node's sorted values, the reference.
+  int max_bins = 256;
   void Validate() const;  // throws speechmesh::Error naming the option
 };
 
 // The best split of the samples `rows` over the features `features`: the feature and threshold (go left
 // when x <= threshold) maximising ||S_L||^2 / n_L + ||S_R||^2 / n_R (equivalently minimising the summed
-// squared error of both children over all outputs), with at least `min_leaf` samples on each side.
+// squared error of both children over all outputs), with at least `min_leaf` samples on each side; with
+// max_bins > 0, among the thresholds between the features' bins (ForestOptions::max_bins).
 struct Split {
   int feature = -1;  // -1: no valid split
   float threshold = 0.0f;
   double score = 0.0;  // ||S_L||^2 / n_L + ||S_R||^2 / n_R
 };
 Split FindBestSplit(const FeatureMatrix& x, const FeatureMatrix& y, std::span<const int> rows,
-                    std::span<const int> features, int min_leaf);
+                    std::span<const int> features, int min_leaf, int max_bins = 0);
 
 class RandomForest final : public Regressor {
  public:

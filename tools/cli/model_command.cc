@@ -40,7 +40,7 @@ class TrainProgressPrinter {
 
 struct TrainCliOptions {
   std::string corpus, out, features = "x", config, regressor = "forest";
-  int trees = 100, threads = 0, min_leaf = 1, max_depth = 0;
+  int trees = 100, threads = 0, min_leaf = 1, max_depth = 0, max_bins = 256;
   double max_features = 1.0 / 3.0;
   std::uint64_t seed = 1;
   std::vector<std::string> exclude, settings;
@@ -64,6 +64,7 @@ void RunTrain(const TrainCliOptions& c) {
   o.forest.min_samples_leaf = c.min_leaf;
   o.forest.max_depth = c.max_depth;
   o.forest.max_features = c.max_features;
+  o.forest.max_bins = c.max_bins;
   o.exclude = c.exclude;
   const Corpus corpus = Corpus::Open(c.corpus);
   const PhonemeInventory inv = LoadInventory();
@@ -242,6 +243,12 @@ Runner AddModelCommands(CLI::App& app) {
       ->capture_default_str();
   train->add_option("--min-leaf", t->min_leaf, "Minimum samples per leaf")->capture_default_str();
   train->add_option("--max-depth", t->max_depth, "Maximum tree depth (0: unlimited)")->capture_default_str();
+  train
+      ->add_option("--max-bins", t->max_bins,
+                   "Split search over each feature cut into this many bins of about equal counts (2-256); 0: "
+                   "the exact search over every threshold")
+      ->check(CLI::Range(0, 256))
+      ->capture_default_str();
   train->add_option("--seed", t->seed, "Seed of the forest")->capture_default_str();
   train->add_option("--threads", t->threads, "Training threads (0: all cores)")->capture_default_str();
   train

@@ -1,0 +1,438 @@
+#include "core/model/forest_bins.h"
+
+#include <algorithm>
+#include <cstring>
+#include <numeric>
+#include <string>
+
+#include "core/base/cpu_clones.h"
+#include "core/base/error.h"
+
+namespace speechmesh {
+
+namespace {
+
+using V8f = float __attribute__((vector_size(32)));
+using V4f = float __attribute__((vector_size(16)));
+using V4d = double __attribute__((vector_size(32)));
+constexpr std::size_t kMaxBins = 256;
+
+}  // namespace
+
+FeatureBins ComputeFeatureBins(const FeatureMatrix& x, int max_bins) {
+  if (max_bins < 2 || max_bins > static_cast<int>(kMaxBins)) {
+    throw Error("forest.max_bins: must be 0 (the exact search) or in [2, 256], not " +
+                std::to_string(max_bins));
+  }
+  if (!x.allFinite()) throw Error("forest: the training features hold NaN or infinite values");
+  FeatureBins bins;
+  const auto n = static_cast<std::size_t>(x.rows());
+  bins.rows = x.rows();
+  bins.code.resize(n * static_cast<std::size_t>(x.cols()));
+  bins.upper.resize(static_cast<std::size_t>(x.cols()));
+  std::vector<std::int32_t> order(n);
+  for (Eigen::Index f = 0; f < x.cols(); ++f) {
+    std::iota(order.begin(), order.end(), 0);
+    std::sort(order.begin(), order.end(), [&](std::int32_t a, std::int32_t b) { return x(a, f) < x(b, f); });
+    std::size_t distinct = n > 0 ? 1 : 0;
+    for (std::size_t i = 1; i < n; ++i) distinct += x(order[i - 1], f) < x(order[i], f);
+    std::uint8_t* col = bins.code.data() + static_cast<std::size_t>(f) * n;
+    std::vector<float>& upper = bins.upper[static_cast<std::size_t>(f)];
+    std::size_t start = 0;  // rows before the current bin
+    std::size_t values_left = distinct;
+    int bin = 0;
+    for (std::size_t i = 0; i < n;) {
+      const float v = x(order[i], f);
+      std::size_t j = i + 1;  // [i, j): the run of rows equal to v
+      while (j < n && !(v < x(order[j], f))) ++j;
+      for (std::size_t k = i; k < j; ++k) col[order[k]] = static_cast<std::uint8_t>(bin);
+      --values_left;
+      const std::size_t bins_after = static_cast<std::size_t>(max_bins - bin - 1);
+      // Close the bin when it holds its share of the rows not yet binned, or when every value left can
+      // still have a bin of its own.
+      if (j < n && bins_after > 0 &&
+          (values_left <= bins_after || (j - start) * (bins_after + 1) >= n - start)) {
+        const float vb = x(order[j], f);
+        float t = 0.5f * (v + vb);
+        if (!(t < vb)) t = v;  // rounding: keep the split strict
+        upper.push_back(t);
+        start = j;
+        ++bin;
+      }
+      i = j;
+    }
+  }
+  bins.features = static_cast<std::size_t>(x.cols());
+  bins.row_code.resize(bins.code.size());
+  for (std::size_t f = 0; f < bins.features; ++f)
+    for (std::size_t r = 0; r < n; ++r) bins.row_code[r * bins.features + f] = bins.code[f * n + r];
+  return bins;
+}
+
+BinnedSamples::BinnedSamples(const FeatureBins& bins, const FeatureMatrix& y, std::span<const int> rows)
+    : bins_(bins), d_(static_cast<std::size_t>(y.cols())) {
+  const auto n_all = static_cast<std::size_t>(bins.rows);
+  std::vector<std::int32_t> count(n_all, 0);
+  for (int r : rows) ++count[static_cast<std::size_t>(r)];
+  stride_ = (d_ + 1 + 7) / 8 * 8;
+  for (std::size_t r = 0; r < n_all; ++r) m_ += count[r] > 0;
+  for (int side = 0; side < 2; ++side) {
+    row_[side].resize(m_);
+    wy_[side].assign(m_ * stride_, 0.0f);
+  }
+  std::size_t i = 0;
+  for (std::size_t r = 0; r < n_all; ++r) {
+    if (count[r] == 0) continue;
+    row_[0][i] = static_cast<std::int32_t>(r);
+    const auto w = static_cast<float>(count[r]);
+    float* out = wy_[0].data() + i * stride_;
+    for (std::size_t k = 0; k < d_; ++k)
+      out[k] = w * y(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(k));
+    out[d_] = w;
+    ++i;
+  }
+  hist_.assign(kMaxBins * stride_, 0.0f);
+  inv_.resize(rows.size() + 1);
+  inv_[0] = 0.0f;
+  for (std::size_t w = 1; w < inv_.size(); ++w) inv_[w] = 1.0f / static_cast<float>(w);
+  total_.assign(stride_, 0.0);
+  total_f_.assign(stride_, 0.0f);
+  left_.assign(stride_, 0.0);
+  mask_.assign(stride_, 0.0f);
+  std::fill(mask_.begin(), mask_.begin() + static_cast<std::ptrdiff_t>(d_), 1.0f);
+}
+
+void BinnedSamples::Sums(std::size_t b, std::size_t e) {
+  std::fill(total_.begin(), total_.end(), 0.0);
+  const float* wy = wy_[side_].data();
+  for (std::size_t p = b; p < e; ++p) {
+    const float* v = wy + p * stride_;
+    for (std::size_t k = 0; k <= d_; ++k) total_[k] += v[k];
+  }
+  weight_ = total_[d_];
+  for (std::size_t k = 0; k < total_f_.size(); ++k) total_f_[k] = static_cast<float>(total_[k]);
+  tt_ = 0.0;
+  for (std::size_t k = 0; k < d_; ++k) tt_ += total_[k] * total_[k];
+}
+
+void BinnedSamples::Mean(std::vector<float>* out) const {
+  for (std::size_t k = 0; k < d_; ++k) out->push_back(static_cast<float>(total_[k] / weight_));
+}
+
+namespace {
+
+// The loops below are built for 1 to 4 eight-float vectors a sample (up to 31 outputs) with the count
+// known to the compiler (Q), else for any count (Q = 0). Unaligned loads and stores by memcpy: a
+// std::vector of floats is not guaranteed 32-byte alignment.
+template <int Q>
+__attribute__((always_inline)) inline void AccumulateQ(std::size_t stride, const std::int32_t* rows,
+                                                       const float* wy, BinCodes column, std::size_t b,
+                                                       std::size_t e, float* hist, std::uint64_t* occupied) {
+  const std::size_t q = Q > 0 ? static_cast<std::size_t>(Q) : stride / 8;
+  for (std::size_t p = b; p < e; ++p) {
+    const std::size_t c = column[rows[p]];
+    occupied[c >> 6] |= std::uint64_t{1} << (c & 63);
+    float* h = hist + c * stride;
+    const float* v = wy + p * stride;
+    for (std::size_t j = 0; j < q; ++j) {
+      V8f hv, vv;
+      std::memcpy(&hv, h + 8 * j, sizeof hv);
+      std::memcpy(&vv, v + 8 * j, sizeof vv);
+      hv += vv;
+      std::memcpy(h + 8 * j, &hv, sizeof hv);
+    }
+  }
+}
+
+// The sums of a's and of b's lanes, in a fixed order.
+inline void Sum8x2(V8f a, V8f b, float* sa, float* sb) {
+  const V4f a4 = __builtin_shufflevector(a, a, 0, 1, 2, 3) + __builtin_shufflevector(a, a, 4, 5, 6, 7);
+  const V4f b4 = __builtin_shufflevector(b, b, 0, 1, 2, 3) + __builtin_shufflevector(b, b, 4, 5, 6, 7);
+  const V4f c = __builtin_shufflevector(a4, b4, 0, 1, 4, 5) + __builtin_shufflevector(a4, b4, 2, 3, 6, 7);
+  *sa = c[0] + c[1];
+  *sb = c[2] + c[3];
+}
+
+// The scan of `count` occupied bins (in order) in float: returns k such that the split after bins[k]
+// scores best and above *best, or -1. The weight is lane `wlane` of a sample's floats (a whole number:
+// inv[w] = 1 / w); `mask` is 1 on the target lanes of the last vector, 0 on the weight and padding.
+template <int Q>
+__attribute__((always_inline)) inline int ScanQ(std::size_t stride, const float* hist, const int* bins,
+                                                int count, const float* total, V8f mask, std::size_t wlane,
+                                                float weight, float min_leaf, const float* inv, float* best) {
+  constexpr std::size_t kMaxQ = 4;
+  const std::size_t q = Q > 0 ? static_cast<std::size_t>(Q) : stride / 8;
+  V8f t[Q > 0 ? Q : kMaxQ], l[Q > 0 ? Q : kMaxQ];
+  V8f* tv = t;
+  V8f* lv = l;
+  std::vector<V8f> big;  // more than kMaxQ vectors (Q = 0 only)
+  if (q > kMaxQ) {
+    big.resize(2 * q);
+    tv = big.data();
+    lv = big.data() + q;
+  }
+  for (std::size_t j = 0; j < q; ++j) {
+    std::memcpy(&tv[j], total + 8 * j, sizeof(V8f));
+    lv[j] = V8f{};
+  }
+  float nl = 0.0f, top = *best;
+  int found = -1;
+  for (int k = 0; k + 1 < count; ++k) {
+    const float* h = hist + static_cast<std::size_t>(bins[k]) * stride;
+    V8f n1{}, n2{};
+    for (std::size_t j = 0; j < q; ++j) {
+      V8f hv;
+      std::memcpy(&hv, h + 8 * j, sizeof hv);
+      lv[j] += hv;
+      const V8f lm = j + 1 == q ? lv[j] * mask : lv[j];
+      const V8f r = j + 1 == q ? (tv[j] - lv[j]) * mask : tv[j] - lv[j];
+      n1 += lm * lm;
+      n2 += r * r;
+    }
+    nl += h[wlane];
+    const float nr = weight - nl;
+    if (nl < min_leaf) continue;
+    if (nr < min_leaf) break;
+    float s1, s2;
+    Sum8x2(n1, n2, &s1, &s2);
+    const float score = s1 * inv[static_cast<int>(nl)] + s2 * inv[static_cast<int>(nr)];
+    const bool better = score > top;  // selects, not a branch: which bin wins is unpredictable
+    top = better ? score : top;
+    found = better ? k : found;
+  }
+  *best = top;
+  return found;
+}
+
+template <int Q>
+__attribute__((always_inline)) inline std::size_t PartitionQ(std::size_t stride, BinCodes column, int edge,
+                                                             const std::int32_t* src_row, const float* src_wy,
+                                                             std::int32_t* dst_row, float* dst_wy,
+                                                             std::size_t b, std::size_t e) {
+  const std::size_t bytes = Q > 0 ? 32 * static_cast<std::size_t>(Q) : stride * sizeof(float);
+  std::size_t mid = b;
+  for (std::size_t p = b; p < e; ++p) mid += column[src_row[p]] <= edge;
+  std::size_t kl = b, kr = mid;  // next slot of the left part and of the right part
+  for (std::size_t p = b; p < e; ++p) {
+    const std::size_t to = column[src_row[p]] <= edge ? kl++ : kr++;
+    dst_row[to] = src_row[p];
+    std::memcpy(dst_wy + to * stride, src_wy + p * stride, bytes);
+  }
+  return mid;
+}
+
+}  // namespace
+
+SPEECHMESH_CPU_CLONES void BinnedSamples::Accumulate(BinCodes column, std::size_t b, std::size_t e) {
+  const std::int32_t* rows = row_[side_].data();
+  const float* wy = wy_[side_].data();
+  switch (stride_ / 8) {
+    case 1:
+      AccumulateQ<1>(stride_, rows, wy, column, b, e, hist_.data(), occupied_);
+      break;
+    case 2:
+      AccumulateQ<2>(stride_, rows, wy, column, b, e, hist_.data(), occupied_);
+      break;
+    case 3:
+      AccumulateQ<3>(stride_, rows, wy, column, b, e, hist_.data(), occupied_);
+      break;
+    case 4:
+      AccumulateQ<4>(stride_, rows, wy, column, b, e, hist_.data(), occupied_);
+      break;
+    default:
+      AccumulateQ<0>(stride_, rows, wy, column, b, e, hist_.data(), occupied_);
+      break;
+  }
+}
+
+SPEECHMESH_CPU_CLONES int BinnedSamples::Scan(float min_leaf, float* best) {
+  int bins[kMaxBins];
+  int count = 0;
+  for (int w = 0; w < 4; ++w) {
+    for (std::uint64_t word = occupied_[w]; word != 0; word &= word - 1)
+      bins[count++] = 64 * w + __builtin_ctzll(word);
+    occupied_[w] = 0;
+  }
+  V8f mask;
+  std::memcpy(&mask, mask_.data() + stride_ - 8, sizeof mask);
+  const float* hist = hist_.data();
+  const float* total = total_f_.data();
+  const auto weight = static_cast<float>(weight_);
+  int k = -1;
+  switch (stride_ / 8) {
+    case 1:
+      k = ScanQ<1>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best);
+      break;
+    case 2:
+      k = ScanQ<2>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best);
+      break;
+    case 3:
+      k = ScanQ<3>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best);
+      break;
+    case 4:
+      k = ScanQ<4>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best);
+      break;
+    default:
+      k = ScanQ<0>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best);
+      break;
+  }
+  for (int i = 0; i < count; ++i)
+    std::memset(hist_.data() + static_cast<std::size_t>(bins[i]) * stride_, 0, stride_ * sizeof(float));
+  // Any edge between this bin and the node's next occupied one splits the node alike: the middle one.
+  return k < 0 ? -1 : bins[k] + (bins[k + 1] - 1 - bins[k]) / 2;
+}
+
+double BinnedSamples::Score(std::size_t b, std::size_t e, int feature, int edge) {
+  BinCodes column = bins_.Codes(feature, e - b);
+  const std::int32_t* rows = row_[side_].data();
+  const float* wy = wy_[side_].data();
+  std::vector<double>& left = left_;
+  std::fill(left.begin(), left.end(), 0.0);
+  for (std::size_t p = b; p < e; ++p) {
+    if (column[rows[p]] > edge) continue;
+    const float* v = wy + p * stride_;
+    for (std::size_t k = 0; k <= d_; ++k) left[k] += v[k];
+  }
+  double n1 = 0.0, n2 = 0.0;
+  for (std::size_t k = 0; k < d_; ++k) {
+    n1 += left[k] * left[k];
+    n2 += (total_[k] - left[k]) * (total_[k] - left[k]);
+  }
+  return n1 / left[d_] + n2 / (weight_ - left[d_]);
+}
+
+float BinnedSamples::TinyScore(std::size_t b, unsigned mask, float weight_left) const {
+  const std::size_t q = stride_ / 8;
+  const float* wy = wy_[side_].data() + b * stride_;
+  V8f l[kTinyQ]{};
+  for (unsigned bits = mask; bits != 0; bits &= bits - 1) {
+    const float* v = wy + static_cast<std::size_t>(__builtin_ctz(bits)) * stride_;
+    for (std::size_t j = 0; j < q; ++j) {
+      V8f vv;
+      std::memcpy(&vv, v + 8 * j, sizeof vv);
+      l[j] += vv;
+    }
+  }
+  V8f n1{}, n2{}, mask_v;
+  std::memcpy(&mask_v, mask_.data() + stride_ - 8, sizeof mask_v);
+  for (std::size_t j = 0; j < q; ++j) {
+    V8f t;
+    std::memcpy(&t, total_f_.data() + 8 * j, sizeof t);
+    const V8f lm = j + 1 == q ? l[j] * mask_v : l[j];
+    const V8f r = j + 1 == q ? (t - l[j]) * mask_v : t - l[j];
+    n1 += lm * lm;
+    n2 += r * r;
+  }
+  float s1, s2;
+  Sum8x2(n1, n2, &s1, &s2);
+  const float weight_right = static_cast<float>(weight_) - weight_left;
+  return s1 * inv_[static_cast<std::size_t>(weight_left)] + s2 * inv_[static_cast<std::size_t>(weight_right)];
+}
+
+// A node of at most kTiny samples: a split of it is the set of samples on its left (a bit mask): for each
+// feature and sample, those whose bin is at most the sample's. Each set's score is computed once for all
+// the features giving it; no sorting, few branches. The first feature in candidate order reaching the best
+// score wins, as in the scan.
+int BinnedSamples::BestTiny(std::size_t b, std::size_t e, std::span<const int> features, float min_leaf,
+                            int* feature) {
+  const std::size_t n = e - b;
+  const std::int32_t* rows = row_[side_].data() + b;
+  const float* wy = wy_[side_].data() + b * stride_;
+  const unsigned full = (1u << n) - 1;
+  float memo[1 << kTiny];
+  std::uint64_t seen[(1 << kTiny) / 64] = {};
+  const auto weight = static_cast<float>(weight_);
+  float top = -1.0f;
+  int best_f = -1;
+  unsigned best_mask = 0;
+  for (int f : features) {
+    if (bins_.bins(f) < 2) continue;
+    BinCodes column = bins_.Codes(f, e - b);
+    std::uint8_t c[kTiny];
+    for (std::size_t i = 0; i < n; ++i) c[i] = column[rows[i]];
+    for (std::size_t i = 0; i < n; ++i) {
+      unsigned mask = 0;
+      for (std::size_t j = 0; j < n; ++j) mask |= static_cast<unsigned>(c[j] <= c[i]) << j;
+      if (mask == full) continue;
+      if (!(seen[mask >> 6] >> (mask & 63) & 1)) {
+        seen[mask >> 6] |= std::uint64_t{1} << (mask & 63);
+        float wl = 0.0f;
+        for (unsigned bits = mask; bits != 0; bits &= bits - 1)
+          wl += wy[static_cast<std::size_t>(__builtin_ctz(bits)) * stride_ + d_];
+        memo[mask] = wl < min_leaf || weight - wl < min_leaf ? -1.0f : TinyScore(b, mask, wl);
+      }
+      if (memo[mask] > top) {
+        top = memo[mask];
+        best_f = f;
+        best_mask = mask;
+      }
+    }
+  }
+  if (best_f < 0) return -1;
+  *feature = best_f;
+  BinCodes column = bins_.Codes(best_f, e - b);
+  int lo = 0, hi = 255;  // the largest bin on the left, the smallest on the right
+  for (std::size_t i = 0; i < n; ++i) {
+    const int ci = column[rows[i]];
+    if (best_mask >> i & 1) {
+      lo = std::max(lo, ci);
+    } else {
+      hi = std::min(hi, ci);
+    }
+  }
+  return lo + (hi - 1 - lo) / 2;
+}
+
+Split BinnedSamples::Best(int side, std::size_t b, std::size_t e, std::span<const int> features,
+                          int min_leaf) {
+  side_ = side;
+  Sums(b, e);
+  Split best;
+  if (e - b < 2 || weight_ < 2.0 * min_leaf) return best;
+  // The scan chooses in float; the chosen split's score, which decides whether the node splits at all,
+  // is then computed in double from its samples.
+  if (e - b <= kTiny && stride_ / 8 <= kTinyQ) {
+    split_bin_ = BestTiny(b, e, features, static_cast<float>(min_leaf), &best.feature);
+    if (best.feature < 0) return best;
+    best.score = Score(b, e, best.feature, split_bin_);
+    best.threshold =
+        bins_.upper[static_cast<std::size_t>(best.feature)][static_cast<std::size_t>(split_bin_)];
+    return best;
+  }
+  float best_score = -1.0f;
+  for (int f : features) {
+    if (bins_.bins(f) < 2) continue;  // one value in all the training data
+    Accumulate(bins_.Codes(f, e - b), b, e);
+    const int edge = Scan(static_cast<float>(min_leaf), &best_score);
+    if (edge >= 0) {
+      best.feature = f;
+      split_bin_ = edge;
+    }
+  }
+  if (best.feature < 0) return best;
+  best.score = Score(b, e, best.feature, split_bin_);
+  best.threshold = bins_.upper[static_cast<std::size_t>(best.feature)][static_cast<std::size_t>(split_bin_)];
+  return best;
+}
+
+std::size_t BinnedSamples::Partition(std::size_t b, std::size_t e, int feature) {
+  BinCodes column = bins_.Codes(feature, e - b);
+  const std::int32_t* sr = row_[side_].data();
+  const float* sw = wy_[side_].data();
+  std::int32_t* dr = row_[1 - side_].data();
+  float* dw = wy_[1 - side_].data();
+  switch (stride_ / 8) {
+    case 1:
+      return PartitionQ<1>(stride_, column, split_bin_, sr, sw, dr, dw, b, e);
+    case 2:
+      return PartitionQ<2>(stride_, column, split_bin_, sr, sw, dr, dw, b, e);
+    case 3:
+      return PartitionQ<3>(stride_, column, split_bin_, sr, sw, dr, dw, b, e);
+    case 4:
+      return PartitionQ<4>(stride_, column, split_bin_, sr, sw, dr, dw, b, e);
+    default:
+      return PartitionQ<0>(stride_, column, split_bin_, sr, sw, dr, dw, b, e);
+  }
+}
+
+}  // namespace speechmesh

@@ -1,0 +1,108 @@
+// The forest's histogram split search (ForestOptions::max_bins > 0, the default).
+//
+// - Each feature's training values are cut once, for the whole forest, into at most max_bins bins of
+//   about equal counts (ComputeFeatureBins). Equal values share a bin; a feature with at most max_bins
+//   distinct values gets one bin per value, and so the exact search's candidate splits.
+// - A split between bins b and b + 1 tests x <= upper[b], midway between the largest training value of
+//   bin b and the smallest of bin b + 1, so it sends every training row of a bin the same way as its bin.
+//   Where a node has no sample in the bins between its two neighbouring occupied bins, the middle one of
+//   the edges between them is taken, as the exact search takes the midpoint between a node's neighbouring
+//   values.
+// - A node's best split comes from one histogram per candidate feature: each occupied bin's summed
+//   weighted targets and weight, added in one pass over the node's samples, then scanned in bin order
+//   with ||S_L||^2 / n_L + ||S_R||^2 / n_R, the exact search's criterion. The scan visits only the bins
+//   the node occupies, so a small node costs what its samples do.
+// - A split moves only the node's own samples (their row and weighted targets) into the child ranges,
+//   never every feature's sorted list as the exact search does: per tree that is 2 x (4 + 4 x s) bytes a
+//   distinct bootstrap row (s = the outputs and the weight rounded up to 8 floats), plus the one 256-bin
+//   histogram. The bins' codes, one byte per row and feature, are shared by every tree.
+//
+// Training allocates; a BinnedSamples is used by one thread at a time. Results depend only on the data,
+// the rows and the features asked, never on the CPU the scan runs on (both builds of the loops do the
+// same operations in the same order).
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "core/base/matrix.h"
+#include "core/model/regressor.h"
+
+namespace speechmesh {
+
+// One feature's bins of the training rows: codes[row].
+struct BinCodes {
+  const std::uint8_t* base;
+  std::size_t row_stride;
+  std::uint8_t operator[](std::int32_t row) const { return base[static_cast<std::size_t>(row) * row_stride]; }
+};
+
+struct FeatureBins {
+  Eigen::Index rows = 0;
+  std::size_t features = 0;
+  // The bins of x(r, f) twice: feature-major (code[f * rows + r]: a feature's bins of a large node's
+  // samples are near each other) and row-major (row_code[r * features + f]: a small node's samples have
+  // all their features' bins in a few cache lines).
+  std::vector<std::uint8_t> code, row_code;
+  std::vector<std::vector<float>> upper;  // upper[f][b]: x(r, f) <= upper[f][b] exactly when its bin <= b
+  int bins(int f) const { return static_cast<int>(upper[static_cast<std::size_t>(f)].size()) + 1; }
+  // Feature f's codes, in the layout suited to a node of n samples.
+  BinCodes Codes(int f, std::size_t n) const {
+    if (n <= kRowMajorUpTo) return {row_code.data() + static_cast<std::size_t>(f), features};
+    return {code.data() + static_cast<std::size_t>(f) * static_cast<std::size_t>(rows), 1};
+  }
+  static constexpr std::size_t kRowMajorUpTo = 1024;
+};
+
+// Throws speechmesh::Error unless 2 <= max_bins <= 256 and x is finite.
+FeatureBins ComputeFeatureBins(const FeatureMatrix& x, int max_bins);
+
+// One tree's samples for the histogram search; the same interface as the exact search's samples, so one
+// tree-growing loop drives either. A bootstrap sample's repeated row is one sample weighted by its count.
+class BinnedSamples {
+ public:
+  BinnedSamples(const FeatureBins& bins, const FeatureMatrix& y, std::span<const int> rows);
+
+  std::size_t size() const { return m_; }
+  // The best split of node [b, e) (whose samples are in buffer `side`: 0 at the root, alternating with
+  // depth) over `features`, with at least min_leaf weight on each side; leaves the node's sums for
+  // ParentScore() and Mean().
+  Split Best(int side, std::size_t b, std::size_t e, std::span<const int> features, int min_leaf);
+  double ParentScore() const { return weight_ > 0 ? tt_ / weight_ : 0.0; }  // ||S_T||^2 / W
+  void Mean(std::vector<float>* out) const;                                 // S_T / W, appended
+  // Applies Best()'s split to node [b, e): its samples go to the other buffer, left part first. Returns
+  // where the right part starts.
+  std::size_t Partition(std::size_t b, std::size_t e, int feature);
+
+ private:
+  void Sums(std::size_t b, std::size_t e);
+  void Accumulate(BinCodes column, std::size_t b, std::size_t e);
+  // The occupied bins in order; the best split after one of them but the last if it beats *best (its
+  // edge bin, or -1), clearing the histogram.
+  int Scan(float min_leaf, float* best);
+  // Nodes of at most kTiny samples (and at most kTinyQ vectors a sample): the best split by sets of samples.
+  static constexpr std::size_t kTiny = 8, kTinyQ = 4;
+  int BestTiny(std::size_t b, std::size_t e, std::span<const int> features, float min_leaf, int* feature);
+  float TinyScore(std::size_t b, unsigned mask, float weight_left) const;
+  // ||S_L||^2 / n_L + ||S_R||^2 / n_R of node [b, e) split after `edge` of `feature`, in double.
+  double Score(std::size_t b, std::size_t e, int feature, int edge);
+
+  const FeatureBins& bins_;
+  std::size_t d_ = 0, m_ = 0;
+  std::size_t stride_ = 0;  // floats per sample: d_ weighted targets, the weight, zeros up to a multiple of 8
+  std::vector<std::int32_t> row_[2];  // the node-ordered samples' rows of x, in two buffers
+  std::vector<float> wy_[2];          // and their weighted targets and weight
+  std::vector<float> hist_;           // 256 bins x stride_
+  std::uint64_t occupied_[4] = {0, 0, 0, 0};
+  std::vector<double> total_;   // the node's summed weighted targets and weight
+  std::vector<float> total_f_;  // the same in float, for the scan
+  std::vector<double> left_;    // Score()'s left sums
+  std::vector<float> inv_;      // inv_[w] = 1 / w for every whole weight up to the tree's
+  std::vector<float> mask_;     // 1 on the target lanes, 0 on the weight and padding
+  int side_ = 0;
+  double weight_ = 0.0, tt_ = 0.0;
+  int split_bin_ = -1;
+};
+
+}  // namespace speechmesh
