@@ -17,6 +17,12 @@ class Rng {
     z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
     return z ^ (z >> 31);
   }
+  // An integer in [0, n), n > 0, by a multiply and a shift (Lemire's reduction: no division; the bias is
+  // below n / 2^64).
+  std::uint64_t Below(std::uint64_t n) {
+    __extension__ using Wide = unsigned __int128;
+    return static_cast<std::uint64_t>((static_cast<Wide>(Next()) * n) >> 64);
+  }
   double Uniform() { return static_cast<double>(Next() >> 11) * (1.0 / 9007199254740992.0); }  // [0, 1)
   double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
   double Normal() {  // Box-Muller

@@ -65,6 +65,7 @@ class BinnedSamples {
   BinnedSamples(const FeatureBins& bins, const FeatureMatrix& y, std::span<const int> rows);
 
   std::size_t size() const { return m_; }
+  std::size_t outputs() const { return d_; }
   // The best split of node [b, e) (whose samples are in buffer `side`: 0 at the root, alternating with
   // depth) over `features`, with at least min_leaf weight on each side; leaves the node's sums for
   // ParentScore() and Mean().

@@ -140,6 +140,7 @@ class TreeSamples {
   }
 
   std::size_t size() const { return m_; }
+  std::size_t outputs() const { return d_; }
 
   // The best split of node [b, e) over `features`, whose lists are in buffer `side` (0 at the root,
   // alternating with depth); also leaves the node's sums for ParentScore and Mean.
@@ -309,7 +310,7 @@ class TreeSamples {
 std::vector<int> TreeRows(const ForestOptions& o, int n, Rng& rng) {
   std::vector<int> rows(static_cast<std::size_t>(n));
   if (o.bootstrap) {
-    for (int& r : rows) r = static_cast<int>(rng.Next() % static_cast<std::uint64_t>(n));
+    for (int& r : rows) r = static_cast<int>(rng.Below(static_cast<std::uint64_t>(n)));
   } else {
     std::iota(rows.begin(), rows.end(), 0);
   }
@@ -330,6 +331,9 @@ RandomForest::Tree GrowTreeWith(Samples& samples, int nf, const ForestOptions& o
   std::vector<int> all_features(static_cast<std::size_t>(nf));
   std::iota(all_features.begin(), all_features.end(), 0);
   RandomForest::Tree t;
+  // A tree of m distinct samples has at most 2m - 1 nodes and m leaves.
+  t.nodes.reserve(2 * samples.size());
+  t.leaves.reserve(samples.size() * static_cast<std::size_t>(samples.outputs()));
   struct Work {
     int node;
     std::size_t begin, end;
@@ -342,9 +346,15 @@ RandomForest::Tree GrowTreeWith(Samples& samples, int nf, const ForestOptions& o
   while (!stack.empty()) {
     const Work w = stack.back();
     stack.pop_back();
+    if (w.end - w.begin < 2) {  // one sample: a leaf, and no features drawn
+      samples.Best(w.depth % 2, w.begin, w.end, {}, o.min_samples_leaf);
+      t.nodes[static_cast<std::size_t>(w.node)] = {-1, 0.0f, static_cast<std::int32_t>(t.leaves.size()), 0};
+      samples.Mean(&t.leaves);
+      continue;
+    }
     // Candidate features: a partial Fisher-Yates shuffle.
     for (int i = 0; i < mtry; ++i) {
-      const int j = i + static_cast<int>(rng.Next() % static_cast<std::uint64_t>(nf - i));
+      const int j = i + static_cast<int>(rng.Below(static_cast<std::uint64_t>(nf - i)));
       std::swap(all_features[static_cast<std::size_t>(i)], all_features[static_cast<std::size_t>(j)]);
       features[static_cast<std::size_t>(i)] = all_features[static_cast<std::size_t>(i)];
     }
@@ -471,6 +481,14 @@ RandomForest RandomForest::Train(const FeatureMatrix& x, const FeatureMatrix& y,
   std::vector<Node> nodes;
   std::vector<std::int32_t> roots;
   std::vector<float> leaves;
+  std::size_t node_count = 0, leaf_count = 0;
+  for (const Tree& t : trees) {
+    node_count += t.nodes.size();
+    leaf_count += t.leaves.size();
+  }
+  nodes.reserve(node_count);
+  leaves.reserve(leaf_count);
+  roots.reserve(trees.size());
   for (const Tree& t : trees) {
     const auto base = static_cast<std::int32_t>(nodes.size());
     const auto leaf_base = static_cast<std::int32_t>(leaves.size());
