@@ -2,7 +2,15 @@
 // Y (17 PCA parameters) at 50 fps from a corpus, holds out the last sentences, trains our forest (100 trees,
 // max_features 1/3, 2 threads), and measures training time, held-out MSE, single-frame prediction latency
 // (median, p99) and batch throughput. With --export DIR it also writes the matrices as .npy for
-// bench/sklearn_forest.py; bench/forest_vs_sklearn.sh runs both and prints the ratios.
+// bench/sklearn_forest.py; bench/forest_vs_sklearn.sh runs both and prints the ratios. In the same run it
+// trains once by the exact split search (forest.max_bins 0, the reference: --exact-repeats 0 skips it).
+// --memory-rows N measures the training's memory on N rows drawn from the corpus's (each value jittered,
+// so that they are distinct): the peak resident growth of one tree on one thread and of two trees on two
+// threads, each in a child process, for the histogram and the exact search.
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -41,11 +49,61 @@ double Seconds(std::chrono::steady_clock::time_point a) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count();
 }
 
+// The peak resident size of a child process running `work`, in MB (the parent's pages it inherits count
+// too: subtract an idle child's).
+template <class Work>
+double ChildPeakMb(Work work) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    work();
+    _exit(0);
+  }
+  int status = 0;
+  rusage ru{};
+  wait4(pid, &status, 0, &ru);
+  return static_cast<double>(ru.ru_maxrss) / 1024.0;  // kB
+}
+
+void MeasureMemory(const FeatureMatrix& xtr, const FeatureMatrix& ytr, Eigen::Index rows) {
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<Eigen::Index> pick(0, xtr.rows() - 1);
+  std::normal_distribution<float> jitter(0.0f, 1.0f);
+  const Eigen::VectorXf sd =
+      ((xtr.rowwise() - xtr.colwise().mean()).colwise().squaredNorm() / static_cast<float>(xtr.rows()))
+          .cwiseSqrt()
+          .transpose();
+  FeatureMatrix x(rows, xtr.cols()), y(rows, ytr.cols());
+  for (Eigen::Index r = 0; r < rows; ++r) {
+    const Eigen::Index from = pick(rng);
+    for (Eigen::Index c = 0; c < x.cols(); ++c) x(r, c) = xtr(from, c) + 0.01f * sd(c) * jitter(rng);
+    y.row(r) = ytr.row(from);
+  }
+  const double idle = ChildPeakMb([] {});
+  for (int max_bins : {256, 0}) {
+    auto train = [&](int trees) {
+      return ChildPeakMb([&] {
+               ForestOptions o;
+               o.n_trees = trees;
+               o.max_bins = max_bins;
+               RandomForest::Train(x, y, o, {}, ThreadPoolFor(trees));
+             }) -
+             idle;
+    };
+    const double one = train(1), two = train(2);
+    std::printf(
+        "memory, %s search, %ld rows x %ld features: one tree on one thread +%.0f MB, two trees on two "
+        "threads +%.0f MB: %.0f MB more per thread and tree\n",
+        max_bins > 0 ? "histogram" : "exact", static_cast<long>(rows), static_cast<long>(x.cols()), one, two,
+        two - one);
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   std::string corpus_dir = "demo-out/corpus", export_dir, model_path;
-  int test_sentences = 4, repeats = 3, trees = 100;
+  int test_sentences = 4, repeats = 3, trees = 100, exact_repeats = 1;
+  long memory_rows = 0;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
     if (a == "--corpus") corpus_dir = argv[i + 1];
@@ -54,6 +112,8 @@ int main(int argc, char** argv) {
     if (a == "--repeats") repeats = std::stoi(argv[i + 1]);
     if (a == "--trees") trees = std::stoi(argv[i + 1]);
     if (a == "--model") model_path = argv[i + 1];  // predict with this model's forest: no training
+    if (a == "--exact-repeats") exact_repeats = std::stoi(argv[i + 1]);
+    if (a == "--memory-rows") memory_rows = std::stol(argv[i + 1]);
   }
   const std::string cfg = SPEECHMESH_CONFIG_DIR;
   const PhonemeInventory inv = PhonemeInventory::Load(cfg + "/phonemes.toml", cfg + "/phone-maps");
@@ -83,6 +143,10 @@ int main(int argc, char** argv) {
     Save(export_dir + "/x_test.npy", xte);
     Save(export_dir + "/y_test.npy", yte);
   }
+  if (memory_rows > 0) {
+    MeasureMemory(xtr, ytr, memory_rows);
+    return 0;
+  }
   ForestOptions o;
   o.n_trees = trees;
   std::vector<double> times;
@@ -102,6 +166,7 @@ int main(int argc, char** argv) {
     forest = *f;
     trees = forest.n_trees();
     repeats = 0;
+    exact_repeats = 0;
     times.push_back(0.0);
     std::printf("forest of '%s' (trained on its own corpus: the held-out MSE below is not held out)\n",
                 model_path.c_str());
@@ -114,6 +179,19 @@ int main(int argc, char** argv) {
     mse += (forest.PredictBatch(xte) - yte).rowwise().squaredNorm().mean() / repeats;
   }
   std::sort(times.begin(), times.end());
+  // The exact split search, the reference, in the same run: its training time and held-out MSE.
+  std::vector<double> exact_times;
+  double exact_search_mse = 0.0;
+  for (int r = 0; r < exact_repeats; ++r) {
+    ForestOptions e = o;
+    e.seed = static_cast<std::uint64_t>(r + 1);
+    e.max_bins = 0;
+    const auto t0 = std::chrono::steady_clock::now();
+    const RandomForest exact = RandomForest::Train(xtr, ytr, e, {}, ThreadPoolFor(2));
+    exact_times.push_back(Seconds(t0));
+    exact_search_mse += (exact.PredictBatch(xte) - yte).rowwise().squaredNorm().mean() / exact_repeats;
+  }
+  std::sort(exact_times.begin(), exact_times.end());
   // Single-frame latency over every held-out frame, repeated: the packed layout Predict() uses, and in
   // the same run the exact node walk (the layout before issue 17) as the baseline.
   // In the frames' order (a stream's frames one after another, as one talker) or shuffled (as many
@@ -179,6 +257,13 @@ int main(int argc, char** argv) {
       "speechmesh forest: %d trees, %zu nodes, training %.2f s (median of %d, 2 threads), held-out MSE "
       "%.4f (mean over seeds 1..%d)\n",
       trees, forest.nodes().size(), times[times.size() / 2], repeats, mse, repeats);
+  if (!exact_times.empty()) {
+    std::printf(
+        "exact split search (the reference, forest.max_bins 0): training %.2f s (median of %d), held-out MSE "
+        "%.4f (mean over seeds 1..%d); histograms / exact: training time %.2f, MSE %.3f\n",
+        exact_times[exact_times.size() / 2], exact_repeats, exact_search_mse, exact_repeats,
+        times[times.size() / 2] / exact_times[exact_times.size() / 2], mse / exact_search_mse);
+  }
   {
     std::ifstream smaps("/proc/self/smaps_rollup");
     for (std::string line; std::getline(smaps, line);) {

@@ -19,7 +19,8 @@ constexpr std::size_t kMaxBins = 256;
 
 }  // namespace
 
-FeatureBins ComputeFeatureBins(const FeatureMatrix& x, int max_bins) {
+FeatureBins ComputeFeatureBins(const FeatureMatrix& x, int max_bins,
+                               const RandomForest::ParallelFor& parallel) {
   if (max_bins < 2 || max_bins > static_cast<int>(kMaxBins)) {
     throw Error("forest.max_bins: must be 0 (the exact search) or in [2, 256], not " +
                 std::to_string(max_bins));
@@ -28,41 +29,46 @@ FeatureBins ComputeFeatureBins(const FeatureMatrix& x, int max_bins) {
   FeatureBins bins;
   const auto n = static_cast<std::size_t>(x.rows());
   bins.rows = x.rows();
-  bins.code.resize(n * static_cast<std::size_t>(x.cols()));
-  bins.upper.resize(static_cast<std::size_t>(x.cols()));
-  std::vector<std::int32_t> order(n);
-  for (Eigen::Index f = 0; f < x.cols(); ++f) {
-    std::iota(order.begin(), order.end(), 0);
-    std::sort(order.begin(), order.end(), [&](std::int32_t a, std::int32_t b) { return x(a, f) < x(b, f); });
-    std::size_t distinct = n > 0 ? 1 : 0;
-    for (std::size_t i = 1; i < n; ++i) distinct += x(order[i - 1], f) < x(order[i], f);
-    std::uint8_t* col = bins.code.data() + static_cast<std::size_t>(f) * n;
-    std::vector<float>& upper = bins.upper[static_cast<std::size_t>(f)];
-    std::size_t start = 0;  // rows before the current bin
-    std::size_t values_left = distinct;
-    int bin = 0;
-    for (std::size_t i = 0; i < n;) {
-      const float v = x(order[i], f);
-      std::size_t j = i + 1;  // [i, j): the run of rows equal to v
-      while (j < n && !(v < x(order[j], f))) ++j;
-      for (std::size_t k = i; k < j; ++k) col[order[k]] = static_cast<std::uint8_t>(bin);
-      --values_left;
-      const std::size_t bins_after = static_cast<std::size_t>(max_bins - bin - 1);
-      // Close the bin when it holds its share of the rows not yet binned, or when every value left can
-      // still have a bin of its own.
-      if (j < n && bins_after > 0 &&
-          (values_left <= bins_after || (j - start) * (bins_after + 1) >= n - start)) {
-        const float vb = x(order[j], f);
-        float t = 0.5f * (v + vb);
-        if (!(t < vb)) t = v;  // rounding: keep the split strict
-        upper.push_back(t);
-        start = j;
-        ++bin;
-      }
-      i = j;
-    }
-  }
   bins.features = static_cast<std::size_t>(x.cols());
+  bins.code.resize(n * bins.features);
+  bins.upper.resize(bins.features);
+  parallel(
+      static_cast<int>(x.cols()),
+      [&](int feature) {
+        const Eigen::Index f = feature;
+        std::vector<std::int32_t> order(n);
+        std::iota(order.begin(), order.end(), 0);
+        std::sort(order.begin(), order.end(),
+                  [&](std::int32_t a, std::int32_t b) { return x(a, f) < x(b, f); });
+        std::size_t distinct = n > 0 ? 1 : 0;
+        for (std::size_t i = 1; i < n; ++i) distinct += x(order[i - 1], f) < x(order[i], f);
+        std::uint8_t* col = bins.code.data() + static_cast<std::size_t>(f) * n;
+        std::vector<float>& upper = bins.upper[static_cast<std::size_t>(f)];
+        std::size_t start = 0;  // rows before the current bin
+        std::size_t values_left = distinct;
+        int bin = 0;
+        for (std::size_t i = 0; i < n;) {
+          const float v = x(order[i], f);
+          std::size_t j = i + 1;  // [i, j): the run of rows equal to v
+          while (j < n && !(v < x(order[j], f))) ++j;
+          for (std::size_t k = i; k < j; ++k) col[order[k]] = static_cast<std::uint8_t>(bin);
+          --values_left;
+          const std::size_t bins_after = static_cast<std::size_t>(max_bins - bin - 1);
+          // Close the bin when it holds its share of the rows not yet binned, or when every value left
+          // can still have a bin of its own.
+          if (j < n && bins_after > 0 &&
+              (values_left <= bins_after || (j - start) * (bins_after + 1) >= n - start)) {
+            const float vb = x(order[j], f);
+            float t = 0.5f * (v + vb);
+            if (!(t < vb)) t = v;  // rounding: keep the split strict
+            upper.push_back(t);
+            start = j;
+            ++bin;
+          }
+          i = j;
+        }
+      },
+      [](int) {});
   bins.row_code.resize(bins.code.size());
   for (std::size_t f = 0; f < bins.features; ++f)
     for (std::size_t r = 0; r < n; ++r) bins.row_code[r * bins.features + f] = bins.code[f * n + r];

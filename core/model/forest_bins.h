@@ -55,8 +55,10 @@ struct FeatureBins {
   static constexpr std::size_t kRowMajorUpTo = 1024;
 };
 
-// Throws speechmesh::Error unless 2 <= max_bins <= 256 and x is finite.
-FeatureBins ComputeFeatureBins(const FeatureMatrix& x, int max_bins);
+// Throws speechmesh::Error unless 2 <= max_bins <= 256 and x is finite. The features are binned through
+// `parallel` (any order and concurrency give the same bins).
+FeatureBins ComputeFeatureBins(const FeatureMatrix& x, int max_bins,
+                               const RandomForest::ParallelFor& parallel = RandomForest::SequentialFor);
 
 // One tree's samples for the histogram search; the same interface as the exact search's samples, so one
 // tree-growing loop drives either. A bootstrap sample's repeated row is one sample weighted by its count.

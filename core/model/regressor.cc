@@ -384,9 +384,10 @@ RandomForest::Tree GrowTreeWith(Samples& samples, int nf, const ForestOptions& o
 struct SplitData {
   std::optional<Ranks> ranks;
   std::optional<FeatureBins> bins;
-  SplitData(const FeatureMatrix& x, int max_bins) {
+  SplitData(const FeatureMatrix& x, int max_bins,
+            const RandomForest::ParallelFor& parallel = RandomForest::SequentialFor) {
     if (max_bins > 0) {
-      bins = ComputeFeatureBins(x, max_bins);
+      bins = ComputeFeatureBins(x, max_bins, parallel);
     } else {
       ranks = ComputeRanks(x);
     }
@@ -469,7 +470,7 @@ RandomForest RandomForest::Train(const FeatureMatrix& x, const FeatureMatrix& y,
   }
   if (!x.allFinite() || !y.allFinite()) throw Error("forest: the training data holds NaN or infinite values");
   std::vector<Tree> trees(static_cast<std::size_t>(o.n_trees));
-  const SplitData data(x, o.max_bins);  // once, shared read-only by every tree
+  const SplitData data(x, o.max_bins, parallel);  // once, shared read-only by every tree
   int done = 0;
   parallel(
       o.n_trees, [&](int t) { trees[static_cast<std::size_t>(t)] = GrowTreeShared(x, y, data, o, t); },
