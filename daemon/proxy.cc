@@ -117,6 +117,7 @@ Proxy::Proxy(ProxyOptions options)
       steer_peer_(ctx_, zmq::socket_type::pair),
       pull_(ctx_, zmq::socket_type::pull),
       router_(ctx_, zmq::socket_type::router),
+      notices_(ctx_, zmq::socket_type::pub),
       ring_([&] {
         std::vector<std::string> names;
         for (const ProxyBackend& b : o_.daemons) names.push_back(b.ingest);
@@ -166,6 +167,11 @@ Proxy::Proxy(ProxyOptions options)
   }
   steer_.bind("inproc://speechmesh-proxy-steer");
   steer_peer_.connect("inproc://speechmesh-proxy-steer");
+  // The proxy's own refusals join the daemons' messages in xsub_ (connected before any daemon's CURVE
+  // settings are made on it).
+  notices_.set(zmq::sockopt::linger, 0);
+  notices_.bind("inproc://speechmesh-proxy-notices");
+  xsub_.connect("inproc://speechmesh-proxy-notices");
   up_.assign(o_.daemons.size(), false);
   up_shared_ = std::make_unique<std::atomic<bool>[]>(o_.daemons.size());
   for (std::size_t i = 0; i < o_.daemons.size(); ++i) {
@@ -226,7 +232,7 @@ void Proxy::Stop() {
   for (std::size_t i = 0; i < pushes_.size(); ++i) zmq_socket_monitor(pushes_[i].handle(), nullptr, 0);
   for (zmq::socket_t& m : monitors_) m.close();
   for (zmq::socket_t& p : pushes_) p.close();
-  for (zmq::socket_t* s : {&xsub_, &xpub_, &steer_, &steer_peer_, &pull_, &router_}) s->close();
+  for (zmq::socket_t* s : {&xsub_, &xpub_, &steer_, &steer_peer_, &pull_, &router_, &notices_}) s->close();
 }
 
 ProxyStats Proxy::stats() const {
@@ -285,10 +291,25 @@ void Proxy::Handle(zmq::message_t& m) {
   if (it == routes_.end()) {
     if (routes_.size() >= static_cast<std::size_t>(o_.max_streams)) {
       refused_.fetch_add(1, std::memory_order_relaxed);
-      log_.Warn("proxy: stream '" + id + "' refused: " + std::to_string(o_.max_streams) +
-                " streams are live (--max-streams)");
+      const std::string reason =
+          "the proxy has " + std::to_string(o_.max_streams) + " live streams (its --max-streams)";
+      // Logged, and its producer told, at the first refused message and then at most once a second.
+      const std::int64_t now = MonotonicNs();
+      if (told_.size() >= 65536) told_.clear();
+      const auto [t, fresh] = told_.try_emplace(id, now);
+      if (fresh || now - t->second >= 1000000000) {
+        t->second = now;
+        log_.Warn("proxy: stream '" + id + "' refused: " + reason);
+        const std::string topic = protocol::RefusedTopic(id);
+        const std::span<const char> body = protocol::EncodeRefused(id, reason, &notice_buf_);
+        if (!notices_.send(zmq::buffer(topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait) ||
+            !notices_.send(zmq::buffer(body.data(), body.size()), zmq::send_flags::dontwait)) {
+          log_.Warn("proxy: stream '" + id + "': its refusal could not be published");
+        }
+      }
       return;
     }
+    told_.erase(id);
     it = routes_.emplace(id, Route{}).first;
     streams_.store(static_cast<std::int64_t>(routes_.size()), std::memory_order_relaxed);
   }

@@ -118,11 +118,14 @@ class Proxy {
   zmq::context_t ctx_;
   zmq::socket_t xsub_, xpub_, steer_, steer_peer_;
   zmq::socket_t pull_, router_;
+  zmq::socket_t notices_;  // PUB (inproc) into xsub_: the proxy's own refusals, from the ingest thread
   std::vector<zmq::socket_t> pushes_, monitors_;
   HashRing ring_;
   std::vector<bool> up_;  // ingest thread's view
   std::unique_ptr<std::atomic<bool>[]> up_shared_;
   std::unordered_map<std::string, Route> routes_;
+  std::unordered_map<std::string, std::int64_t> told_;  // refused ids: when their producer was last told
+  protocol::MsgBuffer notice_buf_;
   std::atomic<std::int64_t> messages_{0}, forwarded_{0}, moves_{0}, dropped_{0}, protocol_errors_{0},
       refused_{0}, streams_{0};
   RateLimitedLog log_;

@@ -276,6 +276,53 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
 // The `speechmesh proxy` command in front of two daemons that require CURVE (one key pair, the proxy
 // their client; its own endpoints plain on loopback): a stream replayed through it arrives whole and equal
 // to synth --causal, its status merges both daemons, and SIGTERM stops it with status 0.
+// A stream the proxy itself refuses (its max_streams live) hears why on the proxy's PUB endpoint, as a
+// daemon's refusal comes: the replay stops with the proxy's reason, and the refusal is counted.
+TEST(Proxy, AStreamBeyondItsMaxStreamsIsToldWhyOnItsPublishEndpoint) {
+  const auto& t = test::SharedTrainedModel();
+  const test::Input& in = test::HeldOutSentence();
+  test::PrivateDaemon d(t.model_path);
+  daemon::ProxyOptions o;
+  o.daemons.push_back({d.publish, d.ingest, d.control, ""});
+  o.publish = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  o.ingest = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  o.control = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  o.max_streams = 1;
+  daemon::Proxy proxy(o);
+  proxy.Start();
+  // One live stream (a chunk, no end) fills the proxy.
+  zmq::context_t ctx(1);
+  zmq::socket_t push(ctx, zmq::socket_type::push);
+  push.set(zmq::sockopt::linger, 200);
+  push.connect(o.ingest);
+  const std::vector<std::int16_t> pcm(320, 0);
+  const std::string chunk = protocol::EncodeAudio("held", 16000, 0, pcm, 0.0);
+  push.send(zmq::buffer(chunk), zmq::send_flags::none);
+  for (int i = 0; i < 300 && proxy.stats().streams < 1; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(proxy.stats().streams, 1);
+  auto second = test::ReplayOf(o.ingest, in, "second");
+  second.notices = o.publish;
+  std::string refusal;
+  try {
+    clients::Replay(second);
+  } catch (const Error& e) {
+    refusal = e.what();
+  }
+  EXPECT_EQ(refusal,
+            "replay: the daemon refused stream 'second': the proxy has 1 live streams (its --max-streams)");
+  EXPECT_GE(proxy.stats().refused, 1);
+  EXPECT_EQ(proxy.stats().streams, 1);
+  // Once the held stream ends there is room: the same id is served.
+  const std::string end = protocol::EncodeEnd("held");
+  push.send(zmq::buffer(end), zmq::send_flags::none);
+  for (int i = 0; i < 300 && proxy.stats().streams > 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  second.notices.clear();
+  EXPECT_NO_THROW(clients::Replay(second));
+  proxy.Stop();
+}
+
 TEST(Proxy, TheCommandServesTwoCurveDaemons) {
   const auto& t = test::SharedTrainedModel();
   const test::Input& in = test::HeldOutSentence();
