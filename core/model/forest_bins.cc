@@ -229,6 +229,8 @@ __attribute__((always_inline)) inline std::size_t PartitionQ(std::size_t stride,
 
 }  // namespace
 
+// The switch over Q is spelled out in each cloned function: a shared dispatcher (a lambda or a template
+// taking one) would be compiled for the baseline target, not the clone's, and take the loop with it.
 SPEECHMESH_CPU_CLONES void BinnedSamples::Accumulate(BinCodes column, std::size_t b, std::size_t e) {
   const std::int32_t* rows = row_[side_].data();
   const float* wy = wy_[side_].data();

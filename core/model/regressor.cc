@@ -306,7 +306,7 @@ class TreeSamples {
   std::size_t split_pos_ = 0;
 };
 
-// A tree's bootstrap sample (or every row once) and its number of candidate features per split.
+// A tree's bootstrap sample (or every row once).
 std::vector<int> TreeRows(const ForestOptions& o, int n, Rng& rng) {
   std::vector<int> rows(static_cast<std::size_t>(n));
   if (o.bootstrap) {
