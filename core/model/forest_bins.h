@@ -10,12 +10,18 @@
 //   values.
 // - A node's best split comes from one histogram per candidate feature: each occupied bin's summed
 //   weighted targets and weight, added in one pass over the node's samples, then scanned in bin order
-//   with ||S_L||^2 / n_L + ||S_R||^2 / n_R, the exact search's criterion. The scan visits only the bins
-//   the node occupies, so a small node costs what its samples do.
+//   with ||S_L||^2 / n_L + ||S_R||^2 / n_R, the exact search's criterion, in float. The scan visits only
+//   the bins the node occupies, so a small node costs what its samples do. The chosen split's score,
+//   which decides whether the node splits at all, is computed again in double from its samples.
+// - A node of at most kTiny (8) samples is searched by sets instead: for each feature and sample, the set
+//   of samples whose bin is at most the sample's; each set's score is computed once for all the features
+//   that give it.
 // - A split moves only the node's own samples (their row and weighted targets) into the child ranges,
 //   never every feature's sorted list as the exact search does: per tree that is 2 x (4 + 4 x s) bytes a
-//   distinct bootstrap row (s = the outputs and the weight rounded up to 8 floats), plus the one 256-bin
-//   histogram. The bins' codes, one byte per row and feature, are shared by every tree.
+//   distinct bootstrap row (s = the outputs and the weight rounded up to 8 floats), plus one 256-bin
+//   histogram and a table of 1 / w (4 bytes a row). The bins' codes, one byte per row and feature, twice
+//   (by feature and by row), are shared by every tree. Measured for 100,000 rows of 235 features
+//   (bench/forest_bench --memory-rows): 15 MB per thread, 38 MB shared; the exact search 236 and 172 MB.
 //
 // Training allocates; a BinnedSamples is used by one thread at a time. Results depend only on the data,
 // the rows and the features asked, never on the CPU the scan runs on (both builds of the loops do the
