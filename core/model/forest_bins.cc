@@ -151,7 +151,7 @@ __attribute__((always_inline)) inline void AccumulateQ(std::size_t stride, const
 }
 
 // The sums of a's and of b's lanes, in a fixed order.
-inline void Sum8x2(V8f a, V8f b, float* sa, float* sb) {
+inline void Sum8x2(const V8f& a, const V8f& b, float* sa, float* sb) {
   const V4f a4 = __builtin_shufflevector(a, a, 0, 1, 2, 3) + __builtin_shufflevector(a, a, 4, 5, 6, 7);
   const V4f b4 = __builtin_shufflevector(b, b, 0, 1, 2, 3) + __builtin_shufflevector(b, b, 4, 5, 6, 7);
   const V4f c = __builtin_shufflevector(a4, b4, 0, 1, 4, 5) + __builtin_shufflevector(a4, b4, 2, 3, 6, 7);
@@ -164,8 +164,9 @@ inline void Sum8x2(V8f a, V8f b, float* sa, float* sb) {
 // inv[w] = 1 / w); `mask` is 1 on the target lanes of the last vector, 0 on the weight and padding.
 template <int Q>
 __attribute__((always_inline)) inline int ScanQ(std::size_t stride, const float* hist, const int* bins,
-                                                int count, const float* total, V8f mask, std::size_t wlane,
-                                                float weight, float min_leaf, const float* inv, float* best) {
+                                                int count, const float* total, const V8f& mask,
+                                                std::size_t wlane, float weight, float min_leaf,
+                                                const float* inv, float* best) {
   constexpr std::size_t kMaxQ = 4;
   const std::size_t q = Q > 0 ? static_cast<std::size_t>(Q) : stride / 8;
   V8f t[Q > 0 ? Q : kMaxQ], l[Q > 0 ? Q : kMaxQ];
