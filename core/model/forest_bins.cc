@@ -159,6 +159,23 @@ inline void Sum8x2(const V8f& a, const V8f& b, float* sa, float* sb) {
   *sb = c[2] + c[3];
 }
 
+// ||S_L||^2 / n_L + ||S_R||^2 / n_R in float, for left sums l[0..q) of a node whose sums are t[0..q):
+// `mask` keeps the target lanes of the last vector (not the weight, not the padding); inv[w] = 1 / w.
+__attribute__((always_inline)) inline float SplitScore(const V8f* l, const V8f* t, std::size_t q,
+                                                       const V8f& mask, float nl, float nr,
+                                                       const float* inv) {
+  V8f n1{}, n2{};
+  for (std::size_t j = 0; j < q; ++j) {
+    const V8f lm = j + 1 == q ? l[j] * mask : l[j];
+    const V8f r = j + 1 == q ? (t[j] - l[j]) * mask : t[j] - l[j];
+    n1 += lm * lm;
+    n2 += r * r;
+  }
+  float s1, s2;
+  Sum8x2(n1, n2, &s1, &s2);
+  return s1 * inv[static_cast<std::size_t>(nl)] + s2 * inv[static_cast<std::size_t>(nr)];
+}
+
 // The scan of `count` occupied bins (in order) in float: returns k such that the split after bins[k]
 // scores best and above *best, or -1. The weight is lane `wlane` of a sample's floats (a whole number:
 // inv[w] = 1 / w); `mask` is 1 on the target lanes of the last vector, 0 on the weight and padding.
@@ -186,23 +203,16 @@ __attribute__((always_inline)) inline int ScanQ(std::size_t stride, const float*
   int found = -1;
   for (int k = 0; k + 1 < count; ++k) {
     const float* h = hist + static_cast<std::size_t>(bins[k]) * stride;
-    V8f n1{}, n2{};
     for (std::size_t j = 0; j < q; ++j) {
       V8f hv;
       std::memcpy(&hv, h + 8 * j, sizeof hv);
       lv[j] += hv;
-      const V8f lm = j + 1 == q ? lv[j] * mask : lv[j];
-      const V8f r = j + 1 == q ? (tv[j] - lv[j]) * mask : tv[j] - lv[j];
-      n1 += lm * lm;
-      n2 += r * r;
     }
     nl += h[wlane];
     const float nr = weight - nl;
     if (nl < min_leaf) continue;
     if (nr < min_leaf) break;
-    float s1, s2;
-    Sum8x2(n1, n2, &s1, &s2);
-    const float score = s1 * inv[static_cast<int>(nl)] + s2 * inv[static_cast<int>(nr)];
+    const float score = SplitScore(lv, tv, q, mask, nl, nr, inv);
     const bool better = score > top;  // selects, not a branch: which bin wins is unpredictable
     top = better ? score : top;
     found = better ? k : found;
@@ -322,20 +332,11 @@ float BinnedSamples::TinyScore(std::size_t b, unsigned mask, float weight_left) 
       l[j] += vv;
     }
   }
-  V8f n1{}, n2{}, mask_v;
+  V8f t[kTinyQ], mask_v;
+  for (std::size_t j = 0; j < q; ++j) std::memcpy(&t[j], total_f_.data() + 8 * j, sizeof t[j]);
   std::memcpy(&mask_v, mask_.data() + stride_ - 8, sizeof mask_v);
-  for (std::size_t j = 0; j < q; ++j) {
-    V8f t;
-    std::memcpy(&t, total_f_.data() + 8 * j, sizeof t);
-    const V8f lm = j + 1 == q ? l[j] * mask_v : l[j];
-    const V8f r = j + 1 == q ? (t - l[j]) * mask_v : t - l[j];
-    n1 += lm * lm;
-    n2 += r * r;
-  }
-  float s1, s2;
-  Sum8x2(n1, n2, &s1, &s2);
   const float weight_right = static_cast<float>(weight_) - weight_left;
-  return s1 * inv_[static_cast<std::size_t>(weight_left)] + s2 * inv_[static_cast<std::size_t>(weight_right)];
+  return SplitScore(l, t, q, mask_v, weight_left, weight_right, inv_.data());
 }
 
 // A node of at most kTiny samples: a split of it is the set of samples on its left (a bit mask): for each
