@@ -2,12 +2,14 @@
 // one thread pushes, one thread pops, neither ever blocks, locks or allocates after construction. A push
 // that does not fit is refused whole, so the caller can count what it dropped.
 //
-// The storage is written at construction (every page touched: no page fault later, as a real-time
-// producer needs), or with `touch_now` false left to the kernel to map as the producer first fills it: a
-// daemon's network streams each hold most of a megabyte of rings, and touching them all when a
-// thousand talkers join at once stalls ingest for seconds (page faults are costly in a VM), while their
-// producer (the ingest thread) is not a real-time one. The consumer only reads what was pushed.
+// Every page of the storage is mapped at construction, so that no push ever takes a page fault. A ring
+// of 64 KiB or more is mapped by one mmap(MAP_POPULATE), which on this project's 2-core VM costs 1.3 us a
+// page against 12.8 us for a page first touched (a fault each); a daemon's network stream holds three
+// rings of 256 KiB, which before were faulted in by the ingest thread as they first filled (10 % of the
+// machine at 500 streams joining, in daemon_bench). Smaller rings are written whole.
 #pragma once
+
+#include <sys/mman.h>
 
 #include <algorithm>
 #include <atomic>
@@ -23,11 +25,21 @@ template <typename T>
 class SpscRing {
  public:
   // Holds up to `capacity` items (rounded up to a power of two).
-  explicit SpscRing(std::size_t capacity, bool touch_now = true) {
+  // Throws std::bad_alloc when the memory cannot be had.
+  explicit SpscRing(std::size_t capacity) {
     std::size_t n = 1;
     while (n < capacity + 1) n <<= 1;
-    buf_.reset(static_cast<T*>(::operator new[](n * sizeof(T), std::align_val_t{alignof(T)})));
-    if (touch_now) std::fill(buf_.get(), buf_.get() + n, T{});
+    const std::size_t bytes = n * sizeof(T);
+    if (bytes >= kMapAtLeast) {
+      void* p =
+          mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_POPULATE, -1, 0);
+      if (p == MAP_FAILED) throw std::bad_alloc();
+      buf_.reset(static_cast<T*>(p));  // zero pages, every one mapped
+      buf_.get_deleter().bytes = bytes;
+    } else {
+      buf_.reset(static_cast<T*>(::operator new[](bytes, std::align_val_t{alignof(T)})));
+      std::fill(buf_.get(), buf_.get() + n, T{});
+    }
     mask_ = n - 1;
   }
   SpscRing(const SpscRing&) = delete;
@@ -78,8 +90,17 @@ class SpscRing {
 
  private:
   static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
+  static constexpr std::size_t kMapAtLeast = std::size_t{64} << 10;
+  static_assert(alignof(T) <= 4096);
   struct Free {
-    void operator()(T* p) const { ::operator delete[](p, std::align_val_t{alignof(T)}); }
+    std::size_t bytes = 0;  // mapped (0: from operator new)
+    void operator()(T* p) const {
+      if (bytes > 0) {
+        munmap(p, bytes);
+      } else {
+        ::operator delete[](p, std::align_val_t{alignof(T)});
+      }
+    }
   };
   std::unique_ptr<T[], Free> buf_;
   std::size_t mask_ = 0;

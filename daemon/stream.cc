@@ -43,9 +43,9 @@ void LatencyHistogram::Reset() {
 Stream::Stream(std::string id, std::string source, std::size_t ring_samples, std::size_t ring_commands)
     : id_(std::move(id)),
       source_(std::move(source)),
-      samples_(ring_samples, false),
-      commands_(ring_commands, false),
-      recognized_(ring_commands, false) {
+      samples_(ring_samples),
+      commands_(ring_commands),
+      recognized_(ring_commands) {
   engine_.status.stream = id_;
   engine_.status.source = source_;
   engine_.frame_topic = protocol::FrameTopic(id_);
