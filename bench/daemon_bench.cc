@@ -13,6 +13,7 @@
 // With --admission or --capacity the daemon refuses what its capacity cannot serve: the row then says how
 // many streams were served and refused, and the latency is that of the served ones.
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -24,6 +25,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <sstream>
 #include <thread>
 #include <zmq.hpp>
 
@@ -44,6 +46,28 @@ std::int64_t NowNs() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
+// CPU time (user + system) of a process so far, in us: another one's from /proc, this one's from getrusage.
+double ProcessCpuUs(pid_t pid) {
+  std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
+  std::string line;
+  std::getline(f, line);
+  // Fields after the command name (which may hold spaces, and ends at the last ')'): utime is the 12th.
+  std::istringstream in(line.substr(line.rfind(')') + 2));
+  std::string field;
+  double utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && in >> field; ++i) {
+    if (i == 14) utime = std::stod(field);
+    if (i == 15) stime = std::stod(field);
+  }
+  return (utime + stime) * 1e6 / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+double OwnCpuUs() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) * 1e6 +
+         static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 double Pct(std::vector<double>& v, double p) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -55,6 +79,7 @@ struct Row {
   double fps = 0, p50 = 0, p99 = 0, max = 0, d50 = 0, d99 = 0;
   std::int64_t frames = 0, degraded = 0, gaps = 0, overruns = 0;
   std::int64_t refused = 0, served = 0, capacity = 0;  // from the daemon's status; streams with frames
+  double daemon_cpu = 0, bench_cpu = 0;                // CPU us per frame fed, while feeding
 };
 
 Row RunOnce(const std::string& daemon, const std::string& model, const std::vector<float>& audio,
@@ -119,6 +144,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   const auto t0 = Clock::now() + std::chrono::milliseconds(50);
   // Message k of the run goes to stream k % n, chunk k / n, at its own phase; sent in 1 ms batches.
   const std::size_t total = chunks * static_cast<std::size_t>(n);
+  const double daemon_cpu0 = ProcessCpuUs(pid), bench_cpu0 = OwnCpuUs();
   std::size_t k = 0;
   while (k < total) {
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
@@ -159,6 +185,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
                 zmq::send_flags::none);
     }
   }
+  const double daemon_cpu = ProcessCpuUs(pid) - daemon_cpu0, bench_cpu = OwnCpuUs() - bench_cpu0;
   std::this_thread::sleep_for(std::chrono::milliseconds(700));  // the look-ahead's frames
   const auto status =
       protocol::DecodeDaemonStatus(protocol::Bytes(clients::Request(ctl, protocol::EncodeStatusRequest())));
@@ -186,6 +213,8 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   r.d99 = Pct(delivery, 99);
   r.degraded = degraded;
   r.gaps = gaps;
+  r.daemon_cpu = daemon_cpu / static_cast<double>(total);
+  r.bench_cpu = bench_cpu / static_cast<double>(total);
   return r;
 }
 
@@ -220,18 +249,19 @@ int main(int argc, char** argv) {
       "speechmeshd at real-time pace, %.0f s of media per run, one 50 fps stream per talker, "
       "inference thread %s\n",
       seconds, rt > 0 ? ("SCHED_FIFO " + std::to_string(rt)).c_str() : "at normal priority");
-  std::printf("%8s %10s %10s %10s %10s %10s %10s %9s %6s %9s %7s %8s\n", "streams", "frames/s", "lat p50us",
-              "lat p99us", "lat max us", "deliv p50", "deliv p99", "degraded", "gaps", "overruns", "served",
-              "refused");
+  std::printf("%8s %10s %10s %10s %10s %10s %10s %9s %6s %9s %7s %8s %11s %10s\n", "streams", "frames/s",
+              "lat p50us", "lat p99us", "lat max us", "deliv p50", "deliv p99", "degraded", "gaps",
+              "overruns", "served", "refused", "daemon us/f", "bench us/f");
   int best = 0;
   double base_p99 = 0;
   for (int n : counts) {
     const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads,
                           admission ? 0 : capacity, timeline);
-    std::printf("%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld %7lld %8lld\n", r.streams,
-                r.fps, r.p50, r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
+    std::printf("%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld %7lld %8lld %11.1f %10.1f\n",
+                r.streams, r.fps, r.p50, r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
                 static_cast<long long>(r.gaps), static_cast<long long>(r.overruns),
-                static_cast<long long>(r.served), static_cast<long long>(r.refused));
+                static_cast<long long>(r.served), static_cast<long long>(r.refused), r.daemon_cpu,
+                r.bench_cpu);
     if (capacity >= 0 || admission)
       std::printf("         the daemon's capacity: %lld streams\n", static_cast<long long>(r.capacity));
     std::fflush(stdout);

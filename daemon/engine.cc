@@ -4,6 +4,7 @@
 #include <sched.h>
 
 #include <algorithm>
+#include <bit>
 #include <thread>
 
 #include "core/base/error.h"
@@ -112,9 +113,13 @@ Engine::Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> mo
   slots_.resize(static_cast<std::size_t>(config.max_streams));
   hop_samples_ = latest_->model.features.mfcc.hop_samples();
   hop_us_ = MillisToMicros(latest_->model.features.mfcc.hop_ms);
+  const std::size_t per_worker = (slots_.size() + pubs.size() - 1) / pubs.size();
   for (zmq::socket_t* pub : pubs) {
     auto w = std::make_unique<Worker>();
     w->pub = pub;
+    w->ready_words = (per_worker + 63) / 64;
+    w->ready = std::make_unique<std::atomic<std::uint64_t>[]>(w->ready_words);
+    for (std::size_t i = 0; i < w->ready_words; ++i) w->ready[i].store(0, std::memory_order_relaxed);
     w->scratch.resize(static_cast<std::size_t>(hop_samples_));
     w->current = latest_;
     workers_.push_back(std::move(w));
@@ -174,6 +179,8 @@ Stream* Engine::AddStream(const std::string& id, const std::string& source, bool
                                                          recognized ? m->recognized_options : m->options);
   s->engine().model = m;
   s->engine().ended = true;  // the first input starts the first segment
+  const std::size_t local = n / workers_.size();
+  s->SetReadyBit(&workers_[n % workers_.size()]->ready[local / 64], std::uint64_t{1} << (local % 64));
   slots_[n] = std::move(s);
   count_.store(n + 1, std::memory_order_release);
   return slots_[n].get();
@@ -204,6 +211,18 @@ std::shared_ptr<const LoadedModel> Engine::model() const {
 
 void Engine::Wake() {
   for (const auto& w : workers_) {
+    w->visit_all.store(true, std::memory_order_relaxed);
+    w->wake.fetch_add(1, std::memory_order_release);
+    w->wake.notify_one();
+  }
+}
+
+void Engine::WakeReady() {
+  for (const auto& w : workers_) {
+    bool any = false;
+    for (std::size_t i = 0; i < w->ready_words && !any; ++i)
+      any = w->ready[i].load(std::memory_order_relaxed) != 0;
+    if (!any) continue;
     w->wake.fetch_add(1, std::memory_order_release);
     w->wake.notify_one();
   }
@@ -411,10 +430,11 @@ bool Engine::DrainRecognized(Worker& w, Stream& s) {
   return did;
 }
 
-bool Engine::Service(Worker& w, Stream& s) {
+bool Engine::Service(Worker& w, Stream& s, bool* more) {
   Stream::EngineState& e = s.engine();
   if (e.model.get() != w.current.get()) TakeOverModel(w, s);
   bool did = false;
+  if (more != nullptr) *more = true;  // until its input runs out within the bound
   // A bounded amount of work per visit keeps the streams fair.
   for (int step = 0; step < 512; ++step) {
     did |= DrainRecognized(w, s);
@@ -439,7 +459,10 @@ bool Engine::Service(Worker& w, Stream& s) {
       continue;
     }
     Command c;
-    if (!s.command_ring().Pop(&c)) break;
+    if (!s.command_ring().Pop(&c)) {
+      if (more != nullptr) *more = false;
+      break;
+    }
     did = true;
     e.last_arrival_ns = std::max(e.last_arrival_ns, c.arrival_ns);
     switch (c.kind) {
@@ -579,7 +602,22 @@ void Engine::RunWorker(std::size_t k) {
     bool did = false;
     const std::size_t n = count_.load(std::memory_order_acquire);
     if (k == 0) PublishNotices(w);
-    for (std::size_t i = k; i < n; i += stride) did |= Service(w, *slots_[i]);
+    // The streams marked ready, or all of them when woken for all. Their bits are taken before they are
+    // visited, so that input pushed meanwhile marks them again for the next pass.
+    const bool all = w.visit_all.exchange(false, std::memory_order_acq_rel);
+    for (std::size_t word = 0; word < w.ready_words; ++word) {
+      std::uint64_t bits = w.ready[word].exchange(0, std::memory_order_acquire);
+      if (all) bits = ~std::uint64_t{0};
+      while (bits != 0) {
+        const int b = std::countr_zero(bits);
+        bits &= bits - 1;
+        const std::size_t i = k + (word * 64 + static_cast<std::size_t>(b)) * stride;
+        if (i >= n) break;  // bits above the streams this thread has (when visiting all)
+        bool more = false;
+        did |= Service(w, *slots_[i], &more);
+        if (more) w.ready[word].fetch_or(std::uint64_t{1} << b, std::memory_order_relaxed);
+      }
+    }
     const std::int64_t now = MonotonicNs();
     if (did) busy_ns += now - t0;
     const std::size_t owned = n > k ? (n - k + stride - 1) / stride : 0;

@@ -68,7 +68,11 @@ class Engine {
   std::shared_ptr<const LoadedModel> model() const;
   const DaemonConfig& config() const { return config_; }
 
+  // Every inference thread visits all of its streams (the clock, a reload, a new stream, a stop).
   void Wake();
+  // Only the threads with a stream marked ready (Stream::MarkReady) wake, and visit only those streams:
+  // the ingest thread's wake after each batch of messages.
+  void WakeReady();
   void RequestStop();
   // The inference threads: returns after RequestStop(), once every frame owed has been published.
   void Run();
@@ -98,10 +102,17 @@ class Engine {
     std::shared_ptr<const LoadedModel> current;  // the model this thread serves
     std::uint64_t model_generation = 0;
     std::atomic<std::uint32_t> wake{0};
+    std::atomic<bool> visit_all{true};
+    // One bit per stream of this thread (its i-th stream: bit i % 64 of word i / 64), set by the
+    // stream's producers when they push, taken by this thread.
+    std::unique_ptr<std::atomic<std::uint64_t>[]> ready;
+    std::size_t ready_words = 0;
     std::atomic<double> load{0.0};
   };
   void RunWorker(std::size_t k);
-  bool Service(Worker& w, Stream& s);
+  // Consumes up to a bounded amount of the stream's input; true if it did anything, *more if input is
+  // left (then the stream is marked ready again).
+  bool Service(Worker& w, Stream& s, bool* more = nullptr);
   void Drain(Worker& w, Stream& s);
   bool DrainRecognized(Worker& w, Stream& s);
   void FinishSegment(Worker& w, Stream& s);

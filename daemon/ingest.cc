@@ -255,11 +255,11 @@ void Ingest::Run(const std::atomic<bool>& stop) {
       // The inference threads are woken once per batch drained (a wake is a system call), and at least
       // every 16 messages so that a long burst does not wait for its end.
       if (++since_wake >= 16) {
-        engine_->Wake();
+        engine_->WakeReady();
         since_wake = 0;
       }
     }
-    if (since_wake > 0) engine_->Wake();
+    if (since_wake > 0) engine_->WakeReady();
     since_wake = 0;
   }
 }

@@ -96,6 +96,7 @@ bool RecognizerFeed::Serve() {
       w.a = base + rec_->watermark();
       if (!stream_->recognized_ring().Push(w)) stream_->counters().labels_rejected.fetch_add(1);
     }
+    stream_->MarkReady();
   };
   auto restart = [&] {
     if (origin_ < 0) return;

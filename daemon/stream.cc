@@ -70,6 +70,7 @@ bool Stream::PushAudio(std::span<const float> samples, std::int64_t arrival_ns) 
   c.count = static_cast<std::int32_t>(samples.size());
   c.arrival_ns = arrival_ns;
   commands_.Push(c);  // room was checked above and only this thread pushes
+  MarkReady();
   if (tap_ != nullptr) tap_->Push(samples, pushed_samples_);
   pushed_samples_ += static_cast<std::int64_t>(samples.size());
   return true;
@@ -100,7 +101,10 @@ const char* LabelSourceName(LabelSource s) {
 }
 
 bool Stream::PushCommand(const Command& c) {
-  if (commands_.Push(c)) return true;
+  if (commands_.Push(c)) {
+    MarkReady();
+    return true;
+  }
   counters_.queue_full.fetch_add(1, std::memory_order_relaxed);
   return false;
 }

@@ -111,6 +111,16 @@ class Stream {
   bool FlushRecognizer(double timeout_ms);
   // Recognised labels and watermarks, in stream positions: filled by the recogniser thread.
   SpscRing<Command>& recognized_ring() { return recognized_; }
+  // Tells the stream's inference thread that it has input (any producer, after its push; PushAudio and
+  // PushCommand do it themselves). The thread then visits this stream, not all of its streams.
+  void MarkReady() {
+    if (ready_word_ != nullptr) ready_word_->fetch_or(ready_bit_, std::memory_order_release);
+  }
+  // Its bit among the inference thread's (Engine::AddStream, before any producer has the stream).
+  void SetReadyBit(std::atomic<std::uint64_t>* word, std::uint64_t bit) {
+    ready_word_ = word;
+    ready_bit_ = bit;
+  }
 
   // ---- engine-owned ----
   SpscRing<float>& sample_ring() { return samples_; }
@@ -157,6 +167,8 @@ class Stream {
   SpscRing<float> samples_;
   SpscRing<Command> commands_;
   SpscRing<Command> recognized_;
+  std::atomic<std::uint64_t>* ready_word_ = nullptr;
+  std::uint64_t ready_bit_ = 0;
   RecognizerFeed* tap_ = nullptr;    // producer-owned
   std::int64_t pushed_samples_ = 0;  // producer-owned: samples accepted
   StreamCounters counters_;
