@@ -11,6 +11,7 @@ add_library(speechmesh_daemon STATIC
   engine.cc
   ingest.cc
   log.cc
+  outbox.cc
   playback.cc
   recognition.cc
   sources.cc

@@ -63,7 +63,6 @@ Daemon::Daemon(ConfigRecipe recipe)
   const int threads = config_.inference_threads > 0
                           ? config_.inference_threads
                           : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  if (threads > 1) pub_ = zmq::socket_t(ctx_, zmq::socket_type::xpub);
   ConfigureSocket(pub_, 0);
   pub_.set(zmq::sockopt::sndhwm, config_.publish_hwm);
   ConfigureSocket(pull_, config_.ingest_max_message_bytes);
@@ -77,29 +76,16 @@ Daemon::Daemon(ConfigRecipe recipe)
       throw Error("cannot bind '" + *ep + "': " + e.what());
     }
   }
-  std::vector<zmq::socket_t*> pubs;
   if (threads == 1) {
-    pubs.push_back(&pub_);
+    engine_ = std::make_unique<Engine>(config_, model, std::vector<zmq::socket_t*>{&pub_});
   } else {
-    // Each inference thread's PUB pushes everything into the forwarder (subscribed to all): a burst of
-    // every stream's frame in one tick must fit the inproc queue, which is sized for it.
-    const int hwm = std::max(config_.publish_hwm, 8 * config_.max_streams);
-    xsub_ = zmq::socket_t(ctx_, zmq::socket_type::xsub);
-    xsub_.set(zmq::sockopt::rcvhwm, hwm);
-    xsub_.set(zmq::sockopt::linger, 0);
-    const std::string inproc = "inproc://speechmesh-frames";
-    xsub_.bind(inproc);
-    const char subscribe_all = 1;
-    xsub_.send(zmq::const_buffer(&subscribe_all, 1));
-    for (int k = 0; k < threads; ++k) {
-      thread_pubs_.emplace_back(ctx_, zmq::socket_type::pub);
-      thread_pubs_.back().set(zmq::sockopt::sndhwm, hwm);
-      thread_pubs_.back().set(zmq::sockopt::linger, config_.linger_ms);
-      thread_pubs_.back().connect(inproc);
-    }
-    for (zmq::socket_t& t : thread_pubs_) pubs.push_back(&t);
+    // Each inference thread's messages go through its own outbox to the forwarder, which sends them on
+    // pub_. A burst of every stream's frame and status in one tick fits: 4 KiB a stream.
+    const std::size_t bytes =
+        std::max<std::size_t>(std::size_t{1} << 20, static_cast<std::size_t>(config_.max_streams) * 4096);
+    outboxes_ = std::make_unique<Outboxes>(static_cast<std::size_t>(threads), bytes, 65536);
+    engine_ = std::make_unique<Engine>(config_, model, std::vector<zmq::socket_t*>{}, outboxes_.get());
   }
-  engine_ = std::make_unique<Engine>(config_, model, pubs);
   spdlog::info("{} inference thread{}; capacity {} streams ({}, one frame costs {:.1f} us)", threads,
                threads == 1 ? "" : "s", engine_->capacity(),
                config_.capacity > 0 ? "daemon.capacity" : "measured", model->frame_cost_us);
@@ -160,7 +146,7 @@ Daemon::~Daemon() { Stop(); }
 void Daemon::Start() {
   if (started_) return;
   started_ = true;
-  if (!thread_pubs_.empty()) forward_thread_ = std::thread([this] { ForwardFrames(); });
+  if (outboxes_) forward_thread_ = std::thread([this] { ForwardFrames(); });
   engine_thread_ = std::thread([this] { engine_->Run(); });
   if (config_.realtime_priority > 0) {
     sched_param sp{};
@@ -194,10 +180,9 @@ void Daemon::Stop() {
   if (engine_thread_.joinable()) engine_thread_.join();
   // Every inference thread has sent its last frame into the forwarder: it passes them all on, then stops.
   forward_stop_.store(true, std::memory_order_release);
+  if (outboxes_) outboxes_->Notify();
   if (forward_thread_.joinable()) forward_thread_.join();
   if (vmc_) vmc_->Stop();
-  for (zmq::socket_t& t : thread_pubs_) t.close();
-  if (xsub_) xsub_.close();
   pub_.close();
   pull_.close();
   rep_.close();
@@ -261,28 +246,22 @@ std::string Daemon::HandleControl(std::span<const std::uint8_t> bytes) {
   return err.empty() ? protocol::EncodeOk("say") : protocol::EncodeError(err);
 }
 
-// The inference threads' messages, in the order each thread sent them, onto the public XPUB socket (which
-// drops, like PUB, for a subscriber at its high-water mark). Subscriptions arriving on the XPUB are read
-// and left there: the XPUB filters by them itself, and the threads' PUBs send everything to xsub_.
+// The inference threads' messages, in the order each thread put them into its outbox, onto the public PUB
+// socket (which drops a message for a subscriber at its high-water mark, and never blocks). It sleeps
+// until a thread has put messages; it stops once stopping and every outbox is empty.
 void Daemon::ForwardFrames() {
-  zmq::message_t m;
+  auto send = [this](std::string_view topic, std::span<const std::uint8_t> payload) {
+    if (pub_.send(zmq::const_buffer(topic.data(), topic.size()),
+                  zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
+      (void)pub_.send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait);
+    }
+  };
   for (;;) {
+    const std::uint32_t seen = outboxes_->wake_count();
     const bool stopping = forward_stop_.load(std::memory_order_acquire);
-    zmq::pollitem_t items[] = {{static_cast<void*>(xsub_), 0, ZMQ_POLLIN, 0},
-                               {static_cast<void*>(pub_), 0, ZMQ_POLLIN, 0}};
-    zmq::poll(items, 2, std::chrono::milliseconds(stopping ? 0 : 50));
-    if (items[1].revents & ZMQ_POLLIN) {
-      while (pub_.recv(m, zmq::recv_flags::dontwait)) {
-      }
-    }
-    bool moved = false;
-    while (xsub_.recv(m, zmq::recv_flags::dontwait)) {
-      moved = true;
-      const bool more = m.more();
-      (void)pub_.send(
-          m, more ? zmq::send_flags::sndmore | zmq::send_flags::dontwait : zmq::send_flags::dontwait);
-    }
-    if (stopping && !moved) return;
+    if (outboxes_->Take(send) > 0) continue;
+    if (stopping) return;
+    outboxes_->Wait(seen);
   }
 }
 

@@ -54,10 +54,9 @@ class Daemon {
   RateLimitedLog log_;
   zmq::context_t ctx_;
   zmq::socket_t pub_, pull_, rep_;
-  // With more than one inference thread: each publishes on its own PUB socket into xsub_ (inproc), and
-  // the forwarder thread passes every message on to pub_, then an XPUB that filters by subscription.
-  zmq::socket_t xsub_;
-  std::vector<zmq::socket_t> thread_pubs_;
+  // With more than one inference thread: each puts its messages into its own outbox, and the forwarder
+  // thread sends them on pub_ (with one, the thread publishes on pub_ itself).
+  std::unique_ptr<Outboxes> outboxes_;
   std::atomic<bool> forward_stop_{false};
   std::thread forward_thread_;
   std::unique_ptr<RecognizerPool> recognizers_;  // before engine_: outlives the streams' readers

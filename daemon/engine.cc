@@ -107,8 +107,9 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
 }
 
 Engine::Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> model,
-               std::vector<zmq::socket_t*> pubs)
+               std::vector<zmq::socket_t*> pubs, Outboxes* outboxes)
     : config_(config), latest_(std::move(model)) {
+  if (outboxes != nullptr) pubs.assign(outboxes->size(), nullptr);
   if (pubs.empty()) throw Error("engine: no inference thread (no PUB socket)");
   slots_.resize(static_cast<std::size_t>(config.max_streams));
   hop_samples_ = latest_->model.features.mfcc.hop_samples();
@@ -117,6 +118,8 @@ Engine::Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> mo
   for (zmq::socket_t* pub : pubs) {
     auto w = std::make_unique<Worker>();
     w->pub = pub;
+    w->outboxes = outboxes;
+    w->index = workers_.size();
     w->ready_words = (per_worker + 63) / 64;
     w->ready = std::make_unique<std::atomic<std::uint64_t>[]>(w->ready_words);
     for (std::size_t i = 0; i < w->ready_words; ++i) w->ready[i].store(0, std::memory_order_relaxed);
@@ -265,15 +268,7 @@ void Engine::Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool d
                                           : std::string_view();
   const auto payload =
       w.encoder.Encode(s.id(), seq, t_media, t_cap, t_pub, degraded, coeffs, closure, phone_name);
-  bool sent = false;
-  if (w.pub != nullptr) {
-    // PUB never blocks: a subscriber at its high-water mark loses the message, not the daemon.
-    if (w.pub->send(zmq::buffer(e.frame_topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
-      sent = w.pub->send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait)
-                 .has_value();
-    }
-  }
-  if (!sent) c.dropped.fetch_add(1, std::memory_order_relaxed);
+  if (!Send(w, e.frame_topic, payload)) c.dropped.fetch_add(1, std::memory_order_relaxed);
   e.latency.Add(t_pub - t_cap);
   if (!neutral) {
     const std::int64_t pos = e.frame0_pos + (seq - e.segment_base) * hop_samples_;
@@ -535,17 +530,14 @@ bool Engine::PostRefusal(std::string_view id, std::string_view reason) {
 void Engine::PublishNotices(Worker& w) {
   Notice n;
   while (notices_.Pop(&n)) {
-    if (w.pub == nullptr) continue;
+    if (w.pub == nullptr && w.outboxes == nullptr) continue;
     // The topic built here, not by protocol::RefusedTopic(), which allocates.
     constexpr std::string_view prefix = protocol::kRefusedTopicPrefix;
     char topic[prefix.size() + sizeof n.id];
     std::copy_n(prefix.data(), prefix.size(), topic);
     std::copy_n(n.id, n.id_len, topic + prefix.size());
     const auto payload = protocol::EncodeRefused({n.id, n.id_len}, {n.reason, n.reason_len}, &w.status_buf);
-    if (w.pub->send(zmq::const_buffer(topic, prefix.size() + n.id_len),
-                    zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
-      (void)w.pub->send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait);
-    }
+    (void)Send(w, {topic, prefix.size() + n.id_len}, payload);
   }
 }
 
@@ -561,10 +553,23 @@ void Engine::PublishStatus(Worker& w, Stream& s) {
   protocol::StreamStatus& st = e.status;
   c.CopyTo(&st);  // into the preallocated status: no allocation on the engine thread
   const auto payload = protocol::EncodeStreamStatus(st, &w.status_buf);
-  if (w.pub != nullptr &&
-      w.pub->send(zmq::buffer(e.status_topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
-    (void)w.pub->send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait);
+  (void)Send(w, e.status_topic, payload);
+}
+
+bool Engine::Send(Worker& w, std::string_view topic, std::span<const char> payload) {
+  if (w.outboxes != nullptr) {
+    const bool put = w.outboxes->Put(w.index, topic, payload);
+    w.put |= put;
+    return put;
   }
+  if (w.pub == nullptr) return false;
+  // PUB never blocks: a subscriber at its high-water mark loses the message, not the daemon.
+  if (!w.pub->send(zmq::const_buffer(topic.data(), topic.size()),
+                   zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
+    return false;
+  }
+  return w.pub->send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait)
+      .has_value();
 }
 
 void Engine::Run() {
@@ -641,7 +646,12 @@ void Engine::RunWorker(std::size_t k) {
         FinishSegment(w, *slots_[i]);
         PublishStatus(w, *slots_[i]);
       }
+      if (w.outboxes != nullptr) w.outboxes->Notify();
       return;
+    }
+    if (w.put) {  // once per pass, not per message
+      w.put = false;
+      w.outboxes->Notify();
     }
     if (!did) w.wake.wait(seen, std::memory_order_acquire);
   }

@@ -23,6 +23,7 @@
 #include "core/model/face_model.h"
 #include "core/model/stream_synth.h"
 #include "daemon/config.h"
+#include "daemon/outbox.h"
 #include "daemon/spsc_ring.h"
 #include "daemon/stream.h"
 #include "protocol/messages.h"
@@ -48,9 +49,10 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config);
 class Engine {
  public:
   // One PUB socket per inference thread (their number is pubs.size(); a null socket publishes nothing,
-  // for tests); each is used only by its thread once Run() starts.
+  // for tests), each used only by its thread once Run() starts; or, with `outboxes`, one inference thread
+  // per outbox, whose messages the caller's forwarder sends (pubs is then ignored).
   Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> model,
-         std::vector<zmq::socket_t*> pubs);
+         std::vector<zmq::socket_t*> pubs, Outboxes* outboxes = nullptr);
 
   // A new stream, or nullptr when the id exists, max_streams streams exist, or `capacity()` streams are
   // admitted (then `why`, if given, says which; the caller counts it in streams_refused, once per id). A
@@ -96,6 +98,9 @@ class Engine {
   // One inference thread's own state: nothing in it is shared with another thread but `wake` and `load`.
   struct Worker {
     zmq::socket_t* pub = nullptr;
+    Outboxes* outboxes = nullptr;  // instead of pub: this thread's is outboxes->Put(index, ...)
+    std::size_t index = 0;
+    bool put = false;  // messages put since the forwarder was last notified
     protocol::FrameEncoder encoder;
     protocol::MsgBuffer status_buf;
     std::vector<float> scratch;
@@ -120,6 +125,8 @@ class Engine {
   void Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool degraded, bool neutral,
                float closure = 0.0f, PhoneId phone = -1);
   void PublishStatus(Worker& w, Stream& s);
+  // One message on the thread's socket or into its outbox; false if refused (never blocks).
+  static bool Send(Worker& w, std::string_view topic, std::span<const char> payload);
   void PublishNotices(Worker& w);
   void TakeOverModel(Worker& w, Stream& s);
   void SetOrigin(Stream& s, std::int64_t origin_samples);

@@ -62,6 +62,22 @@ class SpscRing {
     return true;
   }
   bool Push(const T& item) { return Push(std::span<const T>(&item, 1)); }
+  // Every part, one after the other, published together (the consumer sees all of them or none), or
+  // nothing (returns false).
+  bool PushParts(std::span<const std::span<const T>> parts) {
+    const std::size_t w = write_.load(std::memory_order_relaxed);
+    const std::size_t r = read_.load(std::memory_order_acquire);
+    std::size_t total = 0;
+    for (const auto& p : parts) total += p.size();
+    if (total > mask_ - ((w - r) & mask_)) return false;
+    std::size_t at = w;
+    for (const auto& p : parts) {
+      for (std::size_t i = 0; i < p.size(); ++i) buf_[(at + i) & mask_] = p[i];
+      at += p.size();
+    }
+    write_.store(at, std::memory_order_release);
+    return true;
+  }
 
   // Consumer side.
   std::size_t size() const {

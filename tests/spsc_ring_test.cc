@@ -1,5 +1,6 @@
 // The stream rings (daemon/spsc_ring.h): what goes in comes out in order, a push that does not fit is
-// refused whole, and no push takes a page fault.
+// refused whole, and no push takes a page fault. The inference threads' outboxes (daemon/outbox.h) built on
+// them: every message whole, in each thread's order.
 #include "daemon/spsc_ring.h"
 
 #include <gtest/gtest.h>
@@ -8,8 +9,11 @@
 #include <cstdint>
 #include <deque>
 #include <random>
+#include <string>
 #include <thread>
 #include <vector>
+
+#include "daemon/outbox.h"
 
 namespace speechmesh::daemon {
 namespace {
@@ -118,6 +122,74 @@ TEST(SpscRing, TwoThreadsPassEveryItemInOrder) {
   EXPECT_TRUE(in_order);
   EXPECT_EQ(expect, kItems);
   EXPECT_EQ(ring.size(), 0u);
+}
+
+// Two producer threads put numbered messages of varied lengths, a forwarder thread takes them: each
+// thread's messages arrive whole and in its order, and every one that was put arrives once.
+TEST(Outboxes, EveryMessagePutArrivesWholeInItsThreadsOrder) {
+  Outboxes boxes(2, 4096, 512);
+  constexpr int kMessages = 20000;
+  std::atomic<int> done{0};
+  std::int64_t put[2] = {0, 0};
+  auto producer = [&](std::size_t k) {
+    std::mt19937 rng(static_cast<std::uint32_t>(k) + 11);
+    for (int i = 0; i < kMessages; ++i) {
+      const std::string topic = "frame.t" + std::to_string(k);
+      // The payload: its number, then filler whose length and bytes follow from it.
+      std::string payload = std::to_string(i) + ":";
+      payload.append(static_cast<std::size_t>(std::uniform_int_distribution<int>(0, 300)(rng)),
+                     static_cast<char>('a' + i % 26));
+      while (!boxes.Put(k, topic, payload)) {  // full: the forwarder is behind, or asleep
+        boxes.Notify();
+        std::this_thread::yield();
+      }
+      ++put[k];
+      if (i % 64 == 0) boxes.Notify();
+    }
+    boxes.Notify();
+    done.fetch_add(1);
+  };
+  std::thread a(producer, 0), b(producer, 1);
+  int next[2] = {0, 0};
+  bool whole = true;
+  std::int64_t got = 0;
+  for (;;) {
+    const std::uint32_t seen = boxes.wake_count();
+    const bool finished = done.load() == 2;
+    const std::size_t n = boxes.Take([&](std::string_view topic, std::span<const std::uint8_t> payload) {
+      const std::size_t k = topic == "frame.t0" ? 0 : 1;
+      const std::string p(reinterpret_cast<const char*>(payload.data()), payload.size());
+      const std::size_t colon = p.find(':');
+      const int i = std::stoi(p.substr(0, colon));
+      whole = whole && (topic == "frame.t0" || topic == "frame.t1") && i == next[k] &&
+              p.find_first_not_of(static_cast<char>('a' + i % 26), colon + 1) == std::string::npos;
+      next[k] = i + 1;
+      ++got;
+    });
+    if (n == 0 && finished) break;
+    if (n == 0) boxes.Wait(seen);
+  }
+  a.join();
+  b.join();
+  EXPECT_TRUE(whole);
+  EXPECT_EQ(next[0], kMessages);
+  EXPECT_EQ(next[1], kMessages);
+  EXPECT_EQ(got, put[0] + put[1]);
+}
+
+TEST(Outboxes, AMessageThatDoesNotFitIsRefusedAndTheRingStaysUsable) {
+  Outboxes boxes(1, 1000, 600);  // a ring of 1,023 bytes
+  const std::string big(601, 'x');
+  EXPECT_FALSE(boxes.Put(0, "t", std::string_view(big).substr(0, 600)));  // 1 + 600 > 600
+  const std::string part(520, 'y');
+  EXPECT_TRUE(boxes.Put(0, "t", part));
+  EXPECT_FALSE(boxes.Put(0, "t", part));  // 2 x (8 + 1 + 520) bytes > 1,023
+  std::size_t sizes = 0;
+  EXPECT_EQ(
+      boxes.Take([&](std::string_view t, std::span<const std::uint8_t> p) { sizes += t.size() + p.size(); }),
+      1u);
+  EXPECT_EQ(sizes, 521u);
+  EXPECT_TRUE(boxes.Put(0, "t", part));
 }
 
 }  // namespace
