@@ -98,7 +98,7 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         [](C & c) -> auto& { return c.label_capacity; });
     s.Number(
         "stream.realtime_priority",
-        "SCHED_FIFO priority (1-99) of the inference thread, so that other processes cannot delay frames; "
+        "SCHED_FIFO priority (1-99) of the inference threads, so that other processes cannot delay frames; "
         "0 = normal scheduling. Needs CAP_SYS_NICE (or an rtprio limit); refused, it warns and runs normally",
         0, 99, [](C & c) -> auto& { return c.realtime_priority; });
     s.String(

@@ -30,7 +30,7 @@ struct DaemonConfig {
   double max_label_wait_ms = 200.0;
   double ring_seconds = 4.0;
   int label_capacity = 1024;
-  int realtime_priority = 0;  // SCHED_FIFO priority of the inference thread; 0 = normal scheduling
+  int realtime_priority = 0;  // SCHED_FIFO priority of the inference threads; 0 = normal scheduling
   // [publish] [ingest] [control]
   std::string publish = "tcp://127.0.0.1:5570";
   int publish_hwm = 1000;

@@ -48,14 +48,37 @@ void Daemon::ConfigureSocket(zmq::socket_t& s, int max_message_bytes) {
   }
 }
 
-Daemon::Daemon(ConfigRecipe recipe)
-    : recipe_(std::move(recipe)),
-      config_(recipe_.Build()),
-      ctx_(1),
-      pub_(ctx_, zmq::socket_type::pub),
-      pull_(ctx_, zmq::socket_type::pull),
-      rep_(ctx_, zmq::socket_type::router) {
+namespace {
+// SCHED_FIFO at `priority` for a thread; 0 or the error number.
+int SetRealtime(pthread_t thread, int priority) {
+  sched_param sp{};
+  sp.sched_priority = priority;
+  return pthread_setschedparam(thread, SCHED_FIFO, &sp);
+}
+}  // namespace
+
+Daemon::Daemon(ConfigRecipe recipe) : recipe_(std::move(recipe)), config_(recipe_.Build()), ctx_(1) {
   SetUpLogging(config_.log_level);
+  // stream.realtime_priority: the inference threads run at SCHED_FIFO (Engine::Run sets them). Tried
+  // here on a thread of its own, so that a refusal is said once, at start. Only the inference threads:
+  // with the forwarder, ingest and ZeroMQ's I/O thread at SCHED_FIFO too, daemon_bench's load generator
+  // on the same two cores was starved (1,000 streams fed at 42,000 frames a second instead of 50,000).
+  if (config_.realtime_priority > 0) {
+    int refused = 0;
+    std::thread probe([&] { refused = SetRealtime(pthread_self(), config_.realtime_priority); });
+    probe.join();
+    if (refused != 0) {
+      spdlog::warn(
+          "stream.realtime_priority = {}: not permitted ({}); the inference threads run at normal priority",
+          config_.realtime_priority, std::strerror(refused));
+      config_.realtime_priority = 0;
+    } else {
+      spdlog::info("inference threads at SCHED_FIFO priority {}", config_.realtime_priority);
+    }
+  }
+  pub_ = zmq::socket_t(ctx_, zmq::socket_type::pub);
+  pull_ = zmq::socket_t(ctx_, zmq::socket_type::pull);
+  rep_ = zmq::socket_t(ctx_, zmq::socket_type::router);
   auto model = LoadServingModel(config_);
   spdlog::info("model '{}' ({}, D = {}, sha256 {}), look-ahead {:.0f} ms", config_.model,
                model->model.feature_set, model->model.pca.dim(), model->sha256.substr(0, 16),
@@ -147,18 +170,7 @@ void Daemon::Start() {
   if (started_) return;
   started_ = true;
   if (outboxes_) forward_thread_ = std::thread([this] { ForwardFrames(); });
-  engine_thread_ = std::thread([this] { engine_->Run(); });
-  if (config_.realtime_priority > 0) {
-    sched_param sp{};
-    sp.sched_priority = config_.realtime_priority;
-    if (const int e = pthread_setschedparam(engine_thread_.native_handle(), SCHED_FIFO, &sp); e != 0) {
-      spdlog::warn(
-          "stream.realtime_priority = {}: not permitted ({}); the inference thread runs at normal priority",
-          config_.realtime_priority, std::strerror(e));
-    } else {
-      spdlog::info("inference thread at SCHED_FIFO priority {}", config_.realtime_priority);
-    }
-  }
+  engine_thread_ = std::thread([this] { engine_->Run(); });  // sets its threads' priority itself
   ingest_thread_ = std::thread([this] { ingest_->Run(stop_io_); });
   control_thread_ = std::thread([this] { ControlLoop(); });
   if (config_.vmc_enabled) {

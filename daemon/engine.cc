@@ -573,7 +573,12 @@ bool Engine::Send(Worker& w, std::string_view topic, std::span<const char> paylo
 }
 
 void Engine::Run() {
-  // The other threads run at the calling thread's scheduling policy (the daemon may have raised it).
+  // stream.realtime_priority: this thread first, so that the others start at it too (and are set to it).
+  if (config_.realtime_priority > 0) {
+    sched_param fifo{};
+    fifo.sched_priority = config_.realtime_priority;
+    (void)pthread_setschedparam(pthread_self(), SCHED_FIFO, &fifo);  // the daemon checked it is permitted
+  }
   int policy = SCHED_OTHER;
   sched_param sp{};
   const bool have_policy = pthread_getschedparam(pthread_self(), &policy, &sp) == 0;
