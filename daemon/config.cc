@@ -55,7 +55,7 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.Number(
         "daemon.inference_threads",
         "inference threads; the streams are shared among them, each stream's frames stay on one; 0 = one per "
-        "core. More than one pays off only with cores to spare beside ingest and the producers",
+        "core",
         0, 64, [](C & c) -> auto& { return c.inference_threads; });
     s.Number(
         "daemon.capacity",

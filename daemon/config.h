@@ -18,7 +18,7 @@ struct DaemonConfig {
   std::string log_level = "info";
   double status_interval_ms = 1000.0;
   int max_streams = 256;
-  int inference_threads = 1;  // 0 = one per core
+  int inference_threads = 0;  // 0 = one per core
   int capacity = 0;           // streams admitted at once; 0 = measured from the model at start
   double max_load = 0.125;    // share of the inference threads' time the measured capacity may fill
   // [source]

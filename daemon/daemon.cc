@@ -103,9 +103,11 @@ Daemon::Daemon(ConfigRecipe recipe) : recipe_(std::move(recipe)), config_(recipe
     engine_ = std::make_unique<Engine>(config_, model, std::vector<zmq::socket_t*>{&pub_});
   } else {
     // Each inference thread's messages go through its own outbox to the forwarder, which sends them on
-    // pub_. A burst of every stream's frame and status in one tick fits: 4 KiB a stream.
-    const std::size_t bytes =
-        std::max<std::size_t>(std::size_t{1} << 20, static_cast<std::size_t>(config_.max_streams) * 4096);
+    // pub_. It holds as many messages as the public socket's queue (publish.hwm) or 8 a stream, whichever
+    // is more, at 512 bytes each (a frame is about 200), so that a forwarder starved for a while (an
+    // overloaded machine) delays frames before it drops them, as the socket does.
+    const auto messages = static_cast<std::size_t>(std::max(config_.publish_hwm, 8 * config_.max_streams));
+    const std::size_t bytes = std::max<std::size_t>(std::size_t{1} << 20, messages * 512);
     outboxes_ = std::make_unique<Outboxes>(static_cast<std::size_t>(threads), bytes, 65536);
     engine_ = std::make_unique<Engine>(config_, model, std::vector<zmq::socket_t*>{}, outboxes_.get());
   }

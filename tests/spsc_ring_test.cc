@@ -79,6 +79,10 @@ std::int64_t MinorFaults() {
 // A stream's rings are filled by the ingest thread: its first pass over a ring must not fault page by page
 // (12.8 us a fault on this project's VM, against 1.3 us a page mapped at once).
 TEST(SpscRing, ItsFirstFillTakesNoPageFault) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "a sanitizer's shadow memory is faulted in as the ring is first written (an eighth of it "
+                  "under ASan): the release build checks this";
+#endif
   for (const std::size_t capacity : {std::size_t{1000}, std::size_t{64000}, std::size_t{262143}}) {
     std::vector<float> chunk(320, 0.25f);  // touched before counting
     SpscRing<float> ring(capacity);
