@@ -1,11 +1,13 @@
-// The inference threads (daemon.inference_threads of them, default 1): each drains its own share of the
-// streams' queues into each stream's FrameSynthesizer and publishes each frame on its own PUB socket the
-// moment it is ready, plus a status.<stream> message every status interval (spread over it). Stream i belongs
-// to thread i mod threads for its whole life, so its frames stay in order. A thread never blocks on a peer
-// (PUB sends are non-blocking; a refused frame is counted as dropped), never locks on the frame path, logs
-// nothing itself, and allocates only when a stream's synthesizer is (re)built: a new stream or a reloaded
-// model. Each thread measures its load: the share of wall time it spent working, over the last status
-// interval.
+// The inference threads (daemon.inference_threads of them, default one per core): each drains its own
+// share of the streams' queues into each stream's FrameSynthesizer and publishes each frame the moment it
+// is ready (on the PUB socket with one thread, into its outbox for the daemon's forwarder with more), plus
+// a status.<stream> message every status interval (spread over it). Stream i belongs to thread i mod
+// threads for its whole life, so its frames stay in order. A thread visits the streams its producers have
+// marked ready since its last pass, and all of its streams when woken with Wake(). A thread never blocks on
+// a peer (sends are non-blocking; a refused frame is counted as dropped), never locks on the frame path,
+// logs nothing itself, and allocates only when a stream's synthesizer is (re)built: a new stream or a
+// reloaded model. Each thread measures its load: the share of wall time it spent working, over the last
+// status interval.
 //
 // Threading: Run() runs the inference threads (it starts all but the first, which is the calling
 // thread, and returns when all have stopped). AddStream(), FindStream(), SetModel(), Wake(),
