@@ -429,7 +429,7 @@ bool Engine::Service(Worker& w, Stream& s, bool* more) {
   Stream::EngineState& e = s.engine();
   if (e.model.get() != w.current.get()) TakeOverModel(w, s);
   bool did = false;
-  if (more != nullptr) *more = true;  // until its input runs out within the bound
+  *more = true;  // until its input runs out within the bound
   // A bounded amount of work per visit keeps the streams fair.
   for (int step = 0; step < 512; ++step) {
     did |= DrainRecognized(w, s);
@@ -455,7 +455,7 @@ bool Engine::Service(Worker& w, Stream& s, bool* more) {
     }
     Command c;
     if (!s.command_ring().Pop(&c)) {
-      if (more != nullptr) *more = false;
+      *more = false;
       break;
     }
     did = true;

@@ -119,7 +119,7 @@ class Engine {
   void RunWorker(std::size_t k);
   // Consumes up to a bounded amount of the stream's input; true if it did anything, *more if input is
   // left (then the stream is marked ready again).
-  bool Service(Worker& w, Stream& s, bool* more = nullptr);
+  bool Service(Worker& w, Stream& s, bool* more);
   void Drain(Worker& w, Stream& s);
   bool DrainRecognized(Worker& w, Stream& s);
   void FinishSegment(Worker& w, Stream& s);
