@@ -48,15 +48,6 @@ void Daemon::ConfigureSocket(zmq::socket_t& s, int max_message_bytes) {
   }
 }
 
-namespace {
-// SCHED_FIFO at `priority` for a thread; 0 or the error number.
-int SetRealtime(pthread_t thread, int priority) {
-  sched_param sp{};
-  sp.sched_priority = priority;
-  return pthread_setschedparam(thread, SCHED_FIFO, &sp);
-}
-}  // namespace
-
 Daemon::Daemon(ConfigRecipe recipe) : recipe_(std::move(recipe)), config_(recipe_.Build()), ctx_(1) {
   SetUpLogging(config_.log_level);
   // stream.realtime_priority: the inference threads run at SCHED_FIFO (Engine::Run sets them). Tried
@@ -65,7 +56,7 @@ Daemon::Daemon(ConfigRecipe recipe) : recipe_(std::move(recipe)), config_(recipe
   // on the same two cores was starved (1,000 streams fed at 42,000 frames a second instead of 50,000).
   if (config_.realtime_priority > 0) {
     int refused = 0;
-    std::thread probe([&] { refused = SetRealtime(pthread_self(), config_.realtime_priority); });
+    std::thread probe([&] { refused = Engine::SetRealtime(pthread_self(), config_.realtime_priority); });
     probe.join();
     if (refused != 0) {
       spdlog::warn(

@@ -572,12 +572,16 @@ bool Engine::Send(Worker& w, std::string_view topic, std::span<const char> paylo
       .has_value();
 }
 
+int Engine::SetRealtime(pthread_t thread, int priority) {
+  sched_param sp{};
+  sp.sched_priority = priority;
+  return pthread_setschedparam(thread, SCHED_FIFO, &sp);
+}
+
 void Engine::Run() {
   // stream.realtime_priority: this thread first, so that the others start at it too (and are set to it).
   if (config_.realtime_priority > 0) {
-    sched_param fifo{};
-    fifo.sched_priority = config_.realtime_priority;
-    (void)pthread_setschedparam(pthread_self(), SCHED_FIFO, &fifo);  // the daemon checked it is permitted
+    (void)SetRealtime(pthread_self(), config_.realtime_priority);  // the daemon checked it is permitted
   }
   int policy = SCHED_OTHER;
   sched_param sp{};

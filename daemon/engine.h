@@ -14,6 +14,8 @@
 // RequestStop() and the getters may be called from any thread.
 #pragma once
 
+#include <pthread.h>
+
 #include <atomic>
 #include <memory>
 #include <mutex>
@@ -80,6 +82,8 @@ class Engine {
   void RequestStop();
   // The inference threads: returns after RequestStop(), once every frame owed has been published.
   void Run();
+  // Sets SCHED_FIFO at `priority` on a thread; 0 or the error number.
+  static int SetRealtime(pthread_t thread, int priority);
   int threads() const { return static_cast<int>(workers_.size()); }
   // Streams admitted at once: daemon.capacity, or max_load x threads x one hop / the model's frame cost.
   std::int64_t capacity() const { return capacity_.load(std::memory_order_relaxed); }

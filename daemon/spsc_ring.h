@@ -54,12 +54,8 @@ class SpscRing {
   }
   // All of `items`, or nothing (returns false).
   bool Push(std::span<const T> items) {
-    const std::size_t w = write_.load(std::memory_order_relaxed);
-    const std::size_t r = read_.load(std::memory_order_acquire);
-    if (items.size() > mask_ - ((w - r) & mask_)) return false;
-    for (std::size_t i = 0; i < items.size(); ++i) buf_[(w + i) & mask_] = items[i];
-    write_.store(w + items.size(), std::memory_order_release);
-    return true;
+    const std::span<const T> one[] = {items};
+    return PushParts(one);
   }
   bool Push(const T& item) { return Push(std::span<const T>(&item, 1)); }
   // Every part, one after the other, published together (the consumer sees all of them or none), or
