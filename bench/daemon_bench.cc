@@ -6,8 +6,9 @@
 // per second, processing latency t_publish - t_capture (p50/p99/max over all frames, as the daemon
 // stamps them, after a 1 s warm-up since all N streams join within the same 20 ms), delivery
 // (receive - t_publish), degraded frames, gaps, the CPU time per audio hop fed of the daemon (from /proc)
-// and of this load generator, and the share of the hops fed that came back as frames. The capacity is the
-// largest N with p99 <= 5 ms, no degraded frame, no gap, and at least 95 % of the hops back as frames (a
+// and of this load generator, the share of the hops fed that came back as frames (the rest: the look-ahead
+// still held at the end), and how late the load generator sent its hops (p99). The capacity is the
+// largest N with p99 <= 5 ms, no degraded frame, no gap, and hops sent at most 20 ms late at p99 (a
 // load generator that fell behind on the same cores offered less than N streams). The baseline in the same
 // run is N = 1.
 //
@@ -83,7 +84,8 @@ struct Row {
   std::int64_t frames = 0, degraded = 0, gaps = 0, overruns = 0;
   std::int64_t refused = 0, served = 0, capacity = 0;  // from the daemon's status; streams with frames
   double daemon_cpu = 0, bench_cpu = 0;                // CPU us per frame fed, while feeding
-  double fed = 0;  // frames received / audio hops sent: below 0.95 the load generator fell behind
+  double fed = 0;                                      // frames received / audio hops sent
+  double feed_late = 0;                                // p99 of how late the load generator sent a hop, ms
 };
 
 Row RunOnce(const std::string& daemon, const std::string& model, const std::vector<float>& audio,
@@ -149,6 +151,8 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   // Message k of the run goes to stream k % n, chunk k / n, at its own phase; sent in 1 ms batches.
   const std::size_t total = chunks * static_cast<std::size_t>(n);
   const double daemon_cpu0 = ProcessCpuUs(pid), bench_cpu0 = OwnCpuUs();
+  std::vector<double> feed_late;  // ms after its due time that each hop was sent
+  feed_late.reserve(total);
   std::size_t k = 0;
   while (k < total) {
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
@@ -158,6 +162,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
       const int s = static_cast<int>(k % static_cast<std::size_t>(n));
       const auto due = t0 + std::chrono::microseconds(static_cast<std::int64_t>(c) * 20000 + s * 20000 / n);
       if (due > now) break;
+      feed_late.push_back(std::chrono::duration<double, std::milli>(now - due).count());
       std::string id = "b";
       id += std::to_string(s);
       // The sentence, looped; media time runs on.
@@ -218,6 +223,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   r.degraded = degraded;
   r.gaps = gaps;
   r.fed = static_cast<double>(frames) / static_cast<double>(total);
+  r.feed_late = Pct(feed_late, 99);
   r.daemon_cpu = daemon_cpu / static_cast<double>(total);
   r.bench_cpu = bench_cpu / static_cast<double>(total);
   return r;
@@ -254,30 +260,32 @@ int main(int argc, char** argv) {
       "speechmeshd at real-time pace, %.0f s of media per run, one 50 fps stream per talker, "
       "inference thread %s\n",
       seconds, rt > 0 ? ("SCHED_FIFO " + std::to_string(rt)).c_str() : "at normal priority");
-  std::printf("%8s %10s %10s %10s %10s %10s %10s %9s %6s %9s %7s %8s %11s %10s %8s\n", "streams", "frames/s",
-              "lat p50us", "lat p99us", "lat max us", "deliv p50", "deliv p99", "degraded", "gaps",
-              "overruns", "served", "refused", "daemon us/f", "bench us/f", "frames %");
+  std::printf("%8s %10s %10s %10s %10s %10s %10s %9s %6s %9s %7s %8s %11s %10s %8s %11s\n", "streams",
+              "frames/s", "lat p50us", "lat p99us", "lat max us", "deliv p50", "deliv p99", "degraded",
+              "gaps", "overruns", "served", "refused", "daemon us/f", "bench us/f", "frames %",
+              "fed late ms");
   int best = 0;
   double base_p99 = 0;
   for (int n : counts) {
     const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads,
                           admission ? 0 : capacity, timeline);
     std::printf(
-        "%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld %7lld %8lld %11.1f %10.1f %8.1f\n",
+        "%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld %7lld %8lld %11.1f %10.1f %8.1f "
+        "%11.1f\n",
         r.streams, r.fps, r.p50, r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
         static_cast<long long>(r.gaps), static_cast<long long>(r.overruns), static_cast<long long>(r.served),
-        static_cast<long long>(r.refused), r.daemon_cpu, r.bench_cpu, 100.0 * r.fed);
+        static_cast<long long>(r.refused), r.daemon_cpu, r.bench_cpu, 100.0 * r.fed, r.feed_late);
     if (capacity >= 0 || admission)
       std::printf("         the daemon's capacity: %lld streams\n", static_cast<long long>(r.capacity));
     std::fflush(stdout);
     if (n == counts.front()) base_p99 = r.p99;
     // Served in time, and really offered: a load generator that fell behind (on the same cores) did not.
-    if (r.p99 <= 5000 && r.degraded == 0 && r.gaps == 0 && r.overruns == 0 && r.fed >= 0.95)
+    if (r.p99 <= 5000 && r.degraded == 0 && r.gaps == 0 && r.overruns == 0 && r.feed_late <= 20.0)
       best = std::max(best, n);
   }
   std::printf(
       "largest offered load served in time (p99 <= 5 ms of the served streams, no degraded frame, no gap, "
-      "at least 95 %% of the hops fed came back as frames): %d streams; p99 at %d streams %.0f us "
+      "the hops fed at most 20 ms late at p99): %d streams; p99 at %d streams %.0f us "
       "(baseline)\n",
       best, counts.front(), base_p99);
   return 0;
