@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 #include <unordered_map>
+#include <utility>
 #include <zmq.hpp>
 
 #include "core/base/error.h"
@@ -37,7 +38,7 @@ namespace fs = std::filesystem;
 
 constexpr std::size_t kMaxTarget = 1024;
 constexpr std::size_t kLatencyWindow = 65536;
-constexpr std::int64_t kMaxServerBacklog = 20000;  // frames posted to the server thread, not yet fanned out
+constexpr std::int64_t kMaxServerBacklog = 20000;  // frames waiting for the server thread to fan them out
 constexpr std::size_t kMaxHttpSessions = 256;
 
 std::int64_t NowNs() {
@@ -193,16 +194,21 @@ struct WebGateway::Impl {
   double latency_max = 0;
 
   // Other threads.
-  std::atomic<std::int64_t> backlog{0}, frames_in{0}, bad_frames{0}, dropped_server{0};
+  std::atomic<std::int64_t> frames_in{0}, bad_frames{0}, dropped_server{0};
   std::atomic<std::int64_t> model_fetches{0}, control_failures{0};
   std::atomic<bool> stop{false}, started{false};
   std::mutex m;
   std::condition_variable cv;
   std::thread server, frames, control;
+  // Frames from the daemon (FrameLoop) waiting for the server thread (FanoutNext), at most kMaxServerBacklog.
+  std::mutex inbox_m;
+  std::deque<std::pair<std::string, OutMsg>> inbox;
+  bool fanout_posted = false;  // a FanoutNext is queued on the server thread
 
   explicit Impl(WebGatewayOptions opt);
   void Accept();
   void Fanout(const std::string& stream, const OutMsg& msg);
+  void FanoutNext();
   void Broadcast(const OutMsg& msg);
   void Tick();
   void FrameLoop();
@@ -711,18 +717,37 @@ void WebGateway::Impl::FrameLoop() {
       bad_frames.fetch_add(1);
       continue;
     }
-    if (backlog.load() >= kMaxServerBacklog) {
-      dropped_server.fetch_add(1);
-      continue;
-    }
-    backlog.fetch_add(1);
     OutMsg msg{std::make_shared<const std::string>(static_cast<const char*>(payload.data()), payload.size()),
                std::max<std::int64_t>(1, f.t_publish_ns)};
-    net::post(ioc, [this, stream = std::move(f.stream), msg = std::move(msg)] {
-      backlog.fetch_sub(1);
-      Fanout(stream, msg);
-    });
+    bool post = false;
+    {
+      std::lock_guard lock(inbox_m);
+      if (static_cast<std::int64_t>(inbox.size()) >= kMaxServerBacklog) {
+        dropped_server.fetch_add(1);
+        continue;
+      }
+      inbox.emplace_back(std::move(f.stream), std::move(msg));
+      post = !std::exchange(fanout_posted, true);
+    }
+    if (post) net::post(ioc, [this] { FanoutNext(); });
   }
+}
+
+// One frame a turn. The writes it starts complete by handlers queued behind this one, so they run before
+// the next frame is fanned out: a burst from the daemon (it catches up after a stall, or a replay runs
+// as fast as it can) passes through the queue of a page that keeps up instead of filling it at once.
+void WebGateway::Impl::FanoutNext() {
+  std::pair<std::string, OutMsg> next;
+  bool more = false;
+  {
+    std::lock_guard lock(inbox_m);
+    next = std::move(inbox.front());
+    inbox.pop_front();
+    more = !inbox.empty();
+    fanout_posted = more;
+  }
+  Fanout(next.first, next.second);
+  if (more) net::post(ioc, [this] { FanoutNext(); });
 }
 
 void WebGateway::Impl::ControlLoop() {

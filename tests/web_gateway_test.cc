@@ -1,7 +1,8 @@
 // speechmesh web, the gateway between the daemon and browsers: its routes (pure), its HTTP answers to good
 // and bad requests, and, against a private daemon, the WebSocket: the model (again after a reload), every
 // frame of the subscribed stream in order and byte for byte as the daemon published it, nothing of other
-// streams, bad page messages counted, and a stalled page that does not hold up another.
+// streams, bad page messages counted, all of a burst through a queue of two to a page that keeps up, and a
+// stalled page that does not hold up another.
 #include "clients/web_gateway.h"
 
 #include <sys/socket.h>
@@ -258,6 +259,24 @@ clients::ReplayOptions Sentence(const PrivateDaemon& d, const std::string& strea
   return r;
 }
 
+// The page's frames until `expected` have come, each the next from seq 0: "" or what went wrong. A deadline
+// ends the wait, as the read timeout cannot: the gateway sends its stream list every status interval.
+std::string ReadEveryFrame(clients::WebPage& page, std::int64_t expected) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  std::int64_t next = 0;
+  while (next < expected) {
+    if (std::chrono::steady_clock::now() > deadline)
+      return "30 s passed after " + std::to_string(next) + " frames";
+    const std::string m = page.Read();
+    if (m.empty()) return "the page read nothing after " + std::to_string(next) + " frames";
+    if (protocol::DecodeReplyHeader(protocol::Bytes(m)).type != "frame") continue;
+    const auto f = protocol::DecodeFrame(protocol::Bytes(m));
+    if (f.seq != next) return "frame " + std::to_string(f.seq) + " came after " + std::to_string(next - 1);
+    ++next;
+  }
+  return "";
+}
+
 TEST(WebGateway, APageGetsTheModelAndEveryFrameOfItsStreamAsTheDaemonPublishedIt) {
   const auto& t = test::SharedTrainedModel();
   test::TempDir dir;
@@ -321,6 +340,30 @@ TEST(WebGateway, APageGetsTheModelAndEveryFrameOfItsStreamAsTheDaemonPublishedIt
   EXPECT_EQ(l.gateway->stats().model_fetches, 2);
 }
 
+// The daemon publishes a burst when it catches up (a replay as fast as it can go does nothing else): a page
+// that reads must get all of it even with a queue of two, because the gateway lets each write finish
+// between the frames it fans out rather than queueing the whole burst before the first write completes.
+TEST(WebGateway, APageThatReadsGetsEveryFrameOfABurstThroughAQueueOfTwo) {
+  const auto& t = test::SharedTrainedModel();
+  Live l(t.model_path, [](clients::WebGatewayOptions& o) { o.client_queue = 2; });
+  clients::WebPage page(l.gateway->port(), clients::GatewayOrigin(*l.gateway));
+  ASSERT_TRUE(page.open());
+  page.Subscribe({"burst"});
+  ASSERT_FALSE(page.ReadType("model").empty());
+  l.WaitForFrames();
+  const std::int64_t before = l.gateway->stats().frames_in;
+  const clients::ReplayOptions r = Sentence(l.daemon, "burst", "s008", 0.0);
+  const std::int64_t expected = 1 + static_cast<std::int64_t>(ReadAudioFile(r.audio).samples.size()) / 320;
+  std::thread feed([&] { clients::Replay(r); });
+  const std::string failure = ReadEveryFrame(page, expected);
+  feed.join();
+  const clients::WebGatewayStats s = l.gateway->stats();
+  ASSERT_TRUE(failure.empty()) << failure << " (gateway: " << s.frames_in - before << " frames in, "
+                               << s.frames_dropped << " dropped at the page)";
+  EXPECT_EQ(s.frames_dropped, 0);
+  EXPECT_EQ(s.ws_closed_stalled, 0);
+}
+
 TEST(WebGateway, AStalledPageLosesFramesAndIsClosedWithoutHoldingUpAnother) {
   const auto& t = test::SharedTrainedModel();
   Live l(t.model_path, [](clients::WebGatewayOptions& o) {
@@ -340,20 +383,8 @@ TEST(WebGateway, AStalledPageLosesFramesAndIsClosedWithoutHoldingUpAnother) {
   // Real-time pace, as a talker: the healthy page keeps up and must get every frame.
   const clients::ReplayOptions r = Sentence(l.daemon, "live", "s008", 1.0);
   std::thread feed([&] { clients::Replay(r); });
-  std::int64_t next = 0;
   const std::int64_t expected = 1 + static_cast<std::int64_t>(ReadAudioFile(r.audio).samples.size()) / 320;
-  std::string failure;  // (the feeder is joined before any assertion ends the test)
-  while (next < expected && failure.empty()) {
-    const std::string m = page.Read();
-    if (m.empty()) {
-      failure = "the page read nothing after " + std::to_string(next) + " frames";
-      break;
-    }
-    if (protocol::DecodeReplyHeader(protocol::Bytes(m)).type != "frame") continue;
-    const auto f = protocol::DecodeFrame(protocol::Bytes(m));
-    if (f.seq != next) failure = "frame " + std::to_string(f.seq) + " came after " + std::to_string(next - 1);
-    ++next;
-  }
+  const std::string failure = ReadEveryFrame(page, expected);  // (the feeder is joined before any assertion)
   const clients::WebGatewayStats at_failure = l.gateway->stats();
   feed.join();
   ASSERT_TRUE(failure.empty()) << failure << " (gateway: " << at_failure.frames_in << " frames in, "
