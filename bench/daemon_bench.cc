@@ -6,11 +6,11 @@
 // per second, processing latency t_publish - t_capture (p50/p99/max over all frames, as the daemon
 // stamps them, after a 1 s warm-up since all N streams join within the same 20 ms), delivery
 // (receive - t_publish), degraded frames, gaps, the CPU time per audio hop fed of the daemon (from /proc)
-// and of this load generator, the share of the hops fed that came back as frames (the rest: the look-ahead
-// still held at the end), and how late the load generator sent its hops (p99). The capacity is the
-// largest N with p99 <= 5 ms, no degraded frame, no gap, and hops sent at most 20 ms late at p99 (a
-// load generator that fell behind on the same cores offered less than N streams). The baseline in the same
-// run is N = 1.
+// and of this load generator (and of each daemon thread, with its waits and preemptions), the share of the
+// hops fed that came back as frames (the rest: the look-ahead still held at the end), and how late the load
+// generator sent its hops (p99). The capacity is the largest N with p99 <= 5 ms, no degraded frame, no gap,
+// and hops sent at most 20 ms late at p99 (a load generator that fell behind on the same cores offered less
+// than N streams). The baseline in the same run is N = 1.
 //
 // Usage: daemon_bench --model MODEL --audio WAV --labels LAB [--streams 1,50,100,200,300] [--seconds 10]
 //        [--threads N] [--admission | --capacity C] [--timeline]
@@ -27,6 +27,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -72,6 +73,36 @@ double OwnCpuUs() {
          static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
+// Each thread of a process by name (the daemon names its own: sm-infer-0, sm-ingest, ...; ZeroMQ's are
+// ZMQbg/...): CPU time so far (us) and context switches, voluntary (it waited: a wake-up each) and not.
+struct ThreadUse {
+  double cpu_us = 0;
+  long long waits = 0, preempted = 0;
+};
+std::map<std::string, ThreadUse> ThreadsOf(pid_t pid) {
+  std::map<std::string, ThreadUse> out;
+  const std::string task = "/proc/" + std::to_string(pid) + "/task";
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(task, ec)) {
+    std::ifstream stat(e.path() / "stat"), status(e.path() / "status");
+    std::string line;
+    if (!std::getline(stat, line)) continue;
+    const std::size_t open = line.find('('), close = line.rfind(')');
+    if (open == std::string::npos || close == std::string::npos) continue;
+    ThreadUse& u = out[line.substr(open + 1, close - open - 1)];
+    std::istringstream in(line.substr(close + 2));
+    std::string field;
+    for (int i = 3; i <= 15 && in >> field; ++i) {
+      if (i == 14 || i == 15) u.cpu_us += std::stod(field) * 1e6 / static_cast<double>(sysconf(_SC_CLK_TCK));
+    }
+    while (std::getline(status, line)) {
+      if (line.rfind("voluntary_ctxt_switches:", 0) == 0) u.waits += std::stoll(line.substr(24));
+      if (line.rfind("nonvoluntary_ctxt_switches:", 0) == 0) u.preempted += std::stoll(line.substr(27));
+    }
+  }
+  return out;
+}
+
 double Pct(std::vector<double>& v, double p) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -84,8 +115,9 @@ struct Row {
   std::int64_t frames = 0, degraded = 0, gaps = 0, overruns = 0;
   std::int64_t refused = 0, served = 0, capacity = 0;  // from the daemon's status; streams with frames
   double daemon_cpu = 0, bench_cpu = 0;                // CPU us per frame fed, while feeding
-  double fed = 0;                                      // frames received / audio hops sent
-  double feed_late = 0;                                // p99 of how late the load generator sent a hop, ms
+  std::string per_thread;  // the daemon's threads while feeding: CPU us, waits and preemptions per hop fed
+  double fed = 0;          // frames received / audio hops sent
+  double feed_late = 0;    // p99 of how late the load generator sent a hop, ms
 };
 
 Row RunOnce(const std::string& daemon, const std::string& model, const std::vector<float>& audio,
@@ -151,6 +183,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   // Message k of the run goes to stream k % n, chunk k / n, at its own phase; sent in 1 ms batches.
   const std::size_t total = chunks * static_cast<std::size_t>(n);
   const double daemon_cpu0 = ProcessCpuUs(pid), bench_cpu0 = OwnCpuUs();
+  const std::map<std::string, ThreadUse> threads0 = ThreadsOf(pid);
   std::vector<double> feed_late;  // ms after its due time that each hop was sent
   feed_late.reserve(total);
   std::size_t k = 0;
@@ -195,6 +228,17 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
     }
   }
   const double daemon_cpu = ProcessCpuUs(pid) - daemon_cpu0, bench_cpu = OwnCpuUs() - bench_cpu0;
+  std::string per_thread;
+  for (const auto& [name, u] : ThreadsOf(pid)) {
+    const auto was = threads0.find(name);
+    const ThreadUse b = was == threads0.end() ? ThreadUse{} : was->second;
+    const double hops = static_cast<double>(total);
+    char part[160];
+    std::snprintf(part, sizeof part, "%s%s %.1f us %.2f waits %.2f preempted", per_thread.empty() ? "" : ", ",
+                  name.c_str(), (u.cpu_us - b.cpu_us) / hops, static_cast<double>(u.waits - b.waits) / hops,
+                  static_cast<double>(u.preempted - b.preempted) / hops);
+    per_thread += part;
+  }
   std::this_thread::sleep_for(std::chrono::milliseconds(700));  // the look-ahead's frames
   const auto status =
       protocol::DecodeDaemonStatus(protocol::Bytes(clients::Request(ctl, protocol::EncodeStatusRequest())));
@@ -226,6 +270,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   r.feed_late = Pct(feed_late, 99);
   r.daemon_cpu = daemon_cpu / static_cast<double>(total);
   r.bench_cpu = bench_cpu / static_cast<double>(total);
+  r.per_thread = per_thread;
   return r;
 }
 
@@ -275,6 +320,7 @@ int main(int argc, char** argv) {
         r.streams, r.fps, r.p50, r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
         static_cast<long long>(r.gaps), static_cast<long long>(r.overruns), static_cast<long long>(r.served),
         static_cast<long long>(r.refused), r.daemon_cpu, r.bench_cpu, 100.0 * r.fed, r.feed_late);
+    std::printf("         per hop fed, by daemon thread: %s\n", r.per_thread.c_str());
     if (capacity >= 0 || admission)
       std::printf("         the daemon's capacity: %lld streams\n", static_cast<long long>(r.capacity));
     std::fflush(stdout);

@@ -10,6 +10,7 @@
 #include "core/base/error.h"
 #include "core/base/text.h"
 #include "daemon/control_router.h"
+#include "daemon/thread_name.h"
 #include "daemon/vmc_output.h"
 
 namespace speechmesh::daemon {
@@ -162,10 +163,20 @@ Daemon::~Daemon() { Stop(); }
 void Daemon::Start() {
   if (started_) return;
   started_ = true;
-  if (outboxes_) forward_thread_ = std::thread([this] { ForwardFrames(); });
+  if (outboxes_)
+    forward_thread_ = std::thread([this] {
+      NameThisThread("sm-forward");
+      ForwardFrames();
+    });
   engine_thread_ = std::thread([this] { engine_->Run(); });  // sets its threads' priority itself
-  ingest_thread_ = std::thread([this] { ingest_->Run(stop_io_); });
-  control_thread_ = std::thread([this] { ControlLoop(); });
+  ingest_thread_ = std::thread([this] {
+    NameThisThread("sm-ingest");
+    ingest_->Run(stop_io_);
+  });
+  control_thread_ = std::thread([this] {
+    NameThisThread("sm-control");
+    ControlLoop();
+  });
   if (config_.vmc_enabled) {
     vmc_ = std::make_unique<VmcOutput>(config_);
     vmc_->Start();

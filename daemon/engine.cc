@@ -10,6 +10,7 @@
 #include "core/base/error.h"
 #include "core/base/random.h"
 #include "core/model/model_io.h"
+#include "daemon/thread_name.h"
 #include "platform/config_paths.h"
 
 namespace speechmesh::daemon {
@@ -173,7 +174,8 @@ Stream* Engine::AddStream(const std::string& id, const std::string& source, bool
   }
   admitted_.fetch_add(1);
   const auto ring_samples = static_cast<std::size_t>(config_.ring_seconds * 16000.0);
-  auto s = std::make_unique<Stream>(id, source, ring_samples, 4096);
+  // 4,095 commands (4,096 slots, 128 KiB): an audio message or a phoneme event each, seconds of input.
+  auto s = std::make_unique<Stream>(id, source, ring_samples, 4095);
   // The synthesizer is built here, off the inference thread; the inference thread rebuilds it only if
   // the model changed in between.
   const std::shared_ptr<const LoadedModel> m = latest_;
@@ -597,6 +599,7 @@ void Engine::Run() {
 }
 
 void Engine::RunWorker(std::size_t k) {
+  NameThisThread("sm-infer-" + std::to_string(k));
   Worker& w = *workers_[k];
   const std::size_t stride = workers_.size();
   const auto interval_ns = static_cast<std::int64_t>(config_.status_interval_ms * 1e6);

@@ -13,6 +13,7 @@
 #include "daemon/control_router.h"
 #include "daemon/log.h"
 #include "daemon/stream.h"
+#include "daemon/thread_name.h"
 
 namespace speechmesh::daemon {
 namespace {
@@ -212,12 +213,19 @@ void Proxy::Start() {
   if (started_) return;
   started_ = true;
   frames_thread_ = std::thread([this] {
+    NameThisThread("smp-frames");
     // Frames down, subscriptions up, until TERMINATE arrives on the steering socket.
     zmq::proxy_steerable(zmq::socket_ref(xsub_), zmq::socket_ref(xpub_), zmq::socket_ref(),
                          zmq::socket_ref(steer_));
   });
-  ingest_thread_ = std::thread([this] { IngestLoop(); });
-  control_thread_ = std::thread([this] { ControlLoop(); });
+  ingest_thread_ = std::thread([this] {
+    NameThisThread("smp-ingest");
+    IngestLoop();
+  });
+  control_thread_ = std::thread([this] {
+    NameThisThread("smp-control");
+    ControlLoop();
+  });
 }
 
 void Proxy::Stop() {

@@ -7,6 +7,7 @@
 
 #include "core/base/error.h"
 #include "daemon/stream.h"
+#include "daemon/thread_name.h"
 
 namespace speechmesh::daemon {
 namespace {
@@ -211,6 +212,7 @@ void RecognizerPool::Stop() {
 }
 
 void RecognizerPool::Run(std::size_t worker) {
+  NameThisThread("sm-recog-" + std::to_string(worker));
   const auto nthreads = static_cast<std::size_t>(config_.threads);
   for (;;) {
     const std::uint32_t seen = wake_.load(std::memory_order_acquire);

@@ -17,6 +17,7 @@
 #include "daemon/capture.h"
 #include "daemon/child_process.h"
 #include "daemon/playback.h"
+#include "daemon/thread_name.h"
 #include "voices/tts.h"
 
 namespace speechmesh::daemon {
@@ -125,6 +126,7 @@ void FileSource::Stop() {
 }
 
 void FileSource::Run() {
+  NameThisThread("sm-file");
   bool first = true;
   do {
     if (!first) {
@@ -202,6 +204,7 @@ void TtsSource::Speak(const std::string& text, const std::string& voice) {
 }
 
 void TtsSource::Run() {
+  NameThisThread("sm-tts");
   if (config_.tts_output_device != "none") {
     const double delay_ms =
         config_.tts_output_delay_ms >= 0 ? config_.tts_output_delay_ms : engine_->model()->lookahead_ms;
@@ -295,6 +298,7 @@ void MicSource::Stop() {
 }
 
 void MicSource::Run() {
+  NameThisThread("sm-mic");
   using Ms = std::chrono::duration<double, std::milli>;
   auto backoff = Ms(config_.mic_retry_initial_ms);
   std::unique_ptr<Resampler> resampler;

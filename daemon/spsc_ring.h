@@ -68,7 +68,7 @@ class SpscRing {
     if (total > mask_ - ((w - r) & mask_)) return false;
     std::size_t at = w;
     for (const auto& p : parts) {
-      for (std::size_t i = 0; i < p.size(); ++i) buf_[(at + i) & mask_] = p[i];
+      CopyIn(at, p.data(), p.size());
       at += p.size();
     }
     write_.store(at, std::memory_order_release);
@@ -86,7 +86,7 @@ class SpscRing {
     const std::size_t w = write_.load(std::memory_order_acquire);
     const std::size_t r = read_.load(std::memory_order_relaxed);
     const std::size_t n = std::min(out.size(), (w - r) & mask_);
-    for (std::size_t i = 0; i < n; ++i) out[i] = buf_[(r + i) & mask_];
+    CopyOut(r, out.data(), n);
     read_.store(r + n, std::memory_order_release);
     return n;
   }
@@ -102,6 +102,19 @@ class SpscRing {
 
  private:
   static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
+  // n items to or from the ring from position `at` on: at most two contiguous pieces, the second from the
+  // start of the storage when they wrap, each one copy (an item by item loop through the mask was a third
+  // of the ingest thread's time in daemon_bench at 300 streams: a store miss at a time).
+  void CopyIn(std::size_t at, const T* from, std::size_t n) {
+    const std::size_t i = at & mask_, first = std::min(n, mask_ + 1 - i);
+    std::copy_n(from, first, buf_.get() + i);
+    std::copy_n(from + first, n - first, buf_.get());
+  }
+  void CopyOut(std::size_t at, T* to, std::size_t n) const {
+    const std::size_t i = at & mask_, first = std::min(n, mask_ + 1 - i);
+    std::copy_n(buf_.get() + i, first, to);
+    std::copy_n(buf_.get(), n - first, to + first);
+  }
   static constexpr std::size_t kMapAtLeast = std::size_t{64} << 10;
   static_assert(alignof(T) <= 4096);
   struct Free {

@@ -45,7 +45,7 @@ Stream::Stream(std::string id, std::string source, std::size_t ring_samples, std
       source_(std::move(source)),
       samples_(ring_samples),
       commands_(ring_commands),
-      recognized_(ring_commands) {
+      recognized_(kRecognizedRing) {
   engine_.status.stream = id_;
   engine_.status.source = source_;
   engine_.frame_topic = protocol::FrameTopic(id_);

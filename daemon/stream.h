@@ -90,7 +90,12 @@ class LatencyHistogram {
 
 class Stream {
  public:
+  // The rings hold ring_samples samples, ring_commands commands and kRecognizedRing recognised labels
+  // (each rounded up to a power of two less one; they are mapped and touched here, see SpscRing).
   Stream(std::string id, std::string source, std::size_t ring_samples, std::size_t ring_commands);
+  // A recogniser pushes a label or a watermark per chunk it decodes, and the inference thread takes them
+  // every tick: 1,023 is many seconds of speech.
+  static constexpr std::size_t kRecognizedRing = 1023;
 
   const std::string& id() const { return id_; }
   const std::string& source() const { return source_; }

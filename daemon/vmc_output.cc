@@ -5,6 +5,7 @@
 #include "clients/vmc.h"
 #include "core/base/error.h"
 #include "daemon/daemon.h"
+#include "daemon/thread_name.h"
 
 namespace speechmesh::daemon {
 
@@ -31,6 +32,7 @@ void VmcOutput::Start() {
   if (!config_.curve_secret_key.empty()) o.security.server_key = CurvePublicKey(config_.curve_secret_key);
   stop_ = false;
   thread_ = std::thread([o] {
+    NameThisThread("sm-vmc");
     spdlog::info(
         "vmc: stream '{}' to {}:{} as {} weights", o.stream, o.host, o.port,
         o.channels == ChannelSet::kArkit ? "arkit" : (o.channels == ChannelSet::kVrm ? "vrm" : "meta"));
