@@ -4,9 +4,9 @@
 //
 // Every page of the storage is mapped at construction, so that no push ever takes a page fault. A ring
 // of 64 KiB or more is mapped by one mmap(MAP_POPULATE), which on this project's 2-core VM costs 1.3 us a
-// page against 12.8 us for a page first touched (a fault each); a daemon's network stream holds three
-// rings of 256 KiB, which before were faulted in by the ingest thread as they first filled (10 % of the
-// machine at 500 streams joining, in daemon_bench). Smaller rings are written whole.
+// page against 12.8 us for a page first touched (a fault each); a daemon's network stream holds rings of
+// 256 KiB (audio) and 128 KiB (commands), which before were faulted in by the ingest thread as they first
+// filled (10 % of the machine at 500 streams joining, in daemon_bench). Smaller rings are written whole.
 #pragma once
 
 #include <sys/mman.h>
