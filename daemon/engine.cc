@@ -217,8 +217,7 @@ std::shared_ptr<const LoadedModel> Engine::model() const {
 void Engine::Wake() {
   for (const auto& w : workers_) {
     w->visit_all.store(true, std::memory_order_relaxed);
-    w->wake.fetch_add(1, std::memory_order_release);
-    w->wake.notify_one();
+    w->wake.Notify();
   }
 }
 
@@ -228,8 +227,7 @@ void Engine::WakeReady() {
     for (std::size_t i = 0; i < w->ready_words && !any; ++i)
       any = w->ready[i].load(std::memory_order_relaxed) != 0;
     if (!any) continue;
-    w->wake.fetch_add(1, std::memory_order_release);
-    w->wake.notify_one();
+    w->wake.Notify();
   }
 }
 
@@ -524,8 +522,7 @@ bool Engine::PostRefusal(std::string_view id, std::string_view reason) {
   std::copy_n(id.data(), n.id_len, n.id);
   std::copy_n(reason.data(), n.reason_len, n.reason);
   if (!notices_.Push(n)) return false;
-  workers_.front()->wake.fetch_add(1, std::memory_order_release);
-  workers_.front()->wake.notify_one();
+  workers_.front()->wake.Notify();
   return true;
 }
 
@@ -608,7 +605,7 @@ void Engine::RunWorker(std::size_t k) {
   std::int64_t window_start = MonotonicNs(), busy_ns = 0;
   std::size_t status_sent = 0;  // of this thread's streams, in this window
   for (;;) {
-    const std::uint32_t seen = w.wake.load(std::memory_order_acquire);
+    const std::uint32_t seen = w.wake.count();
     const bool stopping = stop_.load(std::memory_order_acquire);
     if (const std::uint64_t g = model_generation_.load(std::memory_order_acquire); g != w.model_generation) {
       std::lock_guard<std::mutex> lock(mu_);  // only on a reload
@@ -665,7 +662,7 @@ void Engine::RunWorker(std::size_t k) {
       w.put = false;
       w.outboxes->Notify();
     }
-    if (!did) w.wake.wait(seen, std::memory_order_acquire);
+    if (!did) w.wake.Wait(seen);
   }
 }
 

@@ -30,6 +30,7 @@
 #include "daemon/outbox.h"
 #include "daemon/spsc_ring.h"
 #include "daemon/stream.h"
+#include "daemon/wake_word.h"
 #include "protocol/messages.h"
 
 namespace speechmesh::daemon {
@@ -112,7 +113,7 @@ class Engine {
     std::vector<float> scratch;
     std::shared_ptr<const LoadedModel> current;  // the model this thread serves
     std::uint64_t model_generation = 0;
-    std::atomic<std::uint32_t> wake{0};
+    WakeWord wake;
     std::atomic<bool> visit_all{true};
     // One bit per stream of this thread (its i-th stream: bit i % 64 of word i / 64), set by the
     // stream's producers when they push, taken by this thread.

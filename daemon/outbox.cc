@@ -17,9 +17,6 @@ bool Outboxes::Put(std::size_t k, std::string_view topic, std::span<const char> 
   return rings_[k]->PushParts(parts);
 }
 
-void Outboxes::Notify() {
-  wake_.fetch_add(1, std::memory_order_release);
-  wake_.notify_one();
-}
+void Outboxes::Notify() { wake_.Notify(); }
 
 }  // namespace speechmesh::daemon

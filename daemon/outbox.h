@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "daemon/spsc_ring.h"
+#include "daemon/wake_word.h"
 
 namespace speechmesh::daemon {
 
@@ -32,7 +33,7 @@ class Outboxes {
   void Notify();
 
   // The forwarder's side. The wake count to wait on, read before taking.
-  std::uint32_t wake_count() const { return wake_.load(std::memory_order_acquire); }
+  std::uint32_t wake_count() const { return wake_.count(); }
   // Takes every message now in the rings, thread by thread, calling send(topic, payload) for each; returns
   // how many. The spans are valid during the call only.
   template <typename Send>
@@ -51,7 +52,7 @@ class Outboxes {
     return n;
   }
   // Sleeps until a Notify() after wake_count() returned `seen` (at once if one came since).
-  void Wait(std::uint32_t seen) const { wake_.wait(seen, std::memory_order_acquire); }
+  void Wait(std::uint32_t seen) const { wake_.Wait(seen); }
 
  private:
   struct Header {
@@ -63,7 +64,7 @@ class Outboxes {
   std::vector<std::unique_ptr<SpscRing<std::uint8_t>>> rings_;
   std::vector<std::uint8_t> scratch_;  // the forwarder's
   std::size_t max_message_;
-  alignas(64) mutable std::atomic<std::uint32_t> wake_{0};
+  alignas(64) WakeWord wake_;
 };
 
 }  // namespace speechmesh::daemon

@@ -198,10 +198,7 @@ std::unique_ptr<PhoneRecognizer> RecognizerPool::TakeRecognizer() {
   return MakePhoneRecognizer(config_);
 }
 
-void RecognizerPool::Wake() {
-  wake_.fetch_add(1, std::memory_order_release);
-  wake_.notify_all();
-}
+void RecognizerPool::Wake() { wake_.Notify(/*all=*/true); }
 
 void RecognizerPool::Stop() {
   stop_.store(true);
@@ -215,7 +212,7 @@ void RecognizerPool::Run(std::size_t worker) {
   NameThisThread("sm-recog-" + std::to_string(worker));
   const auto nthreads = static_cast<std::size_t>(config_.threads);
   for (;;) {
-    const std::uint32_t seen = wake_.load(std::memory_order_acquire);
+    const std::uint32_t seen = wake_.count();
     if (stop_.load(std::memory_order_acquire)) return;
     bool did = false;
     const std::size_t n = count_.load(std::memory_order_acquire);
@@ -230,7 +227,7 @@ void RecognizerPool::Run(std::size_t worker) {
         spdlog::error("recogniser: {}: its stream goes on without recognised labels", e.what());
       }
     }
-    if (!did) wake_.wait(seen, std::memory_order_acquire);
+    if (!did) wake_.Wait(seen);
   }
 }
 

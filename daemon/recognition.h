@@ -26,6 +26,7 @@
 
 #include "core/speech/phonemes.h"
 #include "daemon/spsc_ring.h"
+#include "daemon/wake_word.h"
 #include "recognizers/phone_recognizer.h"
 
 namespace speechmesh::daemon {
@@ -111,7 +112,7 @@ class RecognizerPool {
   std::mutex mu_;  // guards feeds_ being added; never taken by the inference thread
   std::vector<std::unique_ptr<RecognizerFeed>> feeds_;
   std::atomic<std::size_t> count_{0};
-  std::atomic<std::uint32_t> wake_{0};
+  WakeWord wake_;
   std::atomic<bool> stop_{false};
   std::vector<std::thread> threads_;
 };

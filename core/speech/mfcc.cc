@@ -149,8 +149,19 @@ void MfccComputer::Compute(std::span<const float> frame, std::span<float> out) {
   for (std::size_t f = 0; f < nf; ++f) {
     const float* w = filter_weights_.data() + filter_offset_[f];
     const float* p = power_.data() + filter_first_[f];
-    double e = 0.0;
-    for (int k = 0; k < filter_len_[f]; ++k) e += static_cast<double>(w[k]) * p[k];
+    // Four partial sums in double, so that the additions do not wait on one another in a single chain;
+    // the order changes the sum by about 1e-16 of it.
+    const int len = filter_len_[f];
+    double e0 = 0.0, e1 = 0.0, e2 = 0.0, e3 = 0.0;
+    int k = 0;
+    for (; k + 4 <= len; k += 4) {
+      e0 += static_cast<double>(w[k]) * p[k];
+      e1 += static_cast<double>(w[k + 1]) * p[k + 1];
+      e2 += static_cast<double>(w[k + 2]) * p[k + 2];
+      e3 += static_cast<double>(w[k + 3]) * p[k + 3];
+    }
+    for (; k < len; ++k) e0 += static_cast<double>(w[k]) * p[k];
+    const double e = (e0 + e1) + (e2 + e3);
     log_mel_[f] = static_cast<float>(std::log(std::max(e, floor)));
   }
   const auto nc = static_cast<std::size_t>(config_.num_ceps);
