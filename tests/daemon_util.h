@@ -24,9 +24,7 @@ class PrivateDaemon {
  public:
   // `extra` is appended to the generated config (TOML); `model` is the model file.
   PrivateDaemon(const std::string& model, const std::string& extra = "", bool wait = true) {
-    publish = "tcp://127.0.0.1:" + std::to_string(FreePort());
-    ingest = "tcp://127.0.0.1:" + std::to_string(FreePort());
-    control = "tcp://127.0.0.1:" + std::to_string(FreePort());
+    PickPorts();
     config = dir / "speechmeshd.toml";
     // The endpoints go on the command line, so that `extra` may hold any section.
     // One inference thread unless the test asks for more: CTest runs two tests at once on CI's two cores,
@@ -43,7 +41,24 @@ class PrivateDaemon {
                           "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" + threads + admit + extra);
     log = dir / "daemon.log";
     Spawn();
+    // A free port can be taken by another test's process (CTest runs two at once) before the daemon binds
+    // it: then the daemon says so and exits, and it is started again on other ports.
+    for (int retry = 0; wait && retry < 5 && !clients::WaitForControl(control, pid_); ++retry) {
+      int st = 0;
+      if (::waitpid(pid_, &st, WNOHANG) != pid_ ||
+          ReadText(log).find("Address already in use") == std::string::npos)
+        break;
+      pid_ = -1;
+      WriteText(log, "");
+      PickPorts();
+      Spawn();
+    }
     if (wait) WaitReady();
+  }
+  void PickPorts() {
+    publish = "tcp://127.0.0.1:" + std::to_string(FreePort());
+    ingest = "tcp://127.0.0.1:" + std::to_string(FreePort());
+    control = "tcp://127.0.0.1:" + std::to_string(FreePort());
   }
   ~PrivateDaemon() {
     if (pid_ > 0) {
