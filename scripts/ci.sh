@@ -40,7 +40,7 @@ export SPEECHMESH_SOAK_MINUTES=1
 export SANITIZE_TARGETS="daemon_test daemon_config_test fault_test soak_test forest_test
   realtime_alloc_test capture_test proxy_test spsc_ring_test speechmeshd"
 runs_cli="Daemon.AMissingRecogniserModel|Daemon.ThePythonClient|Fault.AKilledOrStarvedTraining|Proxy.TheCommand"
-step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|Forest|Realtime|VoiceQueue|Proxy|SpscRing|Outboxes' \
+step "tsan (threaded tests)" bash scripts/sanitize.sh tsan -R 'Daemon|Fault|Soak|Forest|Realtime|VoiceQueue|Proxy|SpscRing|Outboxes|WakeWord' \
   -E "$release_only|$runs_cli"
 step "fuzz ${FUZZ_SECONDS:-20} s per target" bash scripts/fuzz.sh "${FUZZ_SECONDS:-20}"
 echo "=== ci: all passed in $SECONDS s"

@@ -1,11 +1,13 @@
 // The stream rings (daemon/spsc_ring.h): what goes in comes out in order, a push that does not fit is
 // refused whole, and no push takes a page fault. The inference threads' outboxes (daemon/outbox.h) built on
-// them: every message whole, in each thread's order.
+// them: every message whole, in each thread's order. The wake word the daemon's threads sleep on
+// (daemon/wake_word.h): no wake-up lost.
 #include "daemon/spsc_ring.h"
 
 #include <gtest/gtest.h>
 #include <sys/resource.h>
 
+#include <atomic>
 #include <cstdint>
 #include <deque>
 #include <random>
@@ -14,6 +16,7 @@
 #include <vector>
 
 #include "daemon/outbox.h"
+#include "daemon/wake_word.h"
 
 namespace speechmesh::daemon {
 namespace {
@@ -194,6 +197,46 @@ TEST(Outboxes, AMessageThatDoesNotFitIsRefusedAndTheRingStaysUsable) {
       1u);
   EXPECT_EQ(sizes, 521u);
   EXPECT_TRUE(boxes.Put(0, "t", part));
+}
+
+// A ping-pong of two threads that each sleep on the other's word whenever the ball is not theirs: a lost
+// wake-up would leave both asleep for ever (the test's timeout), and each thread must see every one of
+// the other's moves, in turn.
+TEST(WakeWord, TwoThreadsHandAPingPongBallBackAndForthWithoutALostWakeUp) {
+  WakeWord to_a, to_b;
+  std::atomic<int> ball{0};  // even: A's turn, odd: B's
+  constexpr int kRounds = 100000;
+  auto play = [&](WakeWord& mine, WakeWord& theirs, int parity) {
+    int moves = 0;
+    for (;;) {
+      const std::uint32_t seen = mine.count();
+      const int b = ball.load(std::memory_order_acquire);
+      if (b >= 2 * kRounds) return moves;
+      if (b % 2 == parity) {
+        ball.store(b + 1, std::memory_order_release);
+        ++moves;
+        theirs.Notify();
+        continue;
+      }
+      mine.Wait(seen);
+    }
+  };
+  int b_moves = 0;
+  std::thread b([&] { b_moves = play(to_b, to_a, 1); });
+  const int a_moves = play(to_a, to_b, 0);
+  b.join();
+  EXPECT_EQ(a_moves, kRounds);
+  EXPECT_EQ(b_moves, kRounds);
+  EXPECT_EQ(ball.load(), 2 * kRounds);
+}
+
+// Notify() before Wait(): the waiter does not sleep (the word moved since it read the count).
+TEST(WakeWord, ANotifyBetweenCountAndWaitIsNotLost) {
+  WakeWord w;
+  const std::uint32_t seen = w.count();
+  w.Notify();
+  w.Wait(seen);  // returns at once; a lost notify would hang here
+  EXPECT_EQ(w.count(), seen + 1);
 }
 
 }  // namespace
