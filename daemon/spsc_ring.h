@@ -103,8 +103,9 @@ class SpscRing {
  private:
   static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
   // n items to or from the ring from position `at` on: at most two contiguous pieces, the second from the
-  // start of the storage when they wrap, each one copy (an item by item loop through the mask was a third
-  // of the ingest thread's time in daemon_bench at 300 streams: a store miss at a time).
+  // start of the storage when they wrap, each one copy, not an item by item loop through the mask. (Under
+  // load perf put a third of the ingest thread on that loop; at idle the daemon's CPU per hop did not move
+  // measurably: what costs is the stores missing the cache, one line of a 4 s ring after another.)
   void CopyIn(std::size_t at, const T* from, std::size_t n) {
     const std::size_t i = at & mask_, first = std::min(n, mask_ + 1 - i);
     std::copy_n(from, first, buf_.get() + i);
