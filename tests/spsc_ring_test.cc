@@ -153,8 +153,11 @@ TEST(Outboxes, EveryMessagePutArrivesWholeInItsThreadsOrder) {
       ++put[k];
       if (i % 64 == 0) boxes.Notify();
     }
-    boxes.Notify();
+    // Done before the last notify, as the daemon sets its stop flag before its last wake: the other way
+    // round, the forwarder could read the wake count after the notify and `done` before it, then sleep for
+    // ever (this test once hung so in CI).
     done.fetch_add(1);
+    boxes.Notify();
   };
   std::thread a(producer, 0), b(producer, 1);
   int next[2] = {0, 0};
