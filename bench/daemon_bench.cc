@@ -52,19 +52,24 @@ std::int64_t NowNs() {
 }
 
 // CPU time (user + system) of a process so far, in us: another one's from /proc, this one's from getrusage.
+// utime + stime of a /proc/.../stat line, in us. Fields 14 and 15 count from the pid, and the command
+// name before them (field 2) may hold spaces: it ends at the last ')'.
+double StatCpuUs(const std::string& line) {
+  const std::size_t close = line.rfind(')');
+  if (close == std::string::npos) return 0;
+  std::istringstream in(line.substr(close + 2));
+  std::string field;
+  double ticks = 0;
+  for (int i = 3; i <= 15 && in >> field; ++i) {
+    if (i == 14 || i == 15) ticks += std::stod(field);
+  }
+  return ticks * 1e6 / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
 double ProcessCpuUs(pid_t pid) {
   std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
   std::string line;
   std::getline(f, line);
-  // Fields after the command name (which may hold spaces, and ends at the last ')'): utime is the 12th.
-  std::istringstream in(line.substr(line.rfind(')') + 2));
-  std::string field;
-  double utime = 0, stime = 0;
-  for (int i = 3; i <= 15 && in >> field; ++i) {
-    if (i == 14) utime = std::stod(field);
-    if (i == 15) stime = std::stod(field);
-  }
-  return (utime + stime) * 1e6 / static_cast<double>(sysconf(_SC_CLK_TCK));
+  return StatCpuUs(line);
 }
 double OwnCpuUs() {
   rusage u{};
@@ -90,11 +95,7 @@ std::map<std::string, ThreadUse> ThreadsOf(pid_t pid) {
     const std::size_t open = line.find('('), close = line.rfind(')');
     if (open == std::string::npos || close == std::string::npos) continue;
     ThreadUse& u = out[line.substr(open + 1, close - open - 1)];
-    std::istringstream in(line.substr(close + 2));
-    std::string field;
-    for (int i = 3; i <= 15 && in >> field; ++i) {
-      if (i == 14 || i == 15) u.cpu_us += std::stod(field) * 1e6 / static_cast<double>(sysconf(_SC_CLK_TCK));
-    }
+    u.cpu_us += StatCpuUs(line);
     while (std::getline(status, line)) {
       if (line.rfind("voluntary_ctxt_switches:", 0) == 0) u.waits += std::stoll(line.substr(24));
       if (line.rfind("nonvoluntary_ctxt_switches:", 0) == 0) u.preempted += std::stoll(line.substr(27));
