@@ -41,19 +41,21 @@ class PrivateDaemon {
                           "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" + threads + admit + extra);
     log = dir / "daemon.log";
     Spawn();
+    if (!wait) return;
     // A free port can be taken by another test's process (CTest runs two at once) before the daemon binds
     // it: then the daemon says so and exits, and it is started again on other ports.
-    for (int retry = 0; wait && retry < 5 && !clients::WaitForControl(control, pid_); ++retry) {
+    for (int retry = 0;; ++retry) {
+      if (clients::WaitForControl(control, pid_)) return;
       int st = 0;
-      if (::waitpid(pid_, &st, WNOHANG) != pid_ ||
-          ReadText(log).find("Address already in use") == std::string::npos)
+      if (retry == 5 || ReadText(log).find("Address already in use") == std::string::npos ||
+          ::waitpid(pid_, &st, WNOHANG) != pid_)
         break;
       pid_ = -1;
       WriteText(log, "");
       PickPorts();
       Spawn();
     }
-    if (wait) WaitReady();
+    FailNotReady();
   }
   void PickPorts() {
     publish = "tcp://127.0.0.1:" + std::to_string(FreePort());
@@ -73,7 +75,10 @@ class PrivateDaemon {
   }
   // Until the control endpoint answers (or the process died).
   void WaitReady() {
-    if (clients::WaitForControl(control, pid_)) return;
+    if (!clients::WaitForControl(control, pid_)) FailNotReady();
+  }
+  // Why the daemon does not answer: it exited (reaped; its log), or it hangs.
+  void FailNotReady() {
     int st = 0;
     if (::waitpid(pid_, &st, WNOHANG) == pid_) {
       pid_ = -1;
