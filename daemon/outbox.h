@@ -8,7 +8,6 @@
 // message, and a poll by the forwarder.
 #pragma once
 
-#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <span>
