@@ -33,11 +33,10 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
     throw Error("model '" + config.model + "': the daemon runs 16 kHz models, this one is " +
                 std::to_string(m->model.features.mfcc.sample_rate) + " Hz");
   }
-  {
-    // The look-ahead follows from the model and the options: ask a synthesizer.
-    FrameSynthesizer probe(m->model, m->inventory, m->options);
-    m->lookahead_ms = static_cast<double>(probe.lookahead_us()) / 1000.0;
-  }
+  m->fresh = std::make_unique<FrameSynthesizer>(m->model, m->inventory, m->options);
+  m->fresh_recognized = std::make_unique<FrameSynthesizer>(m->model, m->inventory, m->recognized_options);
+  // The look-ahead follows from the model and the options: ask a synthesizer.
+  m->lookahead_ms = static_cast<double>(m->fresh->lookahead_us()) / 1000.0;
   {
     // What one frame costs here (features, regressor, post-processing), as it does among many streams:
     // 16 probe synthesizers take turns hop by hop over 1.5 s of noise each, without labels, so that each
@@ -145,10 +144,7 @@ std::int64_t Engine::CapacityFor(const LoadedModel& m) const {
 }
 
 std::unique_ptr<FrameSynthesizer> Engine::MakeSynth(const Worker& w, const Stream& s) const {
-  const Stream::EngineState& e = s.engine();
-  return std::make_unique<FrameSynthesizer>(
-      w.current->model, w.current->inventory,
-      e.recognized ? w.current->recognized_options : w.current->options);
+  return w.current->NewSynth(s.engine().recognized);
 }
 
 Stream* Engine::AddStream(const std::string& id, const std::string& source, bool recognized,
@@ -180,8 +176,7 @@ Stream* Engine::AddStream(const std::string& id, const std::string& source, bool
   // the model changed in between.
   const std::shared_ptr<const LoadedModel> m = latest_;
   s->engine().recognized = recognized;
-  s->engine().synth = std::make_unique<FrameSynthesizer>(m->model, m->inventory,
-                                                         recognized ? m->recognized_options : m->options);
+  s->engine().synth = m->NewSynth(recognized);
   s->engine().model = m;
   s->engine().ended = true;  // the first input starts the first segment
   const std::size_t local = n / workers_.size();

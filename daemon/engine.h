@@ -47,6 +47,12 @@ struct LoadedModel {
   StreamOptions recognized_options;  // for streams with recognised labels: their longer label wait
   double lookahead_ms = 0.0;
   double frame_cost_us = 0.0;  // one frame's synthesis on this machine, measured at load
+  // Fresh synthesizers of this model, with `options` and with `recognized_options`: a stream's own is a
+  // copy of one (FrameSynthesizer's copy shares the MFCC tables instead of computing them again).
+  std::unique_ptr<const FrameSynthesizer> fresh, fresh_recognized;
+  std::unique_ptr<FrameSynthesizer> NewSynth(bool recognized) const {
+    return std::make_unique<FrameSynthesizer>(recognized ? *fresh_recognized : *fresh);
+  }
 };
 // Loads and checks the configured model and inventory. Throws speechmesh::Error naming the file.
 std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config);

@@ -3,6 +3,7 @@
 #include <time.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 
 #include "daemon/recognition.h"
@@ -15,28 +16,47 @@ std::int64_t MonotonicNs() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
+std::size_t LatencyHistogram::BinOf(std::uint64_t units) {
+  constexpr std::uint64_t sub = 1u << kSubBits;
+  if (units < sub) return static_cast<std::size_t>(units);
+  // units >> k lies in [sub, 2 sub): k is the octave above the first.
+  const auto k = static_cast<std::uint64_t>(std::bit_width(units)) - (kSubBits + 1);
+  const std::uint64_t b = sub + sub * k + ((units >> k) - sub);
+  return static_cast<std::size_t>(std::min<std::uint64_t>(b, kBins - 1));
+}
+
+std::uint64_t LatencyHistogram::UpperEdge(std::size_t b) {
+  constexpr std::uint64_t sub = 1u << kSubBits;
+  if (b < sub) return b + 1;
+  const std::uint64_t k = (b - sub) / sub;
+  const std::uint64_t m = sub + (b - sub) % sub;
+  return (m + 1) << k;
+}
+
 void LatencyHistogram::Add(std::int64_t ns) {
   ns = std::max<std::int64_t>(0, ns);
-  const auto bin = static_cast<std::size_t>(
-      std::min<std::int64_t>(ns / bin_ns_, static_cast<std::int64_t>(bins_.size()) - 1));
-  ++bins_[bin];
+  ++bins_[BinOf(static_cast<std::uint64_t>(ns / unit_ns_))];
   ++count_;
   max_ = std::max(max_, ns);
 }
 
 std::int64_t LatencyHistogram::Percentile(double p) const {
   if (count_ == 0) return 0;
-  const auto want = static_cast<std::int64_t>(std::ceil(p / 100.0 * static_cast<double>(count_)));
+  const auto want = std::max<std::int64_t>(
+      1, static_cast<std::int64_t>(std::ceil(p / 100.0 * static_cast<double>(count_))));
   std::int64_t seen = 0;
   for (std::size_t i = 0; i < bins_.size(); ++i) {
     seen += bins_[i];
-    if (seen >= want) return std::min<std::int64_t>(static_cast<std::int64_t>(i + 1) * bin_ns_, max_);
+    if (seen < want) continue;
+    // The last bin holds everything beyond it too: its answer is the maximum.
+    if (i == kBins - 1) return max_;
+    return std::min<std::int64_t>(static_cast<std::int64_t>(UpperEdge(i)) * unit_ns_, max_);
   }
   return max_;
 }
 
 void LatencyHistogram::Reset() {
-  std::fill(bins_.begin(), bins_.end(), 0u);
+  bins_.fill(0u);
   count_ = max_ = 0;
 }
 

@@ -6,6 +6,7 @@
 // Nothing here allocates after construction, except Engine::Service() when a reloaded model takes over.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <memory>
@@ -69,21 +70,29 @@ struct StreamCounters {
   void CopyTo(protocol::StreamStatus* s) const;
 };
 
-// Latency histogram: `bins` bins of `bin_ns` (default 10 us bins up to 100 ms), plus the maximum.
-// Engine-owned; no allocation per sample.
+// Latency histogram of a stream's frames, log-linear like HdrHistogram: a bin per `unit_ns` below 32
+// units, then 32 bins per octave, so that a bin is at most 1/32 of its values wide (3 %); 640 bins reach
+// 2^24 units (16.7 s of 1 us units), larger values fall in the last. 2.5 KiB inside the stream: it costs a
+// new stream no allocation, and a percentile reads 640 bins. Percentile() answers the upper edge of the
+// bin the percentile falls in (capped at the maximum, which is kept exactly), so never less than the exact
+// percentile and at most a bin's width above it. Engine-owned; no allocation per sample.
 class LatencyHistogram {
  public:
-  explicit LatencyHistogram(std::int64_t bin_ns = 10000, std::size_t bins = 10000)
-      : bin_ns_(bin_ns), bins_(bins, 0) {}
+  static constexpr int kSubBits = 5;  // 32 bins an octave
+  static constexpr std::size_t kBins = 640;
+  explicit LatencyHistogram(std::int64_t unit_ns = 1000) : unit_ns_(unit_ns) {}
   void Add(std::int64_t ns);
-  std::int64_t Percentile(double p) const;  // ns, bin upper edge; 0 when empty
+  std::int64_t Percentile(double p) const;  // ns; 0 when empty
   std::int64_t max() const { return max_; }
   std::int64_t count() const { return count_; }
   void Reset();
+  // The bin of `units`, and the upper edge (exclusive, in units) of bin b.
+  static std::size_t BinOf(std::uint64_t units);
+  static std::uint64_t UpperEdge(std::size_t b);
 
  private:
-  std::int64_t bin_ns_;
-  std::vector<std::uint32_t> bins_;
+  std::int64_t unit_ns_;
+  std::array<std::uint32_t, kBins> bins_{};
   std::int64_t count_ = 0;
   std::int64_t max_ = 0;
 };
@@ -149,7 +158,7 @@ class Stream {
     std::int64_t watermark_us = -1;
     bool ended = false;
     LatencyHistogram latency;
-    LatencyHistogram e2e{1000000, 10000};  // 1 ms bins up to 10 s
+    LatencyHistogram e2e;
     // When the audio arrived: per audio command, the consumed_samples after it and its arrival time.
     struct Arrival {
       std::int64_t end = 0;

@@ -145,6 +145,38 @@ TEST(Mfcc, FilterWeightsAreTrianglesInMelWithPeakOne) {
   }
 }
 
+// A copy shares the tables and has its own FFT and scratch: each gives the naive reference's cepstra on
+// its own frames, whichever ran last, and a stream copied midway goes on with the original's bits.
+TEST(Mfcc, ACopyComputesWhatTheOriginalDoesAndAStreamCopyGoesOnFromTheSameState) {
+  MfccConfig cfg;
+  MfccComputer a(cfg);
+  MfccComputer b(a);
+  const std::vector<double> y = NaivePreemphasis(Noise(16000, 7), 0.97);
+  const auto n = static_cast<std::size_t>(cfg.window_samples());
+  std::vector<float> frame(n), out(static_cast<std::size_t>(cfg.num_ceps));
+  for (int j = 2; j < 20; ++j) {
+    const auto centre = static_cast<std::size_t>(j * 320);
+    for (std::size_t i = 0; i < n; ++i) frame[i] = static_cast<float>(y[centre - n / 2 + i]);
+    (j % 2 == 0 ? a : b).Compute(frame, out);  // taking turns
+    const std::vector<double> ref = NaiveMfccAt(y, static_cast<std::int64_t>(centre), {});
+    for (std::size_t c = 0; c < out.size(); ++c) EXPECT_NEAR(out[c], ref[c], 2e-3) << "frame " << j;
+  }
+  for (int f = 0; f < cfg.num_filters; ++f) EXPECT_EQ(a.FilterWeight(f, 40), b.FilterWeight(f, 40));
+
+  const std::vector<float> sig = Noise(24000, 8);
+  MfccStream s(cfg, -8);
+  s.AcceptWaveform(std::span<const float>(sig).first(9000));
+  MfccStream t(s);
+  s.AcceptWaveform(std::span<const float>(sig).subspan(9000));
+  t.AcceptWaveform(std::span<const float>(sig).subspan(9000));
+  ASSERT_EQ(s.end_frame(), t.end_frame());
+  ASSERT_GT(s.end_frame(), 70);
+  for (std::int64_t j = s.oldest_retained_frame(); j < s.end_frame(); ++j) {
+    const auto fs = s.Frame(j), ft = t.Frame(j);
+    EXPECT_TRUE(std::equal(fs.begin(), fs.end(), ft.begin())) << "frame " << j;
+  }
+}
+
 TEST(MfccStream, AnyChunkingYieldsTheOfflineFrames) {
   const auto x = Noise(16000 * 3 + 123, 11);
   const auto offline = ComputeMfcc(x, {});

@@ -132,6 +132,56 @@ TEST(StreamSynth, AnyChunkingGivesIdenticalFramesAndSynthCausalIsTheSameObject) 
   EXPECT_LT((offline - a).cwiseAbs().maxCoeff(), 1e-4);
 }
 
+// The daemon builds a stream's synthesizer as a copy of a fresh one: a copy must go on from the state it
+// was copied in, with the same bits, and own every buffer it writes (the original run to its end before
+// the copy runs leaves the copy's frames as they would be).
+TEST(StreamSynth, ACopyGoesOnFromTheStateItWasCopiedInWithTheSameBits) {
+  const FaceModel& m = test::SharedTrainedModel().model;
+  const Sentence& s = HeldOut();
+  auto push_labels = [&](FrameSynthesizer& x) {
+    for (const auto& l : s.labels.labels)
+      ASSERT_EQ(x.PushLabel({l.start, l.end, l.phone}), LabelStream::Status::kOk);
+    x.LabelsFinished();
+  };
+  auto run = [&](FrameSynthesizer& x, std::size_t from, std::size_t to, std::vector<float>* out) {
+    SynthFrame f;
+    for (std::size_t at = from; at < to; at += 320) {
+      x.AcceptWaveform({s.audio.data() + at, std::min<std::size_t>(320, to - at)});
+      while (x.Next(&f)) out->insert(out->end(), f.coeffs.begin(), f.coeffs.end());
+    }
+    if (to == s.audio.size()) {
+      x.InputFinished();
+      while (x.Next(&f)) out->insert(out->end(), f.coeffs.begin(), f.coeffs.end());
+      EXPECT_TRUE(x.Done());
+    }
+  };
+  const std::size_t end = s.audio.size();
+  FrameSynthesizer fresh(m, DefaultInventory(), {});
+  FrameSynthesizer copy_of_fresh(fresh);
+  std::vector<float> whole, whole_of_copy;
+  push_labels(fresh);
+  run(fresh, 0, end, &whole);
+  push_labels(copy_of_fresh);
+  run(copy_of_fresh, 0, end, &whole_of_copy);
+  ASSERT_EQ(whole.size(), static_cast<std::size_t>(1 + end / 320) * static_cast<std::size_t>(m.pca.dim()));
+  EXPECT_TRUE(whole == whole_of_copy);
+
+  // Copied midway: the original and the copy each finish the utterance with the frames of the whole run.
+  const std::size_t mid = (end / 2 / 320) * 320;
+  FrameSynthesizer x(m, DefaultInventory(), {});
+  push_labels(x);
+  std::vector<float> head;
+  run(x, 0, mid, &head);
+  FrameSynthesizer y(x);
+  std::vector<float> tail_x, tail_y;
+  run(x, mid, end, &tail_x);
+  run(y, mid, end, &tail_y);
+  ASSERT_FALSE(tail_y.empty());
+  EXPECT_TRUE(tail_x == tail_y);
+  head.insert(head.end(), tail_y.begin(), tail_y.end());
+  EXPECT_TRUE(head == whole);
+}
+
 TEST(StreamSynth, HoldsTheLipsClosedThroughEveryOcclusion) {
   const FaceModel& m = test::SharedTrainedModel().model;
   const Sentence& s = HeldOut();

@@ -58,6 +58,11 @@ class FrameSynthesizer {
   // `model` and `inventory` must outlive the object.
   FrameSynthesizer(const FaceModel& model, const PhonemeInventory& inventory,
                    const StreamOptions& options = {});
+  // A copy goes on from the same state, for the same model: so a copy of a fresh synthesizer is a fresh
+  // one, made without recomputing the MFCC tables (it shares them: see MfccComputer). The daemon builds
+  // each new stream's synthesizer this way from one made with the model.
+  FrameSynthesizer(const FrameSynthesizer&) = default;
+  FrameSynthesizer& operator=(const FrameSynthesizer&) = delete;
 
   // 16 kHz mono samples; at most mfcc_retain_frames hops per call between calls of Next().
   void AcceptWaveform(std::span<const float> samples);

@@ -54,20 +54,28 @@ struct MfccComputer::Fft {
   }
 };
 
-MfccComputer::MfccComputer(const MfccConfig& config) : config_(config), fft_(std::make_unique<Fft>()) {
+std::unique_ptr<MfccComputer::Fft> MfccComputer::NewFft(int nfft) {
+  auto fft = std::make_unique<MfccComputer::Fft>();
+  fft->cfg = kiss_fftr_alloc(nfft, 0, nullptr, nullptr);
+  if (fft->cfg == nullptr) throw Error("mfcc: cannot allocate an FFT of size " + std::to_string(nfft));
+  fft->out.resize(static_cast<std::size_t>(nfft / 2 + 1));
+  return fft;
+}
+
+MfccComputer::MfccComputer(const MfccConfig& config) : config_(config) {
   config_.Validate();
   const int n = config_.window_samples();
   const int nfft = config_.fft_size;
   const int bins = nfft / 2 + 1;
-  fft_->cfg = kiss_fftr_alloc(nfft, 0, nullptr, nullptr);
-  if (fft_->cfg == nullptr) throw Error("mfcc: cannot allocate an FFT of size " + std::to_string(nfft));
-  fft_->out.resize(static_cast<std::size_t>(bins));
+  fft_ = NewFft(nfft);
   fft_in_.assign(static_cast<std::size_t>(nfft), 0.0f);
   power_.assign(static_cast<std::size_t>(bins), 0.0f);
 
-  window_.resize(static_cast<std::size_t>(n));
+  auto t = std::make_shared<Tables>();
+  std::vector<float>& window = t->window;
+  window.resize(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) {
-    window_[static_cast<std::size_t>(i)] =
+    window[static_cast<std::size_t>(i)] =
         static_cast<float>(0.54 - 0.46 * std::cos(2.0 * std::numbers::pi * i / (n - 1)));
   }
 
@@ -79,16 +87,19 @@ MfccComputer::MfccComputer(const MfccConfig& config) : config_(config), fft_(std
   std::vector<double> edges(static_cast<std::size_t>(nf + 2));
   for (int i = 0; i < nf + 2; ++i)
     edges[static_cast<std::size_t>(i)] = mel_lo + (mel_hi - mel_lo) * i / (nf + 1);
-  filter_first_.resize(static_cast<std::size_t>(nf));
-  filter_len_.resize(static_cast<std::size_t>(nf));
-  filter_offset_.resize(static_cast<std::size_t>(nf));
+  std::vector<int>&filter_first = t->filter_first, &filter_len = t->filter_len,
+  &filter_offset = t->filter_offset;
+  std::vector<float>& filter_weights = t->filter_weights;
+  filter_first.resize(static_cast<std::size_t>(nf));
+  filter_len.resize(static_cast<std::size_t>(nf));
+  filter_offset.resize(static_cast<std::size_t>(nf));
   for (int f = 0; f < nf; ++f) {
     const double l = edges[static_cast<std::size_t>(f)];
     const double c = edges[static_cast<std::size_t>(f + 1)];
     const double r = edges[static_cast<std::size_t>(f + 2)];
     int first = -1;
     int len = 0;
-    filter_offset_[static_cast<std::size_t>(f)] = static_cast<int>(filter_weights_.size());
+    filter_offset[static_cast<std::size_t>(f)] = static_cast<int>(filter_weights.size());
     for (int k = 0; k < bins; ++k) {
       const double mel = HzToMel(static_cast<double>(k) * config_.sample_rate / nfft);
       double w = 0.0;
@@ -101,41 +112,53 @@ MfccComputer::MfccComputer(const MfccConfig& config) : config_(config), fft_(std
         if (first < 0) first = k;
         // Bins between first and k are contiguous for a triangle; store every one of them.
         while (first + len < k) {
-          filter_weights_.push_back(0.0f);
+          filter_weights.push_back(0.0f);
           ++len;
         }
-        filter_weights_.push_back(static_cast<float>(w));
+        filter_weights.push_back(static_cast<float>(w));
         ++len;
       }
     }
-    filter_first_[static_cast<std::size_t>(f)] = first < 0 ? 0 : first;
-    filter_len_[static_cast<std::size_t>(f)] = len;
+    filter_first[static_cast<std::size_t>(f)] = first < 0 ? 0 : first;
+    filter_len[static_cast<std::size_t>(f)] = len;
   }
 
   log_mel_.assign(static_cast<std::size_t>(nf), 0.0f);
   const int nc = config_.num_ceps;
-  dct_.resize(static_cast<std::size_t>(nc * nf));
+  std::vector<float>& dct = t->dct;
+  dct.resize(static_cast<std::size_t>(nc * nf));
   for (int i = 0; i < nc; ++i) {
     const double scale = i == 0 ? std::sqrt(1.0 / nf) : std::sqrt(2.0 / nf);
     for (int j = 0; j < nf; ++j) {
-      dct_[static_cast<std::size_t>(i * nf + j)] =
+      dct[static_cast<std::size_t>(i * nf + j)] =
           static_cast<float>(scale * std::cos(std::numbers::pi * i * (j + 0.5) / nf));
     }
   }
+  tables_ = std::move(t);
 }
+
+MfccComputer::MfccComputer(const MfccComputer& other)
+    : config_(other.config_),
+      fft_(NewFft(other.config_.fft_size)),
+      tables_(other.tables_),
+      fft_in_(other.fft_in_),
+      power_(other.power_),
+      log_mel_(other.log_mel_) {}
 
 MfccComputer::~MfccComputer() = default;
 
 float MfccComputer::FilterWeight(int filter, int bin) const {
+  const Tables& t = *tables_;
   const auto f = static_cast<std::size_t>(filter);
-  const int rel = bin - filter_first_[f];
-  if (rel < 0 || rel >= filter_len_[f]) return 0.0f;
-  return filter_weights_[static_cast<std::size_t>(filter_offset_[f] + rel)];
+  const int rel = bin - t.filter_first[f];
+  if (rel < 0 || rel >= t.filter_len[f]) return 0.0f;
+  return t.filter_weights[static_cast<std::size_t>(t.filter_offset[f] + rel)];
 }
 
 void MfccComputer::Compute(std::span<const float> frame, std::span<float> out) {
-  const std::size_t n = window_.size();
-  for (std::size_t i = 0; i < n; ++i) fft_in_[i] = frame[i] * window_[i];
+  const Tables& t = *tables_;
+  const std::size_t n = t.window.size();
+  for (std::size_t i = 0; i < n; ++i) fft_in_[i] = frame[i] * t.window[i];
   // fft_in_[n..] stays zero: the frame is zero-padded to fft_size.
   kiss_fftr(fft_->cfg, fft_in_.data(), fft_->out.data());
   const std::size_t bins = power_.size();
@@ -147,11 +170,11 @@ void MfccComputer::Compute(std::span<const float> frame, std::span<float> out) {
   const auto nf = static_cast<std::size_t>(config_.num_filters);
   const auto floor = static_cast<double>(config_.log_floor);
   for (std::size_t f = 0; f < nf; ++f) {
-    const float* w = filter_weights_.data() + filter_offset_[f];
-    const float* p = power_.data() + filter_first_[f];
+    const float* w = t.filter_weights.data() + t.filter_offset[f];
+    const float* p = power_.data() + t.filter_first[f];
     // Four partial sums in double, so that the additions do not wait on one another in a single chain;
     // the order changes the sum by about 1e-16 of it.
-    const int len = filter_len_[f];
+    const int len = t.filter_len[f];
     double e0 = 0.0, e1 = 0.0, e2 = 0.0, e3 = 0.0;
     int k = 0;
     for (; k + 4 <= len; k += 4) {
@@ -166,7 +189,7 @@ void MfccComputer::Compute(std::span<const float> frame, std::span<float> out) {
   }
   const auto nc = static_cast<std::size_t>(config_.num_ceps);
   for (std::size_t i = 0; i < nc; ++i) {
-    const float* row = dct_.data() + i * nf;
+    const float* row = t.dct.data() + i * nf;
     float acc = 0.0f;
     for (std::size_t j = 0; j < nf; ++j) acc += row[j] * log_mel_[j];
     out[i] = acc;
@@ -191,6 +214,25 @@ MfccStream::MfccStream(const MfccConfig& config, std::int64_t first_frame, std::
   energy_.assign(retain_, 0.0f);
   Reset();
 }
+
+MfccStream::MfccStream(const MfccStream& other)
+    : config_(other.config_),
+      computer_(other.computer_),
+      cmvn_(other.cmvn_ ? std::make_unique<RunningCmvn>(*other.cmvn_) : nullptr),
+      first_frame_(other.first_frame_),
+      retain_(other.retain_),
+      window_(other.window_),
+      hop_(other.hop_),
+      ring_(other.ring_),
+      frame_buf_(other.frame_buf_),
+      emph_buf_(other.emph_buf_),
+      frames_(other.frames_),
+      energy_(other.energy_),
+      padded_total_(other.padded_total_),
+      frames_done_(other.frames_done_),
+      samples_accepted_(other.samples_accepted_),
+      prev_sample_(other.prev_sample_),
+      finished_(other.finished_) {}
 
 MfccStream::~MfccStream() = default;
 

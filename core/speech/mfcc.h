@@ -46,12 +46,14 @@ double HzToMel(double hz);
 double MelToHz(double mel);
 
 // Computes one MFCC vector from one window of pre-emphasised samples. Owns its FFT plan and scratch
-// buffers: not thread-safe (one per thread); Compute() does not allocate.
+// buffers: not thread-safe (one per thread); Compute() does not allocate. A copy has its own FFT plan and
+// scratch and shares the immutable tables (window, filterbank, DCT), so it costs an FFT plan, not the
+// tables' log and cos: a daemon's new stream is a copy (core/model/stream_synth.h).
 class MfccComputer {
  public:
   explicit MfccComputer(const MfccConfig& config);
   ~MfccComputer();
-  MfccComputer(const MfccComputer&) = delete;
+  MfccComputer(const MfccComputer& other);
   MfccComputer& operator=(const MfccComputer&) = delete;
 
   // `frame` holds window_samples() pre-emphasised samples; `out` receives num_ceps values.
@@ -66,16 +68,21 @@ class MfccComputer {
  private:
   MfccConfig config_;
   struct Fft;
+  static std::unique_ptr<Fft> NewFft(int nfft);
   std::unique_ptr<Fft> fft_;
-  std::vector<float> window_;
+  // What the configuration determines, computed once and shared by copies.
+  struct Tables {
+    std::vector<float> window;
+    // Sparse filterbank: filter f covers bins [filter_first[f], filter_first[f] + filter_len[f]),
+    // weights at filter_offset[f] in filter_weights.
+    std::vector<int> filter_first, filter_len, filter_offset;
+    std::vector<float> filter_weights;
+    std::vector<float> dct;  // num_ceps x num_filters, row-major
+  };
+  std::shared_ptr<const Tables> tables_;
   std::vector<float> fft_in_;
   std::vector<float> power_;
-  // Sparse filterbank: filter f covers bins [filter_first_[f], filter_first_[f] + filter_len_[f]),
-  // weights at filter_offset_[f] in filter_weights_.
-  std::vector<int> filter_first_, filter_len_, filter_offset_;
-  std::vector<float> filter_weights_;
   std::vector<float> log_mel_;
-  std::vector<float> dct_;  // num_ceps x num_filters, row-major
 };
 
 // Streaming MFCC in the shape of kaldi-native-fbank's online features: AcceptWaveform() any number of
@@ -95,6 +102,9 @@ class MfccStream {
   explicit MfccStream(const MfccConfig& config, std::int64_t first_frame = 0, std::size_t retain_frames = 512,
                       const NormConfig* norm = nullptr);
   ~MfccStream();
+  // A copy goes on from the same state (and shares the computer's tables, see MfccComputer).
+  MfccStream(const MfccStream& other);
+  MfccStream& operator=(const MfccStream&) = delete;
 
   void AcceptWaveform(std::span<const float> samples);
   // Pads with zeros so that the last frame, index floor(samples / hop), and `extra_frames` beyond it (on
