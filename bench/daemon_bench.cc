@@ -13,7 +13,7 @@
 // than N streams). The baseline in the same run is N = 1.
 //
 // Usage: daemon_bench --model MODEL --audio WAV --labels LAB [--streams 1,50,100,200,300] [--seconds 10]
-//        [--threads N] [--admission | --capacity C] [--timeline]
+//        [--threads N] [--admission | --capacity C] [--timeline] [--spare-streams S]
 // With --admission or --capacity the daemon refuses what its capacity cannot serve: the row then says how
 // many streams were served and refused, and the latency is that of the served ones.
 #include <signal.h>
@@ -123,7 +123,7 @@ struct Row {
 
 Row RunOnce(const std::string& daemon, const std::string& model, const std::vector<float>& audio,
             const LabelSequence& labels, const PhonemeInventory& inv, int n, double seconds, int rt,
-            int threads, int capacity, bool timeline) {
+            int threads, int capacity, bool timeline, int spares) {
   const std::string pub = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string ing = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string ctl = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
@@ -132,13 +132,32 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   // daemon's own measured capacity (0: --admission) or a given one (--capacity): the rest are refused.
   std::ofstream(cfg) << "[daemon]\nmodel = \"" << model << "\"\nlog_level = \"warn\"\nmax_streams = " << n + 1
                      << "\ninference_threads = " << threads
-                     << "\ncapacity = " << (capacity < 0 ? n + 1 : capacity) << "\n[publish]\nendpoint = \""
-                     << pub << "\"\nhwm = 100000\n[ingest]\nendpoint = \"" << ing
-                     << "\"\n[control]\nendpoint = \"" << ctl << "\"\n[stream]\nrealtime_priority = " << rt
-                     << "\n";
+                     << "\ncapacity = " << (capacity < 0 ? n + 1 : capacity)
+                     << (spares >= 0 ? "\nspare_streams = " + std::to_string(spares) : std::string())
+                     << "\n[publish]\nendpoint = \"" << pub << "\"\nhwm = 100000\n[ingest]\nendpoint = \""
+                     << ing << "\"\n[control]\nendpoint = \"" << ctl
+                     << "\"\n[stream]\nrealtime_priority = " << rt << "\n";
   const pid_t pid = clients::SpawnProcess({daemon, "--config", cfg});
   if (!clients::WaitForControl(ctl, pid))
     throw std::runtime_error(daemon + " did not start (see its output above)");
+  // The streams the daemon builds ahead (daemon.spare_streams; its default, 64, unless --spare-streams):
+  // the run starts once they are built, as a daemon that has been up a while has them.
+  {
+    const std::int64_t want = std::min<std::int64_t>(spares >= 0 ? spares : 64, n + 1);
+    const auto t_spares = Clock::now();
+    std::int64_t built = 0;
+    while (Clock::now() - t_spares < std::chrono::seconds(60)) {
+      built = protocol::DecodeDaemonStatus(
+                  protocol::Bytes(clients::Request(ctl, protocol::EncodeStatusRequest())))
+                  .spare_streams;
+      if (built >= want) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    if (timeline) {
+      std::printf("  %lld spare streams built in %.2f s\n", static_cast<long long>(built),
+                  std::chrono::duration<double>(Clock::now() - t_spares).count());
+    }
+  }
   // The subscriber.
   zmq::context_t ctx(2);
   zmq::socket_t sub(ctx, zmq::socket_type::sub);
@@ -282,7 +301,7 @@ int main(int argc, char** argv) {
   std::string model, audio_path, labels_path, daemon = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
   std::vector<int> counts = {1, 50, 100, 200, 300};
   double seconds = 10;
-  int rt = 0, threads = 0, capacity = -1;
+  int rt = 0, threads = 0, capacity = -1, spares = -1;
   bool admission = false, timeline = false;
   app.add_option("--model", model, "model file")->required();
   app.add_option("--threads", threads, "the daemon's daemon.inference_threads (0: one per core)");
@@ -292,6 +311,10 @@ int main(int argc, char** argv) {
   app.add_option("--capacity", capacity,
                  "the daemon's daemon.capacity: streams beyond it are refused (0: measured from the model)");
   app.add_flag("--timeline", timeline, "also print the latency of each second of media");
+  app.add_option(
+      "--spare-streams", spares,
+      "the daemon's daemon.spare_streams: streams built ahead (default: the daemon's, 64); the run "
+      "starts once they are built");
   app.add_option("--realtime-priority", rt, "the daemon's stream.realtime_priority (0: normal scheduling)");
   app.add_option("--audio", audio_path, "speech (16 kHz WAV)")->required();
   app.add_option("--labels", labels_path, "its labels")->required();
@@ -314,7 +337,7 @@ int main(int argc, char** argv) {
   double base_p99 = 0;
   for (int n : counts) {
     const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads,
-                          admission ? 0 : capacity, timeline);
+                          admission ? 0 : capacity, timeline, spares);
     std::printf(
         "%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld %7lld %8lld %11.1f %10.1f %8.1f "
         "%11.1f\n",

@@ -71,6 +71,13 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         "2-core machine with its producers on it, a frame of speech costs the machine about 4x the "
         "measured synthesis",
         0.05, 1.0, [](C & c) -> auto& { return c.max_load; });
+    s.Number(
+        "daemon.spare_streams",
+        "streams kept built ahead (their buffers mapped and their synthesizer made, about 0.55 MiB each), "
+        "by a thread at the lowest priority, so that a new stream is only named: a new stream's buffers "
+        "cost about 0.5 ms of page faults on a 2-core VM, which many talkers joining at once (a restart) "
+        "would put on the ingest thread ahead of every stream's audio. Set it to how many may join at once",
+        0, 4096, [](C & c) -> auto& { return c.spare_streams; });
     s.String(
         "source.type", "where speech comes from", {"mic", "file", "network", "tts"},
         [](C & c) -> auto& { return c.source; });

@@ -2,9 +2,12 @@
 
 #include <pthread.h>
 #include <sched.h>
+#include <sys/resource.h>
+#include <unistd.h>
 #include <zmq.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cstring>
 
 #include "core/base/error.h"
@@ -154,6 +157,7 @@ Daemon::Daemon(ConfigRecipe recipe) : recipe_(std::move(recipe)), config_(recipe
   }
   ingest_ = std::make_unique<Ingest>(config_, engine_.get(), &pull_, reserved, &log_,
                                      uses_labels ? recognizers_.get() : nullptr, recognize_all);
+  network_recognized_ = uses_labels && recognizers_ != nullptr;
   spdlog::info("publishing on {}, ingest on {}, control on {}, source {}{}", config_.publish, config_.ingest,
                config_.control, config_.source, config_.curve_secret_key.empty() ? "" : ", CURVE on");
 }
@@ -177,6 +181,16 @@ void Daemon::Start() {
     NameThisThread("sm-control");
     ControlLoop();
   });
+  if (config_.spare_streams > 0) {
+    spares_thread_ = std::thread([this] {
+      NameThisThread("sm-spares");
+      // The lowest priority (nice 19, still scheduled under load: it only ever holds the spares' lock,
+      // which a stream's admission never waits for).
+      if (setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), 19) != 0)
+        spdlog::debug("spare streams: nice 19 refused: {}", std::strerror(errno));
+      engine_->RunSpares(network_recognized_);
+    });
+  }
   if (config_.vmc_enabled) {
     vmc_ = std::make_unique<VmcOutput>(config_);
     vmc_->Start();
@@ -191,6 +205,8 @@ void Daemon::Stop() {
   stop_io_.store(true);
   if (ingest_thread_.joinable()) ingest_thread_.join();
   if (control_thread_.joinable()) control_thread_.join();
+  engine_->StopSpares();
+  if (spares_thread_.joinable()) spares_thread_.join();
   if (recognizers_) recognizers_->Stop();
   engine_->RequestStop();
   if (engine_thread_.joinable()) engine_thread_.join();

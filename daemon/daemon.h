@@ -65,8 +65,9 @@ class Daemon {
   std::unique_ptr<Source> source_;
   TtsSource* tts_ = nullptr;
   std::atomic<bool> stop_io_{false};
-  std::thread engine_thread_, ingest_thread_, control_thread_;
-  std::unique_ptr<VmcOutput> vmc_;  // [vmc] enabled
+  std::thread engine_thread_, ingest_thread_, control_thread_, spares_thread_;
+  bool network_recognized_ = false;  // network streams' labels may come from a recogniser (their spares')
+  std::unique_ptr<VmcOutput> vmc_;   // [vmc] enabled
   bool started_ = false, stopped_ = false;
 };
 

@@ -130,6 +130,7 @@ Engine::Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> mo
   const Eigen::VectorXf& n = latest_->model.neutral;
   neutral_.assign(n.data(), n.data() + n.size());
   capacity_.store(CapacityFor(*latest_));
+  spare_model_ = latest_;
   start_ns_ = MonotonicNs();
 }
 
@@ -169,21 +170,71 @@ Stream* Engine::AddStream(const std::string& id, const std::string& source, bool
     return nullptr;
   }
   admitted_.fetch_add(1);
-  const auto ring_samples = static_cast<std::size_t>(config_.ring_seconds * 16000.0);
-  // 4,095 commands (4,096 slots, 128 KiB): an audio message or a phoneme event each, seconds of input.
-  auto s = std::make_unique<Stream>(id, source, ring_samples, 4095);
-  // The synthesizer is built here, off the inference thread; the inference thread rebuilds it only if
-  // the model changed in between.
   const std::shared_ptr<const LoadedModel> m = latest_;
-  s->engine().recognized = recognized;
-  s->engine().synth = m->NewSynth(recognized);
-  s->engine().model = m;
-  s->engine().ended = true;  // the first input starts the first segment
+  std::unique_ptr<Stream> s;
+  if (std::unique_lock<std::mutex> spare(spares_mu_, std::try_to_lock); spare.owns_lock()) {
+    for (auto it = spares_.rbegin(); it != spares_.rend(); ++it) {
+      if ((*it)->engine().recognized != recognized || (*it)->engine().model != m) continue;
+      s = std::move(*it);
+      spares_.erase(std::next(it).base());
+      break;
+    }
+    if (s != nullptr) spares_cv_.notify_one();
+  }
+  // Without a spare, the stream is built here (still off the inference thread, which rebuilds the
+  // synthesizer only if the model changed in between).
+  if (s == nullptr) s = NewStream(m, recognized);
+  s->Assign(id, source);
   const std::size_t local = n / workers_.size();
   s->SetReadyBit(&workers_[n % workers_.size()]->ready[local / 64], std::uint64_t{1} << (local % 64));
   slots_[n] = std::move(s);
   count_.store(n + 1, std::memory_order_release);
   return slots_[n].get();
+}
+
+std::unique_ptr<Stream> Engine::NewStream(const std::shared_ptr<const LoadedModel>& m,
+                                          bool recognized) const {
+  const auto ring_samples = static_cast<std::size_t>(config_.ring_seconds * 16000.0);
+  // 4,095 commands (4,096 slots, 128 KiB): an audio message or a phoneme event each, seconds of input.
+  auto s = std::make_unique<Stream>(ring_samples, 4095);
+  s->engine().recognized = recognized;
+  s->engine().synth = m->NewSynth(recognized);
+  s->engine().model = m;
+  s->engine().ended = true;  // the first input starts the first segment
+  return s;
+}
+
+void Engine::RunSpares(bool recognized) {
+  std::unique_lock<std::mutex> lock(spares_mu_);
+  while (!spares_stop_) {
+    const std::size_t room = slots_.size() - std::min(slots_.size(), count_.load(std::memory_order_acquire));
+    const std::size_t want = std::min(static_cast<std::size_t>(config_.spare_streams), room);
+    if (spares_.size() >= want || spare_model_ == nullptr) {
+      // Woken when a spare is taken, the model changes or the daemon stops; the timeout catches streams
+      // added without a spare (room changes).
+      spares_cv_.wait_for(lock, std::chrono::milliseconds(200));
+      continue;
+    }
+    const std::shared_ptr<const LoadedModel> m = spare_model_;
+    lock.unlock();
+    std::unique_ptr<Stream> s = NewStream(m, recognized);
+    lock.lock();
+    if (m == spare_model_) spares_.push_back(std::move(s));  // else a reload came in between: drop it
+  }
+  spares_.clear();
+}
+
+void Engine::StopSpares() {
+  {
+    std::lock_guard<std::mutex> lock(spares_mu_);
+    spares_stop_ = true;
+  }
+  spares_cv_.notify_all();
+}
+
+std::size_t Engine::spares() const {
+  std::lock_guard<std::mutex> lock(spares_mu_);
+  return spares_.size();
 }
 
 Stream* Engine::FindStream(const std::string& id) const {
@@ -195,12 +246,20 @@ Stream* Engine::FindStream(const std::string& id) const {
 }
 
 void Engine::SetModel(std::shared_ptr<const LoadedModel> model) {
+  const std::shared_ptr<const LoadedModel> next = model;
   {
     std::lock_guard<std::mutex> lock(mu_);
     latest_ = std::move(model);
     capacity_.store(CapacityFor(*latest_));
     model_generation_.fetch_add(1, std::memory_order_release);
   }
+  {
+    // The spares of the old model go; new ones are built with this one.
+    std::lock_guard<std::mutex> lock(spares_mu_);
+    spare_model_ = next;
+    spares_.clear();
+  }
+  spares_cv_.notify_all();
   Wake();
 }
 
@@ -670,6 +729,7 @@ protocol::DaemonStatus Engine::Status() const {
   d.reloads = reloads.load();
   d.reload_failures = reload_failures.load();
   d.streams_refused = streams_refused.load();
+  d.spare_streams = static_cast<std::int64_t>(spares());
   d.capacity = capacity();
   d.frame_cost_us = model()->frame_cost_us;
   d.inference_load = Load();

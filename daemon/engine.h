@@ -17,6 +17,7 @@
 #include <pthread.h>
 
 #include <atomic>
+#include <condition_variable>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -73,6 +74,14 @@ class Engine {
   Stream* AddStream(const std::string& id, const std::string& source, bool recognized = false,
                     std::string* why = nullptr);
   Stream* FindStream(const std::string& id) const;
+  // Builds spare streams (every buffer mapped, the synthesizer copied) until daemon.spare_streams are
+  // ready, so that AddStream() only names one: run by a thread of its own at the lowest priority (a new
+  // stream's buffers cost this VM about 0.5 ms of page faults, which a thousand talkers joining at once
+  // would otherwise put on the ingest thread, ahead of every other stream's audio). `recognized`: the
+  // flavour to build (AddStream() builds a stream of the other itself). Returns after StopSpares().
+  void RunSpares(bool recognized);
+  void StopSpares();
+  std::size_t spares() const;
   std::size_t stream_count() const { return count_.load(std::memory_order_acquire); }
   Stream* stream(std::size_t i) const { return slots_[i].get(); }
 
@@ -146,6 +155,7 @@ class Engine {
   void PushLabel(Stream& s, PhonemeEvent ev, bool remember);
   std::int64_t CapacityFor(const LoadedModel& m) const;
   std::unique_ptr<FrameSynthesizer> MakeSynth(const Worker& w, const Stream& s) const;
+  std::unique_ptr<Stream> NewStream(const std::shared_ptr<const LoadedModel>& m, bool recognized) const;
 
   DaemonConfig config_;
   mutable std::mutex mu_;  // guards streams being added and the latest model; never taken per frame
@@ -155,6 +165,13 @@ class Engine {
   std::vector<std::unique_ptr<Stream>> slots_;
   std::atomic<std::size_t> count_{0};
   std::atomic<std::int64_t> capacity_{0}, admitted_{0};
+  // The spare streams. AddStream() only tries this lock, so that the spare thread, which runs at the
+  // lowest priority, never holds up a stream's admission.
+  mutable std::mutex spares_mu_;
+  std::condition_variable spares_cv_;
+  std::vector<std::unique_ptr<Stream>> spares_;     // under spares_mu_
+  std::shared_ptr<const LoadedModel> spare_model_;  // under spares_mu_: what spares are built with
+  bool spares_stop_ = false;                        // under spares_mu_
   std::atomic<bool> stop_{false};
   std::vector<float> neutral_;
   std::int64_t hop_us_ = 20000;

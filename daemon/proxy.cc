@@ -102,6 +102,7 @@ protocol::DaemonStatus MergeStatus(const std::vector<std::optional<protocol::Dae
     s.reload_failures += r->reload_failures;
     s.streams_refused += r->streams_refused;
     s.capacity += r->capacity;
+    s.spare_streams += r->spare_streams;
     s.frame_cost_us = std::max(s.frame_cost_us, r->frame_cost_us);
     s.inference_load.insert(s.inference_load.end(), r->inference_load.begin(), r->inference_load.end());
     s.streams.insert(s.streams.end(), r->streams.begin(), r->streams.end());

@@ -61,17 +61,23 @@ void LatencyHistogram::Reset() {
 }
 
 Stream::Stream(std::string id, std::string source, std::size_t ring_samples, std::size_t ring_commands)
-    : id_(std::move(id)),
-      source_(std::move(source)),
-      samples_(ring_samples),
-      commands_(ring_commands),
-      recognized_(kRecognizedRing) {
+    : Stream(ring_samples, ring_commands) {
+  Assign(std::move(id), std::move(source));
+}
+
+Stream::Stream(std::size_t ring_samples, std::size_t ring_commands)
+    : samples_(ring_samples), commands_(ring_commands), recognized_(kRecognizedRing) {
+  engine_.recent.resize(256);
+  engine_.arrivals.resize(1024);
+}
+
+void Stream::Assign(std::string id, std::string source) {
+  id_ = std::move(id);
+  source_ = std::move(source);
   engine_.status.stream = id_;
   engine_.status.source = source_;
   engine_.frame_topic = protocol::FrameTopic(id_);
   engine_.status_topic = protocol::StatusTopic(id_);
-  engine_.recent.resize(256);
-  engine_.arrivals.resize(1024);
 }
 
 bool Stream::PushAudio(std::span<const float> samples, std::int64_t arrival_ns) {

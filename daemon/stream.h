@@ -102,6 +102,10 @@ class Stream {
   // The rings hold ring_samples samples, ring_commands commands and kRecognizedRing recognised labels
   // (each rounded up to a power of two less one; they are mapped and touched here, see SpscRing).
   Stream(std::string id, std::string source, std::size_t ring_samples, std::size_t ring_commands);
+  // A spare stream (Engine::RunSpares): every buffer, and no id until Assign().
+  Stream(std::size_t ring_samples, std::size_t ring_commands);
+  // Names a spare stream, before any other thread has it.
+  void Assign(std::string id, std::string source);
   // A recogniser pushes a label or a watermark per chunk it decodes, and the inference thread takes them
   // every tick: 1,023 is many seconds of speech.
   static constexpr std::size_t kRecognizedRing = 1023;

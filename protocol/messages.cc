@@ -666,7 +666,7 @@ StreamStatus DecodeStreamStatus(std::span<const std::uint8_t> bytes) {
 std::string EncodeDaemonStatus(const DaemonStatus& s) {
   msgpack::sbuffer b;
   Packer p(b);
-  PackHeader(p, s.daemons > 0 ? 13 : 11, "status");
+  PackHeader(p, s.daemons > 0 ? 14 : 12, "status");
   Key(p, "version");
   p.pack(s.version);
   Key(p, "model_sha256");
@@ -685,6 +685,8 @@ std::string EncodeDaemonStatus(const DaemonStatus& s) {
   p.pack(s.capacity);
   Key(p, "frame_cost_us");
   p.pack(s.frame_cost_us);
+  Key(p, "spare_streams");
+  p.pack(s.spare_streams);
   Key(p, "inference_load");
   p.pack(s.inference_load);
   if (s.daemons > 0) {
@@ -719,6 +721,7 @@ DaemonStatus DecodeDaemonStatus(std::span<const std::uint8_t> bytes) {
     if (r.Has("streams_refused")) s.streams_refused = r.Int("streams_refused");
     if (r.Has("capacity")) s.capacity = r.Int("capacity");
     if (r.Has("frame_cost_us")) s.frame_cost_us = r.Num("frame_cost_us");
+    if (r.Has("spare_streams")) s.spare_streams = r.Int("spare_streams");
     if (r.Has("inference_load")) {
       const msgpack::object& load = r.Get("inference_load");
       if (load.type != msgpack::type::ARRAY || load.via.array.size > 1024) {

@@ -217,6 +217,7 @@ struct DaemonStatus {
   std::int64_t streams_refused = 0;    // new streams turned away (daemon.max_streams, daemon.capacity)
   std::int64_t capacity = 0;           // streams the daemon admits at once
   double frame_cost_us = 0.0;          // one frame's synthesis with the serving model, measured at its load
+  std::int64_t spare_streams = 0;      // streams built ahead, ready to be named (daemon.spare_streams)
   std::vector<double> inference_load;  // per inference thread: share of wall time spent working (0..1)
   // A proxy's reply (speechmesh proxy): the daemons behind it and how many answered; 0 from a daemon.
   std::int64_t daemons = 0, daemons_up = 0;

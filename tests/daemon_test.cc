@@ -245,6 +245,51 @@ TEST(Daemon, ServesManyStreamsAtOnceEachWithItsOwnState) {
   }
 }
 
+// Streams taken from the spares the daemon builds ahead (daemon.spare_streams) and streams built as their
+// first message comes give the frames synth --causal gives; the spares are rebuilt as they are taken, up
+// to the room left under daemon.max_streams.
+TEST(Daemon, StreamsFromTheSparesAndStreamsBuiltOnArrivalGiveTheSameFrames) {
+  const Input& in = HeldOutSentence();
+  for (int spares : {0, 3}) {
+    PrivateDaemon d(test::SharedTrainedModel().model_path,
+                    "spare_streams = " + std::to_string(spares) + "\nmax_streams = 5\n");
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (d.Status().spare_streams < spares && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    ASSERT_EQ(d.Status().spare_streams, spares);
+    clients::SubscribeOptions o;
+    o.endpoint = d.publish;
+    o.count = 4 * in.frames;
+    o.timeout_s = 60;
+    o.quiet = true;
+    std::vector<std::thread> feeders;
+    o.on_subscribed = [&] {
+      for (int s = 0; s < 4; ++s) {
+        feeders.emplace_back([&, s] {
+          auto opt = ReplayOf(d, in, "spare" + std::to_string(s));
+          opt.speed = 4.0;
+          clients::Replay(opt);
+        });
+      }
+    };
+    const auto r = clients::Subscribe(o);
+    for (auto& f : feeders) f.join();
+    for (int s = 0; s < 4; ++s) {
+      clients::SubscribeResult one;
+      for (const auto& f : r.frames) {
+        if (f.stream == "spare" + std::to_string(s)) one.frames.push_back(f);
+      }
+      ExpectMatchesOffline(one, in, std::to_string(spares) + " spares, stream " + std::to_string(s));
+    }
+    // Four of five streams taken: room for one spare.
+    const std::int64_t left = std::min(spares, 1);
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (d.Status().spare_streams != left && std::chrono::steady_clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    EXPECT_EQ(d.Status().spare_streams, left) << spares << " spares";
+  }
+}
+
 TEST(Daemon, StreamsShardedOverTwoInferenceThreadsStayInOrderAndBitIdentical) {
   // Five streams of the same sentence on two threads (three on one, two on the other): each stream's
   // frames complete and in order, as synth --causal gives them, and the same bits whichever thread ran it.

@@ -37,8 +37,12 @@ class PrivateDaemon {
         extra.find("capacity") == std::string::npos && extra.find("max_load") == std::string::npos
             ? "capacity = 4096\n"
             : "";
+    // A few spare streams (the default, 64, would be built by every test's daemon beside two tests at
+    // once, at 10 to 50 times the cost under the sanitizers): the streams of most tests come from them.
+    const std::string spares = extra.find("spare_streams") == std::string::npos ? "spare_streams = 4\n" : "";
     WriteText(config, "[daemon]\nmodel = \"" + model +
-                          "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" + threads + admit + extra);
+                          "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" + threads + admit + spares +
+                          extra);
     log = dir / "daemon.log";
     Spawn();
     if (!wait) return;

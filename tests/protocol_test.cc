@@ -336,7 +336,9 @@ TEST(Protocol, ModelAndStatusRepliesRoundTrip) {
   d.streams[0].stream = "a";
   d.streams[0].frames = 12;
   d.streams[0].latency_p99_us = 1.5;
+  d.spare_streams = 17;
   const DaemonStatus e = DecodeDaemonStatus(Bytes(EncodeDaemonStatus(d)));
+  EXPECT_EQ(e.spare_streams, 17);
   ASSERT_EQ(e.streams.size(), 1u);
   EXPECT_EQ(e.streams[0].frames, 12);
   EXPECT_DOUBLE_EQ(e.streams[0].latency_p99_us, 1.5);

@@ -110,6 +110,8 @@ TEST(Proxy, MergesTheDaemonsStatusAndCountsTheSilentOnes) {
   a.frame_cost_us = 9.0;
   b.frame_cost_us = 12.0;
   a.streams_refused = 1;
+  a.spare_streams = 3;
+  b.spare_streams = 5;
   a.inference_load = {0.5};
   b.inference_load = {0.25, 0.125};
   a.streams.resize(2);
@@ -123,6 +125,7 @@ TEST(Proxy, MergesTheDaemonsStatusAndCountsTheSilentOnes) {
   EXPECT_EQ(m.version, "proxy");
   EXPECT_EQ(m.model_sha256, "abc");
   EXPECT_EQ(m.protocol_errors, 6);
+  EXPECT_EQ(m.spare_streams, 8);
   EXPECT_EQ(m.streams_refused, 5);
   EXPECT_EQ(m.capacity, 150);
   EXPECT_EQ(m.frame_cost_us, 12.0);
