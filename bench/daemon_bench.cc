@@ -143,13 +143,14 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   // The streams the daemon builds ahead (daemon.spare_streams; its default, 64, unless --spare-streams):
   // the run starts once they are built, as a daemon that has been up a while has them.
   {
-    const std::int64_t want = std::min<std::int64_t>(spares >= 0 ? spares : 64, n + 1);
+    std::int64_t want = std::min<std::int64_t>(spares >= 0 ? spares : 64, n + 1);
     const auto t_spares = Clock::now();
     std::int64_t built = 0;
     while (Clock::now() - t_spares < std::chrono::seconds(60)) {
-      built = protocol::DecodeDaemonStatus(
-                  protocol::Bytes(clients::Request(ctl, protocol::EncodeStatusRequest())))
-                  .spare_streams;
+      const protocol::DaemonStatus st = protocol::DecodeDaemonStatus(
+          protocol::Bytes(clients::Request(ctl, protocol::EncodeStatusRequest())));
+      want = std::min(want, st.capacity);  // no more are built than can be admitted
+      built = st.spare_streams;
       if (built >= want) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }

@@ -68,15 +68,16 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         "share of the inference threads' time the measured capacity may fill with the synthesis it "
         "measures (on noise, whose forest paths are shorter than speech's). The rest is for what that "
         "leaves out: ingest, publishing, ZeroMQ's threads, bursts, producers on the same cores. On a "
-        "2-core machine with its producers on it, a frame of speech costs the machine about 4x the "
-        "measured synthesis",
+        "2-core machine with its producers on it, a frame of speech at 1,000 streams costs the daemon about "
+        "2x the measured synthesis, and the machine about 3x",
         0.05, 1.0, [](C & c) -> auto& { return c.max_load; });
     s.Number(
         "daemon.spare_streams",
         "streams kept built ahead (their buffers mapped and their synthesizer made, about 0.55 MiB each), "
         "by a thread at the lowest priority, so that a new stream is only named: a new stream's buffers "
         "cost about 0.5 ms of page faults on a 2-core VM, which many talkers joining at once (a restart) "
-        "would put on the ingest thread ahead of every stream's audio. Set it to how many may join at once",
+        "would put on the ingest thread ahead of every stream's audio. Set it to how many may join at once "
+        "(it builds no more than daemon.max_streams and the capacity leave room for)",
         0, 4096, [](C & c) -> auto& { return c.spare_streams; });
     s.String(
         "source.type", "where speech comes from", {"mic", "file", "network", "tts"},

@@ -20,7 +20,7 @@ struct DaemonConfig {
   int max_streams = 256;
   int inference_threads = 0;  // 0 = one per core
   int capacity = 0;           // streams admitted at once; 0 = measured from the model at start
-  double max_load = 0.125;    // share of the inference threads' time the measured capacity may fill
+  double max_load = 0.25;     // share of the inference threads' time the measured capacity may fill
   int spare_streams = 64;     // streams kept built ahead (Engine::RunSpares)
   // [source]
   std::string source = "network";  // mic | file | network | tts

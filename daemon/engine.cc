@@ -207,8 +207,11 @@ std::unique_ptr<Stream> Engine::NewStream(const std::shared_ptr<const LoadedMode
 void Engine::RunSpares(bool recognized) {
   std::unique_lock<std::mutex> lock(spares_mu_);
   while (!spares_stop_) {
+    // No more than could be admitted: under daemon.max_streams and under the capacity.
     const std::size_t room = slots_.size() - std::min(slots_.size(), count_.load(std::memory_order_acquire));
-    const std::size_t want = std::min(static_cast<std::size_t>(config_.spare_streams), room);
+    const std::int64_t admissible = capacity_.load(std::memory_order_relaxed) - admitted_.load();
+    const std::size_t want = std::min({static_cast<std::size_t>(config_.spare_streams), room,
+                                       static_cast<std::size_t>(std::max<std::int64_t>(0, admissible))});
     if (spares_.size() >= want || spare_model_ == nullptr) {
       // Woken when a spare is taken, the model changes or the daemon stops; the timeout catches streams
       // added without a spare (room changes).
