@@ -52,6 +52,8 @@ std::optional<PackedForest> PackedForest::Pack(int input_dim, int output_dim,
     // children at 2s + 1 and 2s + 2); a node on a block's third level has its two children at slot 0
     // of two adjacent new blocks, or, when both are leaves, side by side after the tree's blocks (a
     // block for one leaf would be mostly empty). Blocks are handed out breadth first.
+    // Each tree starts on a block boundary, so that its blocks are cache lines (the storage is aligned).
+    packed.resize((packed.size() + kBlock - 1) / kBlock * kBlock, Node{0.0f, 0});
     const std::size_t base = packed.size();
     p.tree_nodes_.push_back(base);
     // A leaf holds its number in leaf_offsets in its threshold's bits until the values are deduplicated.
