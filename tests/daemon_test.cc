@@ -216,19 +216,20 @@ TEST(Daemon, ChunkSizesFromOneTo4800SamplesGiveIdenticalFrames) {
   }
 }
 
-TEST(Daemon, ServesManyStreamsAtOnceEachWithItsOwnState) {
-  PrivateDaemon d(test::SharedTrainedModel().model_path);
-  const Input& in = HeldOutSentence();
+// `n` streams <prefix>0 .. <prefix>n-1 of the same sentence replayed at once (4x real time) into the
+// daemon: the frames each stream's subscriber got, by stream.
+std::vector<clients::SubscribeResult> ReplayAtOnce(const PrivateDaemon& d, const Input& in,
+                                                   const std::string& prefix, int n) {
   clients::SubscribeOptions o;
   o.endpoint = d.publish;
-  o.count = 4 * in.frames;
+  o.count = n * in.frames;
   o.timeout_s = 60;
   o.quiet = true;
   std::vector<std::thread> feeders;
   o.on_subscribed = [&] {
-    for (int s = 0; s < 4; ++s) {
+    for (int s = 0; s < n; ++s) {
       feeders.emplace_back([&, s] {
-        auto opt = ReplayOf(d, in, "many" + std::to_string(s));
+        auto opt = ReplayOf(d, in, prefix + std::to_string(s));
         opt.speed = 4.0;
         clients::Replay(opt);
       });
@@ -236,13 +237,21 @@ TEST(Daemon, ServesManyStreamsAtOnceEachWithItsOwnState) {
   };
   const auto r = clients::Subscribe(o);
   for (auto& f : feeders) f.join();
-  for (int s = 0; s < 4; ++s) {
-    clients::SubscribeResult one;
-    for (const auto& f : r.frames) {
-      if (f.stream == "many" + std::to_string(s)) one.frames.push_back(f);
-    }
-    ExpectMatchesOffline(one, in, "stream " + std::to_string(s));
+  std::vector<clients::SubscribeResult> per(static_cast<std::size_t>(n));
+  for (const auto& f : r.frames) {
+    EXPECT_EQ(f.stream.rfind(prefix, 0), 0u) << f.stream;
+    if (f.stream.rfind(prefix, 0) != 0) continue;
+    per[static_cast<std::size_t>(std::stoi(f.stream.substr(prefix.size())))].frames.push_back(f);
   }
+  return per;
+}
+
+TEST(Daemon, ServesManyStreamsAtOnceEachWithItsOwnState) {
+  PrivateDaemon d(test::SharedTrainedModel().model_path);
+  const Input& in = HeldOutSentence();
+  const auto per = ReplayAtOnce(d, in, "many", 4);
+  for (int s = 0; s < 4; ++s)
+    ExpectMatchesOffline(per[static_cast<std::size_t>(s)], in, "stream " + std::to_string(s));
 }
 
 // Streams taken from the spares the daemon builds ahead (daemon.spare_streams) and streams built as their
@@ -257,29 +266,10 @@ TEST(Daemon, StreamsFromTheSparesAndStreamsBuiltOnArrivalGiveTheSameFrames) {
     while (d.Status().spare_streams < spares && std::chrono::steady_clock::now() < deadline)
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     ASSERT_EQ(d.Status().spare_streams, spares);
-    clients::SubscribeOptions o;
-    o.endpoint = d.publish;
-    o.count = 4 * in.frames;
-    o.timeout_s = 60;
-    o.quiet = true;
-    std::vector<std::thread> feeders;
-    o.on_subscribed = [&] {
-      for (int s = 0; s < 4; ++s) {
-        feeders.emplace_back([&, s] {
-          auto opt = ReplayOf(d, in, "spare" + std::to_string(s));
-          opt.speed = 4.0;
-          clients::Replay(opt);
-        });
-      }
-    };
-    const auto r = clients::Subscribe(o);
-    for (auto& f : feeders) f.join();
+    const auto per = ReplayAtOnce(d, in, "spare", 4);
     for (int s = 0; s < 4; ++s) {
-      clients::SubscribeResult one;
-      for (const auto& f : r.frames) {
-        if (f.stream == "spare" + std::to_string(s)) one.frames.push_back(f);
-      }
-      ExpectMatchesOffline(one, in, std::to_string(spares) + " spares, stream " + std::to_string(s));
+      ExpectMatchesOffline(per[static_cast<std::size_t>(s)], in,
+                           std::to_string(spares) + " spares, stream " + std::to_string(s));
     }
     // Four of five streams taken: room for one spare.
     const std::int64_t left = std::min(spares, 1);
@@ -296,28 +286,7 @@ TEST(Daemon, StreamsShardedOverTwoInferenceThreadsStayInOrderAndBitIdentical) {
   PrivateDaemon d(test::SharedTrainedModel().model_path, "inference_threads = 2\n");
   const Input& in = HeldOutSentence();
   constexpr int kStreams = 5;
-  clients::SubscribeOptions o;
-  o.endpoint = d.publish;
-  o.count = kStreams * in.frames;
-  o.timeout_s = 60;
-  o.quiet = true;
-  std::vector<std::thread> feeders;
-  o.on_subscribed = [&] {
-    for (int s = 0; s < kStreams; ++s) {
-      feeders.emplace_back([&, s] {
-        auto opt = ReplayOf(d, in, "shard" + std::to_string(s));
-        opt.speed = 4.0;
-        clients::Replay(opt);
-      });
-    }
-  };
-  const auto r = clients::Subscribe(o);
-  for (auto& f : feeders) f.join();
-  std::vector<clients::SubscribeResult> per(kStreams);
-  for (const auto& f : r.frames) {
-    ASSERT_EQ(f.stream.rfind("shard", 0), 0u);
-    per[static_cast<std::size_t>(std::stoi(f.stream.substr(5)))].frames.push_back(f);
-  }
+  const auto per = ReplayAtOnce(d, in, "shard", kStreams);
   for (int s = 0; s < kStreams; ++s) {
     ExpectMatchesOffline(per[static_cast<std::size_t>(s)], in, "stream " + std::to_string(s));
     for (std::size_t i = 0; i < per[0].frames.size() && s > 0; ++i) {
