@@ -87,8 +87,9 @@ MfccComputer::MfccComputer(const MfccConfig& config) : config_(config) {
   std::vector<double> edges(static_cast<std::size_t>(nf + 2));
   for (int i = 0; i < nf + 2; ++i)
     edges[static_cast<std::size_t>(i)] = mel_lo + (mel_hi - mel_lo) * i / (nf + 1);
-  std::vector<int>&filter_first = t->filter_first, &filter_len = t->filter_len,
-  &filter_offset = t->filter_offset;
+  std::vector<int>& filter_first = t->filter_first;
+  std::vector<int>& filter_len = t->filter_len;
+  std::vector<int>& filter_offset = t->filter_offset;
   std::vector<float>& filter_weights = t->filter_weights;
   filter_first.resize(static_cast<std::size_t>(nf));
   filter_len.resize(static_cast<std::size_t>(nf));
