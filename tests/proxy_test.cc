@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <map>
+#include <memory>
 #include <set>
 #include <thread>
 
@@ -24,6 +25,41 @@ std::vector<std::string> Keys(int n) {
   std::vector<std::string> k;
   for (int i = 0; i < n; ++i) k.push_back("stream-" + std::to_string(i));
   return k;
+}
+
+// A proxy on free loopback ports. A free port can be taken by another test's process (CTest runs two at
+// once) before the proxy binds it; the proxy then throws "Address already in use", and is built again on
+// other ports, up to five times.
+std::unique_ptr<daemon::Proxy> ProxyOnFreePorts(daemon::ProxyOptions* o) {
+  for (int attempt = 0;; ++attempt) {
+    o->publish = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+    o->ingest = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+    o->control = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+    try {
+      return std::make_unique<daemon::Proxy>(*o);
+    } catch (const Error& e) {
+      if (attempt == 4 || std::string(e.what()).find("Address already in use") == std::string::npos) throw;
+    }
+  }
+}
+
+// What ProxyOnFreePorts relies on: a proxy whose endpoint is taken says so, naming the endpoint.
+TEST(Proxy, AnEndpointInUseIsNamedAtConstruction) {
+  zmq::context_t ctx(1);
+  zmq::socket_t holder(ctx, zmq::socket_type::pub);
+  const std::string taken = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  holder.bind(taken);
+  daemon::ProxyOptions o;
+  o.daemons.push_back({"tcp://127.0.0.1:1", "tcp://127.0.0.1:2", "tcp://127.0.0.1:3", ""});
+  o.publish = taken;
+  o.ingest = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  o.control = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
+  try {
+    daemon::Proxy proxy(o);
+    ADD_FAILURE() << "a taken endpoint was bound";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), "proxy: cannot bind '" + taken + "': Address already in use");
+  }
 }
 
 TEST(HashRing, SpreadsKeysEvenlyAndAnAddedNodeTakesOnlyItsShare) {
@@ -153,10 +189,8 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
     daemons.push_back(std::make_unique<test::PrivateDaemon>(t.model_path));
     o.daemons.push_back({daemons.back()->publish, daemons.back()->ingest, daemons.back()->control, ""});
   }
-  o.publish = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
-  o.ingest = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
-  o.control = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
-  daemon::Proxy proxy(o);
+  const auto proxy_ptr = ProxyOnFreePorts(&o);
+  daemon::Proxy& proxy = *proxy_ptr;
   proxy.Start();
   for (int i = 0; i < 200; ++i) {
     const auto up = proxy.stats().up;
@@ -287,11 +321,9 @@ TEST(Proxy, AStreamBeyondItsMaxStreamsIsToldWhyOnItsPublishEndpoint) {
   test::PrivateDaemon d(t.model_path);
   daemon::ProxyOptions o;
   o.daemons.push_back({d.publish, d.ingest, d.control, ""});
-  o.publish = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
-  o.ingest = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
-  o.control = "tcp://127.0.0.1:" + std::to_string(test::FreePort());
   o.max_streams = 1;
-  daemon::Proxy proxy(o);
+  const auto proxy_ptr = ProxyOnFreePorts(&o);
+  daemon::Proxy& proxy = *proxy_ptr;
   proxy.Start();
   // One live stream (a chunk, no end) fills the proxy.
   zmq::context_t ctx(1);
