@@ -144,10 +144,6 @@ std::int64_t Engine::CapacityFor(const LoadedModel& m) const {
   return std::clamp<std::int64_t>(c, 1, config_.max_streams);
 }
 
-std::unique_ptr<FrameSynthesizer> Engine::MakeSynth(const Worker& w, const Stream& s) const {
-  return w.current->NewSynth(s.engine().recognized);
-}
-
 Stream* Engine::AddStream(const std::string& id, const std::string& source, bool recognized,
                           std::string* why) {
   std::lock_guard<std::mutex> lock(mu_);
@@ -212,7 +208,7 @@ void Engine::RunSpares(bool recognized) {
     const std::int64_t admissible = capacity_.load(std::memory_order_relaxed) - admitted_.load();
     const std::size_t want = std::min({static_cast<std::size_t>(config_.spare_streams), room,
                                        static_cast<std::size_t>(std::max<std::int64_t>(0, admissible))});
-    if (spares_.size() >= want || spare_model_ == nullptr) {
+    if (spares_.size() >= want) {
       // Woken when a spare is taken, the model changes or the daemon stops; the timeout catches streams
       // added without a spare (room changes).
       spares_cv_.wait_for(lock, std::chrono::milliseconds(200));
@@ -355,7 +351,7 @@ void Engine::StartSegment(Worker& w, Stream& s, bool restart) {
   Stream::EngineState& e = s.engine();
   FinishSegment(w, s);
   if (e.model.get() != w.current.get()) {
-    e.synth = MakeSynth(w, s);
+    e.synth = w.current->NewSynth(e.recognized);
     e.model = w.current;
   } else {
     e.synth->Reset();
@@ -408,14 +404,14 @@ void Engine::PushLabel(Stream& s, PhonemeEvent ev, bool remember) {
 void Engine::TakeOverModel(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
   if (e.ended) {
-    e.synth = MakeSynth(w, s);
+    e.synth = w.current->NewSynth(e.recognized);
     e.model = w.current;
     return;
   }
   const std::int64_t old_base = e.segment_base;
   const std::int64_t consumed = e.samples_in_segment;
   FinishSegment(w, s);  // the old synthesizer runs the old model, which e.model keeps alive until here
-  e.synth = MakeSynth(w, s);
+  e.synth = w.current->NewSynth(e.recognized);
   e.model = w.current;
   e.ended = false;
   const std::int64_t frames_done = e.seq - old_base;  // 1 + floor(consumed / hop)

@@ -154,7 +154,6 @@ class Engine {
   void SetOrigin(Stream& s, std::int64_t origin_samples);
   void PushLabel(Stream& s, PhonemeEvent ev, bool remember);
   std::int64_t CapacityFor(const LoadedModel& m) const;
-  std::unique_ptr<FrameSynthesizer> MakeSynth(const Worker& w, const Stream& s) const;
   std::unique_ptr<Stream> NewStream(const std::shared_ptr<const LoadedModel>& m, bool recognized) const;
 
   DaemonConfig config_;
