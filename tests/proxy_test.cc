@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <memory>
@@ -200,8 +201,25 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
   ASSERT_EQ(proxy.stats().up, std::vector<bool>(3, true));
 
   constexpr int kStreams = 9;
-  std::set<std::string> victim_streams;
-  int victim = -1;
+  // The victim is the daemon that will serve the most streams: with all three up, a new stream goes to
+  // its owner on the proxy's ring of the daemons' ingest endpoints. Known before the run, so the kill
+  // lands at a fixed time into it (asking the daemons' status first took over a second under ASan in CI,
+  // and the move came too late in the sentence to compare 30 frames after it).
+  std::vector<std::string> ingests;
+  for (const auto& b : o.daemons) ingests.push_back(b.ingest);
+  const daemon::HashRing ring(ingests);
+  std::vector<std::set<std::string>> held(3);
+  for (int s = 0; s < kStreams; ++s) {
+    const std::string id = "p" + std::to_string(s);
+    held[static_cast<std::size_t>(ring.Owner(id, std::vector<bool>(3, true)))].insert(id);
+  }
+  const int victim =
+      static_cast<int>(std::max_element(held.begin(), held.end(),
+                                        [](const auto& x, const auto& y) { return x.size() < y.size(); }) -
+                       held.begin());
+  const std::set<std::string>& victim_streams = held[static_cast<std::size_t>(victim)];
+  ASSERT_GE(victim_streams.size(), 1u);
+  ASSERT_LT(victim_streams.size(), static_cast<std::size_t>(kStreams)) << "every stream on one daemon";
   clients::SubscribeOptions so;
   so.endpoint = o.publish;
   so.timeout_s = 120;
@@ -218,28 +236,13 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
       });
     }
     killer = std::thread([&] {
-      std::this_thread::sleep_for(std::chrono::milliseconds(700));
-      // The daemon serving the most streams, by its own status.
-      std::size_t most = 0;
-      std::vector<std::set<std::string>> held(3);
-      for (int i = 0; i < 3; ++i) {
-        for (const auto& st : daemons[static_cast<std::size_t>(i)]->Status().streams)
-          held[static_cast<std::size_t>(i)].insert(st.stream);
-        if (held[static_cast<std::size_t>(i)].size() > most) {
-          most = held[static_cast<std::size_t>(i)].size();
-          victim = i;
-        }
-      }
-      victim_streams = held[static_cast<std::size_t>(victim)];
+      std::this_thread::sleep_for(std::chrono::milliseconds(600));
       daemons[static_cast<std::size_t>(victim)]->Signal(SIGKILL);
     });
   };
   const clients::SubscribeResult r = clients::Subscribe(so);
   for (auto& f : feeders) f.join();
   killer.join();
-  ASSERT_GE(victim, 0);
-  ASSERT_GE(victim_streams.size(), 1u);
-  ASSERT_LT(victim_streams.size(), static_cast<std::size_t>(kStreams)) << "every stream on one daemon";
 
   std::map<std::string, clients::SubscribeResult> per;
   for (const auto& f : r.frames) per[f.stream].frames.push_back(f);
