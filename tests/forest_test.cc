@@ -5,6 +5,7 @@
 #include <numeric>
 #include <random>
 #include <set>
+#include <string>
 #include <vector>
 
 #include "core/base/error.h"
@@ -166,11 +167,13 @@ TEST(Forest, FeatureBinsAreEqualCountsAndTheirThresholdsSeparateThem) {
 // brute force over those thresholds, on a large node (the histogram scan) and on nodes of at most 8
 // samples (the search by sets of samples), bootstrap-weighted.
 TEST(Forest, BinnedSplitSearchIsTheBestAmongTheBinEdges) {
-  for (int n : {6, 8, 60}) {
-    for (unsigned seed = 1; seed <= 25; ++seed) {
+  // 6 and 8 rows: the search by sets; 60: a histogram whose occupied bins are marked as they fill; 1500,
+  // with 256 bins: one whose occupied bins are found by their weight.
+  for (int n : {6, 8, 60, 1500}) {
+    for (unsigned seed = 1; seed <= (n > 60 ? 4u : 25u); ++seed) {
       FeatureMatrix x, y;
       RandomData(n, 4, 3, seed * 7 + static_cast<unsigned>(n), &x, &y);
-      const int max_bins = n > 8 ? 8 : 4;
+      const int max_bins = n > 60 ? 256 : n > 8 ? 8 : 4;
       std::mt19937 rng(seed);
       std::vector<int> rows(static_cast<std::size_t>(n));
       for (int& r : rows) r = static_cast<int>(rng() % static_cast<unsigned>(n));
@@ -188,6 +191,73 @@ TEST(Forest, BinnedSplitSearchIsTheBestAmongTheBinEdges) {
           << "n " << n << " seed " << seed;
       const auto& up = bins.upper[static_cast<std::size_t>(s.feature)];
       EXPECT_NE(std::find(up.begin(), up.end(), s.threshold), up.end()) << "n " << n << " seed " << seed;
+    }
+  }
+}
+
+// A feature that holds one value over a node's rows (not over all the data) is marked as constant there;
+// a marked feature is skipped, the split then the best of the others; the marks change no split. Both
+// searches, and the histograms' three paths (by sets, bins marked as they fill, bins found by weight).
+TEST(Forest, AFeatureOfOneValueOverTheRowsIsMarkedAndAMarkedOneSkipped) {
+  for (int max_bins : {0, 256}) {
+    for (int n : {6, 60, 1500}) {
+      FeatureMatrix x, y;
+      RandomData(2 * n, 4, 3, 11 + static_cast<unsigned>(n), &x, &y);
+      std::vector<int> rows(static_cast<std::size_t>(n));
+      std::iota(rows.begin(), rows.end(), 0);  // the node: the first n rows of 2n
+      for (int r : rows) {
+        x(r, 2) = 0.25f;                          // one value over the node, others outside it
+        y(r, 0) = x(r, 1) > 0.1f ? 3.0f : -3.0f;  // feature 1 splits best
+      }
+      const std::vector<int> all = {0, 1, 2, 3};
+      const std::string at = "max_bins " + std::to_string(max_bins) + ", n " + std::to_string(n);
+      const Split plain = FindBestSplit(x, y, rows, all, 1, max_bins);
+      std::uint64_t constant = 0;
+      const Split marked = FindBestSplit(x, y, rows, all, 1, max_bins, &constant);
+      EXPECT_EQ(constant, std::uint64_t{1} << 2) << at;
+      EXPECT_EQ(marked.feature, 1) << at;
+      EXPECT_EQ(marked.feature, plain.feature) << at;
+      EXPECT_EQ(marked.threshold, plain.threshold) << at;
+      EXPECT_EQ(marked.score, plain.score) << at;
+      // Feature 1 marked (as a parent would pass it down): the best of 0, 2 and 3, which is 0's or 3's.
+      constant = std::uint64_t{1} << 1;
+      const Split skipped = FindBestSplit(x, y, rows, all, 1, max_bins, &constant);
+      const Split others = FindBestSplit(x, y, rows, std::vector<int>{0, 3}, 1, max_bins);
+      EXPECT_EQ(constant, (std::uint64_t{1} << 1) | (std::uint64_t{1} << 2)) << at;
+      EXPECT_EQ(skipped.feature, others.feature) << at;
+      EXPECT_NE(skipped.feature, 1) << at;
+      EXPECT_EQ(skipped.threshold, others.threshold) << at;
+    }
+  }
+}
+
+// The marks pass from a node to its children only. Here the root splits at x1 = 0; where x1 <= 0, x0
+// holds one value (marked in that child, searched first) and the targets are one; where x1 > 0 only x0
+// tells them apart. A full tree of either search then predicts new points there by x0's sign, which a
+// tree that kept the first child's marks could not (it would split by x1 alone).
+TEST(Forest, AFeatureConstantInOneSubtreeStillSplitsItsSibling) {
+  for (int max_bins : {0, 256}) {
+    FeatureMatrix x, y;
+    RandomData(200, 2, 2, 5, &x, &y);
+    for (Eigen::Index r = 0; r < x.rows(); ++r) {
+      if (x(r, 1) <= 0.0f) x(r, 0) = 0.5f;
+      const float v = x(r, 1) <= 0.0f ? -10.0f : x(r, 0) > 0.0f ? 4.0f : -4.0f;
+      y(r, 0) = y(r, 1) = v;
+    }
+    ForestOptions o;
+    o.n_trees = 1;
+    o.bootstrap = false;
+    o.max_features = 1.0;
+    o.max_bins = max_bins;
+    const RandomForest f = RandomForest::Train(x, y, o);
+    std::mt19937 rng(9);
+    std::uniform_real_distribution<float> u(0.05f, 0.95f);
+    std::vector<float> out(2);
+    for (int i = 0; i < 20; ++i) {
+      const float p[2] = {i % 2 == 0 ? u(rng) : -u(rng), u(rng)};
+      f.PredictExact({p, 2}, out);
+      EXPECT_EQ(out[0], p[0] > 0.0f ? 4.0f : -4.0f)
+          << "max_bins " << max_bins << ", x0 " << p[0] << ", x1 " << p[1];
     }
   }
 }

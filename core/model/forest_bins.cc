@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cstring>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 #include <numeric>
 #include <string>
 
@@ -16,6 +19,14 @@ using V8f = float __attribute__((vector_size(32)));
 using V4f = float __attribute__((vector_size(16)));
 using V4d = double __attribute__((vector_size(32)));
 constexpr std::size_t kMaxBins = 256;
+
+// A node's set of features known to fall in one bin (nullptr: none known, none kept).
+bool Known(const std::uint64_t* constant, int f) {
+  return constant != nullptr && (constant[f >> 6] >> (f & 63) & 1);
+}
+void Mark(std::uint64_t* constant, int f) {
+  if (constant != nullptr) constant[f >> 6] |= std::uint64_t{1} << (f & 63);
+}
 
 }  // namespace
 
@@ -130,6 +141,7 @@ namespace {
 // The loops below are built for 1 to 4 eight-float vectors a sample (up to 31 outputs) with the count
 // known to the compiler (Q), else for any count (Q = 0). Unaligned loads and stores by memcpy: a
 // std::vector of floats is not guaranteed 32-byte alignment.
+// occupied == nullptr: the occupied bins are not marked (Scan finds them by their weight).
 template <int Q>
 __attribute__((always_inline)) inline void AccumulateQ(std::size_t stride, const std::int32_t* rows,
                                                        const float* wy, BinCodes column, std::size_t b,
@@ -137,7 +149,7 @@ __attribute__((always_inline)) inline void AccumulateQ(std::size_t stride, const
   const std::size_t q = Q > 0 ? static_cast<std::size_t>(Q) : stride / 8;
   for (std::size_t p = b; p < e; ++p) {
     const std::size_t c = column[rows[p]];
-    occupied[c >> 6] |= std::uint64_t{1} << (c & 63);
+    if (occupied != nullptr) occupied[c >> 6] |= std::uint64_t{1} << (c & 63);
     float* h = hist + c * stride;
     const float* v = wy + p * stride;
     for (std::size_t j = 0; j < q; ++j) {
@@ -173,17 +185,19 @@ __attribute__((always_inline)) inline float SplitScore(const V8f* l, const V8f* 
   }
   float s1, s2;
   Sum8x2(n1, n2, &s1, &s2);
-  return s1 * inv[static_cast<std::size_t>(nl)] + s2 * inv[static_cast<std::size_t>(nr)];
+  // Through int32: a conversion to an unsigned type costs a compare and a branch.
+  return s1 * inv[static_cast<std::int32_t>(nl)] + s2 * inv[static_cast<std::int32_t>(nr)];
 }
 
 // The scan of `count` occupied bins (in order) in float: returns k such that the split after bins[k]
 // scores best and above *best, or -1. The weight is lane `wlane` of a sample's floats (a whole number:
 // inv[w] = 1 / w); `mask` is 1 on the target lanes of the last vector, 0 on the weight and padding.
+// Each bin read is cleared; *cleared = how many of the bins were (a prefix).
 template <int Q>
-__attribute__((always_inline)) inline int ScanQ(std::size_t stride, const float* hist, const int* bins,
-                                                int count, const float* total, const V8f& mask,
-                                                std::size_t wlane, float weight, float min_leaf,
-                                                const float* inv, float* best) {
+__attribute__((always_inline)) inline int ScanQ(std::size_t stride, float* hist, const int* bins, int count,
+                                                const float* total, const V8f& mask, std::size_t wlane,
+                                                float weight, float min_leaf, const float* inv, float* best,
+                                                int* cleared) {
   constexpr std::size_t kMaxQ = 4;
   const std::size_t q = Q > 0 ? static_cast<std::size_t>(Q) : stride / 8;
   V8f t[Q > 0 ? Q : kMaxQ], l[Q > 0 ? Q : kMaxQ];
@@ -201,22 +215,29 @@ __attribute__((always_inline)) inline int ScanQ(std::size_t stride, const float*
   }
   float nl = 0.0f, top = *best;
   int found = -1;
-  for (int k = 0; k + 1 < count; ++k) {
-    const float* h = hist + static_cast<std::size_t>(bins[k]) * stride;
+  int k = 0;
+  for (; k + 1 < count; ++k) {
+    float* h = hist + static_cast<std::size_t>(bins[k]) * stride;
+    nl += h[wlane];
+    const V8f zero{};
     for (std::size_t j = 0; j < q; ++j) {
       V8f hv;
       std::memcpy(&hv, h + 8 * j, sizeof hv);
       lv[j] += hv;
+      std::memcpy(h + 8 * j, &zero, sizeof zero);
     }
-    nl += h[wlane];
     const float nr = weight - nl;
     if (nl < min_leaf) continue;
-    if (nr < min_leaf) break;
+    if (nr < min_leaf) {
+      ++k;
+      break;
+    }
     const float score = SplitScore(lv, tv, q, mask, nl, nr, inv);
     const bool better = score > top;  // selects, not a branch: which bin wins is unpredictable
     top = better ? score : top;
     found = better ? k : found;
   }
+  *cleared = k;
   *best = top;
   return found;
 }
@@ -245,57 +266,73 @@ __attribute__((always_inline)) inline std::size_t PartitionQ(std::size_t stride,
 SPEECHMESH_CPU_CLONES void BinnedSamples::Accumulate(BinCodes column, std::size_t b, std::size_t e) {
   const std::int32_t* rows = row_[side_].data();
   const float* wy = wy_[side_].data();
+  // A node of many samples fills most bins: Scan finds them by their weight instead.
+  marked_ = e - b <= kMarkUpTo;
+  std::uint64_t* occupied = marked_ ? occupied_ : nullptr;
   switch (stride_ / 8) {
     case 1:
-      AccumulateQ<1>(stride_, rows, wy, column, b, e, hist_.data(), occupied_);
+      AccumulateQ<1>(stride_, rows, wy, column, b, e, hist_.data(), occupied);
       break;
     case 2:
-      AccumulateQ<2>(stride_, rows, wy, column, b, e, hist_.data(), occupied_);
+      AccumulateQ<2>(stride_, rows, wy, column, b, e, hist_.data(), occupied);
       break;
     case 3:
-      AccumulateQ<3>(stride_, rows, wy, column, b, e, hist_.data(), occupied_);
+      AccumulateQ<3>(stride_, rows, wy, column, b, e, hist_.data(), occupied);
       break;
     case 4:
-      AccumulateQ<4>(stride_, rows, wy, column, b, e, hist_.data(), occupied_);
+      AccumulateQ<4>(stride_, rows, wy, column, b, e, hist_.data(), occupied);
       break;
     default:
-      AccumulateQ<0>(stride_, rows, wy, column, b, e, hist_.data(), occupied_);
+      AccumulateQ<0>(stride_, rows, wy, column, b, e, hist_.data(), occupied);
       break;
   }
 }
 
-SPEECHMESH_CPU_CLONES int BinnedSamples::Scan(float min_leaf, float* best) {
+SPEECHMESH_CPU_CLONES int BinnedSamples::Scan(float min_leaf, float* best, int* occupied) {
   int bins[kMaxBins];
   int count = 0;
-  for (int w = 0; w < 4; ++w) {
-    for (std::uint64_t word = occupied_[w]; word != 0; word &= word - 1)
-      bins[count++] = 64 * w + __builtin_ctzll(word);
-    occupied_[w] = 0;
+  if (marked_) {
+    for (int w = 0; w < 4; ++w) {
+      for (std::uint64_t word = occupied_[w]; word != 0; word &= word - 1)
+        bins[count++] = 64 * w + __builtin_ctzll(word);
+      occupied_[w] = 0;
+    }
+  } else {  // a bin holds samples exactly when its weight, a sum of whole counts, is not 0
+    for (int bin = 0; bin < static_cast<int>(kMaxBins); ++bin) {
+      bins[count] = bin;
+      count += hist_[static_cast<std::size_t>(bin) * stride_ + d_] != 0.0f;
+    }
   }
+  *occupied = count;
   V8f mask;
   std::memcpy(&mask, mask_.data() + stride_ - 8, sizeof mask);
-  const float* hist = hist_.data();
+  float* hist = hist_.data();
   const float* total = total_f_.data();
   const auto weight = static_cast<float>(weight_);
-  int k = -1;
+  int k = -1, cleared = 0;
   switch (stride_ / 8) {
     case 1:
-      k = ScanQ<1>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best);
+      k = ScanQ<1>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best,
+                   &cleared);
       break;
     case 2:
-      k = ScanQ<2>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best);
+      k = ScanQ<2>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best,
+                   &cleared);
       break;
     case 3:
-      k = ScanQ<3>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best);
+      k = ScanQ<3>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best,
+                   &cleared);
       break;
     case 4:
-      k = ScanQ<4>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best);
+      k = ScanQ<4>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best,
+                   &cleared);
       break;
     default:
-      k = ScanQ<0>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best);
+      k = ScanQ<0>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best,
+                   &cleared);
       break;
   }
-  for (int i = 0; i < count; ++i)
+  for (int i = cleared; i < count; ++i)
     std::memset(hist_.data() + static_cast<std::size_t>(bins[i]) * stride_, 0, stride_ * sizeof(float));
   // Any edge between this bin and the node's next occupied one splits the node alike: the middle one.
   return k < 0 ? -1 : bins[k] + (bins[k + 1] - 1 - bins[k]) / 2;
@@ -344,7 +381,7 @@ float BinnedSamples::TinyScore(std::size_t b, unsigned mask, float weight_left) 
 // the features giving it; no sorting, few branches. The first feature in candidate order reaching the best
 // score wins, as in the scan.
 int BinnedSamples::BestTiny(std::size_t b, std::size_t e, std::span<const int> features, float min_leaf,
-                            int* feature) {
+                            int* feature, std::uint64_t* constant) {
   const std::size_t n = e - b;
   const std::int32_t* rows = row_[side_].data() + b;
   const float* wy = wy_[side_].data() + b * stride_;
@@ -356,13 +393,31 @@ int BinnedSamples::BestTiny(std::size_t b, std::size_t e, std::span<const int> f
   int best_f = -1;
   unsigned best_mask = 0;
   for (int f : features) {
-    if (bins_.bins(f) < 2) continue;
+    if (bins_.bins(f) < 2 || Known(constant, f)) continue;
     BinCodes column = bins_.Codes(f, e - b);
-    std::uint8_t c[kTiny];
-    for (std::size_t i = 0; i < n; ++i) c[i] = column[rows[i]];
+    std::uint8_t c[kTiny] = {};
+    bool one = true;
     for (std::size_t i = 0; i < n; ++i) {
+      c[i] = column[rows[i]];
+      one = one && c[i] == c[0];
+    }
+    if (one) {
+      Mark(constant, f);
+      continue;
+    }
+#if defined(__SSE2__)
+    __m128i cv = _mm_setzero_si128();
+    std::memcpy(&cv, c, kTiny);
+#endif
+    for (std::size_t i = 0; i < n; ++i) {
+#if defined(__SSE2__)  // the samples j with c[j] <= c[i], at once: min(c[j], c[i]) == c[j]
+      const __m128i ci = _mm_set1_epi8(static_cast<char>(c[i]));
+      const unsigned mask =
+          static_cast<unsigned>(_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_min_epu8(cv, ci), cv))) & full;
+#else
       unsigned mask = 0;
       for (std::size_t j = 0; j < n; ++j) mask |= static_cast<unsigned>(c[j] <= c[i]) << j;
+#endif
       if (mask == full) continue;
       if (!(seen[mask >> 6] >> (mask & 63) & 1)) {
         seen[mask >> 6] |= std::uint64_t{1} << (mask & 63);
@@ -393,8 +448,8 @@ int BinnedSamples::BestTiny(std::size_t b, std::size_t e, std::span<const int> f
   return lo + (hi - 1 - lo) / 2;
 }
 
-Split BinnedSamples::Best(int side, std::size_t b, std::size_t e, std::span<const int> features,
-                          int min_leaf) {
+Split BinnedSamples::Best(int side, std::size_t b, std::size_t e, std::span<const int> features, int min_leaf,
+                          std::uint64_t* constant) {
   side_ = side;
   Sums(b, e);
   Split best;
@@ -402,7 +457,7 @@ Split BinnedSamples::Best(int side, std::size_t b, std::size_t e, std::span<cons
   // The scan chooses in float; the chosen split's score, which decides whether the node splits at all,
   // is then computed in double from its samples.
   if (e - b <= kTiny && stride_ / 8 <= kTinyQ) {
-    split_bin_ = BestTiny(b, e, features, static_cast<float>(min_leaf), &best.feature);
+    split_bin_ = BestTiny(b, e, features, static_cast<float>(min_leaf), &best.feature, constant);
     if (best.feature < 0) return best;
     best.score = Score(b, e, best.feature, split_bin_);
     best.threshold =
@@ -411,9 +466,11 @@ Split BinnedSamples::Best(int side, std::size_t b, std::size_t e, std::span<cons
   }
   float best_score = -1.0f;
   for (int f : features) {
-    if (bins_.bins(f) < 2) continue;  // one value in all the training data
+    if (bins_.bins(f) < 2 || Known(constant, f)) continue;  // one value in all the training data, or here
     Accumulate(bins_.Codes(f, e - b), b, e);
-    const int edge = Scan(static_cast<float>(min_leaf), &best_score);
+    int occupied = 0;
+    const int edge = Scan(static_cast<float>(min_leaf), &best_score, &occupied);
+    if (occupied == 1) Mark(constant, f);
     if (edge >= 0) {
       best.feature = f;
       split_bin_ = edge;

@@ -12,7 +12,11 @@
 //   weighted targets and weight, added in one pass over the node's samples, then scanned in bin order
 //   with ||S_L||^2 / n_L + ||S_R||^2 / n_R, the exact search's criterion, in float. The scan visits only
 //   the bins the node occupies, so a small node costs what its samples do. The chosen split's score,
-//   which decides whether the node splits at all, is computed again in double from its samples.
+//   which decides whether the node splits at all, is computed again in double from its samples. A node of
+//   at most kMarkUpTo (512) samples marks its bins as they fill; a larger one fills most, and the scan finds
+//   them by their weight, saving a read-modify-write a sample. The scan clears each bin it reads.
+// - A feature whose samples fall in one bin over a node is marked constant there, and the nodes below it
+//   (whose samples are some of its own) skip it unsearched; a marked feature could not split them.
 // - A node of at most kTiny (8) samples is searched by sets instead: for each feature and sample, the set
 //   of samples whose bin is at most the sample's; each set's score is computed once for all the features
 //   that give it.
@@ -76,8 +80,10 @@ class BinnedSamples {
   std::size_t outputs() const { return d_; }
   // The best split of node [b, e) (whose samples are in buffer `side`: 0 at the root, alternating with
   // depth) over `features`, with at least min_leaf weight on each side; leaves the node's sums for
-  // ParentScore() and Mean().
-  Split Best(int side, std::size_t b, std::size_t e, std::span<const int> features, int min_leaf);
+  // ParentScore() and Mean(). `constant`, when given, is a bit per feature: those set are known to fall
+  // in one bin over the node and are skipped; those found so are set.
+  Split Best(int side, std::size_t b, std::size_t e, std::span<const int> features, int min_leaf,
+             std::uint64_t* constant = nullptr);
   double ParentScore() const { return weight_ > 0 ? tt_ / weight_ : 0.0; }  // ||S_T||^2 / W
   void Mean(std::vector<float>* out) const;                                 // S_T / W, appended
   // Applies Best()'s split to node [b, e): its samples go to the other buffer, left part first. Returns
@@ -88,11 +94,12 @@ class BinnedSamples {
   void Sums(std::size_t b, std::size_t e);
   void Accumulate(BinCodes column, std::size_t b, std::size_t e);
   // The occupied bins in order; the best split after one of them but the last if it beats *best (its
-  // edge bin, or -1), clearing the histogram.
-  int Scan(float min_leaf, float* best);
+  // edge bin, or -1), clearing the histogram; *occupied = how many bins the node's samples fill.
+  int Scan(float min_leaf, float* best, int* occupied);
   // Nodes of at most kTiny samples (and at most kTinyQ vectors a sample): the best split by sets of samples.
   static constexpr std::size_t kTiny = 8, kTinyQ = 4;
-  int BestTiny(std::size_t b, std::size_t e, std::span<const int> features, float min_leaf, int* feature);
+  int BestTiny(std::size_t b, std::size_t e, std::span<const int> features, float min_leaf, int* feature,
+               std::uint64_t* constant);
   float TinyScore(std::size_t b, unsigned mask, float weight_left) const;
   // ||S_L||^2 / n_L + ||S_R||^2 / n_R of node [b, e) split after `edge` of `feature`, in double.
   double Score(std::size_t b, std::size_t e, int feature, int edge);
@@ -100,15 +107,17 @@ class BinnedSamples {
   const FeatureBins& bins_;
   std::size_t d_ = 0, m_ = 0;
   std::size_t stride_ = 0;  // floats per sample: d_ weighted targets, the weight, zeros up to a multiple of 8
-  std::vector<std::int32_t> row_[2];  // the node-ordered samples' rows of x, in two buffers
-  std::vector<float> wy_[2];          // and their weighted targets and weight
-  std::vector<float> hist_;           // 256 bins x stride_
-  std::uint64_t occupied_[4] = {0, 0, 0, 0};
-  std::vector<double> total_;   // the node's summed weighted targets and weight
-  std::vector<float> total_f_;  // the same in float, for the scan
-  std::vector<double> left_;    // Score()'s left sums
-  std::vector<float> inv_;      // inv_[w] = 1 / w for every whole weight up to the tree's
-  std::vector<float> mask_;     // 1 on the target lanes, 0 on the weight and padding
+  std::vector<std::int32_t> row_[2];          // the node-ordered samples' rows of x, in two buffers
+  std::vector<float> wy_[2];                  // and their weighted targets and weight
+  std::vector<float> hist_;                   // 256 bins x stride_
+  std::uint64_t occupied_[4] = {0, 0, 0, 0};  // the bins Accumulate filled, when marked_
+  bool marked_ = true;
+  static constexpr std::size_t kMarkUpTo = 512;  // samples in a node whose occupied bins are marked
+  std::vector<double> total_;                    // the node's summed weighted targets and weight
+  std::vector<float> total_f_;                   // the same in float, for the scan
+  std::vector<double> left_;                     // Score()'s left sums
+  std::vector<float> inv_;                       // inv_[w] = 1 / w for every whole weight up to the tree's
+  std::vector<float> mask_;                      // 1 on the target lanes, 0 on the weight and padding
   int side_ = 0;
   double weight_ = 0.0, tt_ = 0.0;
   int split_bin_ = -1;

@@ -143,8 +143,11 @@ class TreeSamples {
   std::size_t outputs() const { return d_; }
 
   // The best split of node [b, e) over `features`, whose lists are in buffer `side` (0 at the root,
-  // alternating with depth); also leaves the node's sums for ParentScore and Mean.
-  Split Best(int side, std::size_t b, std::size_t e, std::span<const int> features, int min_leaf) {
+  // alternating with depth); also leaves the node's sums for ParentScore and Mean. `constant`, when
+  // given, is a bit per feature: those set are known to hold one value over the node and are skipped;
+  // those found so are set.
+  Split Best(int side, std::size_t b, std::size_t e, std::span<const int> features, int min_leaf,
+             std::uint64_t* constant = nullptr) {
     side_ = side;
     Sums(b, e);
     Split best;
@@ -152,8 +155,12 @@ class TreeSamples {
     best.score = -1.0;
     std::size_t best_pos = kNone;
     for (int f : features) {
+      if (constant != nullptr && (constant[f >> 6] >> (f & 63) & 1)) continue;
       const Entry* list = List(f);
-      if (list[b].rank == list[e - 1].rank) continue;  // constant feature here
+      if (list[b].rank == list[e - 1].rank) {  // constant feature here
+        if (constant != nullptr) constant[f >> 6] |= std::uint64_t{1} << (f & 63);
+        continue;
+      }
       const std::size_t pos = Sweep(list, b, e, static_cast<double>(min_leaf), &best.score);
       if (pos != kNone) {
         best.feature = f;
@@ -340,6 +347,11 @@ RandomForest::Tree GrowTreeWith(Samples& samples, int nf, const ForestOptions& o
     int depth;
   };
   std::vector<Work> stack;
+  // The features known to hold one value over a node (a bit each): a child's samples are some of its
+  // parent's, so a constant feature stays so below and is never searched again. known[k] is the set of
+  // the node at stack[k], `here` the set of the node being split.
+  const std::size_t words = (static_cast<std::size_t>(nf) + 63) / 64;
+  std::vector<std::uint64_t> known(words), here(words);
   t.nodes.push_back({-1, 0.0f, 0, 0});
   stack.push_back({0, 0, samples.size(), 0});
   std::vector<int> features(static_cast<std::size_t>(mtry));
@@ -352,6 +364,8 @@ RandomForest::Tree GrowTreeWith(Samples& samples, int nf, const ForestOptions& o
       samples.Mean(&t.leaves);
       continue;
     }
+    const std::size_t slot = stack.size();
+    std::copy_n(known.begin() + static_cast<std::ptrdiff_t>(slot * words), words, here.begin());
     // Candidate features: a partial Fisher-Yates shuffle.
     for (int i = 0; i < mtry; ++i) {
       const int j = i + static_cast<int>(rng.Below(static_cast<std::uint64_t>(nf - i)));
@@ -359,9 +373,9 @@ RandomForest::Tree GrowTreeWith(Samples& samples, int nf, const ForestOptions& o
       features[static_cast<std::size_t>(i)] = all_features[static_cast<std::size_t>(i)];
     }
     const bool may_split = o.max_depth == 0 || w.depth < o.max_depth;
-    const Split s =
-        samples.Best(w.depth % 2, w.begin, w.end,
-                     may_split ? std::span<const int>(features) : std::span<const int>(), o.min_samples_leaf);
+    const Split s = samples.Best(w.depth % 2, w.begin, w.end,
+                                 may_split ? std::span<const int>(features) : std::span<const int>(),
+                                 o.min_samples_leaf, here.data());
     const double parent = samples.ParentScore();
     if (s.feature < 0 || !(s.score > parent * (1.0 + 1e-12) + 1e-12)) {
       // Leaf: the (weighted) mean of its samples.
@@ -376,6 +390,9 @@ RandomForest::Tree GrowTreeWith(Samples& samples, int nf, const ForestOptions& o
     t.nodes[static_cast<std::size_t>(w.node)] = {s.feature, s.threshold, left, left + 1};
     stack.push_back({left + 1, split_at, w.end, w.depth + 1});
     stack.push_back({left, w.begin, split_at, w.depth + 1});
+    known.resize(std::max(known.size(), (slot + 2) * words));
+    for (std::size_t c = slot; c < slot + 2; ++c)
+      std::copy(here.begin(), here.end(), known.begin() + static_cast<std::ptrdiff_t>(c * words));
   }
   return t;
 }
@@ -414,15 +431,15 @@ RandomForest::Tree RandomForest::GrowTree(const FeatureMatrix& x, const FeatureM
 }
 
 Split FindBestSplit(const FeatureMatrix& x, const FeatureMatrix& y, std::span<const int> rows,
-                    std::span<const int> features, int min_leaf, int max_bins) {
+                    std::span<const int> features, int min_leaf, int max_bins, std::uint64_t* constant) {
   if (max_bins > 0) {
     const FeatureBins bins = ComputeFeatureBins(x, max_bins);
     BinnedSamples samples(bins, y, rows);
-    return samples.Best(0, 0, samples.size(), features, min_leaf);
+    return samples.Best(0, 0, samples.size(), features, min_leaf, constant);
   }
   const Ranks ranks = ComputeRanks(x);
   TreeSamples samples(x, y, ranks, rows);
-  return samples.Best(0, 0, samples.size(), features, min_leaf);
+  return samples.Best(0, 0, samples.size(), features, min_leaf, constant);
 }
 
 RandomForest::RandomForest(int input_dim, int output_dim, std::vector<Node> nodes,

@@ -60,8 +60,11 @@ struct Split {
   float threshold = 0.0f;
   double score = 0.0;  // ||S_L||^2 / n_L + ||S_R||^2 / n_R
 };
+// `constant`, when given, is a bit per feature (bit f % 64 of word f / 64): those set are skipped as known
+// to hold one value (one bin) over the rows, and those found so are set, as a tree passes them down.
 Split FindBestSplit(const FeatureMatrix& x, const FeatureMatrix& y, std::span<const int> rows,
-                    std::span<const int> features, int min_leaf, int max_bins = 0);
+                    std::span<const int> features, int min_leaf, int max_bins = 0,
+                    std::uint64_t* constant = nullptr);
 
 class RandomForest final : public Regressor {
  public:
