@@ -79,7 +79,7 @@ void MeasureMemory(const FeatureMatrix& xtr, const FeatureMatrix& ytr, Eigen::In
     y.row(r) = ytr.row(from);
   }
   const double idle = ChildPeakMb([] {});
-  for (int max_bins : {256, 0}) {
+  for (int max_bins : {ForestOptions{}.max_bins, 0}) {
     auto train = [&](int trees) {
       return ChildPeakMb([&] {
                ForestOptions o;
@@ -102,7 +102,7 @@ void MeasureMemory(const FeatureMatrix& xtr, const FeatureMatrix& ytr, Eigen::In
 
 int main(int argc, char** argv) {
   std::string corpus_dir = "demo-out/corpus", export_dir, model_path;
-  int test_sentences = 4, repeats = 3, trees = 100, exact_repeats = 1;
+  int test_sentences = 4, repeats = 3, trees = 100, exact_repeats = 1, max_bins = ForestOptions{}.max_bins;
   long memory_rows = 0;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
@@ -114,6 +114,7 @@ int main(int argc, char** argv) {
     if (a == "--model") model_path = argv[i + 1];  // predict with this model's forest: no training
     if (a == "--exact-repeats") exact_repeats = std::stoi(argv[i + 1]);
     if (a == "--memory-rows") memory_rows = std::stol(argv[i + 1]);
+    if (a == "--max-bins") max_bins = std::stoi(argv[i + 1]);  // the histogram search's bins a feature
   }
   const std::string cfg = SPEECHMESH_CONFIG_DIR;
   const PhonemeInventory inv = PhonemeInventory::Load(cfg + "/phonemes.toml", cfg + "/phone-maps");
@@ -149,6 +150,7 @@ int main(int argc, char** argv) {
   }
   ForestOptions o;
   o.n_trees = trees;
+  o.max_bins = max_bins;
   std::vector<double> times;
   RandomForest forest = RandomForest::Train(xtr.topRows(10), ytr.topRows(10), ForestOptions{.n_trees = 1});
   // Each repeat its own seed (1, 2, ...): the held-out MSE is the mean over those forests, so that one

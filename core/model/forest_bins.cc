@@ -108,7 +108,9 @@ BinnedSamples::BinnedSamples(const FeatureBins& bins, const FeatureMatrix& y, st
     out[d_] = w;
     ++i;
   }
-  hist_.assign(kMaxBins * stride_, 0.0f);
+  int most = 1;  // bins of the most finely cut feature
+  for (std::size_t f = 0; f < bins.features; ++f) most = std::max(most, bins.bins(static_cast<int>(f)));
+  hist_.assign(static_cast<std::size_t>(most) * stride_, 0.0f);
   inv_.resize(rows.size() + 1);
   inv_[0] = 0.0f;
   for (std::size_t w = 1; w < inv_.size(); ++w) inv_[w] = 1.0f / static_cast<float>(w);
@@ -263,11 +265,13 @@ __attribute__((always_inline)) inline std::size_t PartitionQ(std::size_t stride,
 
 // The switch over Q is spelled out in each cloned function: a shared dispatcher (a lambda or a template
 // taking one) would be compiled for the baseline target, not the clone's, and take the loop with it.
-SPEECHMESH_CPU_CLONES void BinnedSamples::Accumulate(BinCodes column, std::size_t b, std::size_t e) {
+SPEECHMESH_CPU_CLONES void BinnedSamples::Accumulate(BinCodes column, int bins, std::size_t b,
+                                                     std::size_t e) {
   const std::int32_t* rows = row_[side_].data();
   const float* wy = wy_[side_].data();
   // A node of many samples fills most bins: Scan finds them by their weight instead.
-  marked_ = e - b <= kMarkUpTo;
+  marked_ = e - b <= static_cast<std::size_t>(kMarkPerBin * bins);
+  bins_now_ = bins;
   std::uint64_t* occupied = marked_ ? occupied_ : nullptr;
   switch (stride_ / 8) {
     case 1:
@@ -298,7 +302,7 @@ SPEECHMESH_CPU_CLONES int BinnedSamples::Scan(float min_leaf, float* best, int* 
       occupied_[w] = 0;
     }
   } else {  // a bin holds samples exactly when its weight, a sum of whole counts, is not 0
-    for (int bin = 0; bin < static_cast<int>(kMaxBins); ++bin) {
+    for (int bin = 0; bin < bins_now_; ++bin) {
       bins[count] = bin;
       count += hist_[static_cast<std::size_t>(bin) * stride_ + d_] != 0.0f;
     }
@@ -467,7 +471,7 @@ Split BinnedSamples::Best(int side, std::size_t b, std::size_t e, std::span<cons
   float best_score = -1.0f;
   for (int f : features) {
     if (bins_.bins(f) < 2 || Known(constant, f)) continue;  // one value in all the training data, or here
-    Accumulate(bins_.Codes(f, e - b), b, e);
+    Accumulate(bins_.Codes(f, e - b), bins_.bins(f), b, e);
     int occupied = 0;
     const int edge = Scan(static_cast<float>(min_leaf), &best_score, &occupied);
     if (occupied == 1) Mark(constant, f);

@@ -13,8 +13,8 @@
 //   with ||S_L||^2 / n_L + ||S_R||^2 / n_R, the exact search's criterion, in float. The scan visits only
 //   the bins the node occupies, so a small node costs what its samples do. The chosen split's score,
 //   which decides whether the node splits at all, is computed again in double from its samples. A node of
-//   at most kMarkUpTo (512) samples marks its bins as they fill; a larger one fills most, and the scan finds
-//   them by their weight, saving a read-modify-write a sample. The scan clears each bin it reads.
+//   at most two samples a bin of the feature marks its bins as they fill; a larger one fills most, and the
+//   scan finds them by their weight, saving a read-modify-write a sample. The scan clears each bin it reads.
 // - A feature whose samples fall in one bin over a node is marked constant there, and the nodes below it
 //   (whose samples are some of its own) skip it unsearched; a marked feature could not split them.
 // - A node of at most kTiny (8) samples is searched by sets instead: for each feature and sample, the set
@@ -22,10 +22,11 @@
 //   that give it.
 // - A split moves only the node's own samples (their row and weighted targets) into the child ranges,
 //   never every feature's sorted list as the exact search does: per tree that is 2 x (4 + 4 x s) bytes a
-//   distinct bootstrap row (s = the outputs and the weight rounded up to 8 floats), plus one 256-bin
-//   histogram and a table of 1 / w (4 bytes a row). The bins' codes, one byte per row and feature, twice
-//   (by feature and by row), are shared by every tree. Measured for 100,000 rows of 235 features
-//   (bench/forest_bench --memory-rows): 15 MB per thread, 38 MB shared; the exact search 236 and 172 MB.
+//   distinct bootstrap row (s = the outputs and the weight rounded up to 8 floats), plus one histogram
+//   (the most bins of a feature x s floats) and a table of 1 / w (4 bytes a row). The bins' codes, one byte
+//   per row and feature, twice (by feature and by row), are shared by every tree. Measured for 100,000 rows
+//   of 235 features (bench/forest_bench --memory-rows): 15 MB per thread, 38 MB shared; the exact search 236
+//   and 172 MB.
 //
 // Training allocates; a BinnedSamples is used by one thread at a time. Results depend only on the data,
 // the rows and the features asked, never on the CPU the scan runs on (both builds of the loops do the
@@ -92,7 +93,7 @@ class BinnedSamples {
 
  private:
   void Sums(std::size_t b, std::size_t e);
-  void Accumulate(BinCodes column, std::size_t b, std::size_t e);
+  void Accumulate(BinCodes column, int bins, std::size_t b, std::size_t e);  // a feature of `bins` bins
   // The occupied bins in order; the best split after one of them but the last if it beats *best (its
   // edge bin, or -1), clearing the histogram; *occupied = how many bins the node's samples fill.
   int Scan(float min_leaf, float* best, int* occupied);
@@ -109,15 +110,16 @@ class BinnedSamples {
   std::size_t stride_ = 0;  // floats per sample: d_ weighted targets, the weight, zeros up to a multiple of 8
   std::vector<std::int32_t> row_[2];          // the node-ordered samples' rows of x, in two buffers
   std::vector<float> wy_[2];                  // and their weighted targets and weight
-  std::vector<float> hist_;                   // 256 bins x stride_
+  std::vector<float> hist_;                   // the most bins of a feature x stride_
   std::uint64_t occupied_[4] = {0, 0, 0, 0};  // the bins Accumulate filled, when marked_
   bool marked_ = true;
-  static constexpr std::size_t kMarkUpTo = 512;  // samples in a node whose occupied bins are marked
-  std::vector<double> total_;                    // the node's summed weighted targets and weight
-  std::vector<float> total_f_;                   // the same in float, for the scan
-  std::vector<double> left_;                     // Score()'s left sums
-  std::vector<float> inv_;                       // inv_[w] = 1 / w for every whole weight up to the tree's
-  std::vector<float> mask_;                      // 1 on the target lanes, 0 on the weight and padding
+  int bins_now_ = 0;                     // the bins of the feature in the histogram
+  static constexpr int kMarkPerBin = 2;  // a node of at most 2 samples a bin marks its occupied bins
+  std::vector<double> total_;            // the node's summed weighted targets and weight
+  std::vector<float> total_f_;           // the same in float, for the scan
+  std::vector<double> left_;             // Score()'s left sums
+  std::vector<float> inv_;               // inv_[w] = 1 / w for every whole weight up to the tree's
+  std::vector<float> mask_;              // 1 on the target lanes, 0 on the weight and padding
   int side_ = 0;
   double weight_ = 0.0, tt_ = 0.0;
   int split_bin_ = -1;
