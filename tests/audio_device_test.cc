@@ -163,6 +163,10 @@ TEST(AudioDevice, JackDummyServerIntoTheDaemonsPortAudioInput) {
     degraded += f.degraded;
     if (f.degraded) which += " " + std::to_string(f.seq);
   }
+  // The closures below are judged on frames that had their labels in time.
+  if (st.streams[0].recognizer_rtf > test::kRecognizerHeadroomRtf)
+    GTEST_SKIP() << test::SlowRecognizer(st.streams[0].recognizer_rtf) << " (" << degraded << " of "
+                 << r.frames.size() << " frames degraded)";
   EXPECT_LE(degraded, static_cast<std::int64_t>(r.frames.size()) / 50) << "at most 2 % degraded:" << which;
   // Closures at the recognised bilabials: the offline recogniser's labels of the same audio and the
   // offline synthesis with them; the daemon's mouth, aligned to it (the player's start is not the

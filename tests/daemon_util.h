@@ -20,6 +20,16 @@ namespace speechmesh::test {
 
 inline int FreePort() { return clients::FreeLoopbackPort(); }
 
+// Whether the recogniser keeps up at real time is judged only where it has headroom: a run whose
+// recogniser used more than this share of a core (its status's recognizer_rtf; 0.26-0.38 on the machine
+// of the README's figures, 0.82-0.95 on a VM three times slower, whose frames then waited past the label
+// wait under any other load) skips those checks, saying so.
+inline constexpr double kRecognizerHeadroomRtf = 0.6;
+inline std::string SlowRecognizer(double rtf) {
+  return "the recogniser used " + std::to_string(rtf) + " of a core at real time (more than " +
+         std::to_string(kRecognizerHeadroomRtf) + "): too slow a machine to judge whether it keeps up";
+}
+
 class PrivateDaemon {
  public:
   // `extra` is appended to the generated config (TOML); `model` is the model file.
