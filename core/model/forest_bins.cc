@@ -20,14 +20,6 @@ using V4f = float __attribute__((vector_size(16)));
 using V4d = double __attribute__((vector_size(32)));
 constexpr std::size_t kMaxBins = 256;
 
-// A node's set of features known to fall in one bin (nullptr: none known, none kept).
-bool Known(const std::uint64_t* constant, int f) {
-  return constant != nullptr && (constant[f >> 6] >> (f & 63) & 1);
-}
-void Mark(std::uint64_t* constant, int f) {
-  if (constant != nullptr) constant[f >> 6] |= std::uint64_t{1} << (f & 63);
-}
-
 }  // namespace
 
 FeatureBins ComputeFeatureBins(const FeatureMatrix& x, int max_bins,

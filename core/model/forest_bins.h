@@ -42,6 +42,15 @@
 
 namespace speechmesh {
 
+// A node's set of features known to hold one value (bin) over it, a bit each (nullptr: none known, none
+// kept); both split searches read and set it.
+inline bool Known(const std::uint64_t* constant, int f) {
+  return constant != nullptr && (constant[f >> 6] >> (f & 63) & 1);
+}
+inline void Mark(std::uint64_t* constant, int f) {
+  if (constant != nullptr) constant[f >> 6] |= std::uint64_t{1} << (f & 63);
+}
+
 // One feature's bins of the training rows: codes[row].
 struct BinCodes {
   const std::uint8_t* base;

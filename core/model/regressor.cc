@@ -155,10 +155,10 @@ class TreeSamples {
     best.score = -1.0;
     std::size_t best_pos = kNone;
     for (int f : features) {
-      if (constant != nullptr && (constant[f >> 6] >> (f & 63) & 1)) continue;
+      if (Known(constant, f)) continue;
       const Entry* list = List(f);
       if (list[b].rank == list[e - 1].rank) {  // constant feature here
-        if (constant != nullptr) constant[f >> 6] |= std::uint64_t{1} << (f & 63);
+        Mark(constant, f);
         continue;
       }
       const std::size_t pos = Sweep(list, b, e, static_cast<double>(min_leaf), &best.score);
