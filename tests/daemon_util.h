@@ -30,6 +30,14 @@ inline std::string SlowRecognizer(double rtf) {
          std::to_string(kRecognizerHeadroomRtf) + "): too slow a machine to judge whether it keeps up";
 }
 
+// The gateway's SO_SNDBUF (for every page) in the tests where one page never reads: smaller than the
+// model's message, so that page's first write never completes and the frames behind it queue. At 4 KB a
+// page that reads was held too: the kernel kept only a few of its small frame segments unacknowledged,
+// each write waited for the reader's delayed ACK (20-40 ms), and its queue of 64 filled within a
+// sentence (over half of 20 runs lost 3 to 57 frames in a row at the reading page, on an idle machine as
+// under load, while the reader never paused over 0.2 s between reads).
+inline constexpr int kStalledPageSendBuffer = 64 * 1024;
+
 class PrivateDaemon {
  public:
   // `extra` is appended to the generated config (TOML); `model` is the model file.

@@ -368,7 +368,7 @@ TEST(WebGateway, AStalledPageLosesFramesAndIsClosedWithoutHoldingUpAnother) {
   const auto& t = test::SharedTrainedModel();
   Live l(t.model_path, [](clients::WebGatewayOptions& o) {
     o.client_queue = 64;
-    o.socket_send_buffer = 4096;
+    o.socket_send_buffer = test::kStalledPageSendBuffer;
     o.stall_close_s = 1.0;
   });
   // The stalled page: a tiny receive buffer, subscribed to everything, and it never reads.
@@ -378,7 +378,10 @@ TEST(WebGateway, AStalledPageLosesFramesAndIsClosedWithoutHoldingUpAnother) {
   clients::WebPage page(l.gateway->port(), clients::GatewayOrigin(*l.gateway));
   ASSERT_TRUE(page.open());
   page.Subscribe({"live"});
-  ASSERT_FALSE(page.ReadType("model").empty());
+  const std::string model = page.ReadType("model");
+  // The premise: the stalled page's first message, the model, does not fit in its socket's buffers (the
+  // kernel doubles SO_SNDBUF), so its write never completes and the frames behind it queue.
+  ASSERT_GT(model.size(), 2u * test::kStalledPageSendBuffer + 2048u);
   l.WaitForFrames();
   // Real-time pace, as a talker: the healthy page keeps up and must get every frame.
   const clients::ReplayOptions r = Sentence(l.daemon, "live", "s008", 1.0);

@@ -61,7 +61,7 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
   o.publish = daemon.publish;
   o.status_interval_s = 0.2;
   o.client_queue = 64;
-  o.socket_send_buffer = 4096;
+  o.socket_send_buffer = test::kStalledPageSendBuffer;
   o.stall_close_s = 1.0;
   test::TempDir files;  // the sentence as synth writes it, for the offline mode
   WriteGlb(files / "s008.glb", t.model, offline, t.model.visual_fps);
