@@ -169,16 +169,19 @@ TEST(Forest, FeatureBinsAreEqualCountsAndTheirThresholdsSeparateThem) {
 TEST(Forest, BinnedSplitSearchIsTheBestAmongTheBinEdges) {
   // 6 and 8 rows: the search by sets; 60: a histogram whose occupied bins are marked as they fill; 1500,
   // with 256 bins: one whose occupied bins are found by their weight.
+  // Four features or five (two a pass over the samples, the fifth alone).
   for (int n : {6, 8, 60, 1500}) {
     for (unsigned seed = 1; seed <= (n > 60 ? 4u : 25u); ++seed) {
       FeatureMatrix x, y;
-      RandomData(n, 4, 3, seed * 7 + static_cast<unsigned>(n), &x, &y);
+      const int nf = 4 + static_cast<int>(seed % 2);
+      RandomData(n, nf, 3, seed * 7 + static_cast<unsigned>(n), &x, &y);
       const int max_bins = n > 60 ? 256 : n > 8 ? 8 : 4;
       std::mt19937 rng(seed);
       std::vector<int> rows(static_cast<std::size_t>(n));
       for (int& r : rows) r = static_cast<int>(rng() % static_cast<unsigned>(n));
-      const int min_leaf = 1 + static_cast<int>(seed % 2);
-      const std::vector<int> features = {0, 1, 2, 3};
+      const int min_leaf = 1 + static_cast<int>(seed / 2 % 2);
+      std::vector<int> features(static_cast<std::size_t>(nf));
+      std::iota(features.begin(), features.end(), 0);
       const Split s = FindBestSplit(x, y, rows, features, min_leaf, max_bins);
       const FeatureBins bins = ComputeFeatureBins(x, max_bins);
       int bf = -1;
@@ -191,6 +194,34 @@ TEST(Forest, BinnedSplitSearchIsTheBestAmongTheBinEdges) {
           << "n " << n << " seed " << seed;
       const auto& up = bins.upper[static_cast<std::size_t>(s.feature)];
       EXPECT_NE(std::find(up.begin(), up.end(), s.threshold), up.end()) << "n " << n << " seed " << seed;
+    }
+  }
+}
+
+// Two splits of a feature scoring the same to the last bit: the first, in threshold order, is taken (as
+// the exact search takes it), whichever lanes of the scan's groups of eight splits the two fall in. Rows
+// x = 1..m (m = 9..30: a histogram, not the search by sets) with targets 0, 1 x (m - 2), 0: the splits
+// after 1 and after m - 1 score (m - 2)^2 / (m - 1) a target, above any other split.
+TEST(Forest, TiedSplitsOfAFeatureGoToTheFirst) {
+  for (int outputs : {1, 17}) {
+    for (int m = 9; m <= 30; ++m) {
+      FeatureMatrix x(m, 2), y(m, outputs);
+      for (int r = 0; r < m; ++r) {
+        x(r, 0) = 0.0f;  // no split
+        x(r, 1) = static_cast<float>(r + 1);
+        for (int k = 0; k < outputs; ++k) y(r, k) = r == 0 || r == m - 1 ? 0.0f : 1.0f;
+      }
+      std::vector<int> rows(static_cast<std::size_t>(m));
+      std::iota(rows.begin(), rows.end(), 0);
+      for (int max_bins : {0, 256}) {
+        const Split s = FindBestSplit(x, y, rows, std::vector<int>{0, 1}, 1, max_bins);
+        const std::string at = "outputs " + std::to_string(outputs) + ", m " + std::to_string(m) +
+                               ", max_bins " + std::to_string(max_bins);
+        EXPECT_EQ(s.feature, 1) << at;
+        EXPECT_FLOAT_EQ(s.threshold, 1.5f) << at;
+        const double tie = outputs * (m - 2.0) * (m - 2.0) / (m - 1.0);
+        EXPECT_NEAR(s.score, tie, 1e-9 * tie) << at;
+      }
     }
   }
 }

@@ -102,7 +102,7 @@ BinnedSamples::BinnedSamples(const FeatureBins& bins, const FeatureMatrix& y, st
   }
   int most = 1;  // bins of the most finely cut feature
   for (std::size_t f = 0; f < bins.features; ++f) most = std::max(most, bins.bins(static_cast<int>(f)));
-  hist_.assign(static_cast<std::size_t>(most) * stride_, 0.0f);
+  for (Histogram& h : hist_) h.sums.assign(static_cast<std::size_t>(most) * stride_, 0.0f);
   inv_.resize(rows.size() + 1);
   inv_[0] = 0.0f;
   for (std::size_t w = 1; w < inv_.size(); ++w) inv_[w] = 1.0f / static_cast<float>(w);
@@ -135,23 +135,40 @@ namespace {
 // The loops below are built for 1 to 4 eight-float vectors a sample (up to 31 outputs) with the count
 // known to the compiler (Q), else for any count (Q = 0). Unaligned loads and stores by memcpy: a
 // std::vector of floats is not guaranteed 32-byte alignment.
-// occupied == nullptr: the occupied bins are not marked (Scan finds them by their weight).
-template <int Q>
+// K features' histograms in one pass over the samples: each sample's weighted targets are loaded once for
+// all K, and the K histograms' read-modify-writes do not wait on each other (two samples in a row often
+// fall in the same bin of one feature). Each histogram gets the adds of a pass of its own, in the same
+// order. occupied[f] == nullptr: feature f's occupied bins are not marked (Scan finds them by weight).
+template <int Q, int K>
 __attribute__((always_inline)) inline void AccumulateQ(std::size_t stride, const std::int32_t* rows,
-                                                       const float* wy, BinCodes column, std::size_t b,
-                                                       std::size_t e, float* hist, std::uint64_t* occupied) {
+                                                       const float* wy, const BinCodes* columns,
+                                                       std::size_t b, std::size_t e, float* const* hist,
+                                                       std::uint64_t* const* occupied) {
   const std::size_t q = Q > 0 ? static_cast<std::size_t>(Q) : stride / 8;
   for (std::size_t p = b; p < e; ++p) {
-    const std::size_t c = column[rows[p]];
-    if (occupied != nullptr) occupied[c >> 6] |= std::uint64_t{1} << (c & 63);
-    float* h = hist + c * stride;
+    const std::int32_t row = rows[p];
     const float* v = wy + p * stride;
-    for (std::size_t j = 0; j < q; ++j) {
-      V8f hv, vv;
-      std::memcpy(&hv, h + 8 * j, sizeof hv);
-      std::memcpy(&vv, v + 8 * j, sizeof vv);
-      hv += vv;
-      std::memcpy(h + 8 * j, &hv, sizeof hv);
+    // Held in registers for the K features (named, not an array, which the compiler kept in memory).
+    V8f v0{}, v1{}, v2{}, v3{};
+    if constexpr (Q >= 1) std::memcpy(&v0, v, sizeof v0);
+    if constexpr (Q >= 2) std::memcpy(&v1, v + 8, sizeof v1);
+    if constexpr (Q >= 3) std::memcpy(&v2, v + 16, sizeof v2);
+    if constexpr (Q >= 4) std::memcpy(&v3, v + 24, sizeof v3);
+    for (int f = 0; f < K; ++f) {
+      const std::size_t c = columns[f][row];
+      if (occupied[f] != nullptr) occupied[f][c >> 6] |= std::uint64_t{1} << (c & 63);
+      float* h = hist[f] + c * stride;
+      for (std::size_t j = 0; j < q; ++j) {
+        V8f hv, x;
+        std::memcpy(&hv, h + 8 * j, sizeof hv);
+        if constexpr (Q > 0) {
+          x = j == 0 ? v0 : j == 1 ? v1 : j == 2 ? v2 : v3;
+        } else {
+          std::memcpy(&x, v + 8 * j, sizeof x);
+        }
+        hv += x;
+        std::memcpy(h + 8 * j, &hv, sizeof hv);
+      }
     }
   }
 }
@@ -183,15 +200,33 @@ __attribute__((always_inline)) inline float SplitScore(const V8f* l, const V8f* 
   return s1 * inv[static_cast<std::int32_t>(nl)] + s2 * inv[static_cast<std::int32_t>(nr)];
 }
 
+// Eight vectors' lane sums at once, each added as Sum8x2 adds one (lanes i and i + 4, then the pairs
+// (0, 1) + (2, 3), then the two halves), so each has Sum8x2's bits. Lane k of *out sums v[kSlot[k]].
+__attribute__((always_inline)) inline void Sum8Transposed(const V8f* v, V8f* out) {
+  V8f x[4], z[2];
+  for (int i = 0; i < 4; ++i)  // (a0+a4, a1+a5, a2+a6, a3+a7 | b0+b4, ...)
+    x[i] = __builtin_shufflevector(v[2 * i], v[2 * i + 1], 0, 1, 2, 3, 8, 9, 10, 11) +
+           __builtin_shufflevector(v[2 * i], v[2 * i + 1], 4, 5, 6, 7, 12, 13, 14, 15);
+  for (int i = 0; i < 2; ++i)  // within each 128-bit half: (a04+a26, a15+a37, c04+c26, c15+c37 | b.., d..)
+    z[i] = __builtin_shufflevector(x[2 * i], x[2 * i + 1], 0, 1, 8, 9, 4, 5, 12, 13) +
+           __builtin_shufflevector(x[2 * i], x[2 * i + 1], 2, 3, 10, 11, 6, 7, 14, 15);
+  *out = __builtin_shufflevector(z[0], z[1], 0, 2, 8, 10, 4, 6, 12, 14) +
+         __builtin_shufflevector(z[0], z[1], 1, 3, 9, 11, 5, 7, 13, 15);
+}
+constexpr int kSlot[8] = {0, 2, 4, 6, 1, 3, 5, 7};  // the vector whose sum is lane k; its own inverse
+
 // The scan of `count` occupied bins (in order) in float: returns k such that the split after bins[k]
-// scores best and above *best, or -1. The weight is lane `wlane` of a sample's floats (a whole number:
-// inv[w] = 1 / w); `mask` is 1 on the target lanes of the last vector, 0 on the weight and padding.
-// Each bin read is cleared; *cleared = how many of the bins were (a prefix).
+// scores best and above *best (the first such k of the best score), or -1. The weight is lane `wlane` of a
+// sample's floats (a whole number); `mask` is 1 on the target lanes of the last vector, 0 on the weight
+// and padding. Every bin read is cleared (all but the last).
+// First pass, in bin order: the left sums, and each split's squared norms left and right as eight-lane
+// vectors (SplitScore's n1, n2). Second pass, eight splits at once: the lane sums (Sum8Transposed: the
+// same bits as SplitScore's Sum8x2), s1 / n_L + s2 / n_R as SplitScore computes it (1 / w in float is the
+// table's value: division is exact to the rounding), and the best of them.
 template <int Q>
 __attribute__((always_inline)) inline int ScanQ(std::size_t stride, float* hist, const int* bins, int count,
                                                 const float* total, const V8f& mask, std::size_t wlane,
-                                                float weight, float min_leaf, const float* inv, float* best,
-                                                int* cleared) {
+                                                float weight, float min_leaf, float* best) {
   constexpr std::size_t kMaxQ = 4;
   const std::size_t q = Q > 0 ? static_cast<std::size_t>(Q) : stride / 8;
   V8f t[Q > 0 ? Q : kMaxQ], l[Q > 0 ? Q : kMaxQ];
@@ -207,32 +242,63 @@ __attribute__((always_inline)) inline int ScanQ(std::size_t stride, float* hist,
     std::memcpy(&tv[j], total + 8 * j, sizeof(V8f));
     lv[j] = V8f{};
   }
-  float nl = 0.0f, top = *best;
-  int found = -1;
-  int k = 0;
-  for (; k + 1 < count; ++k) {
+  const int splits = count - 1;  // after each occupied bin but the last
+  if (splits <= 0) return -1;
+  const int groups = (splits + 7) / 8;
+  V8f n1[kMaxBins], n2[kMaxBins];  // by split, each group of eight in kSlot order
+  alignas(32) float nl_of[kMaxBins];
+  float nl = 0.0f;
+  const V8f zero{};
+  for (int k = 0; k < splits; ++k) {
     float* h = hist + static_cast<std::size_t>(bins[k]) * stride;
     nl += h[wlane];
-    const V8f zero{};
+    V8f a{}, b{};
     for (std::size_t j = 0; j < q; ++j) {
       V8f hv;
       std::memcpy(&hv, h + 8 * j, sizeof hv);
       lv[j] += hv;
       std::memcpy(h + 8 * j, &zero, sizeof zero);
+      const V8f lm = j + 1 == q ? lv[j] * mask : lv[j];
+      const V8f r = j + 1 == q ? (tv[j] - lv[j]) * mask : tv[j] - lv[j];
+      a += lm * lm;
+      b += r * r;
     }
-    const float nr = weight - nl;
-    if (nl < min_leaf) continue;
-    if (nr < min_leaf) {
-      ++k;
-      break;
-    }
-    const float score = SplitScore(lv, tv, q, mask, nl, nr, inv);
-    const bool better = score > top;  // selects, not a branch: which bin wins is unpredictable
-    top = better ? score : top;
-    found = better ? k : found;
+    const int slot = (k & ~7) + kSlot[k & 7];  // the split k of its group of eight is lane k & 7
+    n1[slot] = a;
+    n2[slot] = b;
+    nl_of[k] = nl;
   }
-  *cleared = k;
-  *best = top;
+  for (int k = splits; k < 8 * groups; ++k) {  // the last group's unused lanes
+    const int slot = (k & ~7) + kSlot[k & 7];
+    n1[slot] = zero;
+    n2[slot] = zero;
+    nl_of[k] = 0.0f;
+  }
+  const V8f ones = zero + 1.0f, leaf = zero + min_leaf, w = zero + weight;
+  const V8f none = zero - 1.0f;
+  V8f top = none;
+  alignas(32) float score[kMaxBins];
+  using V8i = std::int32_t __attribute__((vector_size(32)));
+  const V8i lane{0, 1, 2, 3, 4, 5, 6, 7};
+  for (int g = 0; g < groups; ++g) {
+    V8f s1, s2, vl;
+    Sum8Transposed(n1 + 8 * g, &s1);
+    Sum8Transposed(n2 + 8 * g, &s2);
+    std::memcpy(&vl, nl_of + 8 * g, sizeof vl);
+    const V8f vr = w - vl;
+    const V8f sc = s1 * (ones / vl) + s2 * (ones / vr);
+    // A split leaving less than min_leaf on a side, or past the last, scores -1 (below any score).
+    const auto valid = (vl >= leaf) & (vr >= leaf) & (lane < splits - 8 * g);
+    const V8f kept = valid ? sc : none;
+    std::memcpy(score + 8 * g, &kept, sizeof kept);
+    top = top > kept ? top : kept;
+  }
+  float most = -1.0f;
+  for (int i = 0; i < 8; ++i) most = std::max(most, top[i]);
+  if (!(most > *best)) return -1;
+  *best = most;
+  int found = 0;
+  while (score[found] != most) ++found;
   return found;
 }
 
@@ -257,79 +323,90 @@ __attribute__((always_inline)) inline std::size_t PartitionQ(std::size_t stride,
 
 // The switch over Q is spelled out in each cloned function: a shared dispatcher (a lambda or a template
 // taking one) would be compiled for the baseline target, not the clone's, and take the loop with it.
-SPEECHMESH_CPU_CLONES void BinnedSamples::Accumulate(BinCodes column, int bins, std::size_t b,
+SPEECHMESH_CPU_CLONES void BinnedSamples::Accumulate(int k, const int* features, std::size_t b,
                                                      std::size_t e) {
   const std::int32_t* rows = row_[side_].data();
   const float* wy = wy_[side_].data();
-  // A node of many samples fills most bins: Scan finds them by their weight instead.
-  marked_ = e - b <= static_cast<std::size_t>(kMarkPerBin * bins);
-  bins_now_ = bins;
-  std::uint64_t* occupied = marked_ ? occupied_ : nullptr;
+  BinCodes columns[kPass] = {};
+  float* hist[kPass] = {};
+  std::uint64_t* occupied[kPass] = {};
+  for (int i = 0; i < k; ++i) {
+    Histogram& h = hist_[i];
+    const int bins = bins_.bins(features[i]);
+    columns[i] = bins_.Codes(features[i], e - b);
+    // A node of many samples fills most bins: Scan finds them by their weight instead.
+    h.marked = e - b <= static_cast<std::size_t>(kMarkPerBin * bins);
+    h.bins = bins;
+    hist[i] = h.sums.data();
+    occupied[i] = h.marked ? h.occupied : nullptr;
+  }
+  const bool all = k == kPass;
   switch (stride_ / 8) {
     case 1:
-      AccumulateQ<1>(stride_, rows, wy, column, b, e, hist_.data(), occupied);
+      all ? AccumulateQ<1, kPass>(stride_, rows, wy, columns, b, e, hist, occupied)
+          : AccumulateQ<1, 1>(stride_, rows, wy, columns, b, e, hist, occupied);
       break;
     case 2:
-      AccumulateQ<2>(stride_, rows, wy, column, b, e, hist_.data(), occupied);
+      all ? AccumulateQ<2, kPass>(stride_, rows, wy, columns, b, e, hist, occupied)
+          : AccumulateQ<2, 1>(stride_, rows, wy, columns, b, e, hist, occupied);
       break;
     case 3:
-      AccumulateQ<3>(stride_, rows, wy, column, b, e, hist_.data(), occupied);
+      all ? AccumulateQ<3, kPass>(stride_, rows, wy, columns, b, e, hist, occupied)
+          : AccumulateQ<3, 1>(stride_, rows, wy, columns, b, e, hist, occupied);
       break;
     case 4:
-      AccumulateQ<4>(stride_, rows, wy, column, b, e, hist_.data(), occupied);
+      all ? AccumulateQ<4, kPass>(stride_, rows, wy, columns, b, e, hist, occupied)
+          : AccumulateQ<4, 1>(stride_, rows, wy, columns, b, e, hist, occupied);
       break;
     default:
-      AccumulateQ<0>(stride_, rows, wy, column, b, e, hist_.data(), occupied);
+      all ? AccumulateQ<0, kPass>(stride_, rows, wy, columns, b, e, hist, occupied)
+          : AccumulateQ<0, 1>(stride_, rows, wy, columns, b, e, hist, occupied);
       break;
   }
 }
 
-SPEECHMESH_CPU_CLONES int BinnedSamples::Scan(float min_leaf, float* best, int* occupied) {
+SPEECHMESH_CPU_CLONES int BinnedSamples::Scan(int which, float min_leaf, float* best, int* occupied) {
+  Histogram& h = hist_[which];
   int bins[kMaxBins];
   int count = 0;
-  if (marked_) {
+  if (h.marked) {
     for (int w = 0; w < 4; ++w) {
-      for (std::uint64_t word = occupied_[w]; word != 0; word &= word - 1)
+      for (std::uint64_t word = h.occupied[w]; word != 0; word &= word - 1)
         bins[count++] = 64 * w + __builtin_ctzll(word);
-      occupied_[w] = 0;
+      h.occupied[w] = 0;
     }
   } else {  // a bin holds samples exactly when its weight, a sum of whole counts, is not 0
-    for (int bin = 0; bin < bins_now_; ++bin) {
+    for (int bin = 0; bin < h.bins; ++bin) {
       bins[count] = bin;
-      count += hist_[static_cast<std::size_t>(bin) * stride_ + d_] != 0.0f;
+      count += h.sums[static_cast<std::size_t>(bin) * stride_ + d_] != 0.0f;
     }
   }
   *occupied = count;
   V8f mask;
   std::memcpy(&mask, mask_.data() + stride_ - 8, sizeof mask);
-  float* hist = hist_.data();
+  float* hist = h.sums.data();
   const float* total = total_f_.data();
   const auto weight = static_cast<float>(weight_);
-  int k = -1, cleared = 0;
+  int k = -1;
   switch (stride_ / 8) {
     case 1:
-      k = ScanQ<1>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best,
-                   &cleared);
+      k = ScanQ<1>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, best);
       break;
     case 2:
-      k = ScanQ<2>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best,
-                   &cleared);
+      k = ScanQ<2>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, best);
       break;
     case 3:
-      k = ScanQ<3>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best,
-                   &cleared);
+      k = ScanQ<3>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, best);
       break;
     case 4:
-      k = ScanQ<4>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best,
-                   &cleared);
+      k = ScanQ<4>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, best);
       break;
     default:
-      k = ScanQ<0>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, inv_.data(), best,
-                   &cleared);
+      k = ScanQ<0>(stride_, hist, bins, count, total, mask, d_, weight, min_leaf, best);
       break;
   }
-  for (int i = cleared; i < count; ++i)
-    std::memset(hist_.data() + static_cast<std::size_t>(bins[i]) * stride_, 0, stride_ * sizeof(float));
+  if (count > 0)  // the last bin, which no split follows
+    std::memset(hist + static_cast<std::size_t>(bins[count - 1]) * stride_, 0, stride_ * sizeof(float));
   // Any edge between this bin and the node's next occupied one splits the node alike: the middle one.
   return k < 0 ? -1 : bins[k] + (bins[k + 1] - 1 - bins[k]) / 2;
 }
@@ -461,16 +538,24 @@ Split BinnedSamples::Best(int side, std::size_t b, std::size_t e, std::span<cons
     return best;
   }
   float best_score = -1.0f;
-  for (int f : features) {
-    if (bins_.bins(f) < 2 || Known(constant, f)) continue;  // one value in all the training data, or here
-    Accumulate(bins_.Codes(f, e - b), bins_.bins(f), b, e);
-    int occupied = 0;
-    const int edge = Scan(static_cast<float>(min_leaf), &best_score, &occupied);
-    if (occupied == 1) Mark(constant, f);
-    if (edge >= 0) {
-      best.feature = f;
-      split_bin_ = edge;
+  // The features to search, kPass a pass over the samples, each scanned in candidate order.
+  todo_.clear();
+  for (int f : features)
+    if (bins_.bins(f) >= 2 && !Known(constant, f)) todo_.push_back(f);  // one value in all the data, or here
+  for (std::size_t i = 0; i < todo_.size();) {
+    const int k = i + kPass <= todo_.size() ? kPass : 1;
+    Accumulate(k, todo_.data() + i, b, e);
+    for (int j = 0; j < k; ++j) {
+      const int f = todo_[i + static_cast<std::size_t>(j)];
+      int occupied = 0;
+      const int edge = Scan(j, static_cast<float>(min_leaf), &best_score, &occupied);
+      if (occupied == 1) Mark(constant, f);
+      if (edge >= 0) {
+        best.feature = f;
+        split_bin_ = edge;
+      }
     }
+    i += static_cast<std::size_t>(k);
   }
   if (best.feature < 0) return best;
   best.score = Score(b, e, best.feature, split_bin_);

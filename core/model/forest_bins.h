@@ -9,8 +9,9 @@
 //   the edges between them is taken, as the exact search takes the midpoint between a node's neighbouring
 //   values.
 // - A node's best split comes from one histogram per candidate feature: each occupied bin's summed
-//   weighted targets and weight, added in one pass over the node's samples, then scanned in bin order
-//   with ||S_L||^2 / n_L + ||S_R||^2 / n_R, the exact search's criterion, in float. The scan visits only
+//   weighted targets and weight, added over the node's samples (two features a pass, sharing each
+//   sample's loads), then scanned in bin order with ||S_L||^2 / n_L + ||S_R||^2 / n_R, the exact search's
+//   criterion, in float: the left sums bin by bin, then eight splits' scores at once. The scan visits only
 //   the bins the node occupies, so a small node costs what its samples do. The chosen split's score,
 //   which decides whether the node splits at all, is computed again in double from its samples. A node of
 //   at most two samples a bin of the feature marks its bins as they fill; a larger one fills most, and the
@@ -102,10 +103,11 @@ class BinnedSamples {
 
  private:
   void Sums(std::size_t b, std::size_t e);
-  void Accumulate(BinCodes column, int bins, std::size_t b, std::size_t e);  // a feature of `bins` bins
-  // The occupied bins in order; the best split after one of them but the last if it beats *best (its
-  // edge bin, or -1), clearing the histogram; *occupied = how many bins the node's samples fill.
-  int Scan(float min_leaf, float* best, int* occupied);
+  // The histograms of features[0..k) (k = 1 or 2) over node [b, e), into hist_[0..k).
+  void Accumulate(int k, const int* features, std::size_t b, std::size_t e);
+  // Histogram `which`'s occupied bins in order; the best split after one of them but the last if it beats
+  // *best (its edge bin, or -1), clearing the histogram; *occupied = how many bins the node's samples fill.
+  int Scan(int which, float min_leaf, float* best, int* occupied);
   // Nodes of at most kTiny samples (and at most kTinyQ vectors a sample): the best split by sets of samples.
   static constexpr std::size_t kTiny = 8, kTinyQ = 4;
   int BestTiny(std::size_t b, std::size_t e, std::span<const int> features, float min_leaf, int* feature,
@@ -117,12 +119,17 @@ class BinnedSamples {
   const FeatureBins& bins_;
   std::size_t d_ = 0, m_ = 0;
   std::size_t stride_ = 0;  // floats per sample: d_ weighted targets, the weight, zeros up to a multiple of 8
-  std::vector<std::int32_t> row_[2];          // the node-ordered samples' rows of x, in two buffers
-  std::vector<float> wy_[2];                  // and their weighted targets and weight
-  std::vector<float> hist_;                   // the most bins of a feature x stride_
-  std::uint64_t occupied_[4] = {0, 0, 0, 0};  // the bins Accumulate filled, when marked_
-  bool marked_ = true;
-  int bins_now_ = 0;                     // the bins of the feature in the histogram
+  std::vector<std::int32_t> row_[2];  // the node-ordered samples' rows of x, in two buffers
+  std::vector<float> wy_[2];          // and their weighted targets and weight
+  struct Histogram {
+    std::vector<float> sums;                   // the most bins of a feature x stride_
+    std::uint64_t occupied[4] = {0, 0, 0, 0};  // the bins Accumulate filled, when marked
+    bool marked = true;
+    int bins = 0;  // the bins of the feature in it
+  };
+  static constexpr int kPass = 2;  // features a pass over a node's samples (the last few: one)
+  Histogram hist_[kPass];
+  std::vector<int> todo_;                // Best()'s features to search
   static constexpr int kMarkPerBin = 2;  // a node of at most 2 samples a bin marks its occupied bins
   std::vector<double> total_;            // the node's summed weighted targets and weight
   std::vector<float> total_f_;           // the same in float, for the scan
