@@ -23,11 +23,11 @@
 //   that give it.
 // - A split moves only the node's own samples (their row and weighted targets) into the child ranges,
 //   never every feature's sorted list as the exact search does: per tree that is 2 x (4 + 4 x s) bytes a
-//   distinct bootstrap row (s = the outputs and the weight rounded up to 8 floats), plus one histogram
+//   distinct bootstrap row (s = the outputs and the weight rounded up to 8 floats), plus two histograms
 //   (the most bins of a feature x s floats) and a table of 1 / w (4 bytes a row). The bins' codes, one byte
 //   per row and feature, twice (by feature and by row), are shared by every tree. Measured for 100,000 rows
-//   of 235 features (bench/forest_bench --memory-rows): 15 MB per thread, 38 MB shared; the exact search 236
-//   and 172 MB.
+//   of 235 features (bench/forest_bench --memory-rows, 64 bins): 15 MB per thread, 33 MB shared; the exact
+//   search 236 and 170 MB.
 //
 // Training allocates; a BinnedSamples is used by one thread at a time. Results depend only on the data,
 // the rows and the features asked, never on the CPU the scan runs on (both builds of the loops do the
