@@ -231,12 +231,18 @@ TEST(Proxy, ThreeDaemonsOneKilledMidRunItsStreamsResumeOnTheOthers) {
     for (int s = 0; s < kStreams; ++s) {
       feeders.emplace_back([&, s] {
         auto r = test::ReplayOf(o.ingest, in, "p" + std::to_string(s));
-        r.speed = 1.0;  // real time: the kill lands mid-sentence
+        // Slower than real time (2.5 s of wall time a media second), so that the kill lands early in the
+        // sentence and the move leaves a second and more of it to compare: a SIGKILLed daemon's sockets
+        // close only once the kernel has torn its memory down, and under ASan in CI the proxy saw the
+        // disconnect 1.6 s after the kill (at real time the moves came at 2.2 s of the 3.4 s sentence,
+        // leaving 6 to 9 frames after the settling second).
+        r.speed = 0.4;
         clients::Replay(r);
       });
     }
     killer = std::thread([&] {
-      std::this_thread::sleep_for(std::chrono::milliseconds(600));
+      // 0.4 s of media: the first frames are out, most of the sentence is to come.
+      std::this_thread::sleep_for(std::chrono::milliseconds(1000));
       daemons[static_cast<std::size_t>(victim)]->Signal(SIGKILL);
     });
   };
