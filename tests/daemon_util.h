@@ -34,8 +34,8 @@ inline std::string SlowRecognizer(double rtf) {
 // model's message, so that page's first write never completes and the frames behind it queue. At 4 KB a
 // page that reads was held too: the kernel kept only a few of its small frame segments unacknowledged,
 // each write waited for the reader's delayed ACK (20-40 ms), and its queue of 64 filled within a
-// sentence (over half of 20 runs lost 3 to 57 frames in a row at the reading page, on an idle machine as
-// under load, while the reader never paused over 0.2 s between reads).
+// sentence: 18 of 28 runs failed, on an idle machine as under load (those that said why had lost 1 to 57
+// frames in a row at the reading page), while the reader never paused over 0.2 s between reads.
 inline constexpr int kStalledPageSendBuffer = 64 * 1024;
 
 class PrivateDaemon {
