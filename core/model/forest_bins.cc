@@ -182,18 +182,27 @@ inline void Sum8x2(const V8f& a, const V8f& b, float* sa, float* sb) {
   *sb = c[2] + c[3];
 }
 
-// ||S_L||^2 / n_L + ||S_R||^2 / n_R in float, for left sums l[0..q) of a node whose sums are t[0..q):
-// `mask` keeps the target lanes of the last vector (not the weight, not the padding); inv[w] = 1 / w.
-__attribute__((always_inline)) inline float SplitScore(const V8f* l, const V8f* t, std::size_t q,
-                                                       const V8f& mask, float nl, float nr,
-                                                       const float* inv) {
-  V8f n1{}, n2{};
+// ||S_L||^2 and ||S_R||^2 lane by lane (their lanes' sums are the norms), for left sums l[0..q) of a node
+// whose sums are t[0..q): `mask` keeps the target lanes of the last vector (not the weight, not the
+// padding). Both scores below start from these.
+__attribute__((always_inline)) inline void SquaredNorms(const V8f* l, const V8f* t, std::size_t q,
+                                                        const V8f& mask, V8f* n1, V8f* n2) {
+  *n1 = V8f{};
+  *n2 = V8f{};
   for (std::size_t j = 0; j < q; ++j) {
     const V8f lm = j + 1 == q ? l[j] * mask : l[j];
     const V8f r = j + 1 == q ? (t[j] - l[j]) * mask : t[j] - l[j];
-    n1 += lm * lm;
-    n2 += r * r;
+    *n1 += lm * lm;
+    *n2 += r * r;
   }
+}
+
+// ||S_L||^2 / n_L + ||S_R||^2 / n_R in float (SquaredNorms' arguments); inv[w] = 1 / w.
+__attribute__((always_inline)) inline float SplitScore(const V8f* l, const V8f* t, std::size_t q,
+                                                       const V8f& mask, float nl, float nr,
+                                                       const float* inv) {
+  V8f n1, n2;
+  SquaredNorms(l, t, q, mask, &n1, &n2);
   float s1, s2;
   Sum8x2(n1, n2, &s1, &s2);
   // Through int32: a conversion to an unsigned type costs a compare and a branch.
@@ -219,10 +228,9 @@ constexpr int kSlot[8] = {0, 2, 4, 6, 1, 3, 5, 7};  // the vector whose sum is l
 // scores best and above *best (the first such k of the best score), or -1. The weight is lane `wlane` of a
 // sample's floats (a whole number); `mask` is 1 on the target lanes of the last vector, 0 on the weight
 // and padding. Every bin read is cleared (all but the last).
-// First pass, in bin order: the left sums, and each split's squared norms left and right as eight-lane
-// vectors (SplitScore's n1, n2). Second pass, eight splits at once: the lane sums (Sum8Transposed: the
-// same bits as SplitScore's Sum8x2), s1 / n_L + s2 / n_R as SplitScore computes it (1 / w in float is the
-// table's value: division is exact to the rounding), and the best of them.
+// First pass, in bin order: the left sums, and each split's SquaredNorms. Second pass, eight splits at once:
+// the lane sums (Sum8Transposed: the same bits as SplitScore's Sum8x2), s1 / n_L + s2 / n_R as SplitScore
+// computes it (1 / w in float is the table's value: division is exact to the rounding), and the best of them.
 template <int Q>
 __attribute__((always_inline)) inline int ScanQ(std::size_t stride, float* hist, const int* bins, int count,
                                                 const float* total, const V8f& mask, std::size_t wlane,
@@ -252,20 +260,14 @@ __attribute__((always_inline)) inline int ScanQ(std::size_t stride, float* hist,
   for (int k = 0; k < splits; ++k) {
     float* h = hist + static_cast<std::size_t>(bins[k]) * stride;
     nl += h[wlane];
-    V8f a{}, b{};
     for (std::size_t j = 0; j < q; ++j) {
       V8f hv;
       std::memcpy(&hv, h + 8 * j, sizeof hv);
       lv[j] += hv;
       std::memcpy(h + 8 * j, &zero, sizeof zero);
-      const V8f lm = j + 1 == q ? lv[j] * mask : lv[j];
-      const V8f r = j + 1 == q ? (tv[j] - lv[j]) * mask : tv[j] - lv[j];
-      a += lm * lm;
-      b += r * r;
     }
     const int slot = (k & ~7) + kSlot[k & 7];  // the split k of its group of eight is lane k & 7
-    n1[slot] = a;
-    n2[slot] = b;
+    SquaredNorms(lv, tv, q, mask, &n1[slot], &n2[slot]);
     nl_of[k] = nl;
   }
   for (int k = splits; k < 8 * groups; ++k) {  // the last group's unused lanes
