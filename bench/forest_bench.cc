@@ -128,8 +128,8 @@ int main(int argc, char** argv) {
   FeatureMatrix xtr(0, FeatureDim(fc, inv.size())), ytr(0, 17), xte(0, xtr.cols()), yte(0, 17);
   for (std::size_t i = 0; i < sents.size(); ++i) {
     const FeatureMatrix x = ComputeFeatures(sents[i].audio.samples, &sents[i].labels, fc, inv);
-    const FeatureMatrix y = UpsampleCubic(pca.Project(sents[i].mesh.frames), corpus.manifest().mesh_fps, 50.0,
-                                          static_cast<int>(x.rows()));
+    const FeatureMatrix y =
+        UpsampleSentence(sents[i], pca.Project(sents[i].mesh.frames), 50.0, static_cast<int>(x.rows()));
     const bool test = i + static_cast<std::size_t>(test_sentences) >= sents.size();
     Append(test ? &xte : &xtr, x);
     Append(test ? &yte : &ytr, y);

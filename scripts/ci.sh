@@ -20,6 +20,9 @@ release_only="AudioDevice|RecordedStreamLatency|Gltf.Validator|WebViewer"
 # wrapper's paths run under ASan in the other Recognizer tests (Reset, one long utterance, errors), the
 # evaluation and daemon tests.
 decode_heavy="Recognizer.PhonesMatch|Recognizer.SegmentsDoNotDepend|Recognizer.UtteranceRestarts|Cli.RecognizeWrites"
+# Tracking real video decodes and tracks every frame inside FFmpeg and dlib, which are not instrumented: the
+# release step runs it; the decoder's error paths (VideoDecoder.*) run under ASan too.
+decode_heavy="$decode_heavy|VideoImport|VideoModel"
 step() {
   local name=$1
   shift

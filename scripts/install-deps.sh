@@ -17,6 +17,8 @@ packages=(
   libpocketsphinx-dev libsphinxbase-dev pocketsphinx-en-us
   libmsgpack-cxx-dev libtinygltf-dev libssl-dev libboost-dev liblo-dev
   portaudio19-dev libzmq3-dev cppzmq-dev jackd2 jack-tools
+  libavformat-dev libavcodec-dev libavutil-dev libswscale-dev libswresample-dev ffmpeg
+  libdlib-dev libdlib-data
   python3 python3-zmq python3-msgpack python3-numpy
   clang-format clang libclang-rt-14-dev
   chromium

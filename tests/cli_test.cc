@@ -15,21 +15,10 @@
 namespace speechmesh {
 namespace {
 
-struct CmdResult {
-  int status = -1;
-  std::string out;  // stdout and stderr together
-};
+using test::CmdResult;
 
 CmdResult Speechmesh(const std::string& args) {
-  const std::string cmd = std::string(SPEECHMESH_BINARY) + " " + args + " 2>&1";
-  CmdResult r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (p == nullptr) return r;
-  std::array<char, 4096> buf;
-  while (std::fgets(buf.data(), buf.size(), p) != nullptr) r.out += buf.data();
-  const int st = pclose(p);
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
+  return test::RunCommand(std::string(SPEECHMESH_BINARY) + " " + args);
 }
 
 std::vector<std::vector<std::string>> ReadCsv(const std::string& path) {

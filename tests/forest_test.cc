@@ -313,6 +313,30 @@ TEST(Forest, OneFullTreeReproducesItsTrainingTargets) {
   EXPECT_LT((p - y).cwiseAbs().maxCoeff(), 0.5f / 32767.0f * 1.001f);
 }
 
+// More outputs than the binned search holds (a landmark model of many components): the forest is grown by
+// the exact search, whatever max_bins says, and one full tree still reproduces its training targets.
+TEST(Forest, MoreOutputsThanTheBinnedSearchHoldsGrowByTheExactSearch) {
+  FeatureMatrix x, y;
+  RandomData(120, 5, kBinnedMaxOutputs + 9, 11, &x, &y);
+  ForestOptions o;
+  o.n_trees = 2;
+  o.max_bins = 64;
+  const RandomForest binned_asked = RandomForest::Train(x, y, o);
+  o.max_bins = 0;
+  const RandomForest exact = RandomForest::Train(x, y, o);
+  EXPECT_EQ(binned_asked.PredictBatch(x), exact.PredictBatch(x));
+  o.n_trees = 1;
+  o.bootstrap = false;
+  o.max_features = 1.0;
+  o.max_bins = 64;
+  const RandomForest full = RandomForest::Train(x, y, o);
+  std::vector<float> out(static_cast<std::size_t>(y.cols()));
+  for (int r = 0; r < x.rows(); ++r) {
+    full.PredictExact({x.row(r).data(), 5}, out);
+    for (int k = 0; k < y.cols(); ++k) EXPECT_NEAR(out[static_cast<std::size_t>(k)], y(r, k), 1e-6f);
+  }
+}
+
 TEST(Forest, LearnsANonLinearMultiOutputFunction) {
   // y1 = sin(2 x0) + x1^2, y2 = |x2| - x0 x1, y3 = step(x3): 2,000 training, 500 test samples.
   std::mt19937 rng(3);

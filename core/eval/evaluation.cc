@@ -267,7 +267,10 @@ SentenceMetrics ComputeMetrics(const Tracks& pred, const Tracks& truth, const Me
   double lve = 0.0;
   int frames = 0;
   for (int f = 0; f < cap.num_frames(); ++f) {
-    const auto i = static_cast<Eigen::Index>(std::llround(f * in.visual_fps / in.mesh_fps));
+    const auto i = static_cast<Eigen::Index>(
+        std::llround(in.frame_times.empty() ? f * in.visual_fps / in.mesh_fps
+                                            : in.frame_times[static_cast<std::size_t>(f)] * in.visual_fps));
+    if (i < 0) continue;
     if (i >= pred.rows()) break;
     const Eigen::VectorXf y = row(i);
     const std::span<const float> ys(y.data(), static_cast<std::size_t>(y.size()));
@@ -438,10 +441,8 @@ EvalResult Evaluate(const Corpus& corpus, const PhonemeInventory& inventory, con
         res.latency_total_ms[Key(future)] = static_cast<double>(StreamLookahead(any, {})) / 1000.0;
       // Every model of this sentence shares the PCA (same frames): the ground truth in its space.
       const int frames = 1 + static_cast<int>(s.audio.samples.size()) / o.train.features.mfcc.hop_samples();
-      const Tracks truth =
-          UpsampleCubic(any.pca.Project(s.mesh.frames), corpus.manifest().mesh_fps, any.visual_fps, frames);
-      MetricInput in{
-          &any.pca, any.lips(), mouth, any.visual_fps, corpus.manifest().mesh_fps, ClosedThreshold(any)};
+      const Tracks truth = UpsampleSentence(s, any.pca.Project(s.mesh.frames), any.visual_fps, frames);
+      MetricInput in{&any.pca, any.lips(), mouth, any.visual_fps, s.fps, ClosedThreshold(any), s.frame_times};
       const std::vector<double> jitters = fi == 0 ? o.jitter_ms : std::vector<double>{0.0};
       for (double sigma : jitters) {
         Rng rng(o.seed * 7919ULL + idx * 131ULL + static_cast<std::uint64_t>(sigma * 10.0));
@@ -584,10 +585,9 @@ VoiceEvalResult EvaluateVoices(const Corpus& corpus, const PhonemeInventory& inv
       CorpusSentence s = corpus.Load(i, inventory, base.features.mfcc.sample_rate);
       DegradeAudio(&s.audio.samples, o.test_gain_db, o.test_noise_dbfs, o.seed + i);
       const int frames = 1 + static_cast<int>(s.audio.samples.size()) / base.features.mfcc.hop_samples();
-      const Tracks truth =
-          UpsampleCubic(any.pca.Project(s.mesh.frames), corpus.manifest().mesh_fps, any.visual_fps, frames);
-      const MetricInput in{
-          &any.pca, any.lips(), mouth, any.visual_fps, corpus.manifest().mesh_fps, ClosedThreshold(any)};
+      const Tracks truth = UpsampleSentence(s, any.pca.Project(s.mesh.frames), any.visual_fps, frames);
+      const MetricInput in{&any.pca, any.lips(),           mouth,        any.visual_fps,
+                           s.fps,    ClosedThreshold(any), s.frame_times};
       const std::string group = e.voice == voice ? "held_out_voice" : "training_voices";
       for (const auto& setup : o.setups) {
         const Tracks pred = PredictSetup(setup, models, s.audio.samples, s.labels, inventory, truth);

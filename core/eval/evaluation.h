@@ -82,10 +82,11 @@ struct MetricInput {
   std::vector<int> mouth;  // mouth-region vertices (all vertices when empty)
   double visual_fps = 50.0;
   double mesh_fps = 25.0;
-  double closed_threshold = 0.0;  // for the closure metrics (ClosedThreshold)
+  double closed_threshold = 0.0;      // for the closure metrics (ClosedThreshold)
+  std::vector<double> frame_times{};  // the captured frames' times (seconds); empty: f / mesh_fps
 };
 // Metrics of predicted parameters (50 fps) against the ground-truth parameters (50 fps) and the captured
-// mesh frames (mesh_fps); `labels` for the p/b/m centres.
+// mesh frames (mesh_fps, or at frame_times); `labels` for the p/b/m centres.
 SentenceMetrics ComputeMetrics(const Tracks& predicted, const Tracks& truth, const MeshSequence& captured,
                                const LabelSequence& labels, const PhonemeInventory& inventory,
                                const MetricInput& in);

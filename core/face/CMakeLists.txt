@@ -1,4 +1,4 @@
 #The face : meshes, corpora, PCA, visual preparation and post - processing(spline, bilabial constraint,
 #silence, low - pass).
-add_library(speechmesh_face STATIC corpus.cc mesh.cc mouth_channels.cc normals.cc pca.cc visual.cc)
+add_library(speechmesh_face STATIC corpus.cc landmark_take.cc mesh.cc mouth_channels.cc normals.cc pca.cc visual.cc)
     target_link_libraries(speechmesh_face PUBLIC speechmesh_speech)

@@ -81,6 +81,28 @@ void CheckDurations(const std::string& sentence, const std::string& frames_what,
   throw Error(msg.str());
 }
 
+// A (frames,) .npy of frame times: finite, increasing, one per frame.
+std::vector<double> ReadFrameTimes(const std::string& path, int frames, const std::string& sentence) {
+  NpyArray a;
+  try {
+    a = ReadNpy(path);
+  } catch (const Error& err) {
+    throw Error("sentence '" + sentence + "': " + err.what());
+  }
+  if (a.shape.size() != 1 || a.shape[0] != frames) {
+    throw Error("sentence '" + sentence + "': frame times '" + path + "' must hold one time per frame (" +
+                std::to_string(frames) + ")");
+  }
+  std::vector<double> t(a.data.begin(), a.data.end());
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    if (!std::isfinite(t[k]) || (k > 0 && !(t[k] > t[k - 1]))) {
+      throw Error("sentence '" + sentence + "': frame times '" + path + "': time " + std::to_string(k) +
+                  " is not finite or not after the one before");
+    }
+  }
+  return t;
+}
+
 void ValidateName(const std::string& name) {
   if (name.empty() || name.find('/') != std::string::npos || name == "." || name == ".." ||
       name.find('\\') != std::string::npos) {
@@ -312,7 +334,20 @@ CorpusManifest CorpusManifest::Parse(std::string_view text, const std::string& s
       e.tracks = (*st)["tracks"].value_or(std::string());
       e.text = (*st)["text"].value_or(std::string());
       e.voice = (*st)["voice"].value_or(std::string());
+      e.fps = (*st)["fps"].value_or(0.0);
+      e.times = (*st)["times"].value_or(std::string());
       if (e.name.empty()) throw Error(where + ": a sentence has no name");
+      if (!(e.fps >= 0.0 && e.fps <= 1000.0))
+        throw Error(where + ": sentence '" + e.name + "': 'fps' must be in (0, 1000]");
+      if (const toml::table* tr = (*st)["tracking"].as_table()) {
+        for (const auto& [k, v] : *tr) {
+          const auto num = v.value<double>();
+          if (!num)
+            throw Error(where + ": sentence '" + e.name + "': tracking." + std::string(k.str()) +
+                        " must be a number");
+          e.tracking[std::string(k.str())] = *num;
+        }
+      }
       for (const auto& other : m.sentences) {
         if (other.name == e.name) throw Error(where + ": sentence '" + e.name + "' is listed twice");
       }
@@ -353,6 +388,12 @@ std::string CorpusManifest::ToToml() const {
     if (!s.tracks.empty()) o += "tracks = " + Quote(s.tracks) + "\n";
     if (!s.text.empty()) o += "text = " + Quote(s.text) + "\n";
     if (!s.voice.empty()) o += "voice = " + Quote(s.voice) + "\n";
+    if (s.fps > 0.0) o += "fps = " + Num(s.fps) + "\n";
+    if (!s.times.empty()) o += "times = " + Quote(s.times) + "\n";
+    if (!s.tracking.empty()) {
+      o += "[sentence.tracking]\n";
+      for (const auto& [k, v] : s.tracking) o += k + " = " + Num(v) + "\n";
+    }
   }
   return o;
 }
@@ -393,6 +434,11 @@ FeatureMatrix PointsAsChannelFrames(const FeatureMatrix& points) {
   FeatureMatrix w(points.rows(), points.cols() / 3);
   for (Eigen::Index k = 0; k < w.cols(); ++k) w.col(k) = points.col(3 * k);
   return w;
+}
+
+Tracks UpsampleSentence(const CorpusSentence& s, const Tracks& params, double to_fps, int out_frames) {
+  if (s.frame_times.empty()) return UpsampleCubic(params, s.fps, to_fps, out_frames);
+  return UpsampleCubicAt(params, s.frame_times, to_fps, out_frames);
 }
 
 std::string CorpusProblem::ToString() const {
@@ -601,7 +647,9 @@ CorpusSentence Corpus::Load(std::size_t i, const PhonemeInventory& inventory, in
     throw Error("sentence '" + e.name + "': " + err.what());
   }
   s.mesh = LoadFrames(i);
-  CheckDurations(e.name, "the mesh frames '" + e.frames + "'", s.mesh.num_frames(), manifest_.mesh_fps,
+  s.fps = e.fps > 0.0 ? e.fps : manifest_.mesh_fps;
+  if (!e.times.empty()) s.frame_times = ReadFrameTimes(PathOf(e.times), s.mesh.num_frames(), e.name);
+  CheckDurations(e.name, "the mesh frames '" + e.frames + "'", s.mesh.num_frames(), s.fps,
                  "the audio '" + e.audio + "'",
                  static_cast<double>(s.audio.samples.size()) / s.audio.sample_rate);
   return s;
@@ -706,7 +754,8 @@ void CorpusWriter::SetInfo(const std::string& key, const std::string& value) {
 void CorpusWriter::AddSentence(const std::string& name, std::span<const float> audio, int audio_rate,
                                const LabelSequence& labels, const PhonemeInventory& inventory,
                                const MeshSequence& mesh, const std::string& tracks_csv,
-                               const std::string& text, const std::string& voice) {
+                               const std::string& text, const std::string& voice,
+                               const SentenceTiming& timing) {
   ValidateName(name);
   for (const auto& s : manifest_.sentences) {
     if (s.name == name) throw Error("corpus '" + dir_ + "': sentence '" + name + "' exists already");
@@ -720,7 +769,11 @@ void CorpusWriter::AddSentence(const std::string& name, std::span<const float> a
   for (int f = 0; f < mesh.num_frames(); ++f)
     CheckFinite(mesh.frames.row(f).data(), mesh.num_vertices, name, "input", f);
   const std::vector<float> resampled = Resample(audio, audio_rate, manifest_.audio_rate);
-  CheckDurations(name, "the mesh frames", mesh.num_frames(), manifest_.mesh_fps, "the audio",
+  const double fps = timing.fps > 0.0 ? timing.fps : manifest_.mesh_fps;
+  if (!timing.frame_times.empty() && timing.frame_times.size() != static_cast<std::size_t>(mesh.num_frames()))
+    throw Error("sentence '" + name + "': " + std::to_string(timing.frame_times.size()) +
+                " frame times for " + std::to_string(mesh.num_frames()) + " frames");
+  CheckDurations(name, "the mesh frames", mesh.num_frames(), fps, "the audio",
                  static_cast<double>(resampled.size()) / manifest_.audio_rate);
   const fs::path rel = fs::path("sentences") / name;
   std::error_code ec;
@@ -742,6 +795,14 @@ void CorpusWriter::AddSentence(const std::string& name, std::span<const float> a
   } else {
     WriteSequenceNpy((fs::path(dir_) / e.frames).string(), mesh);
   }
+  if (timing.fps > 0.0 && std::abs(timing.fps - manifest_.mesh_fps) > 1e-9) e.fps = timing.fps;
+  if (!timing.frame_times.empty()) {
+    e.times = (rel / "times.npy").string();
+    const std::vector<float> t(timing.frame_times.begin(), timing.frame_times.end());
+    const std::int64_t shape[] = {static_cast<std::int64_t>(t.size())};
+    WriteNpy((fs::path(dir_) / e.times).string(), shape, t);
+  }
+  e.tracking = timing.tracking;
   if (!tracks_csv.empty()) {
     e.tracks = (rel / "tracks.csv").string();
     WriteFileAtomically((fs::path(dir_) / e.tracks).string(), tracks_csv);

@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "core/face/mesh.h"
+#include "core/face/visual.h"
 #include "core/speech/audio.h"
 #include "core/speech/labels.h"
 #include "core/speech/phonemes.h"
@@ -53,6 +54,9 @@ struct SentenceEntry {
   std::string tracks;  // optional CSV of true articulator tracks
   std::string text;    // optional transcript
   std::string voice;   // optional: who speaks it (a speaker, or a TTS voice such as "flite:slt")
+  double fps = 0.0;    // its own frame rate; 0: the manifest's mesh_fps
+  std::string times;   // optional (frames,) .npy of frame times in seconds, for a variable-rate take
+  std::map<std::string, double> tracking;  // optional: how a video take was tracked ([sentence.tracking])
 };
 
 enum class CorpusKind { kMesh, kChannels };
@@ -124,6 +128,19 @@ struct CorpusSentence {
   Audio audio;
   LabelSequence labels;
   MeshSequence mesh;
+  double fps = 25.0;                // the frames' rate: the sentence's own, or the corpus's
+  std::vector<double> frame_times;  // seconds from the audio's start; empty: frame k is at k / fps
+};
+
+// A sentence's parameter tracks (one row per mesh frame) at to_fps: UpsampleCubic from its fps, or
+// UpsampleCubicAt through its frame times.
+Tracks UpsampleSentence(const CorpusSentence& s, const Tracks& params, double to_fps, int out_frames);
+
+// Timing of a sentence written by CorpusWriter beyond the corpus's own frame rate.
+struct SentenceTiming {
+  double fps = 0.0;                 // 0: the manifest's mesh_fps
+  std::vector<double> frame_times;  // empty: uniform at fps
+  std::map<std::string, double> tracking;
 };
 
 class Corpus {
@@ -170,7 +187,7 @@ class CorpusWriter {
   void AddSentence(const std::string& name, std::span<const float> audio, int audio_rate,
                    const LabelSequence& labels, const PhonemeInventory& inventory, const MeshSequence& mesh,
                    const std::string& tracks_csv = "", const std::string& text = "",
-                   const std::string& voice = "");
+                   const std::string& voice = "", const SentenceTiming& timing = {});
   void SetMouthRegion(const std::vector<int>& indices);
   void SetInfo(const std::string& key, const std::string& value);
   const CorpusManifest& manifest() const { return manifest_; }

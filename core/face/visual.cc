@@ -61,6 +61,68 @@ Tracks UpsampleCubic(const Tracks& y, double from_fps, double to_fps, int out_fr
   return out;
 }
 
+Tracks UpsampleCubicAt(const Tracks& y, std::span<const double> times, double to_fps, int out_frames) {
+  const Eigen::Index n = y.rows(), d = y.cols();
+  if (n == 0) throw Error("upsampling: no frames");
+  if (static_cast<Eigen::Index>(times.size()) != n)
+    throw Error("upsampling: " + std::to_string(times.size()) + " times for " + std::to_string(n) +
+                " frames");
+  for (Eigen::Index i = 1; i < n; ++i) {
+    if (!(times[static_cast<std::size_t>(i)] > times[static_cast<std::size_t>(i - 1)]))
+      throw Error("upsampling: the frame times do not increase at frame " + std::to_string(i));
+  }
+  Tracks out(out_frames, d);
+  if (n == 1) {
+    for (int k = 0; k < out_frames; ++k) out.row(k) = y.row(0);
+    return out;
+  }
+  auto h = [&](Eigen::Index i) {
+    return times[static_cast<std::size_t>(i + 1)] - times[static_cast<std::size_t>(i)];
+  };
+  // Natural spline: h[i-1] M[i-1] + 2 (h[i-1] + h[i]) M[i] + h[i] M[i+1] = 6 (slope[i] - slope[i-1]).
+  Eigen::MatrixXd m = Eigen::MatrixXd::Zero(n, d);
+  if (n > 2) {
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, d);
+    std::vector<double> diag(static_cast<std::size_t>(n), 0.0), upper(static_cast<std::size_t>(n), 0.0);
+    for (Eigen::Index i = 1; i + 1 < n; ++i) {
+      rhs.row(i) = 6.0 * ((y.row(i + 1).cast<double>() - y.row(i).cast<double>()) / h(i) -
+                          (y.row(i).cast<double>() - y.row(i - 1).cast<double>()) / h(i - 1));
+      diag[static_cast<std::size_t>(i)] = 2.0 * (h(i - 1) + h(i));
+      upper[static_cast<std::size_t>(i)] = h(i);
+    }
+    for (Eigen::Index i = 2; i + 1 < n; ++i) {
+      const double w = h(i - 1) / diag[static_cast<std::size_t>(i - 1)];
+      diag[static_cast<std::size_t>(i)] -= w * upper[static_cast<std::size_t>(i - 1)];
+      rhs.row(i) -= w * rhs.row(i - 1);
+    }
+    for (Eigen::Index i = n - 2; i >= 1; --i) {
+      Eigen::RowVectorXd v = rhs.row(i);
+      if (i + 1 < n - 1) v -= upper[static_cast<std::size_t>(i)] * m.row(i + 1);
+      m.row(i) = v / diag[static_cast<std::size_t>(i)];
+    }
+  }
+  Eigen::Index i = 0;
+  for (int k = 0; k < out_frames; ++k) {
+    const double x = k / to_fps;
+    if (x <= times.front()) {
+      out.row(k) = y.row(0);
+      continue;
+    }
+    if (x >= times.back()) {
+      out.row(k) = y.row(n - 1);
+      continue;
+    }
+    while (times[static_cast<std::size_t>(i + 1)] < x) ++i;
+    const double hi = h(i);
+    const double a = (times[static_cast<std::size_t>(i + 1)] - x) / hi, b = 1.0 - a;
+    const Eigen::RowVectorXd v =
+        a * y.row(i).cast<double>() + b * y.row(i + 1).cast<double>() +
+        ((a * a * a - a) * m.row(i) + (b * b * b - b) * m.row(i + 1)) * hi * hi / 6.0;
+    out.row(k) = v.cast<float>();
+  }
+  return out;
+}
+
 double LipDistance(const PcaModel& pca, std::span<const float> y, LipVertices lips) {
   return (pca.Vertex(y, lips.upper) - pca.Vertex(y, lips.lower)).norm();
 }

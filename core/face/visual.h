@@ -27,6 +27,9 @@ using Tracks = Eigen::MatrixXf;  // frames x D
 // Natural cubic spline through the rows of `y` (sampled at from_fps), evaluated at k / to_fps for
 // k = 0 .. out_frames - 1; beyond the last sample the last value is held.
 Tracks UpsampleCubic(const Tracks& y, double from_fps, double to_fps, int out_frames);
+// The same through samples at increasing `times` (seconds; a variable-rate video's frames): evaluated at
+// k / to_fps, the first value held before the first time and the last after the last.
+Tracks UpsampleCubicAt(const Tracks& y, std::span<const double> times, double to_fps, int out_frames);
 
 struct LipVertices {
   int upper = 0;

@@ -91,7 +91,6 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
       use.push_back(i);
   }
   if (use.empty()) throw Error("train: no sentences left to train on");
-  const double mesh_fps = corpus.manifest().mesh_fps;
 
   // Load, and PCA on every training frame.
   std::vector<CorpusSentence> sents;
@@ -141,7 +140,26 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
     }
     m.channels = corpus.manifest().channels;
   } else {
-    m.pca = PcaModel::Fit(all, o.pca);
+    // D is capped by the data's rank (flat landmarks, z = 0, span at most 2N dimensions), with a warning.
+    PcaOptions po = o.pca;
+    const int most = static_cast<int>(std::min<Eigen::Index>(all.rows() - 1, all.cols()));
+    if (po.explained_fraction <= 0.0 && po.components > most) {
+      m.summary.warnings.push_back("train: " + std::to_string(po.components) + " components asked for, the " +
+                                   "data spans at most " + std::to_string(most) + ": " +
+                                   std::to_string(most) + " kept");
+      po.components = std::max(1, most);
+    }
+    m.pca = PcaModel::Fit(all, po);
+    int rank = 0;
+    for (Eigen::Index d = 0; d < m.pca.variances().size(); ++d)
+      rank += m.pca.variances()[d] > 1e-9 * m.pca.total_variance() ? 1 : 0;
+    if (rank < m.pca.dim() && po.explained_fraction <= 0.0) {
+      m.summary.warnings.push_back("train: the corpus's frames have rank " + std::to_string(rank) + ": " +
+                                   std::to_string(m.pca.dim()) + " components asked for, " +
+                                   std::to_string(std::max(1, rank)) + " kept");
+      po.components = std::max(1, rank);
+      m.pca = PcaModel::Fit(all, po);
+    }
   }
   all.resize(0, 0);
   if (progress) progress("pca", 1, 1);
@@ -168,7 +186,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
   std::vector<Tracks> tracks;
   for (const auto& s : sents) {
     const int k = 1 + static_cast<int>(s.audio.samples.size()) / hop;
-    tracks.push_back(UpsampleCubic(m.pca.Project(s.mesh.frames), mesh_fps, o.visual_fps, k));
+    tracks.push_back(UpsampleSentence(s, m.pca.Project(s.mesh.frames), o.visual_fps, k));
   }
   m.closed_lip = ClosedLipDistance(m.pca, tracks, m.lips());
   // The neutral face: the mean of the frames inside long silences (the mean face if there are none).

@@ -69,6 +69,7 @@ struct TrainingSummary {
   std::vector<double> explained;  // per component
   BilabialReport prep_bilabial;
   std::vector<std::string> sentence_names;  // the sentences trained on (not stored in the model file)
+  std::vector<std::string> warnings;        // what training changed of what it was asked (not stored)
 };
 
 struct FaceModel {

@@ -43,6 +43,10 @@
 
 namespace speechmesh {
 
+// The most outputs the binned search handles (four eight-float vectors a sample, less the weight); a
+// forest of more outputs is grown by the exact search.
+inline constexpr int kBinnedMaxOutputs = 31;
+
 // A node's set of features known to hold one value (bin) over it, a bit each (nullptr: none known, none
 // kept); both split searches read and set it.
 inline bool Known(const std::uint64_t* constant, int f) {

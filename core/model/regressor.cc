@@ -427,12 +427,12 @@ RandomForest::Tree GrowTreeShared(const FeatureMatrix& x, const FeatureMatrix& y
 
 RandomForest::Tree RandomForest::GrowTree(const FeatureMatrix& x, const FeatureMatrix& y,
                                           const ForestOptions& o, int tree_index) {
-  return GrowTreeShared(x, y, SplitData(x, o.max_bins), o, tree_index);
+  return GrowTreeShared(x, y, SplitData(x, y.cols() > kBinnedMaxOutputs ? 0 : o.max_bins), o, tree_index);
 }
 
 Split FindBestSplit(const FeatureMatrix& x, const FeatureMatrix& y, std::span<const int> rows,
                     std::span<const int> features, int min_leaf, int max_bins, std::uint64_t* constant) {
-  if (max_bins > 0) {
+  if (max_bins > 0 && y.cols() <= kBinnedMaxOutputs) {
     const FeatureBins bins = ComputeFeatureBins(x, max_bins);
     BinnedSamples samples(bins, y, rows);
     return samples.Best(0, 0, samples.size(), features, min_leaf, constant);
@@ -487,7 +487,8 @@ RandomForest RandomForest::Train(const FeatureMatrix& x, const FeatureMatrix& y,
   }
   if (!x.allFinite() || !y.allFinite()) throw Error("forest: the training data holds NaN or infinite values");
   std::vector<Tree> trees(static_cast<std::size_t>(o.n_trees));
-  const SplitData data(x, o.max_bins, parallel);  // once, shared read-only by every tree
+  // once, shared read-only by every tree; the binned search up to kBinnedMaxOutputs outputs
+  const SplitData data(x, y.cols() > kBinnedMaxOutputs ? 0 : o.max_bins, parallel);
   int done = 0;
   parallel(
       o.n_trees, [&](int t) { trees[static_cast<std::size_t>(t)] = GrowTreeShared(x, y, data, o, t); },

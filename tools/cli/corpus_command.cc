@@ -1,4 +1,5 @@
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -8,8 +9,10 @@
 #include "core/face/corpus.h"
 #include "demo/corpus_synth.h"
 #include "importers/biwi.h"
+#include "importers/face_tracker.h"
 #include "importers/livelink.h"
 #include "importers/take.h"
+#include "importers/video_take.h"
 #include "platform/config_paths.h"
 #include "tools/cli/commands.h"
 
@@ -27,6 +30,11 @@ void RunInfo(const InfoOptions& o) {
   std::printf("corpus '%s' (%s)\n", m.name.c_str(), o.dir.c_str());
   std::printf("  sentences: %zu, frames: %d at %.4g fps, audio: %.2f s at %d Hz\n", r.sentences.size(),
               r.total_frames(), m.mesh_fps, r.total_seconds(), m.audio_rate);
+  for (const auto& e : m.sentences) {
+    if (e.fps > 0.0 || !e.times.empty())
+      std::printf("  sentence '%s' is at %.4g fps%s\n", e.name.c_str(), e.fps > 0.0 ? e.fps : m.mesh_fps,
+                  e.times.empty() ? "" : " (variable: frame times stored)");
+  }
   if (m.is_channels()) {
     std::printf("  channels: %zu (lips: %s - %s):", m.channels.size(), m.lip_open.c_str(),
                 m.lip_close.c_str());
@@ -56,11 +64,52 @@ void RunInfo(const InfoOptions& o) {
   std::printf("  voices: %zu:", voices.size());
   for (const auto& [v, n] : voices) std::printf(" %s (%d)", v.c_str(), n);
   std::printf("\n");
+  const bool landmark = m.info.count("layout") && m.info.at("layout") == kLandmarkLayout;
+  const PhonemeInventory inventory = LoadInventory();
   for (std::size_t i = 0; i < r.sentences.size(); ++i) {
     const auto& s = r.sentences[i];
     const std::string voice = i < m.sentences.size() ? m.sentences[i].voice : "";
     std::printf("  %-24s %5d frames %7.2f s %4d labels  %s\n", s.name.c_str(), s.frames, s.audio_seconds,
                 s.labels, voice.c_str());
+    if (!landmark || i >= m.sentences.size()) continue;
+    const auto& e = m.sentences[i];
+    const auto get = [&](const char* k) {
+      const auto it = e.tracking.find(k);
+      return it == e.tracking.end() ? std::nan("") : it->second;
+    };
+    // The jitter in silence and the speech level, measured on what is stored.
+    double jitter = std::nan(""), level = std::nan("");
+    try {
+      const CorpusSentence cs = c.Load(i, inventory);
+      std::vector<bool> silent(static_cast<std::size_t>(cs.mesh.num_frames()));
+      for (int f = 0; f < cs.mesh.num_frames(); ++f) {
+        const double t = cs.frame_times.empty() ? f / cs.fps : cs.frame_times[static_cast<std::size_t>(f)];
+        silent[static_cast<std::size_t>(f)] =
+            cs.labels.PhoneAt(SecondsToMicros(t), inventory.silence()) == inventory.silence();
+      }
+      jitter = SilenceJitter(cs.mesh.frames, silent);
+      double energy = 0.0;
+      long n = 0;
+      for (const auto& l : cs.labels.labels) {
+        if (l.phone == inventory.silence()) continue;
+        const auto a = static_cast<std::size_t>(MicrosToSeconds(l.start) * cs.audio.sample_rate);
+        const auto b = std::min(cs.audio.samples.size(),
+                                static_cast<std::size_t>(MicrosToSeconds(l.end) * cs.audio.sample_rate));
+        for (std::size_t k = a; k < b; ++k)
+          energy += static_cast<double>(cs.audio.samples[k]) * cs.audio.samples[k];
+        n += static_cast<long>(b > a ? b - a : 0);
+      }
+      if (n > 0) level = 10.0 * std::log10(std::max(energy / static_cast<double>(n), 1e-20));
+    } catch (const Error&) {
+      // listed among the problems
+    }
+    std::printf(
+        "      tracked %.1f %% of its frames (%.0f interpolated; %.1f %% of the video's), jitter in silence "
+        "%.4f IOD, head motion removed: rotation p95 %.2f deg, translation p95 %.3f IOD, scale p95 "
+        "x%.3f; speech level %.1f dBFS; face %.0f px between the eyes\n",
+        100.0 * get("tracked_share"), get("interpolated_frames"), 100.0 * get("take_tracked_share"), jitter,
+        get("head_rotation_deg_p95"), get("head_translation_iod_p95"), get("head_scale_ratio_p95"), level,
+        get("iod_pixels"));
   }
   if (r.problems.empty()) {
     std::printf("problems: none\n");
@@ -119,6 +168,36 @@ void RunImport(const ImportOptions& o) {
   std::printf("corpus import: added '%s' to %s: %d frames of %d vertices, %.2f s of audio, %zu labels\n",
               name.c_str(), o.corpus.c_str(), mesh.num_frames(), mesh.num_vertices,
               static_cast<double>(audio.samples.size()) / audio.sample_rate, labels.labels.size());
+}
+
+struct VideoCliOptions {
+  VideoImportOptions import;
+  std::vector<std::string> recognizer_settings;
+};
+
+void RunImportVideo(const VideoCliOptions& cli) {
+  const PhonemeInventory inventory = LoadInventory();
+  const VideoImportOptions& o = cli.import;
+  const std::string source = "video '" + o.video + "'";
+  const VideoImportResult r = ImportVideoTake(
+      o, inventory,
+      [&](std::span<const float> audio_16k) {
+        return RecognizeRecording(cli.recognizer_settings, audio_16k, inventory, source);
+      },
+      [](int frames) { std::fprintf(stderr, "corpus import-video: %d frames tracked\n", frames); });
+  for (const auto& w : r.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  const LandmarkTake& t = r.take;
+  std::printf(
+      "corpus import-video: %s (%s, %s audio): %.2f s at %.4g fps%s; a face in %d of %d frames "
+      "(%.1f %%), %d interpolated, %d dropped; head motion removed: rotation p95 %.2f deg, "
+      "translation p95 %.3f IOD, scale p95 x%.3f; inter-ocular distance %.1f px\n",
+      o.video.c_str(), r.video_codec.c_str(), r.audio_codec.c_str(), r.seconds, r.fps,
+      r.variable_rate ? " (variable rate: frame times stored)" : "", t.tracked, t.frames,
+      100.0 * t.tracked / std::max(1, t.frames), t.interpolated, t.dropped, t.head.rotation_deg_p95,
+      t.head.translation_iod_p95, t.head.scale_ratio_p95, t.iod_pixels);
+  for (std::size_t i = 0; i < r.sentences.size(); ++i)
+    std::printf("corpus import-video: added '%s' to %s: %d frames of %d landmarks\n", r.sentences[i].c_str(),
+                o.corpus.c_str(), r.sentence_frames[i], face68::kPoints);
 }
 
 }  // namespace
@@ -194,6 +273,35 @@ Runner AddCorpusCommand(CLI::App& app) {
   cl->add_flag("--lenient", ll->lenient, "Skip unknown phonemes in the labels with a warning");
   cl->add_option("--audio-rate", ll->audio_rate, "Audio sample rate of a new corpus")->capture_default_str();
 
+  auto vid = std::make_shared<VideoCliOptions>();
+  CLI::App* cv = corpus->add_subcommand(
+      "import-video",
+      "Add a take from a video of a person speaking: its face's 68 landmarks tracked in every frame (dlib), "
+      "head motion removed, with its audio; creates a landmark corpus if none exists");
+  cv->add_option("--corpus", vid->import.corpus, "Corpus directory (created if it does not exist)")
+      ->required();
+  cv->add_option("--video", vid->import.video, "The video (any container and codec FFmpeg decodes)")
+      ->required();
+  cv->add_option("--labels", vid->import.labels,
+                 "The take's phoneme labels (default: recognised from its audio by the phone recogniser)");
+  cv->add_option("--name", vid->import.name,
+                 "Sentence name (default: the video's stem; a take split at a long gap adds -2, -3, ...)");
+  cv->add_option("--voice", vid->import.voice, "Who speaks it (default: the name), for `eval --test-voices`");
+  cv->add_option("--label-format", vid->import.label_format, "auto, htk, plain, textgrid or json")
+      ->capture_default_str();
+  cv->add_option("--symbol-set", vid->import.symbol_set, "Symbol set of the labels (default: detected)");
+  cv->add_flag("--lenient", vid->import.lenient, "Map unknown phoneme symbols to silence, with a warning");
+  cv->add_option("--max-gap-ms", vid->import.take.max_gap_s,
+                 "A longer run of frames without a face splits the take (seconds are given in ms)")
+      ->transform([](std::string v) { return std::to_string(std::stod(v) / 1000.0); })
+      ->default_str("500");
+  cv->add_option("--shape-model", vid->import.shape_model,
+                 "dlib 68-point shape predictor (default: " + std::string(kDlibShapeModel) + ")");
+  cv->add_option("--audio-rate", vid->import.audio_rate, "Audio sample rate of a new corpus")
+      ->capture_default_str();
+  cv->add_option("--recognizer-set", vid->recognizer_settings,
+                 "Recogniser setting for the labels, e.g. --recognizer-set recognizer.beam=1e-20");
+
   auto syn = std::make_shared<DemoCorpusOptions>();
   CLI::App* cs =
       corpus->add_subcommand("synth", "Generate the demo corpus: TTS speech, a face, a rig and a capture");
@@ -222,6 +330,7 @@ Runner AddCorpusCommand(CLI::App& app) {
   return [=] {
     if (ci->parsed()) RunInfo(*info);
     if (cm->parsed()) RunImport(*imp);
+    if (cv->parsed()) RunImportVideo(*vid);
     if (cl->parsed()) {
       const LiveLinkImportResult r = ImportLiveLinkTake(*ll);
       for (const auto& w : r.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());

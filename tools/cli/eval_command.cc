@@ -10,10 +10,13 @@
 #include "core/base/error.h"
 #include "core/eval/evaluation.h"
 #include "core/eval/phone_metrics.h"
+#include "core/eval/real_faces.h"
+#include "core/face/corpus.h"
 #include "core/model/model_io.h"
 #include "core/speech/audio.h"
 #include "core/speech/feature_config.h"
 #include "demo/corpus_synth.h"
+#include "importers/video_take.h"
 #include "platform/config_paths.h"
 #include "platform/thread_pool.h"
 #include "tools/cli/commands.h"
@@ -34,9 +37,127 @@ struct EvalCliOptions {
   std::string config;
   std::uint64_t seed = 1;
   double test_gain_db = 0.0, test_noise_dbfs = -1000.0;
+  bool real_faces = false;
+  double test_split = 0.0;
+  int components = PcaOptions{}.components;
 };
 
+// `eval --test-split F`: a copy of the corpus in which every sentence is cut in two at 1 - F of its
+// frames, `<name>-head` and `<name>-tail`; returns its directory. The cut falls on a frame: the tail's
+// audio starts at its first frame's time.
+std::string SplitCorpus(const Corpus& c, double tail, const std::string& dir) {
+  namespace fs = std::filesystem;
+  if (!(tail > 0.0 && tail < 1.0)) throw Error("eval: --test-split must be in (0, 1)");
+  if (c.manifest().is_channels()) throw Error("eval: --test-split takes a mesh corpus");
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+  CorpusWriter w(dir, c.manifest(), c.topology());
+  if (!c.manifest().neutral_frame.empty())
+    fs::copy_file(c.PathOf(c.manifest().neutral_frame), fs::path(dir) / c.manifest().neutral_frame,
+                  fs::copy_options::overwrite_existing);
+  if (!c.manifest().mouth_region.empty()) w.SetMouthRegion(c.MouthRegion());
+  const PhonemeInventory inv = LoadInventory();
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const CorpusSentence s = c.Load(i, inv);
+    const auto& e = c.manifest().sentences[i];
+    const int n = s.mesh.num_frames();
+    const int cut = static_cast<int>(std::lround(n * (1.0 - tail)));
+    if (cut < 2 || n - cut < 2) throw Error("eval: sentence '" + s.name + "' is too short to split");
+    auto time = [&](int f) {
+      return s.frame_times.empty() ? f / s.fps : s.frame_times[static_cast<std::size_t>(f)];
+    };
+    const double tc = time(cut);
+    const auto ac =
+        std::min(s.audio.samples.size(), static_cast<std::size_t>(std::llround(tc * s.audio.sample_rate)));
+    for (int part = 0; part < 2; ++part) {
+      const int f0 = part == 0 ? 0 : cut, f1 = part == 0 ? cut : n;
+      MeshSequence m;
+      m.num_vertices = s.mesh.num_vertices;
+      m.frames = s.mesh.frames.middleRows(f0, f1 - f0);
+      SentenceTiming timing;
+      timing.fps = s.fps;
+      timing.tracking = e.tracking;
+      if (!s.frame_times.empty()) {
+        for (int f = f0; f < f1; ++f) timing.frame_times.push_back(time(f) - time(f0));
+      }
+      const std::span<const float> all(s.audio.samples);
+      const std::span<const float> audio = part == 0 ? all.first(ac) : all.subspan(ac);
+      const Micros from = part == 0 ? 0 : SecondsToMicros(tc);
+      const Micros to = part == 0 ? SecondsToMicros(tc) : kForever;
+      const LabelSequence labels = CutLabels(s.labels, from, to);
+      // The frames' span may end a fraction of a frame past the audio's cut: held to it.
+      w.AddSentence(s.name + (part == 0 ? "-head" : "-tail"), audio, s.audio.sample_rate, labels, inv, m, "",
+                    e.text, e.voice, timing);
+    }
+  }
+  return dir;
+}
+
+void RunRealFaceEval(const EvalCliOptions& c) {
+  namespace fs = std::filesystem;
+  const PhonemeInventory inv = LoadInventory();
+  std::error_code ec;
+  fs::create_directories(c.out, ec);
+  if (ec) throw Error("eval: cannot create '" + c.out + "': " + ec.message());
+  const Corpus original = Corpus::Open(c.corpus);
+  const std::string dir =
+      c.test_split > 0.0 ? SplitCorpus(original, c.test_split, (fs::path(c.out) / "split-corpus").string())
+                         : c.corpus;
+  const Corpus corpus = Corpus::Open(dir);
+  RealFaceOptions o;
+  if (c.setups != EvalOptions{}.setups) o.setups = c.setups;
+  o.train.forest.n_trees = c.trees;
+  o.train.pca.components = c.components;
+  if (!c.config.empty()) ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.train.features);
+  for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.train.features);
+  o.train.features.Validate();
+  o.recognize =
+      MakeRecognizedLabelProvider(c.recognizer_settings, inv, o.train.features.mfcc.sample_rate, "eval");
+  std::string title;
+  const auto& sentences = corpus.manifest().sentences;
+  if (c.test_split > 0.0) {
+    o.folds.emplace_back();
+    for (std::size_t i = 0; i < sentences.size(); ++i) {
+      if (sentences[i].name.ends_with("-tail")) o.folds.back().push_back(i);
+    }
+    title = "Held-out tail (" + std::to_string(static_cast<int>(std::lround(100 * c.test_split))) +
+            " %) of '" + original.manifest().name + "'";
+  } else {
+    std::vector<std::string> voices = c.test_voices;
+    if (voices.empty() || (voices.size() == 1 && voices.front() == "all")) {
+      voices.clear();
+      for (const auto& e : sentences) {
+        if (!e.voice.empty() && std::find(voices.begin(), voices.end(), e.voice) == voices.end())
+          voices.push_back(e.voice);
+      }
+    }
+    for (const auto& v : voices) {
+      std::vector<std::size_t> fold;
+      for (std::size_t i = 0; i < sentences.size(); ++i) {
+        if (sentences[i].voice == v) fold.push_back(i);
+      }
+      if (fold.empty()) throw Error("eval: corpus '" + c.corpus + "' has no sentence of voice '" + v + "'");
+      o.folds.push_back(fold);
+    }
+    title = "Leave-one-speaker-out on '" + original.manifest().name + "' (" + std::to_string(voices.size()) +
+            " speakers held out in turn)";
+  }
+  const ProgressBar bar("models");
+  const RealFaceResult r = EvaluateRealFaces(
+      corpus, inv, o, [&](int done, int total) { bar.Update(done, total); }, ThreadPoolFor(c.threads));
+  WriteFileAtomically((fs::path(c.out) / "real-faces.json").string(), RealFaceJson(r));
+  const std::string md = RealFaceMarkdown(r, title);
+  WriteFileAtomically((fs::path(c.out) / "real-faces.md").string(), md);
+  std::printf("%s", md.c_str());
+  std::printf("eval: wrote real-faces.json and real-faces.md to %s (%d models, %.0f s)\n", c.out.c_str(),
+              r.forests_trained, r.seconds);
+}
+
 void RunEval(const EvalCliOptions& c) {
+  if (c.real_faces || c.test_split > 0.0) {
+    RunRealFaceEval(c);
+    return;
+  }
   const PhonemeInventory inv = LoadInventory();
   const Corpus corpus = Corpus::Open(c.corpus);
   EvalOptions o;
@@ -256,6 +377,15 @@ Runner AddEvalCommand(CLI::App& app) {
   cmd->add_option("--set", o->settings, "Override one feature configuration key, e.g. --set norm.mode=cmn");
   cmd->add_option("--recognizer-set", o->recognizer_settings,
                   "For xrec and xrec-matched: one recogniser key, e.g. recognizer.stability_ms=200");
+  cmd->add_flag(
+      "--real-faces", o->real_faces,
+      "Judge against real faces: a landmark corpus (corpus import-video), its speakers held out in "
+      "turn (--test-voices, default all) or each take's tail (--test-split); setups loudness, mean, c, "
+      "xrec, xrec-matched, c-ridge (also xrec-ridge); writes real-faces.json and real-faces.md");
+  cmd->add_option("--test-split", o->test_split,
+                  "With --real-faces: train on the first 1 - F of every take, test on the rest (e.g. 0.2)");
+  cmd->add_option("--components", o->components, "With --real-faces: the face model's D (train --components)")
+      ->capture_default_str();
   return [cmd, o] {
     if (cmd->parsed()) RunEval(*o);
   };

@@ -40,6 +40,7 @@ class TrainProgressPrinter {
 
 struct TrainCliOptions {
   std::string corpus, out, features = "x", config, regressor = "forest";
+  int components = PcaOptions{}.components;
   int trees = 100, threads = 0, min_leaf = 1, max_depth = 0, max_bins = ForestOptions{}.max_bins;
   double max_features = 1.0 / 3.0;
   std::uint64_t seed = 1;
@@ -59,6 +60,7 @@ void RunTrain(const TrainCliOptions& c) {
   for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.features);
   o.features.set = ParseFeatureSet(c.features);
   o.regressor = c.regressor;
+  o.pca.components = c.components;
   o.forest.n_trees = c.trees;
   o.forest.seed = c.seed;
   o.forest.min_samples_leaf = c.min_leaf;
@@ -74,6 +76,7 @@ void RunTrain(const TrainCliOptions& c) {
   }
   TrainProgressPrinter progress;
   FaceModel m = TrainFaceModel(corpus, inv, o, std::ref(progress), ThreadPoolFor(c.threads));
+  for (const auto& w : m.summary.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   SaveModel(c.out, m);
   std::printf(
       "train: wrote %s: %s model on '%s', %d sentences, %d frames x %d features -> %d parameters; training "
@@ -238,6 +241,11 @@ Runner AddModelCommands(CLI::App& app) {
   train->add_option("--regressor", t->regressor, "forest or ridge")
       ->check(CLI::IsMember({"forest", "ridge"}))
       ->capture_default_str();
+  train
+      ->add_option("--components", t->components,
+                   "D, the face model's principal components (capped by the data's rank, with a warning)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
   train->add_option("--trees", t->trees, "Trees in the forest")->capture_default_str();
   train->add_option("--max-features", t->max_features, "Features tried per split: a share (<= 1) or a count")
       ->capture_default_str();

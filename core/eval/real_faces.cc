@@ -1,0 +1,274 @@
+#include "core/eval/real_faces.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+
+#include "core/base/error.h"
+#include "core/eval/evaluation.h"
+#include "core/face/landmark_take.h"
+
+namespace speechmesh {
+namespace {
+
+const std::set<std::string> kSetups = {"loudness", "mean",         "c",         "c-ridge",
+                                       "xrec",     "xrec-matched", "xrec-ridge"};
+
+bool IsModelSetup(const std::string& s) { return s != "loudness" && s != "mean"; }
+
+Points2 ShapeOf(const FeatureMatrix& points, Eigen::Index row) {
+  Points2 p(2, points.cols() / 3);
+  for (Eigen::Index k = 0; k < p.cols(); ++k) p.col(k) << points(row, 3 * k), points(row, 3 * k + 1);
+  return p;
+}
+
+double MeanOf(const std::vector<double>& v) {
+  double s = 0.0;
+  int n = 0;
+  for (double x : v) {
+    if (std::isfinite(x)) {
+      s += x;
+      ++n;
+    }
+  }
+  return n ? s / n : std::nan("");
+}
+
+double SdOf(const std::vector<double>& v) {
+  const double m = MeanOf(v);
+  double s = 0.0;
+  int n = 0;
+  for (double x : v) {
+    if (std::isfinite(x)) {
+      s += (x - m) * (x - m);
+      ++n;
+    }
+  }
+  return n > 1 ? std::sqrt(s / (n - 1)) : 0.0;
+}
+
+}  // namespace
+
+std::vector<double> NormalisedLipGap(const FeatureMatrix& points) {
+  std::vector<double> out;
+  out.reserve(static_cast<std::size_t>(points.rows()));
+  for (Eigen::Index f = 0; f < points.rows(); ++f) {
+    const Points2 p = ShapeOf(points, f);
+    const double w = MouthWidth(p);
+    out.push_back(w > 0.0 ? InnerLipGap(p) / w : 0.0);
+  }
+  return out;
+}
+
+void CountClosures(std::span<const double> truth, std::span<const double> predicted,
+                   std::span<const double> times, double closed_gap, double slack_s, int* closures,
+                   int* found) {
+  const std::size_t n = std::min({truth.size(), predicted.size(), times.size()});
+  *closures = 0;
+  *found = 0;
+  std::size_t i = 0;
+  while (i < n) {
+    if (truth[i] > closed_gap) {
+      ++i;
+      continue;
+    }
+    std::size_t j = i;
+    while (j + 1 < n && truth[j + 1] <= closed_gap) ++j;
+    ++*closures;
+    const double from = times[i] - slack_s, to = times[j] + slack_s;
+    for (std::size_t k = 0; k < n; ++k) {
+      if (times[k] >= from && times[k] <= to && predicted[k] <= closed_gap) {
+        ++*found;
+        break;
+      }
+    }
+    i = j + 1;
+  }
+}
+
+RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& inventory,
+                                 const RealFaceOptions& o, const std::function<void(int, int)>& progress,
+                                 const RandomForest::ParallelFor& parallel) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (corpus.manifest().is_channels() || corpus.num_vertices() != face68::kPoints) {
+    throw Error("eval: corpus '" + corpus.dir() + "' is not a landmark corpus of " +
+                std::to_string(face68::kPoints) + " points (corpus import-video makes one)");
+  }
+  bool need_rec = false;
+  int model_setups = 0;
+  for (const auto& s : o.setups) {
+    if (!kSetups.count(s)) throw Error("eval: unknown real-face setup '" + s + "'");
+    need_rec = need_rec || s.rfind("xrec", 0) == 0;
+    model_setups += IsModelSetup(s) ? 1 : 0;
+  }
+  if (need_rec && !o.recognize) throw Error("eval: the xrec setups need a phone recogniser");
+  if (o.folds.empty()) throw Error("eval: no held-out sentences");
+  RealFaceResult res;
+  res.setups = o.setups;
+  const int total = static_cast<int>(o.folds.size()) * model_setups;
+  Points2 rest(2, face68::kPoints);
+  for (int k = 0; k < face68::kPoints; ++k)
+    rest.col(k) << corpus.topology().vertices(k, 0), corpus.topology().vertices(k, 1);
+  std::map<std::string, std::vector<double>> rs, errs, lags;
+  for (const auto& fold : o.folds) {
+    if (fold.empty()) throw Error("eval: a fold holds no sentences");
+    TrainOptions base = o.train;
+    base.exclude.clear();
+    for (std::size_t i : fold) base.exclude.push_back(corpus.manifest().sentences.at(i).name);
+    if (base.exclude.size() >= corpus.size()) throw Error("eval: a fold leaves no sentence to train on");
+    std::map<std::string, FaceModel> models;
+    for (const auto& s : o.setups) {
+      if (!IsModelSetup(s)) continue;
+      TrainOptions t = base;
+      t.features.set = s[0] == 'c' ? FeatureSet::kC : FeatureSet::kX;
+      t.regressor = s.find("ridge") != std::string::npos ? "ridge" : "forest";
+      if (s == "xrec-matched") t.feature_labels = o.recognize;
+      models.emplace(s, TrainFaceModel(corpus, inventory, t, {}, parallel));
+      ++res.forests_trained;
+      if (progress) progress(res.forests_trained, total);
+    }
+    for (std::size_t idx : fold) {
+      const CorpusSentence s = corpus.Load(idx, inventory, o.train.features.mfcc.sample_rate);
+      const int frames = 1 + static_cast<int>(s.audio.samples.size()) / o.train.features.mfcc.hop_samples();
+      const double vfps = o.train.visual_fps;
+      std::vector<double> times(static_cast<std::size_t>(s.mesh.num_frames()));
+      for (int f = 0; f < s.mesh.num_frames(); ++f)
+        times[static_cast<std::size_t>(f)] =
+            s.frame_times.empty() ? f / s.fps : s.frame_times[static_cast<std::size_t>(f)];
+      const std::vector<double> truth = NormalisedLipGap(s.mesh.frames);
+      // The truth at 50 fps, for the lag.
+      Tracks tg(static_cast<Eigen::Index>(truth.size()), 1);
+      for (std::size_t k = 0; k < truth.size(); ++k)
+        tg(static_cast<Eigen::Index>(k), 0) = static_cast<float>(truth[k]);
+      const Tracks tg50 = UpsampleSentence(s, tg, vfps, frames);
+      const std::vector<double> truth50(tg50.data(), tg50.data() + tg50.rows());
+      const LabelSequence recognized = need_rec ? o.recognize(idx, s.audio.samples) : LabelSequence{};
+      auto at = [&](std::size_t f) {
+        return std::clamp<Eigen::Index>(std::llround(times[f] * vfps), 0, frames - 1);
+      };
+      for (const auto& setup : o.setups) {
+        RealFaceSentence m;
+        m.name = s.name;
+        m.setup = setup;
+        std::vector<double> pred(truth.size()), pred50;
+        double err = std::nan("");
+        int closures = 0, found = 0;
+        if (setup == "loudness") {
+          pred50 = LoudnessDb(s.audio.samples, s.audio.sample_rate, vfps, frames);
+          for (std::size_t f = 0; f < truth.size(); ++f) pred[f] = pred50[static_cast<std::size_t>(at(f))];
+          closures = found = -1;
+        } else if (setup == "mean") {
+          pred.assign(truth.size(), InnerLipGap(rest) / MouthWidth(rest));
+          pred50.assign(static_cast<std::size_t>(frames), pred.front());
+          double e = 0.0;
+          for (int f = 0; f < s.mesh.num_frames(); ++f) {
+            const Points2 p = ShapeOf(s.mesh.frames, f);
+            for (int k : face68::MouthPoints()) e += (p.col(k) - rest.col(k)).norm();
+          }
+          err = e / (static_cast<double>(s.mesh.num_frames()) * face68::MouthPoints().size());
+          closures = found = -1;
+        } else {
+          const FaceModel& model = models.at(setup);
+          const LabelSequence* labels = model.feature_set == "c" ? nullptr : &recognized;
+          const Tracks y = Synthesize(model, s.audio.samples, labels, inventory, SynthOptions{});
+          const FeatureMatrix pts = model.pca.Reconstruct(y);
+          pred50 = NormalisedLipGap(pts);
+          double e = 0.0;
+          for (std::size_t f = 0; f < truth.size(); ++f) {
+            const Eigen::Index k = at(f);
+            pred[f] = pred50[static_cast<std::size_t>(k)];
+            const Points2 p = ShapeOf(pts, k), q = ShapeOf(s.mesh.frames, static_cast<Eigen::Index>(f));
+            for (int v : face68::MouthPoints()) e += (p.col(v) - q.col(v)).norm();
+          }
+          err = e / (static_cast<double>(truth.size()) * face68::MouthPoints().size());
+          CountClosures(truth, pred, times, o.closed_gap, o.closure_slack_ms / 1000.0, &closures, &found);
+        }
+        m.r = Pearson(pred, truth);
+        m.mouth_err = err;
+        m.lag_ms = CrossCorrelationLagMs(truth50, pred50, vfps);
+        m.closures = closures;
+        m.closures_found = found;
+        rs[setup].push_back(m.r);
+        errs[setup].push_back(m.mouth_err);
+        lags[setup].push_back(m.lag_ms);
+        auto& sum = res.summary[setup];
+        ++sum.sentences;
+        if (closures >= 0) {
+          sum.closures += closures;
+          sum.closures_found += found;
+        } else {
+          sum.closures = sum.closures_found = -1;
+        }
+        res.sentences.push_back(m);
+      }
+    }
+  }
+  for (auto& [setup, sum] : res.summary) {
+    sum.r = MeanOf(rs[setup]);
+    sum.r_sd = SdOf(rs[setup]);
+    sum.mouth_err = MeanOf(errs[setup]);
+    sum.lag_ms = MeanOf(lags[setup]);
+  }
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+std::string RealFaceMarkdown(const RealFaceResult& r, const std::string& title) {
+  std::ostringstream o;
+  o.setf(std::ios::fixed);
+  o << "### " << title << "\n\n";
+  o << "| setup | lip-opening r (mean ± sd) | mouth error (IOD) | true closures made | lag (ms) | sentences "
+       "|\n";
+  o << "|---|---|---|---|---|---|\n";
+  for (const auto& setup : r.setups) {
+    const auto it = r.summary.find(setup);
+    if (it == r.summary.end()) continue;
+    const RealFaceSummary& s = it->second;
+    o.precision(3);
+    o << "| " << setup << " | " << s.r << " ± " << s.r_sd << " | ";
+    if (std::isfinite(s.mouth_err)) {
+      o.precision(4);
+      o << s.mouth_err;
+    } else {
+      o << "n/a";
+    }
+    o << " | ";
+    if (s.closures >= 0) {
+      o << s.closures_found << " of " << s.closures;
+    } else {
+      o << "n/a";
+    }
+    o.precision(0);
+    o << " | " << s.lag_ms << " | " << s.sentences << " |\n";
+  }
+  return o.str();
+}
+
+std::string RealFaceJson(const RealFaceResult& r) {
+  nlohmann::json j;
+  j["setups"] = r.setups;
+  j["forests_trained"] = r.forests_trained;
+  j["seconds"] = r.seconds;
+  auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  for (const auto& [setup, s] : r.summary) {
+    j["summary"][setup] = {
+        {"r", num(s.r)},           {"r_sd", num(s.r_sd)},    {"mouth_err", num(s.mouth_err)},
+        {"lag_ms", num(s.lag_ms)}, {"closures", s.closures}, {"closures_found", s.closures_found},
+        {"sentences", s.sentences}};
+  }
+  for (const auto& m : r.sentences) {
+    j["sentences"].push_back({{"name", m.name},
+                              {"setup", m.setup},
+                              {"r", num(m.r)},
+                              {"mouth_err", num(m.mouth_err)},
+                              {"lag_ms", num(m.lag_ms)},
+                              {"closures", m.closures},
+                              {"closures_found", m.closures_found}});
+  }
+  return j.dump(2) + "\n";
+}
+
+}  // namespace speechmesh
