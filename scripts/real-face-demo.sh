@@ -7,7 +7,8 @@
 #      (eval --real-faces --test-split 0.2);
 #   2. many: every clip (23 takes of 22 people), speakers held out in turn (eval --real-faces
 #      --test-voices: the ten given by REAL_FACE_TEST_VOICES, default the HDTF and video-retalking people);
-#   3. model.smm: the model trained on every take of many/ (the speaker-independent model).
+#   3. model.smm: the model trained on every take of many/ (the speaker-independent model: x on recognised
+#      labels, so that its closure rule closes the lips, with CMN).
 # Installs and builds as the quick start does. Corpora and the model are kept between runs (delete them to
 # rebuild). Skips with a message when ../shared/data/real-video is absent.
 set -euo pipefail
@@ -23,6 +24,10 @@ sm=./build/speechmesh
 out=demo-out/real
 mkdir -p $out
 trees=${REAL_FACE_TREES:-100}
+# Cepstral mean normalisation: the best measured across speakers (docs/evaluation.md); the quick start's
+# rig model, when it exists, is judged beside the models in the same runs.
+common=(--trees "$trees" --set norm.mode=cmn)
+[ -f demo-out/model.smm ] && common+=(--baseline-model demo-out/model.smm)
 
 # 1. One speaker, a held-out tail.
 if [ ! -f $out/one-speaker/corpus.toml ]; then
@@ -30,7 +35,7 @@ if [ ! -f $out/one-speaker/corpus.toml ]; then
   $sm corpus import-video --corpus $out/one-speaker --video $videos/one-speaker/lieu-address-60s.mp4 --name lieu
 fi
 $sm corpus info $out/one-speaker | tail -n 3
-$sm eval --real-faces --corpus $out/one-speaker --test-split 0.2 --trees "$trees" --out $out/eval-one-speaker
+$sm eval --real-faces --corpus $out/one-speaker --test-split 0.2 "${common[@]}" --out $out/eval-one-speaker
 
 # 2. Many speakers, each held out in turn.
 if [ ! -f $out/many/.complete ]; then
@@ -42,10 +47,10 @@ if [ ! -f $out/many/.complete ]; then
 fi
 $sm corpus info $out/many | tail -n 2
 voices=${REAL_FACE_TEST_VOICES:-hdtf-RD_Radio2_000,hdtf-RD_Radio34_000,hdtf-WDA_AlexandriaOcasioCortez_000,hdtf-WDA_BobMenendez_000,hdtf-WDA_EdMarkey0_000,hdtf-WDA_KatieHill_000,retalking-1,retalking-2,retalking-4,retalking-5}
-$sm eval --real-faces --corpus $out/many --test-voices "$voices" --trees "$trees" --out $out/eval-many
+$sm eval --real-faces --corpus $out/many --test-voices "$voices" "${common[@]}" --out $out/eval-many
 
 # 3. The speaker-independent model.
 if [ ! -f $out/model.smm ] || [ $out/many/corpus.toml -nt $out/model.smm ]; then
-  $sm train --corpus $out/many --features x --recognized-labels --out $out/model.smm
+  $sm train --corpus $out/many --features x --recognized-labels --set norm.mode=cmn --out $out/model.smm
 fi
 echo "real-face-demo: done: $out/eval-one-speaker/real-faces.md, $out/eval-many/real-faces.md; the model $out/model.smm"

@@ -9,6 +9,7 @@
 #include <numbers>
 #include <random>
 
+#include "core/eval/real_faces.h"
 #include "core/face/visual.h"
 #include "tests/test_util.h"
 
@@ -179,6 +180,36 @@ TEST(UpsampleCubicAt, EqualsTheUniformSplineAtUniformTimesAndIsExactForCubics) {
   std::vector<double> bad = u;
   bad[5] = bad[4];
   EXPECT_NE(test::ErrorOf([&] { UpsampleCubicAt(line, bad, 50.0, 10); }), "<no error>");
+}
+
+TEST(RealFaces, TheNormalisedGapIsTheInnerLipsOverTheMouthWidth) {
+  FeatureMatrix pts = FeatureMatrix::Zero(2, 3 * face68::kPoints);
+  const double gaps[] = {0.0, 0.18};
+  for (int f = 0; f < 2; ++f) {
+    const Points2 p = Face(gaps[f], 0.9);
+    for (int k = 0; k < face68::kPoints; ++k) {
+      pts(f, 3 * k) = static_cast<float>(p(0, k));
+      pts(f, 3 * k + 1) = static_cast<float>(p(1, k));
+    }
+  }
+  const std::vector<double> g = NormalisedLipGap(pts);
+  EXPECT_NEAR(g[0], 0.0, 1e-6);
+  EXPECT_NEAR(g[1], 0.18 / 0.9, 1e-6);  // Face() puts the outer corners 0.9 apart
+}
+
+TEST(RealFaces, ClosuresAreRunsOfClosedFramesFoundWithinTheSlack) {
+  // Truth closed at frames 2-3 and 9; the prediction closes at frame 5 (80 ms after the first run's end,
+  // beyond 45 ms of slack) and at frame 10 (40 ms after the second: found).
+  const std::vector<double> truth = {0.3, 0.3, 0.01, 0.02, 0.3, 0.3, 0.3, 0.3, 0.3, 0.0, 0.3, 0.3};
+  const std::vector<double> pred = {0.3, 0.3, 0.3, 0.3, 0.3, 0.01, 0.3, 0.3, 0.3, 0.3, 0.03, 0.3};
+  std::vector<double> t;
+  for (int k = 0; k < 12; ++k) t.push_back(k * 0.04);
+  int closures = 0, found = 0;
+  CountClosures(truth, pred, t, 0.04, 0.045, &closures, &found);
+  EXPECT_EQ(closures, 2);
+  EXPECT_EQ(found, 1);
+  CountClosures(truth, pred, t, 0.04, 0.085, &closures, &found);
+  EXPECT_EQ(found, 2);
 }
 
 }  // namespace

@@ -189,6 +189,41 @@ TEST(VideoImport, RealClipsAtTheirOwnRatesBecomeOneLandmarkCorpus) {
   EXPECT_NE(info.out.find("jitter in silence"), std::string::npos) << info.out;
 }
 
+// eval --real-faces --test-split: the take cut in two on a frame, models trained on the head judged on the
+// tail against its tracked lips.
+TEST(VideoImport, EvalOnAHeldOutTailJudgesAgainstTheTrackedLips) {
+  const std::string clip = Clip("retalking-2.mp4");
+  SPEECHMESH_REQUIRE_DATA(clip);
+  test::TempDir dir;
+  const std::string corpus = dir / "one", out = dir / "eval";
+  auto r =
+      test::RunCommand(test::CliBinary() + " corpus import-video --corpus " + corpus + " --video " + clip);
+  ASSERT_EQ(r.status, 0) << r.out;
+  r = test::RunCommand(test::CliBinary() + " eval --real-faces --corpus " + corpus +
+                       " --test-split 0.3 --setups loudness,mean,c --trees 4 --out " + out);
+  ASSERT_EQ(r.status, 0) << r.out;
+  const Corpus whole = Corpus::Open(corpus), split = Corpus::Open(out + "/split-corpus");
+  const auto& inv = test::DefaultInventory();
+  const CorpusSentence s = whole.Load(0, inv), head = split.Load(split.IndexOf("retalking-2-head"), inv),
+                       tail = split.Load(split.IndexOf("retalking-2-tail"), inv);
+  EXPECT_EQ(head.mesh.num_frames() + tail.mesh.num_frames(), s.mesh.num_frames());
+  EXPECT_EQ(tail.mesh.frames.row(0), s.mesh.frames.row(head.mesh.num_frames()));
+  EXPECT_NEAR(static_cast<double>(tail.mesh.num_frames()) / s.mesh.num_frames(), 0.3, 0.01);
+  // The tail's audio is the original's from its first frame's time on.
+  const std::size_t at = head.audio.samples.size();
+  ASSERT_EQ(at + tail.audio.samples.size(), s.audio.samples.size());
+  EXPECT_NEAR(static_cast<double>(at) / s.audio.sample_rate, head.mesh.num_frames() / s.fps, 1e-3);
+  for (std::size_t k = 0; k < 100; ++k) EXPECT_EQ(tail.audio.samples[k], s.audio.samples[at + k]);
+  // One held-out sentence per setup; r within [-1, 1]; the still rest face does not move (r = 0) and has a
+  // mouth error; closures found are among those the real lips made.
+  const std::string json = test::ReadText(out + "/real-faces.json");
+  for (const char* setup : {"\"loudness\"", "\"mean\"", "\"c\""})
+    EXPECT_NE(json.find(setup), std::string::npos) << json;
+  const std::string md = test::ReadText(out + "/real-faces.md");
+  EXPECT_NE(md.find("| mean | 0.000 ± 0.000 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("Held-out tail (30 %)"), std::string::npos) << md;
+}
+
 // A model trained on video takes is a model like any other: the daemon streams it, frame for frame what
 // `synth --causal` computes, and its face rests closed-lipped.
 TEST(VideoModel, ALandmarkModelStreamsFromTheDaemonAsSynthCausal) {

@@ -104,10 +104,12 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
     need_rec = need_rec || s.rfind("xrec", 0) == 0;
     model_setups += IsModelSetup(s) ? 1 : 0;
   }
+  need_rec = need_rec || !o.fixed_models.empty();
   if (need_rec && !o.recognize) throw Error("eval: the xrec setups need a phone recogniser");
   if (o.folds.empty()) throw Error("eval: no held-out sentences");
   RealFaceResult res;
   res.setups = o.setups;
+  for (const auto& [name, model] : o.fixed_models) res.setups.push_back(name);
   const int total = static_cast<int>(o.folds.size()) * model_setups;
   Points2 rest(2, face68::kPoints);
   for (int k = 0; k < face68::kPoints; ++k)
@@ -149,7 +151,7 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
       auto at = [&](std::size_t f) {
         return std::clamp<Eigen::Index>(std::llround(times[f] * vfps), 0, frames - 1);
       };
-      for (const auto& setup : o.setups) {
+      for (const auto& setup : res.setups) {
         RealFaceSentence m;
         m.name = s.name;
         m.setup = setup;
@@ -170,6 +172,21 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
           }
           err = e / (static_cast<double>(s.mesh.num_frames()) * face68::MouthPoints().size());
           closures = found = -1;
+        } else if (const auto fixed = std::find_if(o.fixed_models.begin(), o.fixed_models.end(),
+                                                   [&](const auto& f) { return f.first == setup; });
+                   fixed != o.fixed_models.end()) {
+          const FaceModel& model = *fixed->second;
+          const Tracks y = Synthesize(model, s.audio.samples, model.needs_labels() ? &recognized : nullptr,
+                                      inventory, SynthOptions{});
+          const std::span<const float> neutral(model.neutral.data(),
+                                               static_cast<std::size_t>(model.neutral.size()));
+          const double width = (model.pca.Vertex(neutral, model.landmarks.mouth_left) -
+                                model.pca.Vertex(neutral, model.landmarks.mouth_right))
+                                   .norm();
+          pred50 = MouthOpening(model.pca, model.lips(), y);
+          for (double& v : pred50) v /= width;
+          for (std::size_t f = 0; f < truth.size(); ++f) pred[f] = pred50[static_cast<std::size_t>(at(f))];
+          CountClosures(truth, pred, times, o.closed_gap, o.closure_slack_ms / 1000.0, &closures, &found);
         } else {
           const FaceModel& model = models.at(setup);
           const LabelSequence* labels = model.feature_set == "c" ? nullptr : &recognized;
@@ -228,7 +245,8 @@ std::string RealFaceMarkdown(const RealFaceResult& r, const std::string& title) 
     if (it == r.summary.end()) continue;
     const RealFaceSummary& s = it->second;
     o.precision(3);
-    o << "| " << setup << " | " << s.r << " ± " << s.r_sd << " | ";
+    const auto zero = [](double v) { return std::abs(v) < 5e-4 ? 0.0 : v; };  // no "-0.000"
+    o << "| " << setup << " | " << zero(s.r) << " ± " << zero(s.r_sd) << " | ";
     if (std::isfinite(s.mouth_err)) {
       o.precision(4);
       o << s.mouth_err;

@@ -36,6 +36,10 @@ struct RealFaceOptions {
   TrainOptions train;
   double closed_gap = 0.04;        // a closed mouth: inner-lip gap at most this share of the mouth width
   double closure_slack_ms = 40.0;  // the prediction may close this much before or after a true closure
+  // Models trained elsewhere (the quick start's rig model, say), each a setup of its own name: synthesised
+  // from the held-out audio with recognised labels; their opening is the lip-centre distance over the
+  // mouth corners' distance on their neutral face (no landmark error: another face).
+  std::vector<std::pair<std::string, const FaceModel*>> fixed_models;
   // Labels recognised from a sentence's audio (its index, its audio at the features' rate): for xrec's
   // test labels and xrec-matched's training labels. The caller may cache.
   std::function<LabelSequence(std::size_t sentence, std::span<const float> audio)> recognize;

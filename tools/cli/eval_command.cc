@@ -38,6 +38,7 @@ struct EvalCliOptions {
   std::uint64_t seed = 1;
   double test_gain_db = 0.0, test_noise_dbfs = -1000.0;
   bool real_faces = false;
+  std::vector<std::string> baseline_models;
   double test_split = 0.0;
   int components = PcaOptions{}.components;
 };
@@ -113,6 +114,13 @@ void RunRealFaceEval(const EvalCliOptions& c) {
   o.train.features.Validate();
   o.recognize =
       MakeRecognizedLabelProvider(c.recognizer_settings, inv, o.train.features.mfcc.sample_rate, "eval");
+  std::vector<FaceModel> baselines;
+  baselines.reserve(c.baseline_models.size());
+  for (const auto& path : c.baseline_models) {
+    baselines.push_back(LoadModel(path));
+    CheckInventory(baselines.back(), inv);
+    o.fixed_models.emplace_back(fs::path(path).stem().string(), &baselines.back());
+  }
   std::string title;
   const auto& sentences = corpus.manifest().sentences;
   if (c.test_split > 0.0) {
@@ -382,6 +390,9 @@ Runner AddEvalCommand(CLI::App& app) {
       "Judge against real faces: a landmark corpus (corpus import-video), its speakers held out in "
       "turn (--test-voices, default all) or each take's tail (--test-split); setups loudness, mean, c, "
       "xrec, xrec-matched, c-ridge (also xrec-ridge); writes real-faces.json and real-faces.md");
+  cmd->add_option("--baseline-model", o->baseline_models,
+                  "With --real-faces: a model trained elsewhere (e.g. the quick start's) judged beside them, "
+                  "audio only (recognised labels); a setup named after the file");
   cmd->add_option("--test-split", o->test_split,
                   "With --real-faces: train on the first 1 - F of every take, test on the rest (e.g. 0.2)");
   cmd->add_option("--components", o->components, "With --real-faces: the face model's D (train --components)")
