@@ -139,7 +139,7 @@ if(NODE_EXECUTABLE AND SPEECHMESH_BROWSER_TESTS)
                         nlohmann_json::nlohmann_json)
   target_compile_definitions(web_viewer_test PRIVATE SPEECHMESH_NODE="${NODE_EXECUTABLE}"
                              SPEECHMESH_ARTIFACT_DIR="${PROJECT_BINARY_DIR}/test-artifacts")
-  add_dependencies(web_viewer_test speechmeshd)
+  add_dependencies(web_viewer_test speechmeshd speechmesh)
 else()
   message(STATUS "node not found or SPEECHMESH_BROWSER_TESTS off: the glTF validator and browser tests "
                  "(Gltf.*, WebViewer.*) are off")

@@ -3,6 +3,7 @@
 // corpus, and bad videos (made here with the ffmpeg program) rejected with errors naming the file.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -251,7 +252,25 @@ TEST(VideoModel, ALandmarkModelStreamsFromTheDaemonAsSynthCausal) {
   for (int k = 0; k < face68::kPoints; ++k) p.col(k) << rest(3 * k), rest(3 * k + 1);
   EXPECT_LT(InnerLipGap(p), 0.1 * MouthWidth(p));
 
+  // Its avatar weights are scaled to its own mouths: over the sentence it was trained on, jawOpen and the
+  // lips' opening reach well into [0, 1] without sitting at 1 (the learned scale is their 95th percentile).
+  ASSERT_TRUE(m.mouth_scale_learned);
   const Corpus c = Corpus::Open(corpus);
+  {
+    const CorpusSentence s = c.Load(c.IndexOf("p5"), test::DefaultInventory());
+    const Tracks y = Synthesize(m, s.audio.samples, &s.labels, test::DefaultInventory());
+    const FeatureMatrix w = AvatarWeightTracks(m, ChannelSet::kArkit, y);
+    const auto names = ChannelNames(ChannelSet::kArkit);
+    for (const char* channel : {"jawOpen", "mouthStretchLeft"}) {
+      const auto k = std::find(names.begin(), names.end(), channel) - names.begin();
+      std::vector<float> v;
+      for (Eigen::Index f = 0; f < w.rows(); ++f) v.push_back(w(f, k));
+      std::sort(v.begin(), v.end());
+      SCOPED_TRACE(channel);
+      EXPECT_GT(v[v.size() * 9 / 10], 0.2f);
+      EXPECT_LT(v[v.size() / 2], 0.9f);
+    }
+  }
   const std::size_t held = c.IndexOf("p2");
   const std::string audio = c.PathOf(c.manifest().sentences[held].audio);
   const std::string labels = c.PathOf(c.manifest().sentences[held].labels);

@@ -8,6 +8,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -20,6 +21,7 @@
 #include "core/speech/labels.h"
 #include "exporters/gltf.h"
 #include "tests/daemon_util.h"
+#include "tests/test_util.h"
 #include "tests/trained_model.h"
 
 namespace speechmesh {
@@ -31,6 +33,32 @@ std::vector<float> Row(const Tracks& y, Eigen::Index i) {
   std::vector<float> v(static_cast<std::size_t>(y.cols()));
   for (Eigen::Index d = 0; d < y.cols(); ++d) v[static_cast<std::size_t>(d)] = static_cast<float>(y(i, d));
   return v;
+}
+
+struct ViewerRun {
+  int status = -1;
+  std::string output, result;  // everything node printed; its last JSON line
+};
+
+// Runs tests/web/viewer_test.mjs on `config` (a JSON file), calling `feed` on a thread of its own once the
+// page says it is ready.
+ViewerRun RunViewerPage(const std::string& config, const std::function<void()>& feed) {
+  const std::string cmd = std::string(SPEECHMESH_NODE) + " " + SPEECHMESH_SOURCE_DIR +
+                          "/tests/web/viewer_test.mjs " + config + " 2>&1";
+  ViewerRun run;
+  FILE* node = ::popen(cmd.c_str(), "r");
+  if (node == nullptr) return run;
+  std::thread feeder;
+  char line[1 << 16];
+  while (std::fgets(line, sizeof line, node) != nullptr) {
+    run.output += line;
+    const std::string l(line);
+    if (l == "ready\n" && !feeder.joinable()) feeder = std::thread(feed);
+    if (!l.empty() && l[0] == '{') run.result = l;
+  }
+  run.status = ::pclose(node);
+  if (feeder.joinable()) feeder.join();
+  return run;
 }
 
 TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
@@ -75,43 +103,27 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
   const fs::path artifacts = fs::path(SPEECHMESH_ARTIFACT_DIR) / "web_viewer";
   fs::create_directories(artifacts);
   test::TempDir tmp;
-  const std::string config = tmp / "config.json";
-  test::WriteText(config, nlohmann::json{{"url", gateway.url()},
-                                         {"stream", "viewer"},
-                                         {"expectFrames", expected},
-                                         {"open", Row(offline, open)},
-                                         {"closed", Row(offline, closed)},
-                                         {"artifacts", artifacts.string()},
-                                         {"chromium", "/usr/bin/chromium"},
-                                         {"glb", "/files/s008.glb"}}
-                              .dump());
-  const std::string cmd = std::string(SPEECHMESH_NODE) + " " + SPEECHMESH_SOURCE_DIR +
-                          "/tests/web/viewer_test.mjs " + config + " 2>&1";
-  FILE* node = ::popen(cmd.c_str(), "r");
-  ASSERT_NE(node, nullptr);
-  std::string output, result;
-  std::thread feed;
-  char line[1 << 16];
-  while (std::fgets(line, sizeof line, node) != nullptr) {
-    output += line;
-    const std::string l(line);
-    if (l == "ready\n" && !feed.joinable()) {
-      feed = std::thread([&] {
-        clients::ReplayOptions r;
-        r.audio = dir + "audio.wav";
-        r.labels = dir + "labels.lab";
-        r.to = daemon.ingest;
-        r.stream = "viewer";
-        r.speed = 1.0;
-        clients::Replay(r);
-      });
-    }
-    if (!l.empty() && l[0] == '{') result = l;
-  }
-  const int status = ::pclose(node);
-  if (feed.joinable()) feed.join();
-  ASSERT_EQ(status, 0) << output;
-  ASSERT_FALSE(result.empty()) << output;
+  test::WriteText(tmp / "config.json", nlohmann::json{{"url", gateway.url()},
+                                                      {"stream", "viewer"},
+                                                      {"expectFrames", expected},
+                                                      {"open", Row(offline, open)},
+                                                      {"closed", Row(offline, closed)},
+                                                      {"artifacts", artifacts.string()},
+                                                      {"chromium", "/usr/bin/chromium"},
+                                                      {"glb", "/files/s008.glb"}}
+                                           .dump());
+  const ViewerRun run = RunViewerPage(tmp / "config.json", [&] {
+    clients::ReplayOptions r;
+    r.audio = dir + "audio.wav";
+    r.labels = dir + "labels.lab";
+    r.to = daemon.ingest;
+    r.stream = "viewer";
+    r.speed = 1.0;
+    clients::Replay(r);
+  });
+  ASSERT_EQ(run.status, 0) << run.output;
+  ASSERT_FALSE(run.result.empty()) << run.output;
+  const std::string& result = run.result;
   const nlohmann::json r = nlohmann::json::parse(result);
   std::printf("viewer: %s\n", result.substr(0, 600).c_str());
 
@@ -162,6 +174,85 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
       static_cast<long long>(s.latency_samples));
   ::testing::Test::RecordProperty("gateway_send_p50_us", static_cast<int>(s.send_latency_p50_us));
   ::testing::Test::RecordProperty("gateway_send_p99_us", static_cast<int>(s.send_latency_p99_us));
+  gateway.Stop();
+}
+
+// A landmark model (trained on two real clips' tracked faces) in the browser: the page draws it as the
+// tracked face's contour and lips (it has no triangles), gets every frame, and its mouth looks different
+// open and closed.
+TEST(WebViewer, ALandmarkModelIsDrawnAsTheTrackedFacesContourAndLips) {
+  const std::string a = test::SharedData("real-video/many-speakers/retalking-5.mp4"),
+                    b = test::SharedData("real-video/many-speakers/retalking-2.mp4");
+  SPEECHMESH_REQUIRE_DATA(a);
+  SPEECHMESH_REQUIRE_DATA(b);
+  test::TempDir tmp;
+  const std::string corpus = tmp / "faces", model_path = tmp / "faces.smm";
+  for (const auto& [clip, name] : {std::pair{a, "p5"}, std::pair{b, "p2"}}) {
+    const auto r = test::RunCommand(test::CliBinary() + " corpus import-video --corpus " + corpus +
+                                    " --video " + clip + " --name " + name);
+    ASSERT_EQ(r.status, 0) << r.out;
+  }
+  const auto t = test::RunCommand(test::CliBinary() + " train --corpus " + corpus +
+                                  " --exclude p2 --trees 8 --out " + model_path);
+  ASSERT_EQ(t.status, 0) << t.out;
+  const FaceModel model = LoadModel(model_path);
+  ASSERT_TRUE(model.faces.empty());
+  const std::string dir = corpus + "/sentences/p2/";
+  const std::vector<float> audio = ReadAudioFile(dir + "audio.wav").samples;
+  const LabelSequence labels = ReadLabelFile(dir + "labels.lab", test::DefaultInventory());
+  SynthOptions so;
+  so.causal = true;
+  const Tracks offline = Synthesize(model, audio, &labels, test::DefaultInventory(), so);
+  const std::int64_t expected = 1 + static_cast<std::int64_t>(audio.size()) / 320;
+  Eigen::Index open = 0, closed = 0;
+  double most = -1e9, least = 1e9;
+  for (Eigen::Index i = 0; i < offline.rows(); ++i) {
+    const double d = LipDistance(model.pca, Row(offline, i), model.lips());
+    if (d > most) most = d, open = i;
+    if (d < least) least = d, closed = i;
+  }
+  test::PrivateDaemon daemon(model_path);
+  clients::WebGatewayOptions o;
+  o.listen = "127.0.0.1:0";
+  o.control = daemon.control;
+  o.publish = daemon.publish;
+  o.status_interval_s = 0.2;
+  clients::WebGateway gateway(o);
+  gateway.Start();
+  const fs::path artifacts = fs::path(SPEECHMESH_ARTIFACT_DIR) / "web_viewer_landmarks";
+  fs::create_directories(artifacts);
+  test::WriteText(tmp / "config.json", nlohmann::json{{"url", gateway.url()},
+                                                      {"stream", "video"},
+                                                      {"expectFrames", expected},
+                                                      {"open", Row(offline, open)},
+                                                      {"closed", Row(offline, closed)},
+                                                      {"artifacts", artifacts.string()},
+                                                      {"chromium", "/usr/bin/chromium"}}
+                                           .dump());
+  const ViewerRun run = RunViewerPage(tmp / "config.json", [&] {
+    clients::ReplayOptions r;
+    r.audio = dir + "audio.wav";
+    r.labels = dir + "labels.lab";
+    r.to = daemon.ingest;
+    r.stream = "video";
+    r.speed = 1.0;
+    clients::Replay(r);
+  });
+  ASSERT_EQ(run.status, 0) << run.output;
+  ASSERT_FALSE(run.result.empty()) << run.output;
+  const nlohmann::json r = nlohmann::json::parse(run.result);
+  std::printf("viewer (landmark model): %s\n", run.result.substr(0, 400).c_str());
+  EXPECT_EQ(r["frames"], expected);
+  EXPECT_EQ(r["gaps"], 0);
+  EXPECT_TRUE(r["errors"].empty()) << r["errors"].dump();
+  EXPECT_EQ(r["modelSha256"], ModelChecksum(model_path));
+  // The page measures the model's lips (62 and 66) as the model does.
+  EXPECT_NEAR(r["openingOpen"].get<double>(), most, 1e-3);
+  EXPECT_NEAR(r["openingClosed"].get<double>(), least, 1e-3);
+  const double share = r["mouthDiffer"].get<double>() / r["mouthPixels"].get<double>();
+  EXPECT_GT(share, 0.005) << r["mouthDiffer"] << " of " << r["mouthPixels"];
+  for (const char* png : {"viewer.png", "mouth-open.png", "mouth-closed.png"})
+    EXPECT_GT(fs::file_size(artifacts / png), 1000u) << png;
   gateway.Stop();
 }
 

@@ -34,11 +34,14 @@ export class LiveFace {
     this.mean = floats(model.mean, 3 * N, "mean");
     this.basis = floats(model.basis, 3 * N * D, "basis");
     const faceBin = model.faces;
-    if (!(faceBin instanceof Uint8Array) || faceBin.byteLength % 12 !== 0 || faceBin.byteLength === 0)
-      throw new Error("model: faces is not a non-empty F x 3 int32 array");
+    if (!(faceBin instanceof Uint8Array) || faceBin.byteLength % 12 !== 0)
+      throw new Error("model: faces is not an F x 3 int32 array");
     const fv = new DataView(faceBin.buffer, faceBin.byteOffset, faceBin.byteLength);
-    const index = new Uint32Array(faceBin.byteLength / 4);
-    for (let i = 0; i < index.length; ++i) {
+    // A model without faces (a landmark model, trained on a video's tracked points) is drawn as lines:
+    // the 68-point layout's contour, brows, nose, eyes and lips; any other as points.
+    this.lines = faceBin.byteLength === 0;
+    const index = this.lines ? landmarkEdges(N) : new Uint32Array(faceBin.byteLength / 4);
+    for (let i = 0; i < index.length && !this.lines; ++i) {
       const k = fv.getInt32(4 * i, true);
       if (k < 0 || k >= N) throw new Error(`model: face index ${k} out of range (vertices=${N})`);
       index[i] = k;
@@ -54,10 +57,12 @@ export class LiveFace {
     this.positions.setUsage(THREE.DynamicDrawUsage);
     const geometry = new THREE.BufferGeometry();
     geometry.setAttribute("position", this.positions);
-    geometry.setIndex(new THREE.BufferAttribute(index, 1));
-    geometry.computeVertexNormals();
+    if (index) geometry.setIndex(new THREE.BufferAttribute(index, 1));
+    if (!this.lines) geometry.computeVertexNormals();
     geometry.computeBoundingSphere();
-    this.mesh = new THREE.Mesh(geometry, faceMaterial());
+    if (!this.lines) this.mesh = new THREE.Mesh(geometry, faceMaterial());
+    else if (index) this.mesh = new THREE.LineSegments(geometry, new THREE.LineBasicMaterial({ color: 0xf0c8a8 }));
+    else this.mesh = new THREE.Points(geometry, new THREE.PointsMaterial({ color: 0xf0c8a8, size: 3, sizeAttenuation: false }));
     this.lip = new Float32Array(6);
   }
 
@@ -82,12 +87,28 @@ export class LiveFace {
     const p = this.positions.array;
     for (let j = 0; j < p.length; ++j) p[j] = this.coord(j, c);
     this.positions.needsUpdate = true;
-    this.mesh.geometry.computeVertexNormals();
+    if (!this.lines) this.mesh.geometry.computeVertexNormals();
+    this.mesh.geometry.computeBoundingSphere();
   }
 
   mouthCentre() { return lipCentre(this.mean, this.upper, this.lower); }
 
   dispose() { this.mesh.geometry.dispose(); this.mesh.material.dispose(); }
+}
+
+// The line segments of the 68-point layout (dlib / iBUG: jaw 0-16, brows 17-21 and 22-26, nose 27-30 and
+// 31-35, eyes 36-41 and 42-47, outer lips 48-59, inner lips 60-67; closed loops for the eyes and lips),
+// as index pairs; null for another vertex count.
+export function landmarkEdges(n) {
+  if (n !== 68) return null;
+  const pairs = [];
+  const run = (a, b, loop) => {
+    for (let i = a; i < b; ++i) pairs.push(i, i + 1);
+    if (loop) pairs.push(b, a);
+  };
+  run(0, 16); run(17, 21); run(22, 26); run(27, 30); run(31, 35);
+  run(36, 41, true); run(42, 47, true); run(48, 59, true); run(60, 67, true);
+  return new Uint32Array(pairs);
 }
 
 export function dist(a, i, b, j) {

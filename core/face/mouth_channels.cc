@@ -117,6 +117,36 @@ MouthShape MouthShapeOf(const MouthPoints& f, const MouthPoints& n, const MouthS
           Clamp01(spread / k.stretch_full)};
 }
 
+MouthScale LearnMouthScale(const PcaModel& pca, const Landmarks& landmarks, std::span<const float> neutral,
+                           const Eigen::MatrixXf& frames) {
+  const MouthPoints n = MouthPointsOf(pca, landmarks, neutral);
+  // The raw measurements: a scale of 1 and no clamp.
+  const double w0 = std::max(1e-9, static_cast<double>((n.mouth_left - n.mouth_right).norm()));
+  const auto rel = [&](const Eigen::Vector3f& a, const Eigen::Vector3f& b, const Eigen::Vector3f& na,
+                       const Eigen::Vector3f& nb) {
+    return (static_cast<double>((a - b).norm()) - static_cast<double>((na - nb).norm())) / w0;
+  };
+  std::vector<double> lips, jaw, round, stretch;
+  std::vector<float> y(static_cast<std::size_t>(frames.cols()));
+  for (Eigen::Index k = 0; k < frames.rows(); ++k) {
+    for (Eigen::Index d = 0; d < frames.cols(); ++d) y[static_cast<std::size_t>(d)] = frames(k, d);
+    const MouthPoints f = MouthPointsOf(pca, landmarks, y);
+    const double l = rel(f.upper_lip, f.lower_lip, n.upper_lip, n.lower_lip);
+    const double j = rel(f.chin, f.upper_lip, n.chin, n.upper_lip);
+    const double s = rel(f.mouth_left, f.mouth_right, n.mouth_left, n.mouth_right);
+    if (l > 0) lips.push_back(l);
+    if (j > 0) jaw.push_back(j);
+    if (s < 0) round.push_back(-s);
+    if (s > 0) stretch.push_back(s);
+  }
+  const auto p95 = [](std::vector<double> v) {
+    if (v.empty()) return 0.01;
+    std::sort(v.begin(), v.end());
+    return std::max(0.01, v[static_cast<std::size_t>(0.95 * static_cast<double>(v.size() - 1))]);
+  };
+  return {p95(lips), p95(jaw), p95(round), p95(stretch)};
+}
+
 MouthShape MouthShapeOfArkit(std::span<const std::string> names, std::span<const float> weights) {
   const auto w = [&](std::string_view name) {
     for (std::size_t i = 0; i < names.size() && i < weights.size(); ++i)

@@ -74,6 +74,12 @@ struct MouthScale {
   double stretch_full = 0.03;
 };
 
+// A face's own full scales: the 95th percentile of each measurement's positive values (lips, jaw, -spread,
+// spread) over `frames` (rows of parameters), floored at 0.01. A landmark model (one trained on a video's
+// tracked lips) learns its scale thus; the defaults above are the demo face's.
+MouthScale LearnMouthScale(const PcaModel& pca, const Landmarks& landmarks, std::span<const float> neutral,
+                           const Eigen::MatrixXf& frames);
+
 // The four measurements, each in [0, 1]: o (lips apart), j (jaw), r (rounded), s (stretched).
 struct MouthShape {
   double open = 0.0, jaw = 0.0, round = 0.0, stretch = 0.0;

@@ -35,7 +35,7 @@ FeatureMatrix AvatarWeightTracks(const FaceModel& model, ChannelSet set, const T
   if (!model.is_channels()) {
     const std::span<const float> neutral(model.neutral.data(),
                                          static_cast<std::size_t>(model.neutral.size()));
-    return MouthWeightTracks(set, model.pca, model.landmarks, neutral, y, {}, phones);
+    return MouthWeightTracks(set, model.pca, model.landmarks, neutral, y, model.mouth_scale, phones);
   }
   const FeatureMatrix w = ChannelWeights(model, y);
   const std::vector<std::string> names = AvatarChannels(model.channels, set);
@@ -229,6 +229,23 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
       m.summary.prep_bilabial.not_reached += r.not_reached;
     }
     ReplaceSilence(&tracks[i], sents[i].labels, inventory, m.neutral, o.visual_fps, o.silence);
+  }
+
+  // A landmark corpus's avatar weights are scaled to its own mouths' range (the demo face's defaults
+  // are in another face's proportions).
+  const auto layout = corpus.manifest().info.find("layout");
+  if (!channels && layout != corpus.manifest().info.end() && layout->second == "dlib-68") {
+    Eigen::Index n = 0;
+    for (const auto& t : tracks) n += t.rows();
+    Eigen::MatrixXf all_y(n, m.pca.dim());
+    n = 0;
+    for (const auto& t : tracks) {
+      all_y.middleRows(n, t.rows()) = t;
+      n += t.rows();
+    }
+    m.mouth_scale = LearnMouthScale(m.pca, m.landmarks,
+                                    {m.neutral.data(), static_cast<std::size_t>(m.neutral.size())}, all_y);
+    m.mouth_scale_learned = true;
   }
 
   // Features and the regression.

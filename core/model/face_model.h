@@ -94,6 +94,10 @@ struct FaceModel {
   // A blendshape model (trained on a channels corpus, core/face/corpus.h): the weight names; the PCA
   // back-projects to one point per channel, its x the weight (ChannelWeights). Empty for a mesh model.
   std::vector<std::string> channels;
+  // The mouth's full scales for avatar weights (core/face/mouth_channels.h): learned from the training
+  // tracks for a landmark model (mouth_scale_learned), else the demo face's defaults.
+  MouthScale mouth_scale;
+  bool mouth_scale_learned = false;
   TrainingSummary summary;
   bool needs_labels() const { return feature_set != "c"; }
   bool is_channels() const { return !channels.empty(); }

@@ -26,7 +26,7 @@ std::string PackPayload(const FaceModel& m) {
   msgpack::sbuffer buf;
   Packer p(buf);
   const bool prior = !m.features.norm.prior_mean.empty();
-  p.pack_map((prior ? 18 : 17) + (m.is_channels() ? 1 : 0));
+  p.pack_map((prior ? 18 : 17) + (m.is_channels() ? 1 : 0) + (m.mouth_scale_learned ? 1 : 0));
   Key(p, "kind");
   p.pack(m.regressor->kind());
   Key(p, "feature_set");
@@ -119,6 +119,11 @@ std::string PackPayload(const FaceModel& m) {
   if (m.is_channels()) {
     Key(p, "channels");
     p.pack(m.channels);
+  }
+  if (m.mouth_scale_learned) {
+    Key(p, "mouth_scale");
+    p.pack(std::vector<double>{m.mouth_scale.lips_full, m.mouth_scale.jaw_full, m.mouth_scale.round_full,
+                               m.mouth_scale.stretch_full});
   }
   Key(p, "summary");
   const TrainingSummary& s = m.summary;
@@ -262,6 +267,13 @@ FaceModel UnpackPayload(std::string_view payload, const std::string& name) {
       r.Fail("'label_source' must be \"reference\" or \"recognized\", not '" + m.label_source.substr(0, 32) +
              "'");
     }
+  }
+  if (r.Has("mouth_scale")) {  // absent: the demo face's defaults
+    const auto k = r.Convert<std::vector<double>>("mouth_scale");
+    if (k.size() != 4 || std::any_of(k.begin(), k.end(), [](double v) { return !(v > 0.0 && v < 100.0); }))
+      r.Fail("'mouth_scale' must hold four positive values");
+    m.mouth_scale = {k[0], k[1], k[2], k[3]};
+    m.mouth_scale_learned = true;
   }
   if (r.Has("norm_prior")) {
     const Reader np = r.Sub("norm_prior");

@@ -208,6 +208,13 @@ void RunInfo(const std::string& path) {
   std::printf(" %.1f %% of the variance; per component (%%):", 100.0 * acc);
   for (double e : s.explained) std::printf(" %.1f", 100.0 * e);
   std::printf("\n");
+  if (m.mouth_scale_learned) {
+    std::printf(
+        "  avatar mouth scale (learned, shares of the mouth width): lips %.3f, jaw %.3f, round %.3f, "
+        "stretch %.3f\n",
+        m.mouth_scale.lips_full, m.mouth_scale.jaw_full, m.mouth_scale.round_full,
+        m.mouth_scale.stretch_full);
+  }
   if (const auto* f = dynamic_cast<const RandomForest*>(m.regressor.get())) {
     std::printf("  regressor: forest of %d trees, %zu nodes, depth up to %d\n", f->n_trees(),
                 f->nodes().size(), f->max_depth_reached());
