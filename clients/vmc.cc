@@ -58,7 +58,8 @@ VmcResult RunVmc(const VmcOptions& o) {
   const std::unique_ptr<std::remove_pointer_t<lo_address>, void (*)(lo_address)> addr(
       lo_address_new(o.host.c_str(), std::to_string(o.port).c_str()), lo_address_free);
   if (!addr) throw Error("vmc: cannot address '" + o.host + ":" + std::to_string(o.port) + "'");
-  const std::vector<std::string> name_strings = AvatarChannels(model.channels, o.channels);
+  const ChannelSet set = o.channels.value_or(DefaultAvatarChannels(model.channels));
+  const std::vector<std::string> name_strings = AvatarChannels(model.channels, set);
   std::vector<float> weights(name_strings.size());
   // A frame's weights into `weights`: a blendshape model's own (point k's x is weight k), or a mesh
   // model's measured on its lips against the neutral face.
@@ -76,7 +77,7 @@ VmcResult RunVmc(const VmcOptions& o) {
         for (std::size_t d = 0; d < dim && d < c.size(); ++d) x += row[d] * c[d];
         model_weights[k] = x;
       }
-      BlendshapeAvatarWeights(o.channels, model.channels, model_weights, weights, f.phone, f.closure);
+      BlendshapeAvatarWeights(set, model.channels, model_weights, weights, f.phone, f.closure);
     };
   } else {
     lips.emplace(model);
@@ -85,7 +86,7 @@ VmcResult RunVmc(const VmcOptions& o) {
     neutral.resize(static_cast<std::size_t>(model.dim), 0.0f);
     rest = lips->Points(neutral);
     weigh = [&](const protocol::FrameMsg& f) {
-      MouthWeights(o.channels, lips->Points(f.coeffs), rest, weights, o.scale, f.phone, f.closure);
+      MouthWeights(set, lips->Points(f.coeffs), rest, weights, o.scale, f.phone, f.closure);
     };
   }
   VmcResult result;

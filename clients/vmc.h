@@ -13,6 +13,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "clients/clients.h"
@@ -26,7 +27,9 @@ struct VmcOptions {
   std::string stream;                             // required
   std::string host = "127.0.0.1";
   int port = 39539;  // VMC's default receiving port
-  ChannelSet channels = ChannelSet::kVrm;
+  // The set sent; none: the model's own kind (DefaultAvatarChannels: a blendshape model's ARKit weights, a
+  // mesh or landmark model's VRM visemes).
+  std::optional<ChannelSet> channels;
   MouthScale scale;
   Security security;
   std::int64_t count = 0;  // frames, then stop; 0 = until timeout_s / idle_timeout_s (0 = never)

@@ -226,9 +226,10 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         "vmc.stream", "the stream that drives the avatar", {}, [](C & c) -> auto& { return c.vmc_stream; });
     s.String(
         "vmc.channels",
-        "vrm (A I U E O), arkit (jawOpen, mouthClose, ...; a blendshape model's own) or meta (Meta's 15 "
-        "visemes, from the face and the phoneme stream)",
-        {"vrm", "arkit", "meta"}, [](C & c) -> auto& { return c.vmc_channels; });
+        "auto (the model's own kind: a blendshape model's arkit, else vrm), vrm (A I U E O), arkit "
+        "(jawOpen, mouthClose, ...; a blendshape model's own) or meta (Meta's 15 visemes, from the face and "
+        "the phoneme stream)",
+        {"auto", "vrm", "arkit", "meta"}, [](C & c) -> auto& { return c.vmc_channels; });
     s.String(
         "recognizer.mode",
         "auto: streams whose source brings no labels (mic, a file without labels, network audio without "

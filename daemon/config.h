@@ -72,7 +72,7 @@ struct DaemonConfig {
   bool vmc_enabled = false;
   std::string vmc_to = "127.0.0.1:39539";
   std::string vmc_stream = "default";
-  std::string vmc_channels = "vrm";
+  std::string vmc_channels = "auto";
   // [recognizer]
   RecognizerConfig recognizer;
   std::string recognizer_mode = "auto";  // auto | always | off

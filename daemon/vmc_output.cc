@@ -26,16 +26,18 @@ void VmcOutput::Start() {
   const std::size_t colon = config_.vmc_to.rfind(':');
   o.host = config_.vmc_to.substr(0, colon);
   o.port = std::stoi(config_.vmc_to.substr(colon + 1));
-  o.channels = ParseChannelSet(config_.vmc_channels);
+  if (config_.vmc_channels != "auto") o.channels = ParseChannelSet(config_.vmc_channels);
   o.quiet = true;
   o.stop = &stop_;
   if (!config_.curve_secret_key.empty()) o.security.server_key = CurvePublicKey(config_.curve_secret_key);
   stop_ = false;
   thread_ = std::thread([o] {
     NameThisThread("sm-vmc");
-    spdlog::info(
-        "vmc: stream '{}' to {}:{} as {} weights", o.stream, o.host, o.port,
-        o.channels == ChannelSet::kArkit ? "arkit" : (o.channels == ChannelSet::kVrm ? "vrm" : "meta"));
+    spdlog::info("vmc: stream '{}' to {}:{} as {} weights", o.stream, o.host, o.port,
+                 !o.channels ? "the model's own"
+                             : (*o.channels == ChannelSet::kArkit
+                                    ? "arkit"
+                                    : (*o.channels == ChannelSet::kVrm ? "vrm" : "meta")));
     try {
       const clients::VmcResult r = clients::RunVmc(o);
       spdlog::info("vmc: stopped after {} frames, {} bundles sent, {} send errors", r.frames, r.bundles,

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <mutex>
 #include <numeric>
+#include <optional>
 #include <stdexcept>
 #include <thread>
 
@@ -29,6 +30,15 @@ std::vector<float> Weights(ChannelSet set, const MouthPoints& face) {
   std::vector<float> w(ChannelNames(set).size());
   MouthWeights(set, face, Neutral(), w);
   return w;
+}
+
+TEST(MouthChannels, TheDefaultSetIsTheModelsOwnKind) {
+  EXPECT_EQ(DefaultAvatarChannels({}), ChannelSet::kVrm);  // a mesh or landmark model: visemes
+  const std::vector<std::string> arkit = {"jawOpen", "mouthClose", "mouthFunnel"};
+  EXPECT_EQ(DefaultAvatarChannels(arkit), ChannelSet::kArkit);  // a blendshape model: its own weights
+  daemon::DaemonConfig c;
+  EXPECT_EQ(c.vmc_channels, "auto");
+  daemon::DaemonConfigSchema().ApplySetting("vmc.channels=auto", &c);
 }
 
 TEST(MouthChannels, HandComputedWeightsOfOpenRoundedAndClosedMouths) {
@@ -148,7 +158,11 @@ TEST(Vmc, AnAvatarAppOnLoopbackGetsEveryFramesWeights) {
   const test::Input& in = test::HeldOutSentence();
   test::PrivateDaemon d(t.model_path);
   const LabelSequence labels = ReadLabelFile(in.labels, test::DefaultInventory());
-  for (const auto set : {ChannelSet::kVrm, ChannelSet::kArkit, ChannelSet::kMeta}) {
+  // Unset (the default) is the model's own kind: a mesh model's VRM visemes.
+  for (const std::optional<ChannelSet> asked :
+       {std::optional<ChannelSet>{}, std::optional{ChannelSet::kVrm}, std::optional{ChannelSet::kArkit},
+        std::optional{ChannelSet::kMeta}}) {
+    const ChannelSet set = asked.value_or(ChannelSet::kVrm);
     Receiver rx;
     OscServer server(&rx);
     clients::VmcOptions o;
@@ -156,7 +170,7 @@ TEST(Vmc, AnAvatarAppOnLoopbackGetsEveryFramesWeights) {
     o.control = d.control;
     o.stream = "avatar";
     o.port = server.port();
-    o.channels = set;
+    o.channels = asked;
     o.count = in.frames;
     o.timeout_s = 60;
     o.quiet = true;

@@ -117,6 +117,10 @@ MouthShape MouthShapeOf(const MouthPoints& f, const MouthPoints& n, const MouthS
           Clamp01(spread / k.stretch_full)};
 }
 
+ChannelSet DefaultAvatarChannels(std::span<const std::string> model_channels) {
+  return model_channels.empty() ? ChannelSet::kVrm : ChannelSet::kArkit;
+}
+
 MouthScale LearnMouthScale(const PcaModel& pca, const Landmarks& landmarks, std::span<const float> neutral,
                            const Eigen::MatrixXf& frames) {
   const MouthPoints n = MouthPointsOf(pca, landmarks, neutral);

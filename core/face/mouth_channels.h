@@ -103,6 +103,10 @@ void MetaWeights(const MouthShape& shape, std::string_view phone, float closure,
 void MouthWeights(ChannelSet set, const MouthPoints& face, const MouthPoints& neutral, std::span<float> out,
                   const MouthScale& scale = {}, std::string_view phone = {}, float closure = 0.0f);
 
+// The set an avatar gets by default from a model with these channels (empty: a mesh or landmark model):
+// a blendshape model's own kind, ARKit; a mesh model's VRM visemes.
+ChannelSet DefaultAvatarChannels(std::span<const std::string> model_channels);
+
 // What an avatar is sent for `set` by a model with these channels (empty: a mesh model): a mesh model's
 // ChannelNames(set); a blendshape model's own ARKit-named channels for kArkit, VRM's five for kVrm.
 std::vector<std::string> AvatarChannels(std::span<const std::string> model_channels, ChannelSet set);

@@ -311,7 +311,7 @@ Runner AddProxyCommand(CLI::App& app) {
 Runner AddVmcCommand(CLI::App& app) {
   auto o = std::make_shared<clients::VmcOptions>();
   auto to = std::make_shared<std::string>("127.0.0.1:39539");
-  auto channels = std::make_shared<std::string>("vrm");
+  auto channels = std::make_shared<std::string>("auto");
   CLI::App* cmd = app.add_subcommand(
       "vmc",
       "Drive a VMC avatar app (VSeeFace, VNyan, Warudo, ...): one stream's frames as blendshape weights "
@@ -320,10 +320,10 @@ Runner AddVmcCommand(CLI::App& app) {
   cmd->add_option("--stream", o->stream, "The stream that drives the avatar")->required();
   cmd->add_option("--to", *to, "host:port of the avatar app's VMC receiver")->capture_default_str();
   cmd->add_option("--channels", *channels,
-                  "vrm (A, I, U, E, O), arkit (jawOpen, mouthClose, ...; a blendshape model's own), or meta "
-                  "(sil, PP, FF, TH, DD, kk, CH, SS, nn, RR, aa, E, ih, oh, ou: the face and the phoneme "
-                  "stream)")
-      ->check(CLI::IsMember({"vrm", "arkit", "meta"}))
+                  "auto (the model's own kind: a blendshape model's arkit, else vrm), vrm (A, I, U, E, O), "
+                  "arkit (jawOpen, mouthClose, ...; a blendshape model's own), or meta (sil, PP, FF, TH, DD, "
+                  "kk, CH, SS, nn, RR, aa, E, ih, oh, ou: the face and the phoneme stream)")
+      ->check(CLI::IsMember({"auto", "vrm", "arkit", "meta"}))
       ->capture_default_str();
   cmd->add_option("--endpoint", o->endpoint, "The daemon's (or proxy's) PUB endpoint")->capture_default_str();
   cmd->add_option("--control", o->control, "The daemon's (or proxy's) control endpoint, for the model")
@@ -335,7 +335,7 @@ Runner AddVmcCommand(CLI::App& app) {
       ->capture_default_str();
   return [cmd, o, to, channels] {
     if (!cmd->parsed()) return;
-    o->channels = ParseChannelSet(*channels);
+    if (*channels != "auto") o->channels = ParseChannelSet(*channels);
     const std::size_t colon = to->rfind(':');
     if (colon == std::string::npos || colon == 0) throw Error("vmc --to '" + *to + "': host:port expected");
     o->host = to->substr(0, colon);
