@@ -50,6 +50,32 @@ double SdOf(const std::vector<double>& v) {
   return n > 1 ? std::sqrt(s / (n - 1)) : 0.0;
 }
 
+// What a corpus's frames are judged by: a landmark corpus's normalised inner-lip gap and its mouth points'
+// distance, or a channels corpus's lip distance |lip_open - lip_close| and its mouth channels' mean
+// absolute weight error.
+struct Judge {
+  bool channels = false;
+  int open = -1, close = -1;
+  std::vector<int> mouth;
+  std::vector<double> Opening(const FeatureMatrix& pts) const {
+    if (!channels) return NormalisedLipGap(pts);
+    std::vector<double> out;
+    for (Eigen::Index f = 0; f < pts.rows(); ++f)
+      out.push_back(std::abs(pts(f, 3 * open) - pts(f, 3 * close)));
+    return out;
+  }
+  double MouthError(const FeatureMatrix& a, Eigen::Index ra, const FeatureMatrix& b, Eigen::Index rb) const {
+    double e = 0.0;
+    if (channels) {
+      for (int k : mouth) e += std::abs(a(ra, 3 * k) - b(rb, 3 * k));
+      return mouth.empty() ? 0.0 : e / static_cast<double>(mouth.size());
+    }
+    const Points2 p = ShapeOf(a, ra), q = ShapeOf(b, rb);
+    for (int k : face68::MouthPoints()) e += (p.col(k) - q.col(k)).norm();
+    return e / static_cast<double>(face68::MouthPoints().size());
+  }
+};
+
 }  // namespace
 
 std::vector<double> NormalisedLipGap(const FeatureMatrix& points) {
@@ -93,9 +119,17 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
                                  const RealFaceOptions& o, const std::function<void(int, int)>& progress,
                                  const RandomForest::ParallelFor& parallel) {
   const auto t0 = std::chrono::steady_clock::now();
-  if (corpus.manifest().is_channels() || corpus.num_vertices() != face68::kPoints) {
-    throw Error("eval: corpus '" + corpus.dir() + "' is not a landmark corpus of " +
-                std::to_string(face68::kPoints) + " points (corpus import-video makes one)");
+  Judge judge;
+  judge.channels = corpus.manifest().is_channels();
+  if (!judge.channels && corpus.num_vertices() != face68::kPoints) {
+    throw Error("eval: corpus '" + corpus.dir() + "' is neither a landmark corpus of " +
+                std::to_string(face68::kPoints) +
+                " points (corpus import-video makes one) nor a channels corpus");
+  }
+  if (judge.channels) {
+    judge.open = corpus.manifest().landmarks.upper_lip;
+    judge.close = corpus.manifest().landmarks.lower_lip;
+    judge.mouth = corpus.MouthRegion();
   }
   bool need_rec = false;
   int model_setups = 0;
@@ -109,11 +143,14 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
   if (o.folds.empty()) throw Error("eval: no held-out sentences");
   RealFaceResult res;
   res.setups = o.setups;
+  res.units = judge.channels ? "weight" : "IOD";
   for (const auto& [name, model] : o.fixed_models) res.setups.push_back(name);
   const int total = static_cast<int>(o.folds.size()) * model_setups;
-  Points2 rest(2, face68::kPoints);
-  for (int k = 0; k < face68::kPoints; ++k)
-    rest.col(k) << corpus.topology().vertices(k, 0), corpus.topology().vertices(k, 1);
+  // The still face of the "mean" setup: a landmark corpus's rest shape; a channels corpus's mean weights
+  // over the fold's training frames (its models' PCA mean).
+  FeatureMatrix still(1, 3 * corpus.num_vertices());
+  for (int k = 0; k < corpus.num_vertices(); ++k)
+    for (int c = 0; c < 3; ++c) still(0, 3 * k + c) = corpus.topology().vertices(k, c);
   std::map<std::string, std::vector<double>> rs, errs, lags;
   for (const auto& fold : o.folds) {
     if (fold.empty()) throw Error("eval: a fold holds no sentences");
@@ -140,7 +177,12 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
       for (int f = 0; f < s.mesh.num_frames(); ++f)
         times[static_cast<std::size_t>(f)] =
             s.frame_times.empty() ? f / s.fps : s.frame_times[static_cast<std::size_t>(f)];
-      const std::vector<double> truth = NormalisedLipGap(s.mesh.frames);
+      if (judge.channels) {
+        if (models.empty())
+          throw Error("eval: a channels corpus's 'mean' setup needs a model setup beside it");
+        still.row(0) = models.begin()->second.pca.mean().transpose();
+      }
+      const std::vector<double> truth = judge.Opening(s.mesh.frames);
       // The truth at 50 fps, for the lag.
       Tracks tg(static_cast<Eigen::Index>(truth.size()), 1);
       for (std::size_t k = 0; k < truth.size(); ++k)
@@ -163,14 +205,11 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
           for (std::size_t f = 0; f < truth.size(); ++f) pred[f] = pred50[static_cast<std::size_t>(at(f))];
           closures = found = -1;
         } else if (setup == "mean") {
-          pred.assign(truth.size(), InnerLipGap(rest) / MouthWidth(rest));
+          pred.assign(truth.size(), judge.Opening(still).front());
           pred50.assign(static_cast<std::size_t>(frames), pred.front());
           double e = 0.0;
-          for (int f = 0; f < s.mesh.num_frames(); ++f) {
-            const Points2 p = ShapeOf(s.mesh.frames, f);
-            for (int k : face68::MouthPoints()) e += (p.col(k) - rest.col(k)).norm();
-          }
-          err = e / (static_cast<double>(s.mesh.num_frames()) * face68::MouthPoints().size());
+          for (int f = 0; f < s.mesh.num_frames(); ++f) e += judge.MouthError(still, 0, s.mesh.frames, f);
+          err = e / static_cast<double>(s.mesh.num_frames());
           closures = found = -1;
         } else if (const auto fixed = std::find_if(o.fixed_models.begin(), o.fixed_models.end(),
                                                    [&](const auto& f) { return f.first == setup; });
@@ -192,15 +231,14 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
           const LabelSequence* labels = model.feature_set == "c" ? nullptr : &recognized;
           const Tracks y = Synthesize(model, s.audio.samples, labels, inventory, SynthOptions{});
           const FeatureMatrix pts = model.pca.Reconstruct(y);
-          pred50 = NormalisedLipGap(pts);
+          pred50 = judge.Opening(pts);
           double e = 0.0;
           for (std::size_t f = 0; f < truth.size(); ++f) {
             const Eigen::Index k = at(f);
             pred[f] = pred50[static_cast<std::size_t>(k)];
-            const Points2 p = ShapeOf(pts, k), q = ShapeOf(s.mesh.frames, static_cast<Eigen::Index>(f));
-            for (int v : face68::MouthPoints()) e += (p.col(v) - q.col(v)).norm();
+            e += judge.MouthError(pts, k, s.mesh.frames, static_cast<Eigen::Index>(f));
           }
-          err = e / (static_cast<double>(truth.size()) * face68::MouthPoints().size());
+          err = e / static_cast<double>(truth.size());
           CountClosures(truth, pred, times, o.closed_gap, o.closure_slack_ms / 1000.0, &closures, &found);
         }
         m.r = Pearson(pred, truth);
@@ -237,7 +275,8 @@ std::string RealFaceMarkdown(const RealFaceResult& r, const std::string& title) 
   std::ostringstream o;
   o.setf(std::ios::fixed);
   o << "### " << title << "\n\n";
-  o << "| setup | lip-opening r (mean ± sd) | mouth error (IOD) | true closures made | lag (ms) | sentences "
+  o << "| setup | lip-opening r (mean ± sd) | mouth error (" << r.units
+    << ") | true closures made | lag (ms) | sentences "
        "|\n";
   o << "|---|---|---|---|---|---|\n";
   for (const auto& setup : r.setups) {
@@ -270,6 +309,7 @@ std::string RealFaceJson(const RealFaceResult& r) {
   j["setups"] = r.setups;
   j["forests_trained"] = r.forests_trained;
   j["seconds"] = r.seconds;
+  j["units"] = r.units;
   auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
   for (const auto& [setup, s] : r.summary) {
     j["summary"][setup] = {

@@ -1,6 +1,8 @@
 // Judged on real faces: models trained on a landmark corpus (core/face/landmark_take.h, made by
 // `corpus import-video`) synthesise held-out takes from their audio, and are compared with the lips tracked
-// in those takes' own video.
+// in those takes' own video. A channels corpus (a face rig's weights animated from an actor's video) is
+// judged alike: its opening is the lip distance |lip_open - lip_close|, its mouth error the mean absolute
+// weight error over its mouth channels (Corpus::MouthRegion), its still face the training frames' mean.
 //
 // Folds: each fold holds out some sentences (a speaker's takes, or a take's tail) and trains every setup's
 // model on the others. Setups: loudness (the audio's loudness envelope as the opening: a baseline for r
@@ -60,6 +62,7 @@ struct RealFaceResult {
   std::vector<RealFaceSentence> sentences;         // per held-out sentence and setup
   std::map<std::string, RealFaceSummary> summary;  // per setup: means over sentences, closures summed
   std::vector<std::string> setups;
+  std::string units = "IOD";  // of the mouth error: IOD (landmarks), weight (a channels corpus)
   int forests_trained = 0;
   double seconds = 0.0;
 };

@@ -384,7 +384,8 @@ std::string CorpusManifest::ToToml() const {
   }
   for (const auto& s : sentences) {
     o += "\n[[sentence]]\nname = " + Quote(s.name) + "\naudio = " + Quote(s.audio) +
-         "\nlabels = " + Quote(s.labels) + "\nframes = " + Quote(s.frames) + "\n";
+         (s.labels.empty() ? std::string() : "\nlabels = " + Quote(s.labels)) +
+         "\nframes = " + Quote(s.frames) + "\n";
     if (!s.tracks.empty()) o += "tracks = " + Quote(s.tracks) + "\n";
     if (!s.text.empty()) o += "text = " + Quote(s.text) + "\n";
     if (!s.voice.empty()) o += "voice = " + Quote(s.voice) + "\n";
@@ -634,7 +635,9 @@ CorpusSentence Corpus::Load(std::size_t i, const PhonemeInventory& inventory, in
   CorpusSentence s;
   s.name = e.name;
   if (e.audio.empty()) throw Error("sentence '" + e.name + "': no audio recorded");
-  if (e.labels.empty()) throw Error("sentence '" + e.name + "': no labels recorded");
+  if (e.labels.empty() && !manifest_.is_channels())
+    throw Error("sentence '" + e.name + "': no labels recorded");
+  s.labelled = !e.labels.empty();
   try {
     AudioReadOptions ao;
     ao.target_rate = audio_rate;
@@ -642,7 +645,7 @@ CorpusSentence Corpus::Load(std::size_t i, const PhonemeInventory& inventory, in
     LabelReadOptions lo;
     lo.format = manifest_.label_format;
     lo.symbol_set = manifest_.symbol_set;
-    s.labels = ReadLabelFile(PathOf(e.labels), inventory, lo);
+    if (s.labelled) s.labels = ReadLabelFile(PathOf(e.labels), inventory, lo);
   } catch (const Error& err) {
     throw Error("sentence '" + e.name + "': " + err.what());
   }
@@ -782,12 +785,15 @@ void CorpusWriter::AddSentence(const std::string& name, std::span<const float> a
   SentenceEntry e;
   e.name = name;
   e.audio = (rel / "audio.wav").string();
-  e.labels = (rel / "labels.lab").string();
+  if (!timing.labelled && !manifest_.is_channels())
+    throw Error("sentence '" + name + "': a mesh corpus's sentences need labels");
+  if (timing.labelled) e.labels = (rel / "labels.lab").string();
   e.frames = (rel / "frames.npy").string();
   e.text = text;
   e.voice = voice;
   WriteWavFile((fs::path(dir_) / e.audio).string(), resampled, manifest_.audio_rate);
-  WriteFileAtomically((fs::path(dir_) / e.labels).string(), FormatPlainLabels(labels, inventory));
+  if (timing.labelled)
+    WriteFileAtomically((fs::path(dir_) / e.labels).string(), FormatPlainLabels(labels, inventory));
   if (manifest_.is_channels()) {
     const FeatureMatrix w = PointsAsChannelFrames(mesh.frames);
     const std::int64_t shape[] = {w.rows(), w.cols()};

@@ -48,8 +48,8 @@ struct Landmarks {
 
 struct SentenceEntry {
   std::string name;
-  std::string audio;  // paths relative to the corpus directory
-  std::string labels;
+  std::string audio;   // paths relative to the corpus directory
+  std::string labels;  // empty: none (a channels corpus's sentence may have none: then only c models train)
   std::string frames;  // a .npy file or a folder of frames
   std::string tracks;  // optional CSV of true articulator tracks
   std::string text;    // optional transcript
@@ -130,6 +130,7 @@ struct CorpusSentence {
   MeshSequence mesh;
   double fps = 25.0;                // the frames' rate: the sentence's own, or the corpus's
   std::vector<double> frame_times;  // seconds from the audio's start; empty: frame k is at k / fps
+  bool labelled = true;             // false: a channels corpus's sentence without labels (`labels` empty)
 };
 
 // A sentence's parameter tracks (one row per mesh frame) at to_fps: UpsampleCubic from its fps, or
@@ -141,6 +142,7 @@ struct SentenceTiming {
   double fps = 0.0;                 // 0: the manifest's mesh_fps
   std::vector<double> frame_times;  // empty: uniform at fps
   std::map<std::string, double> tracking;
+  bool labelled = true;  // false (a channels corpus only): no labels file; `labels` is ignored
 };
 
 class Corpus {

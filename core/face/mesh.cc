@@ -1,6 +1,7 @@
 #include "core/face/mesh.h"
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstring>
@@ -356,7 +357,18 @@ void WritePly(const std::string& path, const Mesh& mesh, bool binary) {
   WriteFileAtomically(path, out);
 }
 
-NpyArray ParseNpy(std::string_view bytes, const std::string& name) {
+namespace {
+
+struct NpyHeader {
+  std::string descr;
+  std::vector<std::int64_t> shape;
+  std::int64_t total = 1;  // elements
+  std::size_t data_at = 0;
+};
+
+// The header of a C-order .npy: its dtype, shape (a Python 2 writer's "116L" read as 116) and where the
+// data starts.
+NpyHeader ParseNpyHeader(std::string_view bytes, const std::string& name) {
   if (bytes.size() < 10 || bytes.substr(0, 6) != "\x93NUMPY") Fail("NumPy array", name, "not a .npy file");
   const int major = static_cast<unsigned char>(bytes[6]);
   std::size_t header_len = 0;
@@ -393,27 +405,40 @@ NpyArray ParseNpy(std::string_view bytes, const std::string& name) {
     while (e < header.size() && header[e] != ',' && header[e] != '}') ++e;
     return header.substr(c, e - c);
   };
-  const std::string descr = value_of("descr");
-  const bool f4 = descr.find("<f4") != std::string::npos;
-  const bool f8 = descr.find("<f8") != std::string::npos;
-  if (!f4 && !f8) Fail("NumPy array", name, "dtype " + descr + " is not little-endian float32 or float64");
+  NpyHeader h;
+  h.descr = value_of("descr");
   if (value_of("fortran_order").find("False") == std::string::npos) {
     Fail("NumPy array", name, "Fortran order is not supported");
   }
-  NpyArray a;
   std::stringstream shape(value_of("shape"));
   std::string dim;
-  std::int64_t total = 1;
   while (std::getline(shape, dim, ',')) {
     dim.erase(std::remove(dim.begin(), dim.end(), ' '), dim.end());
+    if (!dim.empty() && dim.back() == 'L') dim.pop_back();
     if (dim.empty()) continue;
     long v = 0;
     if (!ToLong(dim, &v) || v < 0) Fail("NumPy array", name, "bad shape entry '" + dim + "'");
-    a.shape.push_back(v);
+    h.shape.push_back(v);
     // Checked before multiplying: two large entries must not overflow the product (found by fuzzing).
-    if (v > 0 && total > (1LL << 34) / v) Fail("NumPy array", name, "implausibly large");
-    total *= v;
+    if (v > 0 && h.total > (1LL << 34) / v) Fail("NumPy array", name, "implausibly large");
+    h.total *= v;
   }
+  h.data_at = at;
+  return h;
+}
+
+}  // namespace
+
+NpyArray ParseNpy(std::string_view bytes, const std::string& name) {
+  const NpyHeader h = ParseNpyHeader(bytes, name);
+  const std::string& descr = h.descr;
+  const std::size_t at = h.data_at;
+  const std::int64_t total = h.total;
+  const bool f4 = descr.find("<f4") != std::string::npos;
+  const bool f8 = descr.find("<f8") != std::string::npos;
+  if (!f4 && !f8) Fail("NumPy array", name, "dtype " + descr + " is not little-endian float32 or float64");
+  NpyArray a;
+  a.shape = h.shape;
   const std::size_t elem = f4 ? 4 : 8;
   if (bytes.size() - at != static_cast<std::size_t>(total) * elem) {
     Fail("NumPy array", name,
@@ -431,6 +456,37 @@ NpyArray ParseNpy(std::string_view bytes, const std::string& name) {
     }
   }
   return a;
+}
+
+std::vector<std::string> ParseNpyStrings(std::string_view bytes, const std::string& name) {
+  const NpyHeader h = ParseNpyHeader(bytes, name);
+  // '<Uk': k UTF-32LE code units an element, NUL-padded.
+  const std::size_t u = h.descr.find("<U");
+  long k = 0;
+  std::string width = u == std::string::npos ? "" : h.descr.substr(u + 2);
+  while (!width.empty() && !std::isdigit(static_cast<unsigned char>(width.back()))) width.pop_back();
+  if (u == std::string::npos || !ToLong(width, &k) || k <= 0 || k > 4096)
+    Fail("NumPy array", name, "dtype " + h.descr + " is not a little-endian string array (<U)");
+  if (h.shape.size() != 1) Fail("NumPy array", name, "a string array must be one-dimensional");
+  const std::size_t need = static_cast<std::size_t>(h.total) * static_cast<std::size_t>(k) * 4;
+  if (bytes.size() - h.data_at != need) {
+    Fail("NumPy array", name,
+         "holds " + std::to_string(bytes.size() - h.data_at) + " data bytes, the shape needs " +
+             std::to_string(need));
+  }
+  std::vector<std::string> out;
+  for (std::int64_t i = 0; i < h.total; ++i) {
+    std::string v;
+    for (long c = 0; c < k; ++c) {
+      std::uint32_t cp = 0;
+      std::memcpy(&cp, bytes.data() + h.data_at + (static_cast<std::size_t>(i) * k + c) * 4, 4);
+      if (cp == 0) break;
+      if (cp >= 0x80) Fail("NumPy array", name, "string " + std::to_string(i) + " is not ASCII");
+      v += static_cast<char>(cp);
+    }
+    out.push_back(v);
+  }
+  return out;
 }
 
 NpyArray ReadNpy(const std::string& path) { return ParseNpy(ReadFileBytes(path, "NumPy array"), path); }

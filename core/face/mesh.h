@@ -55,6 +55,8 @@ struct NpyArray {
 };
 NpyArray ParseNpy(std::string_view bytes, const std::string& name);
 NpyArray ReadNpy(const std::string& path);
+// A one-dimensional array of ASCII strings (dtype '<Uk', NumPy's str): a channel-name list.
+std::vector<std::string> ParseNpyStrings(std::string_view bytes, const std::string& name);
 std::string FormatNpy(std::span<const std::int64_t> shape, std::span<const float> data);
 void WriteNpy(const std::string& path, std::span<const std::int64_t> shape, std::span<const float> data);
 

@@ -117,6 +117,21 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
     total_frames += sents.back().mesh.num_frames();
     if (progress) progress("load", static_cast<int>(k + 1), static_cast<int>(use.size()));
   }
+  // A channels corpus's sentences may come without labels: then only what needs none trains on them.
+  {
+    int unlabelled = 0;
+    std::string first;
+    for (const auto& s : sents) {
+      if (s.labelled) continue;
+      if (unlabelled++ == 0) first = s.name;
+    }
+    if (unlabelled > 0 && o.features.set != FeatureSet::kC && !o.feature_labels) {
+      throw Error("train: " + std::to_string(unlabelled) + " sentence(s) of corpus '" + corpus.dir() +
+                  "' have no phoneme labels (the first: '" + first +
+                  "'): only a c model (--features c) or one on "
+                  "recognised labels (--recognized-labels) trains on them");
+    }
+  }
   FeatureMatrix all(total_frames, 3 * corpus.num_vertices());
   Eigen::Index at = 0;
   for (const auto& s : sents) {
@@ -193,6 +208,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
   m.neutral = Eigen::VectorXf::Zero(m.pca.dim());
   long silent = 0;
   for (std::size_t i = 0; i < sents.size(); ++i) {
+    if (!sents[i].labelled) continue;  // no labels, no known silence
     const auto mask = LongSilenceFrames(sents[i].labels, inventory, o.visual_fps,
                                         static_cast<int>(tracks[i].rows()), o.silence);
     for (Eigen::Index r = 0; r < tracks[i].rows(); ++r) {
@@ -219,6 +235,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
   }
   m.rest_lip = LipDistance(m.pca, {m.neutral.data(), static_cast<std::size_t>(m.neutral.size())}, m.lips());
   for (std::size_t i = 0; i < sents.size(); ++i) {
+    if (!sents[i].labelled) continue;  // neither p/b/m nor silences are known
     if (o.bilabial_prep) {
       const auto r = ApplyBilabialConstraint(&tracks[i], sents[i].labels, inventory, m.pca, m.lips(),
                                              m.closed_lip, m.rest_lip, o.visual_fps, o.bilabial);

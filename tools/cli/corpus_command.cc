@@ -9,6 +9,7 @@
 #include "core/face/corpus.h"
 #include "demo/corpus_synth.h"
 #include "importers/biwi.h"
+#include "importers/channel_take.h"
 #include "importers/face_tracker.h"
 #include "importers/livelink.h"
 #include "importers/take.h"
@@ -122,14 +123,38 @@ void RunInfo(const InfoOptions& o) {
 
 struct ImportOptions {
   std::string corpus, name, frames, audio, labels, topology, landmarks, label_format = "auto", symbol_set;
-  std::string voice;
+  std::string voice, channels, lip_open = "jawOpen", lip_close = "mouthClose";
   double fps = 25.0;
+  bool fps_given = false;
   int audio_rate = 16000;
   bool lenient = false;
 };
 
 void RunImport(const ImportOptions& o) {
   const PhonemeInventory inventory = LoadInventory();
+  if (!o.channels.empty()) {
+    ChannelImportOptions c;
+    c.corpus = o.corpus;
+    c.frames = o.frames;
+    c.names = o.channels;
+    c.audio = o.audio;
+    c.labels = o.labels;
+    c.label_format = o.label_format;
+    c.symbol_set = o.symbol_set;
+    c.lenient = o.lenient;
+    c.name = o.name;
+    c.voice = o.voice;
+    if (o.fps_given) c.fps = o.fps;
+    c.lip_open = o.lip_open;
+    c.lip_close = o.lip_close;
+    c.audio_rate = o.audio_rate;
+    const ChannelImportResult r = ImportChannelTake(c, inventory);
+    std::printf("corpus import: added '%s' to %s: %d frames of %d channels at %.4g fps, %s\n", r.name.c_str(),
+                o.corpus.c_str(), r.frames, r.channels, c.fps,
+                r.labelled ? "with labels" : "without labels (only c models train on it)");
+    return;
+  }
+  if (o.labels.empty()) throw Error("corpus import: --labels is required (but for a --channels take)");
   std::error_code ec;
   const bool exists = std::filesystem::exists(std::filesystem::path(o.corpus) / kManifestName, ec);
   std::string first_frame;
@@ -220,9 +245,21 @@ Runner AddCorpusCommand(CLI::App& app) {
                  "Folder or glob of frames (e.g. 'cap/*.obj'), or a (frames, N, 3) .npy")
       ->required();
   cm->add_option("--audio", imp->audio, "The sentence's audio (WAV, FLAC, OGG)")->required();
-  cm->add_option("--labels", imp->labels, "The sentence's phoneme labels (any supported format)")->required();
+  cm->add_option("--labels", imp->labels,
+                 "The sentence's phoneme labels (any supported format); optional with --channels");
   cm->add_option("--name", imp->name, "Sentence name (default: the audio file's stem)");
-  cm->add_option("--fps", imp->fps, "Mesh frame rate of a new corpus")->capture_default_str();
+  cm->add_option("--fps", imp->fps, "Frame rate of a new corpus (25; with --channels, the take's, 30)")
+      ->each([imp](const std::string&) { imp->fps_given = true; });
+  cm->add_option("--channels", imp->channels,
+                 "Blendshape weights instead of meshes: --frames is a (frames, K) .npy and this names its K "
+                 "channels (a text file, one a line, or a NumPy string array); a channels corpus");
+  cm->add_option("--lip-open", imp->lip_open,
+                 "With --channels: the channel that opens the lips (jawOpen; FACEGOOD: mouth_stretch_c)")
+      ->capture_default_str();
+  cm->add_option("--lip-close", imp->lip_close,
+                 "With --channels: the channel that closes them against the jaw (mouthClose; FACEGOOD: "
+                 "mouth_chew_c)")
+      ->capture_default_str();
   cm->add_option("--audio-rate", imp->audio_rate, "Audio sample rate of a new corpus")->capture_default_str();
   cm->add_option("--topology", imp->topology,
                  "Mesh with the faces, for a new corpus (default: the first frame)");

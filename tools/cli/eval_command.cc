@@ -33,7 +33,7 @@ struct EvalCliOptions {
   std::vector<double> jitter = {0.0, 20.0, 40.0};
   std::vector<double> future = {160.0};
   std::vector<double> latency;
-  std::vector<std::string> test_voices, settings;
+  std::vector<std::string> test_voices, settings, test_sentences;
   std::string config;
   std::uint64_t seed = 1;
   double test_gain_db = 0.0, test_noise_dbfs = -1000.0;
@@ -106,7 +106,12 @@ void RunRealFaceEval(const EvalCliOptions& c) {
                          : c.corpus;
   const Corpus corpus = Corpus::Open(dir);
   RealFaceOptions o;
-  if (c.setups != EvalOptions{}.setups) o.setups = c.setups;
+  if (c.setups != EvalOptions{}.setups) {
+    o.setups = c.setups;
+  } else if (std::any_of(corpus.manifest().sentences.begin(), corpus.manifest().sentences.end(),
+                         [](const SentenceEntry& e) { return e.labels.empty(); })) {
+    o.setups = {"loudness", "mean", "c", "c-ridge"};  // without labels, only what needs none
+  }
   o.train.forest.n_trees = c.trees;
   o.train.pca.components = c.components;
   if (!c.config.empty()) ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.train.features);
@@ -130,6 +135,11 @@ void RunRealFaceEval(const EvalCliOptions& c) {
     }
     title = "Held-out tail (" + std::to_string(static_cast<int>(std::lround(100 * c.test_split))) +
             " %) of '" + original.manifest().name + "'";
+  } else if (!c.test_sentences.empty()) {
+    o.folds.emplace_back();
+    for (const auto& n : c.test_sentences) o.folds.back().push_back(corpus.IndexOf(n));
+    title = "Held-out sentences of '" + original.manifest().name + "':";
+    for (const auto& n : c.test_sentences) title += " " + n;
   } else {
     std::vector<std::string> voices = c.test_voices;
     if (voices.empty() || (voices.size() == 1 && voices.front() == "all")) {
@@ -393,6 +403,9 @@ Runner AddEvalCommand(CLI::App& app) {
   cmd->add_option("--baseline-model", o->baseline_models,
                   "With --real-faces: a model trained elsewhere (e.g. the quick start's) judged beside them, "
                   "audio only (recognised labels); a setup named after the file");
+  cmd->add_option("--test-sentences", o->test_sentences,
+                  "With --real-faces: hold out these sentences (one fold), train on the rest")
+      ->delimiter(',');
   cmd->add_option("--test-split", o->test_split,
                   "With --real-faces: train on the first 1 - F of every take, test on the rest (e.g. 0.2)");
   cmd->add_option("--components", o->components, "With --real-faces: the face model's D (train --components)")
