@@ -255,8 +255,10 @@ LiveLinkImportResult ImportLiveLinkTake(const LiveLinkImportOptions& o) {
     throw Error("take '" + o.csv + "': " + std::to_string(take.fps) + " fps, corpus '" + o.corpus +
                 "' is at " + std::to_string(m.mesh_fps) + " fps");
   }
+  SentenceTiming timing;
+  timing.labelled = !o.labels.empty();  // without labels: only c models train on it
   writer.AddSentence(r.name, audio.samples, audio.sample_rate, labels, inventory, ChannelFramesAsPoints(w),
-                     "", "", o.voice);
+                     "", "", o.voice, timing);
   return r;
 }
 

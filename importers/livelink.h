@@ -28,11 +28,11 @@ LiveLinkTake ReadLiveLinkCsv(const std::string& path, double fps = 0.0);
 // `corpus import-livelink`: one take (its CSV, its audio, its phoneme labels) added as a sentence of a
 // channels corpus (core/face/corpus.h), created at the take's frame rate if it does not exist.
 struct LiveLinkImportOptions {
-  std::string corpus;  // directory
-  std::string csv, audio, labels;
-  std::string name;        // default: the CSV's stem
-  double fps = 0.0;        // the take's rate; 0: inferred from its timecodes
-  bool rotations = false;  // keep the head and eye rotations as channels (default: dropped)
+  std::string corpus;              // directory
+  std::string csv, audio, labels;  // labels may be empty: none
+  std::string name;                // default: the CSV's stem
+  double fps = 0.0;                // the take's rate; 0: inferred from its timecodes
+  bool rotations = false;          // keep the head and eye rotations as channels (default: dropped)
   std::string label_format = "auto", symbol_set, voice;
   bool lenient = false;    // labels: skip unknown phonemes with a warning
   int audio_rate = 16000;  // of a new corpus

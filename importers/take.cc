@@ -11,7 +11,7 @@ Take ReadTake(const TakeFiles& f, const PhonemeInventory& inventory) {
   lo.format = ParseLabelFormat(f.label_format);
   lo.symbol_set = f.symbol_set;
   lo.lenient = f.lenient;
-  t.labels = ReadLabelFile(f.labels, inventory, lo);
+  if (!f.labels.empty()) t.labels = ReadLabelFile(f.labels, inventory, lo);
   return t;
 }
 

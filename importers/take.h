@@ -12,7 +12,7 @@
 namespace speechmesh {
 
 struct TakeFiles {
-  std::string audio, labels;
+  std::string audio, labels;  // labels may be empty: none (a channels corpus's take)
   std::string label_format = "auto";
   std::string symbol_set;  // empty: detected
   bool lenient = false;    // skip unknown phonemes with a warning (in labels.warnings)

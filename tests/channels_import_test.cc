@@ -122,5 +122,31 @@ TEST(ChannelsCorpus, FacegoodTakesWithoutLabelsTrainACModelAndAreJudgedOnAHeldOu
   EXPECT_GT(std::stod(md.substr(at + 13, 5)), 0.4) << md;
 }
 
+// The real Live Link Face take, without labels, judged on its held-out last fifth: the split cuts a
+// channels corpus on a frame as it does a mesh corpus.
+TEST(ChannelsCorpus, ALiveLinkTakeWithoutLabelsIsJudgedOnItsTail) {
+  const std::string csv = test::SharedData("livelink-take/take.csv"),
+                    wav = test::SharedData("livelink-take/audio.wav");
+  SPEECHMESH_REQUIRE_DATA(csv);
+  test::TempDir dir;
+  auto r = test::RunCommand(test::CliBinary() + " corpus import-livelink --corpus " + (dir / "ll") +
+                            " --csv " + csv + " --audio " + wav);
+  ASSERT_EQ(r.status, 0) << r.out;
+  r = test::RunCommand(test::CliBinary() + " eval --real-faces --corpus " + (dir / "ll") +
+                       " --test-split 0.2 --trees 4 --out " + (dir / "eval"));
+  ASSERT_EQ(r.status, 0) << r.out;
+  const Corpus whole = Corpus::Open(dir / "ll"), split = Corpus::Open(dir / "eval/split-corpus");
+  ASSERT_TRUE(split.manifest().is_channels());
+  const CorpusSentence s = whole.Load(0, test::DefaultInventory()),
+                       head = split.Load(split.IndexOf("take-head"), test::DefaultInventory()),
+                       tail = split.Load(split.IndexOf("take-tail"), test::DefaultInventory());
+  EXPECT_FALSE(tail.labelled);
+  EXPECT_EQ(head.mesh.num_frames() + tail.mesh.num_frames(), s.mesh.num_frames());
+  EXPECT_EQ(tail.mesh.frames.row(0), s.mesh.frames.row(head.mesh.num_frames()));
+  const std::string md = test::ReadText(dir / "eval/real-faces.md");
+  EXPECT_NE(md.find("Held-out tail (20 %)"), std::string::npos) << md;
+  EXPECT_NE(md.find("mouth error (weight)"), std::string::npos) << md;
+}
+
 }  // namespace
 }  // namespace speechmesh

@@ -298,7 +298,8 @@ Runner AddCorpusCommand(CLI::App& app) {
   cl->add_option("--csv", ll->csv, "The take's CSV (Timecode,BlendShapeCount,EyeBlinkLeft,...)")->required();
   cl->add_option("--audio", ll->audio, "The take's audio (WAV, FLAC, OGG; e.g. extracted from its .mov)")
       ->required();
-  cl->add_option("--labels", ll->labels, "The take's phoneme labels (any supported format)")->required();
+  cl->add_option("--labels", ll->labels,
+                 "The take's phoneme labels (any supported format; without them only c models train on it)");
   cl->add_option("--name", ll->name, "Sentence name (default: the CSV's stem)");
   cl->add_option("--fps", ll->fps, "The take's frame rate (default: inferred from its timecodes)");
   cl->add_flag("--rotations", ll->rotations,

@@ -49,10 +49,10 @@ struct EvalCliOptions {
 std::string SplitCorpus(const Corpus& c, double tail, const std::string& dir) {
   namespace fs = std::filesystem;
   if (!(tail > 0.0 && tail < 1.0)) throw Error("eval: --test-split must be in (0, 1)");
-  if (c.manifest().is_channels()) throw Error("eval: --test-split takes a mesh corpus");
   std::error_code ec;
   fs::remove_all(dir, ec);
-  CorpusWriter w(dir, c.manifest(), c.topology());
+  CorpusWriter w = c.manifest().is_channels() ? CorpusWriter::Channels(dir, c.manifest())
+                                              : CorpusWriter(dir, c.manifest(), c.topology());
   if (!c.manifest().neutral_frame.empty())
     fs::copy_file(c.PathOf(c.manifest().neutral_frame), fs::path(dir) / c.manifest().neutral_frame,
                   fs::copy_options::overwrite_existing);
@@ -78,6 +78,7 @@ std::string SplitCorpus(const Corpus& c, double tail, const std::string& dir) {
       SentenceTiming timing;
       timing.fps = s.fps;
       timing.tracking = e.tracking;
+      timing.labelled = s.labelled;
       if (!s.frame_times.empty()) {
         for (int f = f0; f < f1; ++f) timing.frame_times.push_back(time(f) - time(f0));
       }
