@@ -177,27 +177,12 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
   gateway.Stop();
 }
 
-// A landmark model (trained on two real clips' tracked faces) in the browser: the page draws it as the
-// tracked face's contour and lips (it has no triangles), gets every frame, and its mouth looks different
-// open and closed.
-TEST(WebViewer, ALandmarkModelIsDrawnAsTheTrackedFacesContourAndLips) {
-  const std::string a = test::SharedData("real-video/many-speakers/retalking-5.mp4"),
-                    b = test::SharedData("real-video/many-speakers/retalking-2.mp4");
-  SPEECHMESH_REQUIRE_DATA(a);
-  SPEECHMESH_REQUIRE_DATA(b);
-  test::TempDir tmp;
-  const std::string corpus = tmp / "faces", model_path = tmp / "faces.smm";
-  for (const auto& [clip, name] : {std::pair{a, "p5"}, std::pair{b, "p2"}}) {
-    const auto r = test::RunCommand(test::CliBinary() + " corpus import-video --corpus " + corpus +
-                                    " --video " + clip + " --name " + name);
-    ASSERT_EQ(r.status, 0) << r.out;
-  }
-  const auto t = test::RunCommand(test::CliBinary() + " train --corpus " + corpus +
-                                  " --exclude p2 --trees 8 --out " + model_path);
-  ASSERT_EQ(t.status, 0) << t.out;
+// A model that is not a triangle mesh, streamed from a private daemon into the browser: every frame comes,
+// the page measures the model's own lip distance, and its mouth region looks different open and closed.
+// `dir` is the sentence's folder (audio.wav, labels.lab); the screenshots go to test-artifacts/`artifacts`.
+void ExpectTheViewerDraws(const std::string& model_path, const std::string& dir,
+                          const std::string& artifacts_name) {
   const FaceModel model = LoadModel(model_path);
-  ASSERT_TRUE(model.faces.empty());
-  const std::string dir = corpus + "/sentences/p2/";
   const std::vector<float> audio = ReadAudioFile(dir + "audio.wav").samples;
   const LabelSequence labels = ReadLabelFile(dir + "labels.lab", test::DefaultInventory());
   SynthOptions so;
@@ -219,10 +204,11 @@ TEST(WebViewer, ALandmarkModelIsDrawnAsTheTrackedFacesContourAndLips) {
   o.status_interval_s = 0.2;
   clients::WebGateway gateway(o);
   gateway.Start();
-  const fs::path artifacts = fs::path(SPEECHMESH_ARTIFACT_DIR) / "web_viewer_landmarks";
+  const fs::path artifacts = fs::path(SPEECHMESH_ARTIFACT_DIR) / artifacts_name;
   fs::create_directories(artifacts);
+  test::TempDir tmp;
   test::WriteText(tmp / "config.json", nlohmann::json{{"url", gateway.url()},
-                                                      {"stream", "video"},
+                                                      {"stream", "other"},
                                                       {"expectFrames", expected},
                                                       {"open", Row(offline, open)},
                                                       {"closed", Row(offline, closed)},
@@ -234,19 +220,18 @@ TEST(WebViewer, ALandmarkModelIsDrawnAsTheTrackedFacesContourAndLips) {
     r.audio = dir + "audio.wav";
     r.labels = dir + "labels.lab";
     r.to = daemon.ingest;
-    r.stream = "video";
+    r.stream = "other";
     r.speed = 1.0;
     clients::Replay(r);
   });
   ASSERT_EQ(run.status, 0) << run.output;
   ASSERT_FALSE(run.result.empty()) << run.output;
   const nlohmann::json r = nlohmann::json::parse(run.result);
-  std::printf("viewer (landmark model): %s\n", run.result.substr(0, 400).c_str());
+  std::printf("viewer (%s): %s\n", artifacts_name.c_str(), run.result.substr(0, 400).c_str());
   EXPECT_EQ(r["frames"], expected);
   EXPECT_EQ(r["gaps"], 0);
   EXPECT_TRUE(r["errors"].empty()) << r["errors"].dump();
   EXPECT_EQ(r["modelSha256"], ModelChecksum(model_path));
-  // The page measures the model's lips (62 and 66) as the model does.
   EXPECT_NEAR(r["openingOpen"].get<double>(), most, 1e-3);
   EXPECT_NEAR(r["openingClosed"].get<double>(), least, 1e-3);
   const double share = r["mouthDiffer"].get<double>() / r["mouthPixels"].get<double>();
@@ -254,6 +239,42 @@ TEST(WebViewer, ALandmarkModelIsDrawnAsTheTrackedFacesContourAndLips) {
   for (const char* png : {"viewer.png", "mouth-open.png", "mouth-closed.png"})
     EXPECT_GT(fs::file_size(artifacts / png), 1000u) << png;
   gateway.Stop();
+}
+
+// A landmark model (trained on two real clips' tracked faces) is drawn as the tracked face's contour and
+// lips: it has no triangles.
+TEST(WebViewer, ALandmarkModelIsDrawnAsTheTrackedFacesContourAndLips) {
+  const std::string a = test::SharedData("real-video/many-speakers/retalking-5.mp4"),
+                    b = test::SharedData("real-video/many-speakers/retalking-2.mp4");
+  SPEECHMESH_REQUIRE_DATA(a);
+  SPEECHMESH_REQUIRE_DATA(b);
+  test::TempDir tmp;
+  const std::string corpus = tmp / "faces", model_path = tmp / "faces.smm";
+  for (const auto& [clip, name] : {std::pair{a, "p5"}, std::pair{b, "p2"}}) {
+    const auto r = test::RunCommand(test::CliBinary() + " corpus import-video --corpus " + corpus +
+                                    " --video " + clip + " --name " + name);
+    ASSERT_EQ(r.status, 0) << r.out;
+  }
+  const auto t = test::RunCommand(test::CliBinary() + " train --corpus " + corpus +
+                                  " --exclude p2 --trees 8 --out " + model_path);
+  ASSERT_EQ(t.status, 0) << t.out;
+  ASSERT_TRUE(LoadModel(model_path).faces.empty());
+  ExpectTheViewerDraws(model_path, corpus + "/sentences/p2/", "web_viewer_landmarks");
+}
+
+// A blendshape model (trained on the demo rig's ARKit weights) is drawn as a schematic face whose mouth
+// its jawOpen, mouthClose, funnel, pucker and stretch move.
+TEST(WebViewer, ABlendshapeModelMovesASchematicFacesMouth) {
+  test::TempDir tmp;
+  const std::string corpus = tmp / "arkit", model_path = tmp / "arkit.smm";
+  auto r =
+      test::RunCommand(test::CliBinary() + " corpus synth --channels arkit --sentences 4 --out " + corpus);
+  ASSERT_EQ(r.status, 0) << r.out;
+  r = test::RunCommand(test::CliBinary() + " train --corpus " + corpus + " --exclude s004 --trees 8 --out " +
+                       model_path);
+  ASSERT_EQ(r.status, 0) << r.out;
+  ASSERT_TRUE(LoadModel(model_path).is_channels());
+  ExpectTheViewerDraws(model_path, corpus + "/sentences/s004/", "web_viewer_blendshapes");
 }
 
 }  // namespace

@@ -111,6 +111,113 @@ export function landmarkEdges(n) {
   return new Uint32Array(pairs);
 }
 
+// A blendshape model's face (its frames are named weights, ARKit's: jawOpen, mouthClose, ...): a
+// schematic face, drawn as lines, whose mouth follows the weights as core/face/mouth_channels.h reads
+// them back: the lips apart by o = jawOpen - mouthClose + mouthLowerDown, the jaw dropped by jawOpen,
+// the mouth narrowed by funnel + pucker and widened by stretch. Units: cm of a face 14 cm wide.
+export class BlendshapeFace {
+  constructor(model) {
+    const N = model.vertices, D = model.D;
+    if (!Number.isInteger(N) || N <= 0 || !Number.isInteger(D) || D <= 0)
+      throw new Error(`model: bad sizes (vertices=${N}, D=${D})`);
+    if (!Array.isArray(model.channels) || model.channels.length !== N)
+      throw new Error("model: a blendshape model names one channel a vertex");
+    this.N = N; this.D = D;
+    this.mean = floats(model.mean, 3 * N, "mean");
+    this.basis = floats(model.basis, 3 * N * D, "basis");
+    const lm = model.landmarks ?? {};
+    this.upper = lm.upper_lip; this.lower = lm.lower_lip;  // the lip channels: jawOpen, mouthClose
+    if (!(this.upper >= 0 && this.upper < N && this.lower >= 0 && this.lower < N))
+      throw new Error("model: landmarks upper_lip/lower_lip (its lip channels) missing or out of range");
+    const index = name => model.channels.indexOf(name);
+    this.ch = {
+      jaw: index("jawOpen"), close: index("mouthClose"), funnel: index("mouthFunnel"), pucker: index("mouthPucker"),
+      lowerL: index("mouthLowerDownLeft"), lowerR: index("mouthLowerDownRight"),
+      stretchL: index("mouthStretchLeft"), stretchR: index("mouthStretchRight"),
+    };
+    this.mouthWidth = 5.0;
+    this.segments = 24;  // per lip curve
+    const curves = 5;    // upper outer, upper inner, lower inner, lower outer, chin
+    const fixed = faceOutline();
+    this.fixedCount = fixed.length / 3;
+    const n = this.fixedCount + curves * (this.segments + 1);
+    this.positions = new THREE.BufferAttribute(new Float32Array(3 * n), 3);
+    this.positions.setUsage(THREE.DynamicDrawUsage);
+    this.positions.array.set(fixed);
+    const pairs = [];
+    for (let i = 0; i + 1 < this.fixedCount; i += 2) pairs.push(i, i + 1);  // the outline: pairs as written
+    for (let c = 0; c < curves; ++c) {
+      const base = this.fixedCount + c * (this.segments + 1);
+      for (let k = 0; k < this.segments; ++k) pairs.push(base + k, base + k + 1);
+    }
+    const geometry = new THREE.BufferGeometry();
+    geometry.setAttribute("position", this.positions);
+    geometry.setIndex(new THREE.BufferAttribute(new Uint32Array(pairs), 1));
+    this.mesh = new THREE.LineSegments(geometry, new THREE.LineBasicMaterial({ color: 0xf0c8a8 }));
+    this.apply(new Float32Array(D));
+  }
+
+  weight(k, c) {
+    if (k < 0) return 0;
+    let s = this.mean[3 * k];
+    const row = 3 * k * this.D;
+    for (let d = 0; d < this.D; ++d) s += this.basis[row + d] * c[d];
+    return s;
+  }
+
+  // |jawOpen - mouthClose|: the model's own lip distance (what the daemon's closure rule closes).
+  mouthOpening(c) { return Math.abs(this.weight(this.upper, c) - this.weight(this.lower, c)); }
+
+  apply(c) {
+    const w = k => Math.min(1, Math.max(0, this.weight(k, c)));
+    const j = w(this.ch.jaw);
+    const lower = 0.5 * (w(this.ch.lowerL) + w(this.ch.lowerR));
+    const o = Math.min(1, Math.max(0, j - w(this.ch.close) + lower));
+    const r = Math.min(1, w(this.ch.funnel) + w(this.ch.pucker));
+    const st = 0.5 * (w(this.ch.stretchL) + w(this.ch.stretchR));
+    const half = 0.5 * this.mouthWidth * (1 + 0.25 * st - 0.35 * r);
+    const gap = 1.6 * o, drop = 1.2 * j, y0 = -3.2;  // the mouth's centre, cm below the face's middle
+    const p = this.positions.array;
+    let at = 3 * this.fixedCount;
+    const curve = (lift, yc, roundness) => {
+      for (let k = 0; k <= this.segments; ++k) {
+        const t = -1 + 2 * k / this.segments;  // corner to corner
+        const bow = Math.pow(1 - t * t, roundness);
+        p[at++] = half * t; p[at++] = yc + lift * bow; p[at++] = 0;
+      }
+    };
+    curve(0.55, y0 + 0.5 * gap, 0.8);    // upper lip, outer
+    curve(0.05, y0 + 0.5 * gap, 0.5);    // upper lip, inner
+    curve(-0.05 - 0.4 * drop, y0 - 0.5 * gap, 0.5);  // lower lip, inner
+    curve(-0.6 - 0.4 * drop, y0 - 0.5 * gap, 0.8);   // lower lip, outer
+    curve(-0.8, y0 - 2.3 - drop, 1.0);               // chin
+    this.positions.needsUpdate = true;
+    this.mesh.geometry.computeBoundingSphere();
+  }
+
+  mouthCentre() { return new THREE.Vector3(0, -3.2, 0); }
+
+  dispose() { this.mesh.geometry.dispose(); this.mesh.material.dispose(); }
+}
+
+// The still part of the schematic face (head, brows, eyes, nose) as line-segment pairs, cm.
+function faceOutline() {
+  const out = [];
+  const seg = (a, b) => out.push(a[0], a[1], 0, b[0], b[1], 0);
+  const ellipse = (cx, cy, rx, ry, n, from = 0, to = 2 * Math.PI) => {
+    for (let k = 0; k < n; ++k) {
+      const a = from + (to - from) * k / n, b = from + (to - from) * (k + 1) / n;
+      seg([cx + rx * Math.cos(a), cy + ry * Math.sin(a)], [cx + rx * Math.cos(b), cy + ry * Math.sin(b)]);
+    }
+  };
+  ellipse(0, 0, 7, 9.5, 48, 0.15 * Math.PI, 0.85 * Math.PI);          // forehead
+  ellipse(0, 0.5, 7, 10, 48, 1.05 * Math.PI, 1.95 * Math.PI);         // cheeks and jaw line
+  ellipse(-2.6, 2.2, 1.3, 0.55, 16); ellipse(2.6, 2.2, 1.3, 0.55, 16);  // eyes
+  seg([-3.8, 3.6], [-1.4, 3.9]); seg([1.4, 3.9], [3.8, 3.6]);         // brows
+  seg([0, 2.0], [-0.5, -0.8]); seg([-0.5, -0.8], [0.6, -0.9]);        // nose
+  return out;
+}
+
 export function dist(a, i, b, j) {
   return Math.hypot(a[3 * i] - b[3 * j], a[3 * i + 1] - b[3 * j + 1], a[3 * i + 2] - b[3 * j + 2]);
 }

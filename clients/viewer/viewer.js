@@ -7,7 +7,7 @@
 //
 // window.speechmeshViewer is kept up to date for tests and scripts (see the state object below).
 
-import { FaceView, LiveFace } from "./face.js";
+import { BlendshapeFace, FaceView, LiveFace } from "./face.js";
 import { MouthPlot } from "./plot.js";
 import { LiveConnection, STREAM_ID } from "./live.js";
 import { OfflineFace } from "./offline.js";
@@ -45,7 +45,7 @@ const state = window.speechmeshViewer = {
 const view = new FaceView($("stage"));
 const plot = new MouthPlot($("plot"));
 let live = null;          // LiveConnection
-let face = null;          // LiveFace
+let face = null;          // LiveFace, or BlendshapeFace for a blendshape model
 let offline = null;       // OfflineFace
 let pending = null;       // the latest frame not rendered yet
 let curveNext = 0;        // offline: the next key of the opening curve to plot
@@ -115,7 +115,7 @@ function onMessage(m) {
 function onModel(m) {
   if (face && m.sha256 === state.modelSha256 && m.vertices === face.N && m.D === face.D) return;  // same model
   let next;
-  try { next = new LiveFace(m); }
+  try { next = Array.isArray(m.channels) && m.channels.length ? new BlendshapeFace(m) : new LiveFace(m); }
   catch (e) { say("model", `bad model from the daemon: ${e.message}`, true); return; }
   const first = !face;
   face?.dispose();
