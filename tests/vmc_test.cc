@@ -76,6 +76,20 @@ TEST(MouthChannels, HandComputedWeightsOfOpenRoundedAndClosedMouths) {
   const auto ac = Weights(ChannelSet::kArkit, closed);
   EXPECT_NEAR(ac[0], 0.5, 1e-5);
   EXPECT_NEAR(ac[1], 0.5, 1e-5);
+  // The corners 0.125 higher against the upper lip (lift 0.025 w0: m = 0.5): mouthSmile, and nothing else.
+  MouthPoints lifted = Neutral();
+  lifted.mouth_left.y() += 0.125f;
+  lifted.mouth_right.y() += 0.125f;
+  const auto as = Weights(ChannelSet::kArkit, lifted);
+  ASSERT_EQ(as.size(), 10u);
+  EXPECT_EQ(ChannelNames(ChannelSet::kArkit)[8], "mouthSmileLeft");
+  EXPECT_NEAR(as[8], 0.5, 1e-5);
+  EXPECT_NEAR(as[9], 0.5, 1e-5);
+  for (std::size_t i = 0; i < 8; ++i) EXPECT_NEAR(as[i], 0.0, 1e-5) << i;
+  // ... and read back from ARKit weights, the smile is the mean of the two.
+  const std::vector<std::string> names(ChannelNames(ChannelSet::kArkit).begin(),
+                                       ChannelNames(ChannelSet::kArkit).end());
+  EXPECT_NEAR(MouthShapeOfArkit(names, as).smile, 0.5, 1e-5);
   // A wide mouth (corners 0.15 out: s = 1) with the lips apart: E; with them at rest: I. Weights stay in [0,
   // 1].
   MouthPoints wide = open;

@@ -10,9 +10,9 @@
 namespace speechmesh {
 namespace {
 
-constexpr std::array<std::string_view, 8> kArkit = {
-    "jawOpen",          "mouthClose",        "mouthFunnel",        "mouthPucker",
-    "mouthStretchLeft", "mouthStretchRight", "mouthLowerDownLeft", "mouthLowerDownRight"};
+constexpr std::array<std::string_view, 10> kArkit = {
+    "jawOpen",           "mouthClose",         "mouthFunnel",         "mouthPucker",    "mouthStretchLeft",
+    "mouthStretchRight", "mouthLowerDownLeft", "mouthLowerDownRight", "mouthSmileLeft", "mouthSmileRight"};
 constexpr std::array<std::string_view, 5> kVrm = {"A", "I", "U", "E", "O"};
 constexpr std::array<std::string_view, 15> kMeta = {"sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS",
                                                     "nn",  "RR", "aa", "E",  "ih", "oh", "ou"};
@@ -104,6 +104,17 @@ MouthPoints MouthPointsOf(const PcaModel& pca, const Landmarks& l, std::span<con
           pca.Vertex(y, l.mouth_right), pca.Vertex(y, l.chin)};
 }
 
+namespace {
+// How far the corners rose against the upper lip's centre since the neutral face, over w0 (+y up).
+double CornerLift(const MouthPoints& f, const MouthPoints& n, double w0) {
+  const auto lift = [](const MouthPoints& p) {
+    return 0.5 * static_cast<double>(p.mouth_left.y() + p.mouth_right.y()) -
+           static_cast<double>(p.upper_lip.y());
+  };
+  return (lift(f) - lift(n)) / w0;
+}
+}  // namespace
+
 MouthShape MouthShapeOf(const MouthPoints& f, const MouthPoints& n, const MouthScale& k) {
   const double w0 = std::max(1e-9, static_cast<double>((n.mouth_left - n.mouth_right).norm()));
   const auto rel = [&](const Eigen::Vector3f& a, const Eigen::Vector3f& b, const Eigen::Vector3f& na,
@@ -114,7 +125,7 @@ MouthShape MouthShapeOf(const MouthPoints& f, const MouthPoints& n, const MouthS
   const double jaw = rel(f.chin, f.upper_lip, n.chin, n.upper_lip);
   const double spread = rel(f.mouth_left, f.mouth_right, n.mouth_left, n.mouth_right);
   return {Clamp01(lips / k.lips_full), Clamp01(jaw / k.jaw_full), Clamp01(-spread / k.round_full),
-          Clamp01(spread / k.stretch_full)};
+          Clamp01(spread / k.stretch_full), Clamp01(CornerLift(f, n, w0) / k.smile_full)};
 }
 
 ChannelSet DefaultAvatarChannels(std::span<const std::string> model_channels) {
@@ -130,7 +141,7 @@ MouthScale LearnMouthScale(const PcaModel& pca, const Landmarks& landmarks, std:
                        const Eigen::Vector3f& nb) {
     return (static_cast<double>((a - b).norm()) - static_cast<double>((na - nb).norm())) / w0;
   };
-  std::vector<double> lips, jaw, round, stretch;
+  std::vector<double> lips, jaw, round, stretch, smile;
   std::vector<float> y(static_cast<std::size_t>(frames.cols()));
   for (Eigen::Index k = 0; k < frames.rows(); ++k) {
     for (Eigen::Index d = 0; d < frames.cols(); ++d) y[static_cast<std::size_t>(d)] = frames(k, d);
@@ -142,13 +153,14 @@ MouthScale LearnMouthScale(const PcaModel& pca, const Landmarks& landmarks, std:
     if (j > 0) jaw.push_back(j);
     if (s < 0) round.push_back(-s);
     if (s > 0) stretch.push_back(s);
+    if (const double c = CornerLift(f, n, w0); c > 0) smile.push_back(c);
   }
   const auto p95 = [](std::vector<double> v) {
     if (v.empty()) return 0.01;
     std::sort(v.begin(), v.end());
     return std::max(0.01, v[static_cast<std::size_t>(0.95 * static_cast<double>(v.size() - 1))]);
   };
-  return {p95(lips), p95(jaw), p95(round), p95(stretch)};
+  return {p95(lips), p95(jaw), p95(round), p95(stretch), p95(smile)};
 }
 
 MouthShape MouthShapeOfArkit(std::span<const std::string> names, std::span<const float> weights) {
@@ -160,7 +172,8 @@ MouthShape MouthShapeOfArkit(std::span<const std::string> names, std::span<const
   const double jaw = Clamp01(w("jawOpen"));
   const double lower = 0.5 * (w("mouthLowerDownLeft") + w("mouthLowerDownRight"));
   return {Clamp01(jaw - w("mouthClose") + lower), jaw, Clamp01(w("mouthFunnel") + w("mouthPucker")),
-          Clamp01(0.5 * (w("mouthStretchLeft") + w("mouthStretchRight")))};
+          Clamp01(0.5 * (w("mouthStretchLeft") + w("mouthStretchRight"))),
+          Clamp01(0.5 * (w("mouthSmileLeft") + w("mouthSmileRight")))};
 }
 
 int MetaVisemeOf(std::string_view phone) {
@@ -193,11 +206,12 @@ void ShapeWeights(ChannelSet set, const MouthShape& m, std::span<float> out, std
     MetaWeights(m, phone, closure, out);
     return;
   }
-  const double o = m.open, j = m.jaw, r = m.round, s = m.stretch;
+  const double o = m.open, j = m.jaw, r = m.round, s = m.stretch, sm = m.smile;
   const auto names = ChannelNames(set);
   if (out.size() != names.size()) throw Error("mouth weights: " + std::to_string(names.size()) + " channels");
   if (set == ChannelSet::kArkit) {
-    const double values[] = {j, Clamp01(j - o), r * o, r * (1.0 - o), s, s, Clamp01(o - j), Clamp01(o - j)};
+    const double values[] = {
+        j, Clamp01(j - o), r * o, r * (1.0 - o), s, s, Clamp01(o - j), Clamp01(o - j), sm, sm};
     static_assert(std::size(values) == kArkit.size());
     for (std::size_t i = 0; i < out.size(); ++i) out[i] = static_cast<float>(values[i]);
     return;

@@ -6,15 +6,17 @@
 //   lips   = (|upper_lip - lower_lip| - neutral's) / w0        how far the lips are apart
 //   jaw    = (|chin - upper_lip| - neutral's) / w0             how far the jaw has dropped
 //   spread = (|mouth_left - mouth_right| - neutral's) / w0     wider (> 0) or rounded (< 0)
+//   lift   = ((mouth_left.y + mouth_right.y) / 2 - upper_lip.y - neutral's) / w0   corners raised (+y up)
 // and each is brought to [0, 1] by its full-scale value (MouthScale; the defaults are the largest values
 // the demo face reaches in speech, 95th percentile, rounded):
 //   o = clamp(lips / lips_full), j = clamp(jaw / jaw_full),
-//   r = clamp(-spread / round_full), s = clamp(spread / stretch_full).
+//   r = clamp(-spread / round_full), s = clamp(spread / stretch_full), m = clamp(lift / smile_full).
 // The channels:
 //   ARKit (the names Apple's ARFaceAnchor and Live Link Face use):
 //     jawOpen = j; mouthClose = clamp(j - o) (lips held together while the jaw is open: p, b, m);
 //     mouthFunnel = r * o; mouthPucker = r * (1 - o); mouthStretchLeft = mouthStretchRight = s;
-//     mouthLowerDownLeft = mouthLowerDownRight = clamp(o - j) (the lower lip lowered beyond the jaw).
+//     mouthLowerDownLeft = mouthLowerDownRight = clamp(o - j) (the lower lip lowered beyond the jaw);
+//     mouthSmileLeft = mouthSmileRight = m.
 //   VRM 0.x visemes (BlendShapePreset A, I, U, E, O, as VSeeFace and other VMC receivers name them):
 //     A = o (1 - r)(1 - s); E = o s; I = (1 - o) s; O = o r; U = (1 - o) r.
 // Every weight is in [0, 1]; a neutral face gives 0 on every channel.
@@ -72,6 +74,7 @@ struct MouthScale {
   double jaw_full = 0.17;
   double round_full = 0.10;
   double stretch_full = 0.03;
+  double smile_full = 0.05;
 };
 
 // A face's own full scales: the 95th percentile of each measurement's positive values (lips, jaw, -spread,
@@ -80,9 +83,9 @@ struct MouthScale {
 MouthScale LearnMouthScale(const PcaModel& pca, const Landmarks& landmarks, std::span<const float> neutral,
                            const Eigen::MatrixXf& frames);
 
-// The four measurements, each in [0, 1]: o (lips apart), j (jaw), r (rounded), s (stretched).
+// The measurements, each in [0, 1]: o (lips apart), j (jaw), r (rounded), s (stretched), m (smile).
 struct MouthShape {
-  double open = 0.0, jaw = 0.0, round = 0.0, stretch = 0.0;
+  double open = 0.0, jaw = 0.0, round = 0.0, stretch = 0.0, smile = 0.0;
 };
 MouthShape MouthShapeOf(const MouthPoints& face, const MouthPoints& neutral, const MouthScale& scale = {});
 MouthShape MouthShapeOfArkit(std::span<const std::string> names, std::span<const float> weights);

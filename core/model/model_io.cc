@@ -123,7 +123,7 @@ std::string PackPayload(const FaceModel& m) {
   if (m.mouth_scale_learned) {
     Key(p, "mouth_scale");
     p.pack(std::vector<double>{m.mouth_scale.lips_full, m.mouth_scale.jaw_full, m.mouth_scale.round_full,
-                               m.mouth_scale.stretch_full});
+                               m.mouth_scale.stretch_full, m.mouth_scale.smile_full});
   }
   Key(p, "summary");
   const TrainingSummary& s = m.summary;
@@ -270,9 +270,9 @@ FaceModel UnpackPayload(std::string_view payload, const std::string& name) {
   }
   if (r.Has("mouth_scale")) {  // absent: the demo face's defaults
     const auto k = r.Convert<std::vector<double>>("mouth_scale");
-    if (k.size() != 4 || std::any_of(k.begin(), k.end(), [](double v) { return !(v > 0.0 && v < 100.0); }))
-      r.Fail("'mouth_scale' must hold four positive values");
-    m.mouth_scale = {k[0], k[1], k[2], k[3]};
+    if (k.size() != 5 || std::any_of(k.begin(), k.end(), [](double v) { return !(v > 0.0 && v < 100.0); }))
+      r.Fail("'mouth_scale' must hold five positive values");
+    m.mouth_scale = {k[0], k[1], k[2], k[3], k[4]};
     m.mouth_scale_learned = true;
   }
   if (r.Has("norm_prior")) {

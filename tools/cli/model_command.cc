@@ -211,9 +211,9 @@ void RunInfo(const std::string& path) {
   if (m.mouth_scale_learned) {
     std::printf(
         "  avatar mouth scale (learned, shares of the mouth width): lips %.3f, jaw %.3f, round %.3f, "
-        "stretch %.3f\n",
-        m.mouth_scale.lips_full, m.mouth_scale.jaw_full, m.mouth_scale.round_full,
-        m.mouth_scale.stretch_full);
+        "stretch %.3f, smile %.3f\n",
+        m.mouth_scale.lips_full, m.mouth_scale.jaw_full, m.mouth_scale.round_full, m.mouth_scale.stretch_full,
+        m.mouth_scale.smile_full);
   }
   if (const auto* f = dynamic_cast<const RandomForest*>(m.regressor.get())) {
     std::printf("  regressor: forest of %d trees, %zu nodes, depth up to %d\n", f->n_trees(),
