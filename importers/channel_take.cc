@@ -12,6 +12,7 @@
 #include "core/face/mesh.h"
 #include "core/speech/audio.h"
 #include "core/speech/labels.h"
+#include "importers/take.h"
 
 namespace speechmesh {
 namespace fs = std::filesystem;
@@ -70,17 +71,9 @@ ChannelImportResult ImportChannelTake(const ChannelImportOptions& o, const Phone
       w(r, c) = v;
     }
   }
-  AudioReadOptions ao;
-  ao.target_rate = 0;
-  const Audio audio = ReadAudioFile(o.audio, ao);
-  LabelSequence labels;
-  if (!o.labels.empty()) {
-    LabelReadOptions lo;
-    lo.format = ParseLabelFormat(o.label_format);
-    lo.symbol_set = o.symbol_set;
-    lo.lenient = o.lenient;
-    labels = ReadLabelFile(o.labels, inventory, lo);
-  }
+  const Take take = ReadTake({o.audio, o.labels, o.label_format, o.symbol_set, o.lenient}, inventory);
+  const Audio& audio = take.audio;
+  const LabelSequence& labels = take.labels;
   std::error_code ec;
   if (!fs::exists(fs::path(o.corpus) / kManifestName, ec)) {
     CorpusManifest m;

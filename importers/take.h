@@ -22,5 +22,7 @@ struct Take {
   LabelSequence labels;
 };
 Take ReadTake(const TakeFiles& files, const PhonemeInventory& inventory);
+// A take's labels alone, read as ReadTake reads them (files.audio is not read).
+LabelSequence ReadTakeLabels(const TakeFiles& files, const PhonemeInventory& inventory);
 
 }  // namespace speechmesh

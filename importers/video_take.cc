@@ -8,6 +8,7 @@
 #include "core/face/corpus.h"
 #include "core/speech/audio.h"
 #include "importers/face_tracker.h"
+#include "importers/take.h"
 #include "importers/video_decoder.h"
 
 namespace speechmesh {
@@ -90,11 +91,7 @@ VideoImportResult ImportVideoTake(const VideoImportOptions& o, const PhonemeInve
   }
   LabelSequence given;
   if (!o.labels.empty()) {
-    LabelReadOptions lo;
-    lo.format = ParseLabelFormat(o.label_format);
-    lo.symbol_set = o.symbol_set;
-    lo.lenient = o.lenient;
-    given = ReadLabelFile(o.labels, inventory, lo);
+    given = ReadTakeLabels({"", o.labels, o.label_format, o.symbol_set, o.lenient}, inventory);
     res.warnings = given.warnings;
   } else if (!recognize) {
     throw Error("corpus import-video: '" + o.video + "': no --labels and no phone recogniser");

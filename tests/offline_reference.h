@@ -26,8 +26,8 @@ struct Input {
   std::vector<float> samples;
 };
 
-inline Input Prepare(const std::string& audio, const std::string& labels) {
-  const auto& m = test::SharedTrainedModel().model;
+// The sentence's offline synthesis by model `m`.
+inline Input Prepare(const FaceModel& m, const std::string& audio, const std::string& labels) {
   Input in{audio, labels, 0, {}, {}};
   in.samples = ReadAudioFile(audio).samples;
   const LabelSequence l = ReadLabelFile(labels, test::DefaultInventory());
@@ -36,6 +36,11 @@ inline Input Prepare(const std::string& audio, const std::string& labels) {
   in.offline = Synthesize(m, in.samples, &l, test::DefaultInventory(), so);
   in.frames = 1 + static_cast<std::int64_t>(in.samples.size()) / 320;
   return in;
+}
+
+// ... by the shared trained model.
+inline Input Prepare(const std::string& audio, const std::string& labels) {
+  return Prepare(test::SharedTrainedModel().model, audio, labels);
 }
 
 inline const Input& HeldOutSentence() {

@@ -274,15 +274,7 @@ TEST(VideoModel, ALandmarkModelStreamsFromTheDaemonAsSynthCausal) {
   const std::size_t held = c.IndexOf("p2");
   const std::string audio = c.PathOf(c.manifest().sentences[held].audio);
   const std::string labels = c.PathOf(c.manifest().sentences[held].labels);
-  const test::Input in = [&] {
-    test::Input x{audio, labels, 0, {}, ReadAudioFile(audio).samples};
-    const LabelSequence l = ReadLabelFile(labels, test::DefaultInventory());
-    SynthOptions so;
-    so.causal = true;
-    x.offline = Synthesize(m, x.samples, &l, test::DefaultInventory(), so);
-    x.frames = 1 + static_cast<std::int64_t>(x.samples.size()) / 320;
-    return x;
-  }();
+  const test::Input in = test::Prepare(m, audio, labels);
   test::PrivateDaemon d(model);
   const auto r =
       test::Record(d, "video", in.frames, [&] { clients::Replay(test::ReplayOf(d, in, "video")); });

@@ -61,6 +61,34 @@ ViewerRun RunViewerPage(const std::string& config, const std::function<void()>& 
   return run;
 }
 
+// The page at `url` on `stream`, while the sentence in `dir` (audio.wav, labels.lab) is replayed into the
+// daemon at real-time pace once the page is ready; `open` and `closed` are the frames the page renders for
+// its mouth screenshots, `glb` (optional) a /files/ URL it then plays offline.
+ViewerRun RunViewerOnStream(const std::string& url, const test::PrivateDaemon& daemon, const std::string& dir,
+                            const std::string& stream, std::int64_t expected, const std::vector<float>& open,
+                            const std::vector<float>& closed, const fs::path& artifacts,
+                            const std::string& glb = "") {
+  test::TempDir tmp;
+  nlohmann::json config{{"url", url},
+                        {"stream", stream},
+                        {"expectFrames", expected},
+                        {"open", open},
+                        {"closed", closed},
+                        {"artifacts", artifacts.string()},
+                        {"chromium", "/usr/bin/chromium"}};
+  if (!glb.empty()) config["glb"] = glb;
+  test::WriteText(tmp / "config.json", config.dump());
+  return RunViewerPage(tmp / "config.json", [&] {
+    clients::ReplayOptions r;
+    r.audio = dir + "audio.wav";
+    r.labels = dir + "labels.lab";
+    r.to = daemon.ingest;
+    r.stream = stream;
+    r.speed = 1.0;
+    clients::Replay(r);
+  });
+}
+
 TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
   const auto& t = test::SharedTrainedModel();
   const std::string dir = t.corpus + "/sentences/s008/";
@@ -102,25 +130,8 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
 
   const fs::path artifacts = fs::path(SPEECHMESH_ARTIFACT_DIR) / "web_viewer";
   fs::create_directories(artifacts);
-  test::TempDir tmp;
-  test::WriteText(tmp / "config.json", nlohmann::json{{"url", gateway.url()},
-                                                      {"stream", "viewer"},
-                                                      {"expectFrames", expected},
-                                                      {"open", Row(offline, open)},
-                                                      {"closed", Row(offline, closed)},
-                                                      {"artifacts", artifacts.string()},
-                                                      {"chromium", "/usr/bin/chromium"},
-                                                      {"glb", "/files/s008.glb"}}
-                                           .dump());
-  const ViewerRun run = RunViewerPage(tmp / "config.json", [&] {
-    clients::ReplayOptions r;
-    r.audio = dir + "audio.wav";
-    r.labels = dir + "labels.lab";
-    r.to = daemon.ingest;
-    r.stream = "viewer";
-    r.speed = 1.0;
-    clients::Replay(r);
-  });
+  const ViewerRun run = RunViewerOnStream(gateway.url(), daemon, dir, "viewer", expected, Row(offline, open),
+                                          Row(offline, closed), artifacts, "/files/s008.glb");
   ASSERT_EQ(run.status, 0) << run.output;
   ASSERT_FALSE(run.result.empty()) << run.output;
   const std::string& result = run.result;
@@ -206,24 +217,8 @@ void ExpectTheViewerDraws(const std::string& model_path, const std::string& dir,
   gateway.Start();
   const fs::path artifacts = fs::path(SPEECHMESH_ARTIFACT_DIR) / artifacts_name;
   fs::create_directories(artifacts);
-  test::TempDir tmp;
-  test::WriteText(tmp / "config.json", nlohmann::json{{"url", gateway.url()},
-                                                      {"stream", "other"},
-                                                      {"expectFrames", expected},
-                                                      {"open", Row(offline, open)},
-                                                      {"closed", Row(offline, closed)},
-                                                      {"artifacts", artifacts.string()},
-                                                      {"chromium", "/usr/bin/chromium"}}
-                                           .dump());
-  const ViewerRun run = RunViewerPage(tmp / "config.json", [&] {
-    clients::ReplayOptions r;
-    r.audio = dir + "audio.wav";
-    r.labels = dir + "labels.lab";
-    r.to = daemon.ingest;
-    r.stream = "other";
-    r.speed = 1.0;
-    clients::Replay(r);
-  });
+  const ViewerRun run = RunViewerOnStream(gateway.url(), daemon, dir, "other", expected, Row(offline, open),
+                                          Row(offline, closed), artifacts);
   ASSERT_EQ(run.status, 0) << run.output;
   ASSERT_FALSE(run.result.empty()) << run.output;
   const nlohmann::json r = nlohmann::json::parse(run.result);
