@@ -147,6 +147,7 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
   EXPECT_EQ(r["degraded"], 0);
   EXPECT_EQ(r["gatewayDropped"], 0);
   EXPECT_EQ(r["modelSha256"], ModelChecksum(t.model_path));
+  EXPECT_EQ(r["units"], "cm");                   // a mesh model's lip distance
   EXPECT_GT(r["bilabialFrames"].get<int>(), 0);  // the labelled p/b/m are marked on the plot
   EXPECT_GT(r["rendered"].get<int>(), 0);
   EXPECT_TRUE(r["latencyMs"].is_number());
@@ -192,7 +193,7 @@ TEST(WebViewer, ABrowserShowsEveryFrameOfALiveStreamBesideAStalledPage) {
 // the page measures the model's own lip distance, and its mouth region looks different open and closed.
 // `dir` is the sentence's folder (audio.wav, labels.lab); the screenshots go to test-artifacts/`artifacts`.
 void ExpectTheViewerDraws(const std::string& model_path, const std::string& dir,
-                          const std::string& artifacts_name) {
+                          const std::string& artifacts_name, const std::string& units) {
   const FaceModel model = LoadModel(model_path);
   const std::vector<float> audio = ReadAudioFile(dir + "audio.wav").samples;
   const LabelSequence labels = ReadLabelFile(dir + "labels.lab", test::DefaultInventory());
@@ -227,6 +228,7 @@ void ExpectTheViewerDraws(const std::string& model_path, const std::string& dir,
   EXPECT_EQ(r["gaps"], 0);
   EXPECT_TRUE(r["errors"].empty()) << r["errors"].dump();
   EXPECT_EQ(r["modelSha256"], ModelChecksum(model_path));
+  EXPECT_EQ(r["units"], units);  // what the overlay and the plot label the lip distance with
   EXPECT_NEAR(r["openingOpen"].get<double>(), most, 1e-3);
   EXPECT_NEAR(r["openingClosed"].get<double>(), least, 1e-3);
   const double share = r["mouthDiffer"].get<double>() / r["mouthPixels"].get<double>();
@@ -254,7 +256,7 @@ TEST(WebViewer, ALandmarkModelIsDrawnAsTheTrackedFacesContourAndLips) {
                                   " --exclude p2 --trees 8 --out " + model_path);
   ASSERT_EQ(t.status, 0) << t.out;
   ASSERT_TRUE(LoadModel(model_path).faces.empty());
-  ExpectTheViewerDraws(model_path, corpus + "/sentences/p2/", "web_viewer_landmarks");
+  ExpectTheViewerDraws(model_path, corpus + "/sentences/p2/", "web_viewer_landmarks", "IOD");
 }
 
 // A blendshape model (trained on the demo rig's ARKit weights) is drawn as a schematic face whose mouth
@@ -269,7 +271,7 @@ TEST(WebViewer, ABlendshapeModelMovesASchematicFacesMouth) {
                        model_path);
   ASSERT_EQ(r.status, 0) << r.out;
   ASSERT_TRUE(LoadModel(model_path).is_channels());
-  ExpectTheViewerDraws(model_path, corpus + "/sentences/s004/", "web_viewer_blendshapes");
+  ExpectTheViewerDraws(model_path, corpus + "/sentences/s004/", "web_viewer_blendshapes", "weight");
 }
 
 }  // namespace

@@ -40,6 +40,8 @@ export class LiveFace {
     // A model without faces (a landmark model, trained on a video's tracked points) is drawn as lines:
     // the 68-point layout's contour, brows, nose, eyes and lips; any other as points.
     this.lines = faceBin.byteLength === 0;
+    // The units of its lip distance: a landmark model's are inter-ocular distances, a mesh's centimetres.
+    this.units = this.lines ? "IOD" : "cm";
     const index = this.lines ? landmarkEdges(N) : new Uint32Array(faceBin.byteLength / 4);
     for (let i = 0; i < index.length && !this.lines; ++i) {
       const k = fv.getInt32(4 * i, true);
@@ -136,6 +138,7 @@ export class BlendshapeFace {
       stretchL: index("mouthStretchLeft"), stretchR: index("mouthStretchRight"),
     };
     this.mouthWidth = 5.0;
+    this.units = "weight";  // of its lip distance, |jawOpen - mouthClose|
     this.segments = 24;  // per lip curve
     const curves = 5;    // upper outer, upper inner, lower inner, lower outer, chin
     const fixed = faceOutline();

@@ -15,12 +15,16 @@ export class MouthPlot {
     this.mark = new Uint8Array(CAPACITY);
     this.start = 0; this.count = 0;
     this.note = "";
+    this.units = "cm";
     this.dirty = true;
   }
 
+  // The units of the values (the model's: cm, IOD, weight).
+  setUnits(units) { if (units !== this.units) { this.units = units; this.dirty = true; } }
+
   clear(note = "") { this.start = 0; this.count = 0; this.note = note; this.dirty = true; }
 
-  // t: seconds; value: cm; closure: the frame's bilabial closure weight (> 0 at a p/b/m), or undefined.
+  // t: seconds; value: in this.units; closure: the frame's bilabial closure weight (> 0 at a p/b/m), or undefined.
   push(t, value, closure) {
     if (this.count && t < this.t[(this.start + this.count - 1) % CAPACITY]) this.clear();
     const i = (this.start + this.count) % CAPACITY;
@@ -54,7 +58,7 @@ export class MouthPlot {
     ctx.textAlign = "right"; ctx.textBaseline = "middle";
     for (const v of [0, vmax / 2, vmax]) {
       ctx.beginPath(); ctx.moveTo(left, y(v) + 0.5); ctx.lineTo(left + pw, y(v) + 0.5); ctx.stroke();
-      ctx.fillText(`${v.toFixed(v === 0 ? 0 : 2)} cm`, left - 4, y(v));
+      ctx.fillText(`${v.toFixed(v === 0 ? 0 : 2)} ${this.units}`, left - 4, y(v));
     }
     ctx.textAlign = "center"; ctx.textBaseline = "top";
     for (let s = Math.ceil(tStart); s <= tEnd; ++s) if (s >= 0) ctx.fillText(`${s} s`, x(s), top + ph + 3);

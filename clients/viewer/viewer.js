@@ -27,7 +27,8 @@ const state = window.speechmeshViewer = {
   latencyMs: null,       // t_publish of the frame shown to its rendering, ms (null before a "gateway" message)
   modelSha256: null,
   rendered: 0,           // frames rendered (live: at most one per animation frame, the latest)
-  mouthOpening: null,    // cm, of the latest frame received (live) or shown (offline)
+  mouthOpening: null,    // of the latest frame received (live) or shown (offline), in `units`
+  units: "cm",           // of mouthOpening: cm (a mesh), IOD (a landmark model), weight (a blendshape model)
   duration: null,        // offline: the clip's length in seconds (null before one is loaded)
   morphTargets: null,    // offline: the clip's morph targets (the model's D)
   offlineLips: null,     // offline: {upper, lower} lip vertices, from the glb's extras or ?upper=&lower=
@@ -122,6 +123,8 @@ function onModel(m) {
   face = next;
   state.modelSha256 = typeof m.sha256 === "string" ? m.sha256 : null;
   view.setMesh(face.mesh, face.mouthCentre(), face.mouthWidth, first);
+  state.units = face.units;
+  plot.setUnits(face.units);
   view.setPipLabel("mouth");
   say("model", null);
   say("frame", null);
@@ -222,6 +225,8 @@ async function startOffline(data, audioUrl, name) {
   const mouth = offline.mouth();
   view.setMesh(offline.mesh, mouth.centre, mouth.width, true);
   view.setPipLabel(mouth.approx ? "mouth (a guess: no landmarks offline)" : "mouth");
+  state.units = "cm";  // a synthesised .glb: the model's mesh
+  plot.setUnits("cm");
   plot.clear(offline.lips ? "" : "no mouth plot: the glb names no lips; give ?upper=IDX&lower=IDX (the lip vertices)");
   say("offline", [`${name}: ${offline.clip ? `${offline.duration.toFixed(2)} s` : "no animation"}`,
     audioUrl ? "with audio" : "no audio (drop a .wav too)", offline.lipError].filter(Boolean).join("; "),
@@ -318,7 +323,7 @@ function updateOverlay() {
     ["latency", state.latencyMs === null ? "–" : `${f(state.latencyMs)} ms`],
     ["dropped", `${state.gatewayDropped} (gateway)`],
     ["p/b/m", state.closure > 0 ? `closing (${f(state.closure, 2)})` : "–"],
-    ["opening", state.mouthOpening === null ? "–" : `${f(state.mouthOpening, 2)} cm`],
+    ["opening", state.mouthOpening === null ? "–" : `${f(state.mouthOpening, 2)} ${state.units}`],
     ["model", state.modelSha256 ? state.modelSha256.slice(0, 12) : "–"],
   ] : [
     ["time", offline ? `${f(offline.time < 0 ? 0 : offline.time, 2)} s` : "–"],

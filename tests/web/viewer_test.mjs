@@ -56,7 +56,7 @@ try {
     const v = window.speechmeshViewer;
     return { stream: v.stream, frames: v.frames, gaps: v.gaps, restarts: v.restarts, lastSeq: v.lastSeq,
              degraded: v.degraded, latencyMs: v.latencyMs, modelSha256: v.modelSha256, rendered: v.rendered,
-             bilabialFrames: v.bilabialFrames, gatewayDropped: v.gatewayDropped };
+             bilabialFrames: v.bilabialFrames, gatewayDropped: v.gatewayDropped, units: v.units };
   });
   const screenshot = path.join(config.artifacts, 'viewer.png');
   await page.screenshot({ path: screenshot });
