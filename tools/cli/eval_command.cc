@@ -118,8 +118,13 @@ void RunRealFaceEval(const EvalCliOptions& c) {
   if (!c.config.empty()) ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.train.features);
   for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.train.features);
   o.train.features.Validate();
-  o.recognize =
-      MakeRecognizedLabelProvider(c.recognizer_settings, inv, o.train.features.mfcc.sample_rate, "eval");
+  // The recogniser only where a setup hears labels: the xrec setups and the models from elsewhere.
+  const bool hears_labels = !c.baseline_models.empty() ||
+                            std::any_of(o.setups.begin(), o.setups.end(),
+                                        [](const std::string& setup) { return setup.rfind("xrec", 0) == 0; });
+  if (hears_labels)
+    o.recognize =
+        MakeRecognizedLabelProvider(c.recognizer_settings, inv, o.train.features.mfcc.sample_rate, "eval");
   std::vector<FaceModel> baselines;
   baselines.reserve(c.baseline_models.size());
   for (const auto& path : c.baseline_models) {
