@@ -55,7 +55,4 @@ VideoImportResult ImportVideoTake(const VideoImportOptions& options, const Phone
 // The labels of [from, to) shifted to start at 0; a label across a boundary is cut there.
 LabelSequence CutLabels(const LabelSequence& labels, Micros from, Micros to);
 
-// Whether a corpus manifest is a landmark corpus (made by import-video).
-inline constexpr const char* kLandmarkLayout = "dlib-68";
-
 }  // namespace speechmesh

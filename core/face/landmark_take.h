@@ -20,6 +20,9 @@
 
 namespace speechmesh {
 
+// A landmark corpus's manifest says `[info] layout = "dlib-68"` (corpus import-video writes it).
+inline constexpr const char* kLandmarkLayout = "dlib-68";
+
 // Indices into the 68-point layout (0-based).
 namespace face68 {
 inline constexpr int kPoints = 68;

@@ -7,6 +7,7 @@
 
 #include "core/base/error.h"
 #include "core/base/sha256.h"
+#include "core/face/landmark_take.h"
 #include "core/model/stream_synth.h"
 
 namespace speechmesh {
@@ -251,7 +252,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
   // A landmark corpus's avatar weights are scaled to its own mouths' range (the demo face's defaults
   // are in another face's proportions).
   const auto layout = corpus.manifest().info.find("layout");
-  if (!channels && layout != corpus.manifest().info.end() && layout->second == "dlib-68") {
+  if (!channels && layout != corpus.manifest().info.end() && layout->second == kLandmarkLayout) {
     Eigen::Index n = 0;
     for (const auto& t : tracks) n += t.rows();
     Eigen::MatrixXf all_y(n, m.pca.dim());
