@@ -14,6 +14,8 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "core/base/error.h"
 #include "core/speech/phonemes.h"
@@ -94,6 +96,11 @@ struct CmdResult {
   std::string out;
 };
 
+// `speechmesh corpus import-video` of each (video, sentence name) into `corpus`, in order: the first
+// failure's result, or the last success's.
+inline CmdResult ImportVideos(const std::string& corpus,
+                              const std::vector<std::pair<std::string, std::string>>& videos);
+
 inline std::string ReadText(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   std::ostringstream ss;
@@ -109,6 +116,17 @@ inline CmdResult RunCommand(const std::string& command) {
   while (std::fgets(buf, sizeof buf, p) != nullptr) r.out += buf;
   const int st = pclose(p);
   r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+inline CmdResult ImportVideos(const std::string& corpus,
+                              const std::vector<std::pair<std::string, std::string>>& videos) {
+  CmdResult r;
+  for (const auto& [video, name] : videos) {
+    r = RunCommand(CliBinary() + " corpus import-video --corpus " + corpus + " --video " + video +
+                   " --name " + name);
+    if (r.status != 0) break;
+  }
   return r;
 }
 

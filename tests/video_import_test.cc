@@ -136,11 +136,8 @@ TEST(VideoImport, RealClipsAtTheirOwnRatesBecomeOneLandmarkCorpus) {
   SPEECHMESH_REQUIRE_DATA(cvar);
   test::TempDir dir;
   const std::string corpus = dir / "faces";
-  for (const auto& [clip, name] : {std::pair{c25, "p5"}, std::pair{c30, "p4"}, std::pair{cvar, "p1"}}) {
-    const auto r = test::RunCommand(test::CliBinary() + " corpus import-video --corpus " + corpus +
-                                    " --video " + clip + " --name " + name);
-    ASSERT_EQ(r.status, 0) << r.out;
-  }
+  const auto imported = test::ImportVideos(corpus, {{c25, "p5"}, {c30, "p4"}, {cvar, "p1"}});
+  ASSERT_EQ(imported.status, 0) << imported.out;
   const Corpus c = Corpus::Open(corpus);
   ASSERT_EQ(c.size(), 3U);
   EXPECT_EQ(c.num_vertices(), face68::kPoints);
@@ -233,11 +230,8 @@ TEST(VideoModel, ALandmarkModelStreamsFromTheDaemonAsSynthCausal) {
   SPEECHMESH_REQUIRE_DATA(b);
   test::TempDir dir;
   const std::string corpus = dir / "faces", model = dir / "faces.smm";
-  for (const auto& [clip, name] : {std::pair{a, "p5"}, std::pair{b, "p2"}}) {
-    const auto r = test::RunCommand(test::CliBinary() + " corpus import-video --corpus " + corpus +
-                                    " --video " + clip + " --name " + name);
-    ASSERT_EQ(r.status, 0) << r.out;
-  }
+  const auto imported = test::ImportVideos(corpus, {{a, "p5"}, {b, "p2"}});
+  ASSERT_EQ(imported.status, 0) << imported.out;
   // More components than the flat points can carry are capped, with a warning.
   const auto t = test::RunCommand(test::CliBinary() + " train --corpus " + corpus +
                                   " --exclude p2 --trees 8 --components 300 --out " + model);

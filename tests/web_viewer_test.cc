@@ -247,11 +247,8 @@ TEST(WebViewer, ALandmarkModelIsDrawnAsTheTrackedFacesContourAndLips) {
   SPEECHMESH_REQUIRE_DATA(b);
   test::TempDir tmp;
   const std::string corpus = tmp / "faces", model_path = tmp / "faces.smm";
-  for (const auto& [clip, name] : {std::pair{a, "p5"}, std::pair{b, "p2"}}) {
-    const auto r = test::RunCommand(test::CliBinary() + " corpus import-video --corpus " + corpus +
-                                    " --video " + clip + " --name " + name);
-    ASSERT_EQ(r.status, 0) << r.out;
-  }
+  const auto imported = test::ImportVideos(corpus, {{a, "p5"}, {b, "p2"}});
+  ASSERT_EQ(imported.status, 0) << imported.out;
   const auto t = test::RunCommand(test::CliBinary() + " train --corpus " + corpus +
                                   " --exclude p2 --trees 8 --out " + model_path);
   ASSERT_EQ(t.status, 0) << t.out;
