@@ -68,7 +68,7 @@ endif()
 # next to the source tree so that a build directory works without installing.
 set(SPEECHMESH_CONFIG_DIR "${CMAKE_CURRENT_SOURCE_DIR}/config")
 
-# The rooms, each a static library (docs/CONTRIBUTING.md says what may include what), bottom up.
+# The rooms, each a static library (CONTRIBUTING.md says what may include what), bottom up.
 add_subdirectory(core)
 add_subdirectory(protocol)
 add_subdirectory(platform)
@@ -79,6 +79,7 @@ add_subdirectory(importers)
 add_subdirectory(demo)
 add_subdirectory(clients)
 add_subdirectory(daemon)
+add_subdirectory(proxy)
 add_subdirectory(tools)
 
 if(SPEECHMESH_BUILD_TESTS)

@@ -36,20 +36,16 @@
 
 #include "clients/clients.h"
 #include "clients/daemon_process.h"
+#include "core/base/percentile.h"
 #include "core/speech/audio.h"
 #include "core/speech/labels.h"
+#include "platform/clock.h"
 #include "platform/config_paths.h"
 
 namespace {
 
 using namespace speechmesh;
 using Clock = std::chrono::steady_clock;
-
-std::int64_t NowNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
 
 // CPU time (user + system) of a process so far, in us: another one's from /proc, this one's from getrusage.
 // utime + stime of a /proc/.../stat line, in us. Fields 14 and 15 count from the pid, and the command
@@ -102,12 +98,6 @@ std::map<std::string, ThreadUse> ThreadsOf(pid_t pid) {
     }
   }
   return out;
-}
-
-double Pct(std::vector<double>& v, double p) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<std::size_t>(p / 100.0 * static_cast<double>(v.size())))];
 }
 
 struct Row {
@@ -177,7 +167,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
     while (!done.load()) {
       if (!sub.recv(topic)) continue;  // ZMQ_RCVTIMEO bounds the wait
       if (!sub.recv(payload)) continue;
-      const std::int64_t now = NowNs();
+      const std::int64_t now = MonotonicNs();
       const auto f =
           protocol::DecodeFrame({static_cast<const std::uint8_t*>(payload.data()), payload.size()});
       ++frames;
@@ -267,7 +257,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   receiver.join();
   for (auto& [sec, v] : by_second) {
     std::printf("  media second %d: %zu frames, latency p50 %.0f us, p99 %.0f us\n", sec, v.size(),
-                Pct(v, 50), Pct(v, 99));
+                Percentile(v, 50), Percentile(v, 99));
   }
   ::kill(pid, SIGTERM);
   ::waitpid(pid, nullptr, 0);
@@ -280,15 +270,15 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   r.capacity = status.capacity;
   r.served = static_cast<std::int64_t>(next.size());
   r.fps = static_cast<double>(frames) / seconds;
-  r.p50 = Pct(latency, 50);
-  r.p99 = Pct(latency, 99);
+  r.p50 = Percentile(latency, 50);
+  r.p99 = Percentile(latency, 99);
   r.max = latency.empty() ? 0 : *std::max_element(latency.begin(), latency.end());
-  r.d50 = Pct(delivery, 50);
-  r.d99 = Pct(delivery, 99);
+  r.d50 = Percentile(delivery, 50);
+  r.d99 = Percentile(delivery, 99);
   r.degraded = degraded;
   r.gaps = gaps;
   r.fed = static_cast<double>(frames) / static_cast<double>(total);
-  r.feed_late = Pct(feed_late, 99);
+  r.feed_late = Percentile(feed_late, 99);
   r.daemon_cpu = daemon_cpu / static_cast<double>(total);
   r.bench_cpu = bench_cpu / static_cast<double>(total);
   r.per_thread = per_thread;

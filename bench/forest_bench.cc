@@ -195,7 +195,7 @@ int main(int argc, char** argv) {
   }
   std::sort(exact_times.begin(), exact_times.end());
   // Single-frame latency over every held-out frame, repeated: the packed layout Predict() uses, and in
-  // the same run the exact node walk (the layout before issue 17) as the baseline.
+  // the same run the exact node walk (RandomForest's flat node array) as the baseline.
   // In the frames' order (a stream's frames one after another, as one talker) or shuffled (as many
   // streams take turns: each frame's path is cold).
   std::vector<Eigen::Index> order(static_cast<std::size_t>(xte.rows()));

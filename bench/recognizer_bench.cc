@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "core/base/percentile.h"
 #include "core/speech/audio.h"
 #include "recognizers/phone_recognizer.h"
 
@@ -21,11 +22,6 @@ namespace {
 double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0.0 : v[v.size() / 2];
-}
-
-double Percentile(std::vector<double> v, double p) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : v[std::min(v.size() - 1, static_cast<std::size_t>(p / 100.0 * v.size()))];
 }
 
 struct Result {
@@ -47,7 +43,7 @@ Result Run(const speechmesh::RecognizerConfig& config, const std::vector<float>&
     rec->InputFinished();
     rtf.push_back(rec->cpu_seconds() / (static_cast<double>(audio.size()) / 16000.0));
   }
-  return {Median(rtf), Percentile(chunk_us, 50), Percentile(chunk_us, 99)};
+  return {Median(rtf), speechmesh::Percentile(chunk_us, 50), speechmesh::Percentile(chunk_us, 99)};
 }
 
 }  // namespace

@@ -24,22 +24,12 @@
 #include "clients/daemon_process.h"
 #include "clients/web_gateway.h"
 #include "clients/web_page.h"
+#include "core/base/percentile.h"
+#include "platform/clock.h"
 
 namespace {
 
 using namespace speechmesh;
-
-std::int64_t NowNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
-
-double Pct(std::vector<double> v, double p) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<std::size_t>(p / 100.0 * static_cast<double>(v.size())))];
-}
 
 struct Case {
   int streams = 0, pages = 0;
@@ -79,7 +69,7 @@ Case Run(const std::string& daemon, const std::string& model, const std::string&
     zmq::message_t topic, payload;
     while (!done.load()) {
       if (!sub.recv(topic) || !sub.recv(payload)) continue;
-      const std::int64_t now = NowNs();
+      const std::int64_t now = MonotonicNs();
       const auto f =
           protocol::DecodeFrame({static_cast<const std::uint8_t*>(payload.data()), payload.size()});
       if (f.stream != "warmup") direct.push_back(static_cast<double>(now - f.t_publish_ns) / 1e3);
@@ -103,7 +93,7 @@ Case Run(const std::string& daemon, const std::string& model, const std::string&
       while (!done.load()) {
         const std::string m = page.Read();
         if (m.empty()) continue;
-        const std::int64_t now = NowNs();
+        const std::int64_t now = MonotonicNs();
         if (protocol::DecodeReplyHeader(protocol::Bytes(m)).type != "frame") continue;
         const auto f = protocol::DecodeFrame(protocol::Bytes(m));
         auto& n = next[f.stream];
@@ -161,10 +151,10 @@ Case Run(const std::string& daemon, const std::string& model, const std::string&
     c.gaps += page_gaps[p];
     c.page_frames += page_frames[p];
   }
-  c.page50 = Pct(all, 50);
-  c.page99 = Pct(all, 99);
-  c.direct50 = Pct(direct, 50);
-  c.direct99 = Pct(direct, 99);
+  c.page50 = Percentile(all, 50);
+  c.page99 = Percentile(all, 99);
+  c.direct50 = Percentile(direct, 50);
+  c.direct99 = Percentile(direct, 99);
   c.expected = static_cast<std::int64_t>(direct.size()) * pages;
   c.dropped = after.frames_dropped - before.frames_dropped;
   return c;

@@ -10,7 +10,7 @@ target_link_libraries(speechmesh_clients PUBLIC speechmesh_protocol cppzmq PkgCo
 add_library(speechmesh_vmc STATIC vmc.cc)
 target_link_libraries(speechmesh_vmc PUBLIC speechmesh_clients speechmesh_face PRIVATE PkgConfig::LIBLO)
 
-add_library(speechmesh_web STATIC web_gateway.cc)
+add_library(speechmesh_web STATIC web_gateway.cc web_routes.cc)
 target_link_libraries(speechmesh_web PUBLIC speechmesh_clients
                       PRIVATE speechmesh_beast nlohmann_json::nlohmann_json pthread)
 # Where `speechmesh web` finds the viewer page and the npm packages scripts/install-deps.sh installs there.

@@ -14,27 +14,14 @@
 
 #include "core/base/atomic_file.h"
 #include "core/base/error.h"
+#include "core/base/percentile.h"
 #include "core/speech/audio.h"
 #include "core/speech/labels.h"
+#include "platform/clock.h"
 #include "platform/config_paths.h"
 
 namespace speechmesh::clients {
-namespace {
-
-std::int64_t NowNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
-
-double Percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const auto i = static_cast<std::size_t>(std::ceil(p / 100.0 * static_cast<double>(v.size())));
-  return v[std::min(v.size() - 1, i == 0 ? 0 : i - 1)];
-}
-
-}  // namespace
+namespace {}  // namespace
 
 void SecureSocket(zmq::socket_t& s, const Security& sec) {
   if (sec.server_key.empty()) return;
@@ -93,7 +80,7 @@ SubscribeResult Subscribe(const SubscribeOptions& o) {
     out.precision(9);
   }
   bool header = false;
-  const std::int64_t t0 = NowNs();
+  const std::int64_t t0 = MonotonicNs();
   std::int64_t last_frame_ns = t0, last_print = t0;
   bool subscribed = false;
   auto mark_subscribed = [&] {
@@ -105,7 +92,7 @@ SubscribeResult Subscribe(const SubscribeOptions& o) {
   std::int64_t since_print = 0;
   zmq::message_t topic, payload;
   for (;;) {
-    const std::int64_t now = NowNs();
+    const std::int64_t now = MonotonicNs();
     if (!subscribed && now - t0 > 1500000000LL) mark_subscribed();  // a daemon without status yet
     if (o.timeout_s > 0 && static_cast<double>(now - t0) / 1e9 > o.timeout_s) break;
     if (o.idle_timeout_s > 0 && subscribed &&
@@ -118,7 +105,7 @@ SubscribeResult Subscribe(const SubscribeOptions& o) {
     if (!(items[0].revents & ZMQ_POLLIN)) continue;
     while (sub.recv(topic, zmq::recv_flags::dontwait)) {
       if (!topic.more() || !sub.recv(payload, zmq::recv_flags::none)) continue;
-      const std::int64_t recv_ns = NowNs();
+      const std::int64_t recv_ns = MonotonicNs();
       const std::string t = topic.to_string();
       const auto bytes =
           std::span<const std::uint8_t>(static_cast<const std::uint8_t*>(payload.data()), payload.size());
@@ -191,12 +178,12 @@ SubscribeResult Subscribe(const SubscribeOptions& o) {
       ++since_print;
       if (o.count > 0 && r.received >= o.count) break;
     }
-    if (!o.quiet && NowNs() - last_print > 1000000000LL) {
-      const double dt = static_cast<double>(NowNs() - last_print) / 1e9;
+    if (!o.quiet && MonotonicNs() - last_print > 1000000000LL) {
+      const double dt = static_cast<double>(MonotonicNs() - last_print) / 1e9;
       std::fprintf(stderr, "\rsub: %lld frames, %.1f fps, %lld gaps, latency p50 %.0f us p99 %.0f us   ",
                    static_cast<long long>(r.received), static_cast<double>(since_print) / dt,
                    static_cast<long long>(r.gaps), Percentile(latency, 50), Percentile(latency, 99));
-      last_print = NowNs();
+      last_print = MonotonicNs();
       since_print = 0;
     }
     // A stream reported inactive after it has sent frames has ended.
@@ -218,7 +205,7 @@ SubscribeResult Subscribe(const SubscribeOptions& o) {
   r.latency_max_us = latency.empty() ? 0.0 : *std::max_element(latency.begin(), latency.end());
   r.transit_p50_us = Percentile(transit, 50);
   r.transit_p99_us = Percentile(transit, 99);
-  r.seconds = static_cast<double>(NowNs() - t0) / 1e9;
+  r.seconds = static_cast<double>(MonotonicNs() - t0) / 1e9;
   for (auto& [k, v] : status) r.statuses.push_back(v);
   return r;
 }

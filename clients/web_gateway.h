@@ -55,7 +55,7 @@ struct WebGatewayStats {
   std::int64_t frames_in = 0, bad_frames = 0;
   std::int64_t frames_sent = 0;            // frame messages written to pages (one per page)
   std::int64_t frames_dropped = 0;         // a page's queue was full
-  std::int64_t frames_dropped_server = 0;  // the server thread was this far behind (never seen in tests)
+  std::int64_t frames_dropped_server = 0;  // the server thread was this far behind
   std::int64_t model_fetches = 0, control_failures = 0;
   bool daemon_reachable = false;
   std::string model_sha256;

@@ -9,9 +9,10 @@ add_library(speechmesh_daemon STATIC
   control_router.cc
   daemon.cc
   engine.cc
+  engine_model.cc
+  engine_service.cc
   ingest.cc
   log.cc
-  outbox.cc
   playback.cc
   recognition.cc
   sources.cc
@@ -21,12 +22,8 @@ add_library(speechmesh_daemon STATIC
 target_include_directories(speechmesh_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(speechmesh_daemon PUBLIC SPEECHMESH_VERSION="${PROJECT_VERSION}")
 target_link_libraries(speechmesh_daemon PUBLIC speechmesh_daemon_config speechmesh_model speechmesh_protocol cppzmq PkgConfig::ZMQ
-                      spdlog::spdlog speechmesh_recognizers PRIVATE speechmesh_voices speechmesh_platform PkgConfig::PORTAUDIO
+                      spdlog::spdlog speechmesh_recognizers speechmesh_platform PRIVATE speechmesh_voices PkgConfig::PORTAUDIO
                       speechmesh_vmc)
-
-# `speechmesh proxy` (proxy.h): one endpoint in front of several daemons; it uses the clients' CURVE setup.
-add_library(speechmesh_proxy STATIC proxy.cc)
-target_link_libraries(speechmesh_proxy PUBLIC speechmesh_daemon speechmesh_clients)
 
 add_executable(speechmeshd speechmeshd_main.cc)
 target_link_libraries(speechmeshd PRIVATE speechmesh_daemon CLI11::CLI11)

@@ -11,8 +11,8 @@
 #include <thread>
 
 #include "core/base/error.h"
-#include "daemon/spsc_ring.h"
 #include "daemon/stream.h"
+#include "platform/spsc_ring.h"
 
 namespace speechmesh::daemon {
 namespace {

@@ -13,8 +13,8 @@
 #include "core/base/error.h"
 #include "core/base/text.h"
 #include "daemon/control_router.h"
-#include "daemon/thread_name.h"
 #include "daemon/vmc_output.h"
+#include "platform/thread_name.h"
 
 namespace speechmesh::daemon {
 
@@ -55,9 +55,8 @@ void Daemon::ConfigureSocket(zmq::socket_t& s, int max_message_bytes) {
 Daemon::Daemon(ConfigRecipe recipe) : recipe_(std::move(recipe)), config_(recipe_.Build()), ctx_(1) {
   SetUpLogging(config_.log_level);
   // stream.realtime_priority: the inference threads run at SCHED_FIFO (Engine::Run sets them). Tried
-  // here on a thread of its own, so that a refusal is said once, at start. Only the inference threads:
-  // with the forwarder, ingest and ZeroMQ's I/O thread at SCHED_FIFO too, daemon_bench's load generator
-  // on the same two cores was starved (1,000 streams fed at 42,000 frames a second instead of 50,000).
+  // here on a thread of its own, so that a refusal is said once, at start. Only the inference threads: the
+  // forwarder, ingest and ZeroMQ's I/O thread at SCHED_FIFO too would starve what else shares the cores.
   if (config_.realtime_priority > 0) {
     int refused = 0;
     std::thread probe([&] { refused = Engine::SetRealtime(pthread_self(), config_.realtime_priority); });

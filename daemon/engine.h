@@ -28,10 +28,10 @@
 #include "core/model/face_model.h"
 #include "core/model/stream_synth.h"
 #include "daemon/config.h"
-#include "daemon/outbox.h"
-#include "daemon/spsc_ring.h"
 #include "daemon/stream.h"
-#include "daemon/wake_word.h"
+#include "platform/outbox.h"
+#include "platform/spsc_ring.h"
+#include "platform/wake_word.h"
 #include "protocol/messages.h"
 
 namespace speechmesh::daemon {
@@ -76,8 +76,8 @@ class Engine {
   Stream* FindStream(const std::string& id) const;
   // Builds spare streams (every buffer mapped, the synthesizer copied) until daemon.spare_streams are
   // ready, so that AddStream() only names one: run by a thread of its own at the lowest priority (a new
-  // stream's buffers cost this VM about 0.5 ms of page faults, which a thousand talkers joining at once
-  // would otherwise put on the ingest thread, ahead of every other stream's audio). `recognized`: the
+  // stream's buffers take page faults, which many talkers joining at once would otherwise put on the
+  // ingest thread, ahead of every other stream's audio). `recognized`: the
   // flavour to build (AddStream() builds a stream of the other itself). Returns after StopSpares().
   void RunSpares(bool recognized);
   void StopSpares();

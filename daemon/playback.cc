@@ -18,7 +18,7 @@
 #include "core/base/error.h"
 #include "core/speech/audio.h"
 #include "daemon/child_process.h"
-#include "daemon/spsc_ring.h"
+#include "platform/spsc_ring.h"
 
 namespace speechmesh::daemon {
 namespace {

@@ -19,8 +19,8 @@
 
 #include "daemon/capture.h"
 #include "daemon/config.h"
-#include "daemon/spsc_ring.h"
 #include "daemon/stream.h"
+#include "platform/spsc_ring.h"
 
 namespace speechmesh::daemon {
 

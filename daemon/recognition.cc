@@ -7,7 +7,7 @@
 
 #include "core/base/error.h"
 #include "daemon/stream.h"
-#include "daemon/thread_name.h"
+#include "platform/thread_name.h"
 
 namespace speechmesh::daemon {
 namespace {

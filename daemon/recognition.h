@@ -12,7 +12,7 @@
 //
 // Threading: the feed's Push/Flush side belongs to the stream's producer thread; each feed is served by one
 // recogniser thread; the counters are atomics anyone may read. Attach() allocates a feed and returns at
-// once; the decoder (about 30 MB) is loaded by the recogniser thread (the pool keeps one loaded ahead),
+// once; the decoder (a large load) is loaded by the recogniser thread (the pool keeps one loaded ahead),
 // while the feed's ring (4 s) holds the audio. Never call Attach() on the inference thread.
 #pragma once
 
@@ -25,8 +25,8 @@
 #include <vector>
 
 #include "core/speech/phonemes.h"
-#include "daemon/spsc_ring.h"
-#include "daemon/wake_word.h"
+#include "platform/spsc_ring.h"
+#include "platform/wake_word.h"
 #include "recognizers/phone_recognizer.h"
 
 namespace speechmesh::daemon {

@@ -17,7 +17,7 @@
 #include "daemon/capture.h"
 #include "daemon/child_process.h"
 #include "daemon/playback.h"
-#include "daemon/thread_name.h"
+#include "platform/thread_name.h"
 #include "voices/tts.h"
 
 namespace speechmesh::daemon {

@@ -10,12 +10,6 @@
 
 namespace speechmesh::daemon {
 
-std::int64_t MonotonicNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
-
 std::size_t LatencyHistogram::BinOf(std::uint64_t units) {
   constexpr std::uint64_t sub = 1u << kSubBits;
   if (units < sub) return static_cast<std::size_t>(units);

@@ -14,13 +14,11 @@
 #include <vector>
 
 #include "core/model/stream_synth.h"
-#include "daemon/spsc_ring.h"
+#include "platform/clock.h"
+#include "platform/spsc_ring.h"
 #include "protocol/messages.h"
 
 namespace speechmesh::daemon {
-
-// CLOCK_MONOTONIC in nanoseconds.
-std::int64_t MonotonicNs();
 
 enum class CommandKind : std::uint8_t {
   kAudio,      // `count` samples are in the sample ring

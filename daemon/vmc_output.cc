@@ -5,7 +5,7 @@
 #include "clients/vmc.h"
 #include "core/base/error.h"
 #include "daemon/daemon.h"
-#include "daemon/thread_name.h"
+#include "platform/thread_name.h"
 
 namespace speechmesh::daemon {
 

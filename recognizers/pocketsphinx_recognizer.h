@@ -7,8 +7,9 @@
 // last final boundary, decoding again the audio since (kept for that), so memory and the backtrace stay
 // bounded on a microphone that never stops.
 //
-// One decoder per object (about 30 MB: PocketSphinx loads its acoustic model per decoder). Not thread-safe;
-// objects in different threads are independent (PocketSphinx's log is silenced once per process).
+// One decoder per object (PocketSphinx loads its acoustic model per decoder: an object is large). Not
+// thread-safe; objects in different threads are independent (PocketSphinx's log is silenced once per
+// process).
 #pragma once
 
 #include "recognizers/phone_recognizer.h"

@@ -1,4 +1,4 @@
-// Blendshape corpora and models (issue 18): a channels corpus read and checked, a Live Link Face take
+// Blendshape corpora and models: a channels corpus read and checked, a Live Link Face take
 // imported, and a model trained on the demo's ARKit corpus whose jawOpen and mouthClose close the lips at
 // p, b and m.
 #include <gtest/gtest.h>

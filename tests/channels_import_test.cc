@@ -109,8 +109,8 @@ TEST(ChannelsCorpus, FacegoodTakesWithoutLabelsTrainACModelAndAreJudgedOnAHeldOu
                        (dir / "c.smm"));
   ASSERT_EQ(r.status, 0) << r.out;
 
-  // Judged on the held-out take: the rig's jaw follows the loudness (the SOURCE measured 0.66-0.74 at a
-  // frame's lag); every setup has a row; the mouth error is in weights.
+  // Judged on the held-out take: the rig's jaw follows the loudness (at a frame's lag); every setup has a
+  // row; the mouth error is in weights.
   r = test::RunCommand(test::CliBinary() + " eval --real-faces --corpus " + corpus +
                        " --test-sentences 3_16 --trees 4 --out " + (dir / "eval"));
   ASSERT_EQ(r.status, 0) << r.out;

@@ -21,9 +21,7 @@ namespace speechmesh::test {
 inline int FreePort() { return clients::FreeLoopbackPort(); }
 
 // Whether the recogniser keeps up at real time is judged only where it has headroom: a run whose
-// recogniser used more than this share of a core (its status's recognizer_rtf; 0.26-0.38 on the machine
-// of the README's figures, 0.82-0.95 on a VM three times slower, whose frames then waited past the label
-// wait under any other load) skips those checks, saying so.
+// recogniser used more than this share of a core (its status's recognizer_rtf) skips those checks, saying so.
 inline constexpr double kRecognizerHeadroomRtf = 0.6;
 inline std::string SlowRecognizer(double rtf) {
   return "the recogniser used " + std::to_string(rtf) + " of a core at real time (more than " +
@@ -31,11 +29,8 @@ inline std::string SlowRecognizer(double rtf) {
 }
 
 // The gateway's SO_SNDBUF (for every page) in the tests where one page never reads: smaller than the
-// model's message, so that page's first write never completes and the frames behind it queue. At 4 KB a
-// page that reads was held too: the kernel kept only a few of its small frame segments unacknowledged,
-// each write waited for the reader's delayed ACK (20-40 ms), and its queue of 64 filled within a
-// sentence: 18 of 28 runs failed, on an idle machine as under load (those that said why had lost 1 to 57
-// frames in a row at the reading page), while the reader never paused over 0.2 s between reads.
+// model's message, so that page's first write never completes and the frames behind it queue. Not much
+// smaller: a tiny buffer holds a page that reads too (each write waits for the reader's delayed ACK).
 inline constexpr int kStalledPageSendBuffer = 64 * 1024;
 
 class PrivateDaemon {
@@ -49,14 +44,14 @@ class PrivateDaemon {
     // and a daemon replaying as fast as it can on both would starve the other test's real-time clients.
     const std::string threads =
         extra.find("inference_threads") == std::string::npos ? "inference_threads = 1\n" : "";
-    // Every stream admitted unless the test is about admission: under the sanitizers a frame costs 10 to
-    // 50 times more, and the capacity the daemon measures would refuse a test's streams.
+    // Every stream admitted unless the test is about admission: under the sanitizers a frame costs many
+    // times more, and the capacity the daemon measures would refuse a test's streams.
     const std::string admit =
         extra.find("capacity") == std::string::npos && extra.find("max_load") == std::string::npos
             ? "capacity = 4096\n"
             : "";
     // A few spare streams (the default, 64, would be built by every test's daemon beside two tests at
-    // once, at 10 to 50 times the cost under the sanitizers): the streams of most tests come from them.
+    // once, dearer still under the sanitizers): the streams of most tests come from them.
     const std::string spares = extra.find("spare_streams") == std::string::npos ? "spare_streams = 4\n" : "";
     WriteText(config, "[daemon]\nmodel = \"" + model +
                           "\"\nstatus_interval_ms = 100\nlog_level = \"warn\"\n" + threads + admit + spares +

@@ -120,7 +120,7 @@ int Playback(int argc, char** argv) {
     queue.Pull(block);
     std::fwrite(block, sizeof(float), 320, out);
     std::fflush(out);
-    std::fprintf(times, "%lld %lld\n", static_cast<long long>(speechmesh::daemon::MonotonicNs()), offset);
+    std::fprintf(times, "%lld %lld\n", static_cast<long long>(speechmesh::MonotonicNs()), offset);
     std::fflush(times);
     offset += 320;
   }
@@ -159,7 +159,7 @@ int main(int argc, char** argv) {
                         : 0.0f;
     next += std::chrono::milliseconds(20);
     std::this_thread::sleep_until(next);
-    const std::int64_t at = speechmesh::daemon::MonotonicNs();
+    const std::int64_t at = speechmesh::MonotonicNs();
     std::memcpy(record.data(), &at, sizeof at);
     std::memcpy(record.data() + sizeof at, samples, sizeof samples);
     if (!speechmesh::daemon::WriteCaptureRecord(1, CaptureRecord::kAudio, record)) return 0;

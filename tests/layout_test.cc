@@ -1,4 +1,4 @@
-// The tree's rule for what may include what (docs/CONTRIBUTING.md), checked on every source file: each room
+// The tree's rule for what may include what (CONTRIBUTING.md), checked on every source file: each room
 // includes only itself and the rooms below it, nothing outside tools/ includes tools/, core/ has no source
 // file at its top and no threads or sockets, and every project include names a file that exists.
 #include <gtest/gtest.h>
@@ -16,14 +16,14 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Each room and the rooms it may include besides itself (the same table as docs/CONTRIBUTING.md).
+// Each room and the rooms it may include besides itself (the same table as CONTRIBUTING.md).
 const std::map<std::string, std::set<std::string>>& Rules() {
   static const std::map<std::string, std::set<std::string>> rules = [] {
     const std::set<std::string> core_all = {"core/base", "core/speech", "core/face", "core/model",
                                             "core/eval"};
     std::set<std::string> anything = core_all;
     for (const char* r : {"protocol", "platform", "voices", "recognizers", "exporters", "importers", "demo",
-                          "clients", "daemon", "tools"})
+                          "clients", "daemon", "proxy", "tools"})
       anything.insert(r);
     std::map<std::string, std::set<std::string>> m = {
         {"core/base", {}},
@@ -41,7 +41,10 @@ const std::map<std::string, std::set<std::string>>& Rules() {
         {"clients", {"core/base", "core/speech", "core/face", "core/model", "protocol", "platform"}},
         {"daemon",
          {"core/base", "core/speech", "core/face", "core/model", "protocol", "platform", "voices",
-          "recognizers", "clients"}},  // clients: the proxy (daemon/proxy.h) is a client of other daemons
+          "recognizers", "clients"}},  // clients: the VMC bridge (clients/vmc.h), which the daemon can run
+        {"proxy",
+         {"core/base", "core/speech", "core/face", "core/model", "protocol", "platform", "clients",
+          "daemon"}},
         {"tools", anything},
     };
     // Tests and benchmarks may use every library (and tests their own helpers).

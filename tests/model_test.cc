@@ -184,11 +184,8 @@ double AngleDegrees(const float* a, const float* b) {
 // animation the viewer's blend normalize(N + sum_k w_k dN_k) is compared with the normals of the blended
 // face mean + sum_k w_k dP_k recomputed here. Linear deltas cannot follow a normal that swings far: a few
 // inner-lip vertices turn by up to 100 degrees when the mouth opens wide, and there the blend is off by as
-// much, so the bounds are on the mean and the 99th percentile, not the maximum. Measured (degrees; mean,
-// 99th percentile, max): the demo model (demo-out/model.smm) on s040-espeak-en-us 0.023, 0.40, 2.0, on its
-// live demo's 699 frames of text-to-speech 0.055, 0.91, 94; this test's model on s008 0.059, 0.80, 85.
-// Deltas off by a factor of 2 (either way) give 0.28 or more and 2.1 or more on s040, and no deltas 0.56
-// and 4.0: the bounds tell them apart.
+// much, so the bounds are on the mean and the 99th percentile, not the maximum. They lie between what the
+// real deltas give and what deltas off by a factor of 2 (either way), or no deltas, give.
 TEST(Model, GlbNormalsFollowTheAnimatedFace) {
   Trained& t = Shared();
   const std::string s = t.corpus + "/sentences/s008/";

@@ -1,6 +1,6 @@
-// speechmesh proxy (daemon/proxy.h): the consistent-hash ring, the merged status, and three real daemons
+// speechmesh proxy (proxy/proxy.h): the consistent-hash ring, the merged status, and three real daemons
 // behind one proxy on loopback, one of them killed mid-run.
-#include "daemon/proxy.h"
+#include "proxy/proxy.h"
 
 #include <gtest/gtest.h>
 #include <signal.h>

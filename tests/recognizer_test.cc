@@ -226,7 +226,7 @@ TEST(Recognizer, PhonesMatchTheReferenceAlignments) {
               << c.bilabials_found << "/" << c.bilabials << "\n";
     if (r.audio.find("arctic_a0009") != std::string::npos) {
       EXPECT_EQ(c.reference_phones, 38);
-      EXPECT_LE(c.per, 0.45);  // measured 0.316 (stability 200 ms, block 100 ms), 0.368 (100, 50)
+      EXPECT_LE(c.per, 0.45);
     }
     total.Add(c);
   }
@@ -234,8 +234,7 @@ TEST(Recognizer, PhonesMatchTheReferenceAlignments) {
             << total.boundary_median_ms << " ms, mean " << total.boundary_mean_ms << " ms, p/b/m found "
             << total.bilabials_found << "/" << total.bilabials << ", precision " << total.bilabial_precision
             << "\n";
-  // Measured with stability_ms 200, block_ms 100: PER 0.402 over 331 phones, boundary median 10 ms (mean
-  // 11.7 ms), p/b/m found 29/38, precision 88 %; with 100 and 50: PER 0.420, 10 ms (12.5 ms), 31/38, 81 %.
+  // The bounds leave a margin over what the default (stability_ms 100, block_ms 50) and 200, 100 give.
   EXPECT_EQ(total.reference_phones, 331);
   EXPECT_EQ(total.bilabials, 38);
   EXPECT_LE(total.per, 0.50);

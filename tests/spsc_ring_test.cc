@@ -1,8 +1,8 @@
-// The stream rings (daemon/spsc_ring.h): what goes in comes out in order, a push that does not fit is
-// refused whole, and no push takes a page fault. The inference threads' outboxes (daemon/outbox.h) built on
+// The stream rings (platform/spsc_ring.h): what goes in comes out in order, a push that does not fit is
+// refused whole, and no push takes a page fault. The inference threads' outboxes (platform/outbox.h) built on
 // them: every message whole, in each thread's order. The wake word the daemon's threads sleep on
-// (daemon/wake_word.h): no wake-up lost.
-#include "daemon/spsc_ring.h"
+// (platform/wake_word.h): no wake-up lost.
+#include "platform/spsc_ring.h"
 
 #include <gtest/gtest.h>
 #include <sys/resource.h>
@@ -15,8 +15,8 @@
 #include <thread>
 #include <vector>
 
-#include "daemon/outbox.h"
-#include "daemon/wake_word.h"
+#include "platform/outbox.h"
+#include "platform/wake_word.h"
 
 namespace speechmesh::daemon {
 namespace {
@@ -80,7 +80,7 @@ std::int64_t MinorFaults() {
 }
 
 // A stream's rings are filled by the ingest thread: its first pass over a ring must not fault page by page
-// (12.8 us a fault on this project's VM, against 1.3 us a page mapped at once).
+// (a fault costs far more than a page mapped at once).
 TEST(SpscRing, ItsFirstFillTakesNoPageFault) {
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
   GTEST_SKIP() << "a sanitizer's shadow memory is faulted in as the ring is first written (an eighth of it "
@@ -155,7 +155,7 @@ TEST(Outboxes, EveryMessagePutArrivesWholeInItsThreadsOrder) {
     }
     // Done before the last notify, as the daemon sets its stop flag before its last wake: the other way
     // round, the forwarder could read the wake count after the notify and `done` before it, then sleep for
-    // ever (this test once hung so in CI).
+    // ever.
     done.fetch_add(1);
     boxes.Notify();
   };

@@ -21,6 +21,12 @@ std::string ReadFileBytes(const std::string& path, const std::string& what) {
   return ss.str();
 }
 
+std::string NumberKey(double v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
+}
+
 std::string AsciiLower(std::string_view s) {
   std::string out(s);
   for (char& c : out) {

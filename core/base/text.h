@@ -14,6 +14,9 @@ std::string ReadFileBytes(const std::string& path, const std::string& what);
 // Lower-cases ASCII letters.
 std::string AsciiLower(std::string_view s);
 
+// A number as a short text, as an ostream writes it by default ("0.5", "160", "1e-05"): a table's key.
+std::string NumberKey(double v);
+
 // The whitespace-separated fields of one line.
 std::vector<std::string_view> SplitFields(std::string_view line);
 

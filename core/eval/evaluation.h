@@ -58,7 +58,7 @@ double Pearson(std::span<const double> a, std::span<const double> b);
 // The lip-centre distance of every frame of `y`.
 std::vector<double> MouthOpening(const PcaModel& pca, LipVertices lips, const Tracks& y);
 // The closed-lip threshold of a model: `share` of its mouth width (the corners' distance on the neutral
-// face), 2 % by default (about 0.1 cm on the demo face); of a blendshape model, `share` itself (its lip
+// face), 2 % by default; of a blendshape model, `share` itself (its lip
 // distance, |jawOpen - mouthClose|, is on the weights' scale of 1).
 double ClosedThreshold(const FaceModel& model, double share = 0.02);
 // Loudness of `audio` in dB (RMS over 20 ms frames centred on the frame times k / fps), floored at -100.

@@ -1,41 +1,7 @@
-// Blendshape weights for avatars from a face's mouth: what a VRM or ARKit-rigged avatar needs, measured
-// on the five lip landmarks of any speechmesh face (a mesh model's output, back-projected).
-//
-// The measurements, each divided by the neutral face's mouth width w0 (so the mapping does not depend on
-// the face's size or units), and taken against the neutral face (what silence shows):
-//   lips   = (|upper_lip - lower_lip| - neutral's) / w0        how far the lips are apart
-//   jaw    = (|chin - upper_lip| - neutral's) / w0             how far the jaw has dropped
-//   spread = (|mouth_left - mouth_right| - neutral's) / w0     wider (> 0) or rounded (< 0)
-//   lift   = ((mouth_left.y + mouth_right.y) / 2 - upper_lip.y - neutral's) / w0   corners raised (+y up)
-// and each is brought to [0, 1] by its full-scale value (MouthScale; the defaults are the largest values
-// the demo face reaches in speech, 95th percentile, rounded):
-//   o = clamp(lips / lips_full), j = clamp(jaw / jaw_full),
-//   r = clamp(-spread / round_full), s = clamp(spread / stretch_full), m = clamp(lift / smile_full).
-// The channels:
-//   ARKit (the names Apple's ARFaceAnchor and Live Link Face use):
-//     jawOpen = j; mouthClose = clamp(j - o) (lips held together while the jaw is open: p, b, m);
-//     mouthFunnel = r * o; mouthPucker = r * (1 - o); mouthStretchLeft = mouthStretchRight = s;
-//     mouthLowerDownLeft = mouthLowerDownRight = clamp(o - j) (the lower lip lowered beyond the jaw);
-//     mouthSmileLeft = mouthSmileRight = m.
-//   VRM 0.x visemes (BlendShapePreset A, I, U, E, O, as VSeeFace and other VMC receivers name them):
-//     A = o (1 - r)(1 - s); E = o s; I = (1 - o) s; O = o r; U = (1 - o) r.
-// Every weight is in [0, 1]; a neutral face gives 0 on every channel.
-//   Meta's 15 visemes (Oculus LipSync: sil PP FF TH DD kk CH SS nn RR aa E ih oh ou) from the face and the
-//   phoneme labelled at the frame (the phoneme stream): the face says how open and how round the mouth
-//   is, the phoneme says which consonant it makes (the tongue and teeth, which the face does not show):
-//     aa = A, E = E, ih = I, oh = O, ou = U (VRM's, above);
-//     the phoneme's consonant viseme (MetaVisemeOf: p b m -> PP; f v -> FF; th dh -> TH; t d -> DD;
-//       k g ng -> kk; ch jh sh zh -> CH; s z -> SS; n l -> nn; r er -> RR) = 1 - o, so it never fights an
-//       open mouth; a vowel, silence or no phoneme adds none;
-//     without a phoneme (a model that uses no labels), PP = the frame's closure weight (the bilabial
-//       rule's, protocol frame `closure`);
-//     sil = clamp(1 - the sum of the others).
-//   The weights switch at a label's edges within one frame; the face's own motion is smooth.
-// A blendshape model (one trained on ARKit weights) has its own channels: its ARKit output is its own
-// ARKit-named weights, and its VRM output comes from the same (o, j, r, s) read back from them, the
-// inverse of the mapping above: j = jawOpen, o = clamp(jawOpen - mouthClose + mouthLowerDown (the mean
-// of left and right)), r = clamp(mouthFunnel + mouthPucker), s = clamp(mouthStretch (the mean)); an
-// absent channel reads 0.
+// Blendshape weights for avatars from a face's mouth: the ARKit, VRM 0.x and Meta (Oculus LipSync) channels
+// an avatar needs, measured on the five lip landmarks of any speechmesh face (a mesh model's output,
+// back-projected) or read back from a blendshape model's own ARKit weights. Every weight is in [0, 1]; a
+// neutral face gives 0 on every channel.
 //
 // Pure functions: thread-safe, no allocation but ChannelNames' static table.
 #pragma once
@@ -69,6 +35,8 @@ struct MouthPoints {
 // The five landmarks of the face with parameters `y`. Throws speechmesh::Error when one is missing.
 MouthPoints MouthPointsOf(const PcaModel& pca, const Landmarks& landmarks, std::span<const float> y);
 
+// The measurements' full-scale values (MouthShape); the defaults are the largest values the demo face
+// reaches in speech (95th percentile, rounded).
 struct MouthScale {
   double lips_full = 0.15;
   double jaw_full = 0.17;
@@ -83,23 +51,40 @@ struct MouthScale {
 MouthScale LearnMouthScale(const PcaModel& pca, const Landmarks& landmarks, std::span<const float> neutral,
                            const Eigen::MatrixXf& frames);
 
-// The measurements, each in [0, 1]: o (lips apart), j (jaw), r (rounded), s (stretched), m (smile).
+// The measurements, each divided by the neutral face's mouth width w0 (so that they do not depend on the
+// face's size or units), taken against the neutral face, and brought to [0, 1] by MouthScale:
+//   o = clamp((|upper_lip - lower_lip| - neutral's) / w0 / lips_full)          lips apart
+//   j = clamp((|chin - upper_lip| - neutral's) / w0 / jaw_full)               jaw dropped
+//   r = clamp(-spread / round_full), s = clamp(spread / stretch_full)         rounded, stretched
+//     with spread = (|mouth_left - mouth_right| - neutral's) / w0
+//   m = clamp(((mouth_left.y + mouth_right.y) / 2 - upper_lip.y - neutral's) / w0 / smile_full)   (+y up)
 struct MouthShape {
   double open = 0.0, jaw = 0.0, round = 0.0, stretch = 0.0, smile = 0.0;
 };
 MouthShape MouthShapeOf(const MouthPoints& face, const MouthPoints& neutral, const MouthScale& scale = {});
+// A blendshape model's shape, read back from its ARKit-named weights (the inverse of ShapeWeights):
+// j = jawOpen, o = clamp(jawOpen - mouthClose + mouthLowerDown), r = clamp(mouthFunnel + mouthPucker),
+// s = clamp(mouthStretch), left and right averaged; an absent channel reads 0.
 MouthShape MouthShapeOfArkit(std::span<const std::string> names, std::span<const float> weights);
-// `set`'s channels (out.size() == ChannelNames(set).size()) of a shape; `phone` and `closure` serve kMeta
-// (MetaWeights), the others ignore them.
+// `set`'s channels (out.size() == ChannelNames(set).size()) of a shape:
+//   ARKit: jawOpen = j; mouthClose = clamp(j - o) (lips held together while the jaw is open: p, b, m);
+//     mouthFunnel = r o; mouthPucker = r (1 - o); mouthStretchLeft = mouthStretchRight = s;
+//     mouthLowerDownLeft = mouthLowerDownRight = clamp(o - j); mouthSmileLeft = mouthSmileRight = m.
+//   VRM 0.x (BlendShapePreset, as VMC receivers name them): A = o (1 - r)(1 - s); E = o s; I = (1 - o) s;
+//     O = o r; U = (1 - o) r.
+//   Meta: MetaWeights; `phone` and `closure` serve it, the others ignore them.
 void ShapeWeights(ChannelSet set, const MouthShape& shape, std::span<float> out, std::string_view phone = {},
                   float closure = 0.0f);
 
-// The index in ChannelNames(kMeta) of an ARPAbet phoneme's viseme (1..9 for a consonant's, 10..14 for a
-// vowel's: aa ae ah aw ay hh -> aa; eh ey -> E; ih iy y -> ih; ao ow oy -> oh; uh uw w -> ou), 0 for silence;
-// -1 for a name it does not know (then it adds no viseme).
+// The index in ChannelNames(kMeta) of an ARPAbet phoneme's viseme, 0 for silence, -1 for a name it does not
+// know (then it adds no viseme). Consonants 1..9: p b m -> PP; f v -> FF; th dh -> TH; t d -> DD;
+// k g ng -> kk; ch jh sh zh -> CH; s z -> SS; n l -> nn; r er -> RR. Vowels 10..14: aa ae ah aw ay hh -> aa;
+// eh ey -> E; ih iy y -> ih; ao ow oy -> oh; uh uw w -> ou.
 int MetaVisemeOf(std::string_view phone);
-// Meta's 15 weights of a shape, the phoneme labelled at the frame (empty: none known) and the frame's
-// closure weight (used only without a phoneme).
+// Meta's 15 weights (sil PP FF TH DD kk CH SS nn RR aa E ih oh ou) of a shape, the phoneme labelled at the
+// frame (empty: none known) and the frame's closure weight: aa, E, ih, oh, ou are VRM's A, E, I, O, U; the
+// phoneme's consonant viseme is 1 - o (so it never fights an open mouth; a vowel or silence adds none);
+// without a phoneme, PP = closure; sil = clamp(1 - the sum of the others).
 void MetaWeights(const MouthShape& shape, std::string_view phone, float closure, std::span<float> out);
 
 // The weights of `set`'s channels (out.size() == ChannelNames(set).size()) for `face` against `neutral`.

@@ -1,33 +1,18 @@
 // The forest's histogram split search (ForestOptions::max_bins > 0, the default).
 //
 // - Each feature's training values are cut once, for the whole forest, into at most max_bins bins of
-//   about equal counts (ComputeFeatureBins). Equal values share a bin; a feature with at most max_bins
-//   distinct values gets one bin per value, and so the exact search's candidate splits.
-// - A split between bins b and b + 1 tests x <= upper[b], midway between the largest training value of
-//   bin b and the smallest of bin b + 1, so it sends every training row of a bin the same way as its bin.
-//   Where a node has no sample in the bins between its two neighbouring occupied bins, the middle one of
-//   the edges between them is taken, as the exact search takes the midpoint between a node's neighbouring
-//   values.
-// - A node's best split comes from one histogram per candidate feature: each occupied bin's summed
-//   weighted targets and weight, added over the node's samples (two features a pass, sharing each
-//   sample's loads), then scanned in bin order with ||S_L||^2 / n_L + ||S_R||^2 / n_R, the exact search's
-//   criterion, in float: the left sums bin by bin, then eight splits' scores at once. The scan visits only
-//   the bins the node occupies, so a small node costs what its samples do. The chosen split's score,
-//   which decides whether the node splits at all, is computed again in double from its samples. A node of
-//   at most two samples a bin of the feature marks its bins as they fill; a larger one fills most, and the
-//   scan finds them by their weight, saving a read-modify-write a sample. The scan clears each bin it reads.
-// - A feature whose samples fall in one bin over a node is marked constant there, and the nodes below it
-//   (whose samples are some of its own) skip it unsearched; a marked feature could not split them.
-// - A node of at most kTiny (8) samples is searched by sets instead: for each feature and sample, the set
-//   of samples whose bin is at most the sample's; each set's score is computed once for all the features
-//   that give it.
-// - A split moves only the node's own samples (their row and weighted targets) into the child ranges,
-//   never every feature's sorted list as the exact search does: per tree that is 2 x (4 + 4 x s) bytes a
-//   distinct bootstrap row (s = the outputs and the weight rounded up to 8 floats), plus two histograms
-//   (the most bins of a feature x s floats) and a table of 1 / w (4 bytes a row). The bins' codes, one byte
-//   per row and feature, twice (by feature and by row), are shared by every tree. Measured for 100,000 rows
-//   of 235 features (bench/forest_bench --memory-rows, 64 bins): 15 MB per thread, 33 MB shared; the exact
-//   search 236 and 170 MB.
+//   about equal counts (ComputeFeatureBins); a feature with at most max_bins distinct values gets a bin
+//   per value, and so the exact search's candidate splits.
+// - A split between bins b and b + 1 tests x <= upper[b], midway between the largest training value of bin
+//   b and the smallest of bin b + 1, so it sends every training row of a bin the way of its bin.
+// - A node's best split is scanned from one histogram per candidate feature (each occupied bin's summed
+//   weighted targets and weight) by the exact search's criterion, ||S_L||^2 / n_L + ||S_R||^2 / n_R, in
+//   float; the chosen split's score, which decides whether the node splits, is recomputed in double.
+// - A feature constant over a node is skipped in the nodes below it; a node of at most kTiny (8) samples
+//   is searched by sets of samples instead.
+// - A split moves only the node's own samples into the child ranges, never every feature's sorted list;
+//   the bins' codes (a byte per row and feature) are shared by every tree (memory: bench/forest_bench
+//   --memory-rows).
 //
 // Training allocates; a BinnedSamples is used by one thread at a time. Results depend only on the data,
 // the rows and the features asked, never on the CPU the scan runs on (both builds of the loops do the

@@ -1,29 +1,17 @@
 // The random forest laid out for prediction: the same trees as RandomForest's flat node array (which
 // stays the model file's format and the exact reference), repacked when a forest is built or loaded.
 //
-// - A node is 8 bytes: a float threshold and one 32-bit word holding the feature in its low bits, then a
-//   bit saying how far the right child is from the left, then how far after the node its left child is
-//   (children always come after their parent, so a walk needs no tree base). A leaf has the all-ones
-//   feature and the number of its value in the high bits.
-// - Each tree is cut into blocks of one cache line (8 nodes): three levels of a subtree in heap order,
-//   so one miss brings three levels of the walk. A node on a block's last level has its children at the
-//   start of two adjacent blocks (the right child 8 nodes after the left); inside a block the right
-//   child follows the left. Blocks are numbered breadth first, so the top of every tree stays together.
-// - Leaf values are 16-bit integers, one quantisation step per output: step_k = max|leaf_k| / qmax with
-//   qmax = min(32767, floor((2^24 - 1) / trees)). A prediction sums the integers of its trees' leaves in
-//   float, which is exact (every partial sum is an integer below 2^24), and scales once by step_k / trees.
-//   So the prediction of output k differs from the exact forest's mean by at most step_k / 2 (the rounding
-//   of each leaf) plus float rounding of the mean (a few 1e-7 relative), and every way of evaluating it
-//   (one frame, many frames, trees in any order) gives the same bits.
-// - Equal quantised leaf values are stored once. A fully grown tree's leaf is mostly one training frame's
-//   parameters, and every tree has leaves of the same frames: the benchmark's forest (bench/
-//   forest_vs_sklearn.sh) has 274,712 leaves and 5,267 distinct values (179 KB instead of 9.3 MB), which
-//   stay in cache; the quick start's 2.1 M leaves hold 43,183 values (1.5 MB instead of 72 MB).
-// - Traversal follows several trees (one frame) or several frames (one tree) in lockstep, so their
-//   memory accesses overlap instead of waiting on each other; while all 16 lanes of one frame have a tree,
-//   the loop over them has a fixed length, unrolled. (An AVX-512 walk of 16 lanes by gathers was tried and
-//   measured slower here: 4.5 against 4.0 us a frame.) Nodes and leaves sit on huge pages where the
-//   system allows (core/base/huge_pages.h): a forest is far larger than the TLB's reach.
+// - A node is 8 bytes: a float threshold and a word holding the feature, how far the right child is from
+//   the left, and how far after the node the left child is (children come after their parent). A leaf has
+//   the all-ones feature and the number of its value.
+// - Each tree is cut into blocks of one cache line (8 nodes), three levels of a subtree in heap order,
+//   numbered breadth first, so one miss brings three levels of the walk.
+// - Leaf values are 16-bit integers, step_k = max|leaf_k| / qmax, qmax = min(32767, floor((2^24 - 1) /
+//   trees)), summed exactly in float and scaled once by step_k / trees: output k is within step_k / 2 (plus
+//   float rounding of the mean) of the exact forest's mean, with the same bits however it is evaluated.
+// - Equal quantised leaf values are stored once (the trees' leaves repeat the same training frames).
+// - Traversal walks several trees (one frame) or several frames (one tree) in lockstep, so that their memory
+//   accesses overlap. Nodes and leaves sit on huge pages where the system allows (core/base/huge_pages.h).
 //
 // Pure and immutable after Pack(); Predict() and PredictRows() are const, thread-safe and do not allocate.
 #pragma once

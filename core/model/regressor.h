@@ -47,7 +47,7 @@ struct ForestOptions {
   // Split search: each feature cut into at most this many bins of about equal counts, a node's splits
   // found from their histograms (core/model/forest_bins.h); 0: the exact search over every threshold
   // between a node's sorted values, the reference. 64 rather than 256: faster, and lower held-out error on
-  // the demo corpora and closer to the rig on real speech (README, "What has been measured").
+  // the demo corpora and closer to the rig on real speech (docs/performance.md, "64 bins, not 256").
   int max_bins = 64;
   void Validate() const;  // throws speechmesh::Error naming the option
 };

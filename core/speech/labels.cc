@@ -378,7 +378,7 @@ std::string Location(const RawInterval& r) {
 std::vector<PhoneId> SplitCompound(std::string_view symbol, const PhonemeInventory& inventory,
                                    const SymbolSet* set) {
   // No phoneme symbol of any set is longer than a few bytes; trying only pieces up to this long keeps
-  // the greedy search linear in the symbol (a 600-byte symbol took 19 s under the fuzzer before).
+  // the greedy search linear in the symbol (a fuzzer's long symbol must not take quadratic time).
   constexpr std::size_t kLongestPiece = 32;
   std::vector<PhoneId> parts;
   std::size_t at = 0;

@@ -15,8 +15,8 @@
 #include "core/base/error.h"
 #include "core/base/text.h"
 #include "core/model/model_io.h"
-#include "daemon/proxy.h"
 #include "exporters/gltf.h"
+#include "proxy/proxy.h"
 
 namespace speechmesh::cli {
 

@@ -8,6 +8,7 @@
 #include <memory>
 
 #include "core/base/error.h"
+#include "core/base/percentile.h"
 #include "core/base/text.h"
 #include "core/eval/phone_metrics.h"
 #include "core/speech/audio.h"
@@ -31,14 +32,6 @@ struct RecognizeOptions {
   int raw_rate = 0;
   bool print_config = false;
 };
-
-double Percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const auto i = static_cast<std::size_t>(
-      std::clamp(p / 100.0 * static_cast<double>(v.size() - 1), 0.0, static_cast<double>(v.size() - 1)));
-  return v[i];
-}
 
 std::string Fmt(const char* f, double v) {
   char b[64];

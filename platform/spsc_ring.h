@@ -2,11 +2,8 @@
 // one thread pushes, one thread pops, neither ever blocks, locks or allocates after construction. A push
 // that does not fit is refused whole, so the caller can count what it dropped.
 //
-// Every page of the storage is mapped at construction, so that no push ever takes a page fault. A ring
-// of 64 KiB or more is mapped by one mmap(MAP_POPULATE), which on this project's 2-core VM costs 1.3 us a
-// page against 12.8 us for a page first touched (a fault each); a daemon's network stream holds rings of
-// 256 KiB (audio) and 128 KiB (commands), which before were faulted in by the ingest thread as they first
-// filled (10 % of the machine at 500 streams joining, in daemon_bench). Smaller rings are written whole.
+// Every page of the storage is mapped at construction, so that no push ever takes a page fault: a ring of
+// 64 KiB or more by one mmap(MAP_POPULATE) (cheaper a page than a fault each), a smaller one written whole.
 #pragma once
 
 #include <sys/mman.h>
@@ -19,7 +16,7 @@
 #include <span>
 #include <type_traits>
 
-namespace speechmesh::daemon {
+namespace speechmesh {
 
 template <typename T>
 class SpscRing {
@@ -103,9 +100,7 @@ class SpscRing {
  private:
   static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
   // n items to or from the ring from position `at` on: at most two contiguous pieces, the second from the
-  // start of the storage when they wrap, each one copy, not an item by item loop through the mask. (Under
-  // load perf put a third of the ingest thread on that loop; at idle the daemon's CPU per hop did not move
-  // measurably: what costs is the stores missing the cache, one line of a 4 s ring after another.)
+  // start of the storage when they wrap, each one copy, not an item by item loop through the mask.
   void CopyIn(std::size_t at, const T* from, std::size_t n) {
     const std::size_t i = at & mask_, first = std::min(n, mask_ + 1 - i);
     std::copy_n(from, first, buf_.get() + i);
@@ -134,4 +129,4 @@ class SpscRing {
   alignas(64) std::atomic<std::size_t> read_{0};
 };
 
-}  // namespace speechmesh::daemon
+}  // namespace speechmesh

@@ -1,7 +1,6 @@
 // A wake-up word: a thread that found nothing to do sleeps on it until another thread bumps it. What
-// std::atomic<std::uint32_t>'s wait() and notify_one() do, without libstdc++'s spin before it sleeps: its
-// sched_yield calls were 7.6 % of an inference thread's time in daemon_bench at 500 streams (perf record
-// -t). A Notify() makes a system call only when a thread sleeps (or is about to) on the word.
+// std::atomic<std::uint32_t>'s wait() and notify_one() do, without libstdc++'s spin (sched_yield calls)
+// before it sleeps. A Notify() makes a system call only when a thread sleeps (or is about to) on the word.
 #pragma once
 
 #include <linux/futex.h>
@@ -12,7 +11,7 @@
 #include <climits>
 #include <cstdint>
 
-namespace speechmesh::daemon {
+namespace speechmesh {
 
 class WakeWord {
  public:
@@ -43,4 +42,4 @@ class WakeWord {
   mutable std::atomic<std::uint32_t> sleepers_{0};
 };
 
-}  // namespace speechmesh::daemon
+}  // namespace speechmesh

@@ -1,6 +1,6 @@
-#include "daemon/outbox.h"
+#include "platform/outbox.h"
 
-namespace speechmesh::daemon {
+namespace speechmesh {
 
 Outboxes::Outboxes(std::size_t threads, std::size_t bytes, std::size_t max_message)
     : scratch_(max_message), max_message_(max_message) {
@@ -19,4 +19,4 @@ bool Outboxes::Put(std::size_t k, std::string_view topic, std::span<const char> 
 
 void Outboxes::Notify() { wake_.Notify(); }
 
-}  // namespace speechmesh::daemon
+}  // namespace speechmesh

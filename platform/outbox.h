@@ -3,9 +3,8 @@
 // a payload each, into its own lock-free ring (no lock, no allocation, no system call: a message that does
 // not fit is refused, and counted by the caller like one the socket refused); the forwarder thread takes
 // them out in the order each thread put them and sends them. A thread wakes the forwarder once per pass
-// over its streams, not once per message: before this, each thread had its own PUB socket into an inproc
-// XSUB, which cost a ZeroMQ signal (an eventfd write and a getpid, 1.2 us each on this project's VM) per
-// message, and a poll by the forwarder.
+// over its streams, not once per message, so that a message costs no ZeroMQ signal (an eventfd write and a
+// getpid each) and no poll by the forwarder.
 #pragma once
 
 #include <cstdint>
@@ -14,10 +13,10 @@
 #include <string_view>
 #include <vector>
 
-#include "daemon/spsc_ring.h"
-#include "daemon/wake_word.h"
+#include "platform/spsc_ring.h"
+#include "platform/wake_word.h"
 
-namespace speechmesh::daemon {
+namespace speechmesh {
 
 class Outboxes {
  public:
@@ -66,4 +65,4 @@ class Outboxes {
   alignas(64) WakeWord wake_;
 };
 
-}  // namespace speechmesh::daemon
+}  // namespace speechmesh

@@ -1,4 +1,4 @@
-#include "daemon/proxy.h"
+#include "proxy/proxy.h"
 
 #include <zmq.h>
 
@@ -13,7 +13,7 @@
 #include "daemon/control_router.h"
 #include "daemon/log.h"
 #include "daemon/stream.h"
-#include "daemon/thread_name.h"
+#include "platform/thread_name.h"
 
 namespace speechmesh::daemon {
 namespace {
