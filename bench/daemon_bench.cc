@@ -35,12 +35,12 @@
 #include <zmq.hpp>
 
 #include "clients/clients.h"
-#include "clients/daemon_process.h"
 #include "core/base/percentile.h"
 #include "core/speech/audio.h"
 #include "core/speech/labels.h"
 #include "platform/clock.h"
 #include "platform/config_paths.h"
+#include "tests/support/daemon_process.h"
 
 namespace {
 

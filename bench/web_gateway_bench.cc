@@ -21,11 +21,11 @@
 #include <zmq.hpp>
 
 #include "clients/clients.h"
-#include "clients/daemon_process.h"
 #include "clients/web_gateway.h"
-#include "clients/web_page.h"
 #include "core/base/percentile.h"
 #include "platform/clock.h"
+#include "tests/support/daemon_process.h"
+#include "tests/support/web_page.h"
 
 namespace {
 

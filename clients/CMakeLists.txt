@@ -1,6 +1,7 @@
-# The daemon's clients (clients.h: subscribe, replay, control requests; proxy.h: one endpoint for many
-# daemons) and, in a library of its own, the browser gateway (web_gateway.h), the one user of Boost.Beast:
-# what links only the clients does not compile Beast (the daemon and threaded tests under ThreadSanitizer).
+# The daemon's clients (clients.h: subscribe, replay, control requests) and, in a library of its own, the
+# browser gateway (web_gateway.h), the one user of Boost.Beast, in one translation unit (web_gateway.cc;
+# web_routes.cc has none): what links only the clients does not compile Beast (the daemon and the threaded
+# tests under ThreadSanitizer).
 add_library(speechmesh_clients STATIC clients.cc)
 target_include_directories(speechmesh_clients PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(speechmesh_clients PUBLIC speechmesh_protocol cppzmq PkgConfig::ZMQ

@@ -30,6 +30,7 @@ foreach(t ${SPEECHMESH_FUZZ_TARGETS})
   add_test(NAME fuzz_replay_${t}
            COMMAND fuzz_${t} ${replay_args} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${t}
                    ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${t})
+  set_tests_properties(fuzz_replay_${t} PROPERTIES LABELS fuzz)
 endforeach()
 
 if(NOT SPEECHMESH_FUZZ)
@@ -37,3 +38,4 @@ if(NOT SPEECHMESH_FUZZ)
   target_link_libraries(fuzz_make_seeds PRIVATE speechmesh_core speechmesh_protocol speechmesh_daemon_config)
   target_compile_definitions(fuzz_make_seeds PRIVATE SPEECHMESH_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}")
 endif()
+speechmesh_check_directory_labels()

@@ -1,5 +1,5 @@
 // The viewer in a real browser: Debian's chromium, headless, driven by puppeteer-core (pinned in
-// clients/viewer/package.json). Run by tests/web_viewer_test.cc, which owns the daemon and the gateway:
+// clients/viewer/package.json). Run by tests/system/web_viewer_test.cc, which owns the daemon and the gateway:
 //   node tests/web/viewer_test.mjs CONFIG.json
 // CONFIG: {url, stream, expectFrames, open: [D coefficients], closed: [D], artifacts: folder, chromium,
 // glb: a URL of the gateway's /files/ (optional: then the page also plays it offline)}.
