@@ -130,7 +130,7 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         "sender) before its audio is dropped and counted as an overrun",
         0, 60000, [](C & c) -> auto& { return c.ingest_block_ms; });
     s.String(
-        "control.endpoint", "ZeroMQ REP endpoint for model, status and say requests", {},
+        "control.endpoint", "ZeroMQ ROUTER endpoint (clients: REQ) for model, status and say requests", {},
         [](C & c) -> auto& { return c.control; });
     s.Number(
         "control.max_message_bytes", "ZMQ_MAXMSGSIZE of the control socket", 256, 1 << 24,

@@ -1,5 +1,6 @@
-// speechmeshd as an object: sockets, the inference thread, the ingest thread, the control thread and
-// the configured local source, with start, reload (SIGHUP) and an orderly stop (SIGINT/SIGTERM).
+// speechmeshd as an object: its sockets and threads (docs/architecture.md: the inference threads and
+// their forwarder, ingest, control, spares, recognisers, VMC output) and the configured local source, with
+// start, reload (SIGHUP) and an orderly stop (SIGINT/SIGTERM).
 #pragma once
 
 #include <atomic>

@@ -1,10 +1,11 @@
 // The local sources, each one stream and one producer thread:
 //  - FileSource: replays an audio file and its labels at real-time pace, faster, or as fast as the
 //    queue takes them; each phoneme event goes `label_lead_ms` ahead of the audio that reaches it.
-//  - TtsSource: speaks the texts of "say" requests with libespeak-ng and streams their audio and phoneme
-//    events like a file at real-time pace; between utterances it publishes neutral frames. With
-//    tts.output_device it also plays the voice, delayed by the model's look-ahead so that voice and face
-//    leave together, through a playback helper process (daemon/playback.h) it restarts after a failure.
+//  - TtsSource: speaks the texts of "say" requests with espeak-ng or flite (voices/tts.h) and streams
+//    their audio and phoneme events like a file at real-time pace; between utterances it publishes
+//    neutral frames. With tts.output_device it also plays the voice, delayed by the model's look-ahead
+//    so that voice and face leave together, through a playback helper process (daemon/playback.h) it
+//    restarts after a failure.
 //  - MicSource: PortAudio capture in a child process (daemon/capture.h: `speechmeshd --capture-helper`,
 //    or mic.capture_command). The helper's audio callback only copies into a preallocated ring; the
 //    source thread reads the helper's records, resamples and feeds the stream. A device that vanishes

@@ -3,7 +3,7 @@
 //    frames centred at t_k + 20 i ms, i = -7..+7: 15 x 13 values), flattened in time order. Frames
 //    before the start and after the end of the audio are computed on zero padding. With norm.mode set,
 //    each MFCC frame is normalised causally as it is computed (core/speech/cmvn.h).
-//  - S: the smoothed phoneme vector at t_k (core/label_stream.h).
+//  - S: the smoothed phoneme vector at t_k (core/speech/label_stream.h).
 //  - P: the one-hot phoneme at each of the context's frame times (15 x inventory size).
 //  - X = [C, S].
 //
