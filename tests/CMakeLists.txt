@@ -272,7 +272,7 @@ foreach(l ${SPEECHMESH_TEST_LABELS})
 endforeach()
 
 # A test without labels fails the configure: the GoogleTest programs check theirs in speechmesh_test, and
-# each directory that adds other tests calls this at its end (for the tests it added).
+# each directory that adds tests has this run once it has added them all (cmake_language(DEFER)).
 function(speechmesh_check_directory_labels)
   get_property(tests DIRECTORY PROPERTY TESTS)
   foreach(t ${tests})
@@ -283,7 +283,7 @@ function(speechmesh_check_directory_labels)
     speechmesh_check_labels(${t} ${labels})
   endforeach()
 endfunction()
-speechmesh_check_directory_labels()
+cmake_language(DEFER CALL speechmesh_check_directory_labels)
 
 if(SPEECHMESH_FUZZ OR SPEECHMESH_FUZZ_REPLAY)
   add_subdirectory(fuzz)

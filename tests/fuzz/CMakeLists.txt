@@ -2,6 +2,7 @@
 # -fsanitize=fuzzer-no-link,address,undefined; see scripts/fuzz.sh) each is a libFuzzer binary;
 # otherwise each links a small replay driver. Either way CTest replays the seed corpus and the
 # regressions (inputs that once failed) of every target.
+cmake_language(DEFER CALL speechmesh_check_directory_labels)
 set(SPEECHMESH_FUZZ_TARGETS protocol model config labels mesh audio web)
 foreach(t ${SPEECHMESH_FUZZ_TARGETS})
   if(SPEECHMESH_FUZZ)
@@ -38,4 +39,3 @@ if(NOT SPEECHMESH_FUZZ)
   target_link_libraries(fuzz_make_seeds PRIVATE speechmesh_core speechmesh_protocol speechmesh_daemon_config)
   target_compile_definitions(fuzz_make_seeds PRIVATE SPEECHMESH_CONFIG_DIR="${SPEECHMESH_CONFIG_DIR}")
 endif()
-speechmesh_check_directory_labels()
