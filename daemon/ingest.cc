@@ -73,16 +73,39 @@ Ingest::Peer* Ingest::PeerFor(const std::string& id, std::string* why, bool* rep
     } catch (const speechmesh::Error& e) {
       log_->Warn("stream '" + id + "': no recogniser: " + e.what());
     }
-    if (feed == nullptr) {
-      log_->Warn("stream '" + id + "': no free recogniser (recognizer.max_streams = " +
-                 std::to_string(recognizers_->config().max_streams) +
-                 "): its labels must come from the network");
-    }
+    if (feed == nullptr) NoFreeRecognizer(id, MonotonicNs());
     s->SetRecognizer(feed);
   }
   spdlog::info("stream '{}': new network stream{}", id,
                feed ? " (labels recognised until it sends phonemes)" : "");
   return &p;
+}
+
+void Ingest::NoFreeRecognizer(const std::string& id, std::int64_t now) {
+  if (unrecognized_since_ns_ != 0) {
+    ++unrecognized_pending_;
+    return;
+  }
+  unrecognized_since_ns_ = now;
+  spdlog::warn(
+      "stream '{}': no free recogniser (recognizer.max_streams = {}): its labels must come from the "
+      "network (more such streams are counted, once a second)",
+      id, recognizers_->config().max_streams);
+}
+
+void Ingest::ReportUnrecognized(std::int64_t now) {
+  if (unrecognized_since_ns_ == 0 || now - unrecognized_since_ns_ < 1000000000LL) return;
+  if (unrecognized_pending_ == 0) {
+    unrecognized_since_ns_ = 0;  // a quiet second: the next one is named again
+    return;
+  }
+  spdlog::warn(
+      "{} more network streams found no free recogniser in {:.1f} s (recognizer.max_streams = {}): "
+      "their labels must come from the network",
+      unrecognized_pending_, static_cast<double>(now - unrecognized_since_ns_) / 1e9,
+      recognizers_->config().max_streams);
+  unrecognized_pending_ = 0;
+  unrecognized_since_ns_ = now;
 }
 
 bool Ingest::WaitForRoom(Stream* s, std::size_t samples, std::size_t commands) {
@@ -238,6 +261,7 @@ void Ingest::Run(const std::atomic<bool>& stop) {
   while (!stop.load()) {
     zmq::pollitem_t items[] = {{static_cast<void*>(*pull_), 0, ZMQ_POLLIN, 0}};
     zmq::poll(items, 1, std::chrono::milliseconds(50));
+    if (recognizers_ != nullptr) ReportUnrecognized(MonotonicNs());
     if (!(items[0].revents & ZMQ_POLLIN)) continue;
     // Drain what is there, then poll again.
     while (!stop.load()) {

@@ -53,6 +53,10 @@ class Ingest {
   void Error(Stream* s, const std::string& what);
   bool WaitForRoom(Stream* s, std::size_t samples, std::size_t commands);
   void Restart(Peer& p);
+  // A new stream found no free recogniser: the first of a second is logged by name, the others are
+  // counted and reported together by ReportUnrecognized() once that second is over.
+  void NoFreeRecognizer(const std::string& id, std::int64_t now);
+  void ReportUnrecognized(std::int64_t now);
 
   DaemonConfig config_;
   Engine* engine_;
@@ -66,6 +70,8 @@ class Ingest {
   std::unordered_map<std::string, std::int64_t> refused_;
   std::atomic<std::int64_t> messages_{0};
   const std::atomic<bool>* stop_ = nullptr;
+  std::int64_t unrecognized_since_ns_ = 0;  // the open second of NoFreeRecognizer(); 0: none
+  std::int64_t unrecognized_pending_ = 0;   // streams counted in it, not yet reported
 };
 
 }  // namespace speechmesh::daemon

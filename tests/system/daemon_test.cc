@@ -708,6 +708,35 @@ TEST(Daemon, ANonLoopbackBindIsRefusedAtStart) {
       << test::ReadText(dir / "out.txt");
 }
 
+// Network streams beyond recognizer.max_streams get no recogniser: the first is named in the log, the
+// others of that second are counted in one line after it, not one line each.
+TEST(Daemon, StreamsWithoutAFreeRecogniserAreCountedInOneLineASecond) {
+  const auto& t = test::SharedTrainedModel();
+  PrivateDaemon d(t.model_path, "[recognizer]\nmax_streams = 1\n");
+  zmq::context_t ctx(1);
+  zmq::socket_t push(ctx, zmq::socket_type::push);
+  push.set(zmq::sockopt::linger, 2000);
+  push.connect(d.ingest);
+  const std::vector<std::int16_t> pcm(320, 100);
+  for (const char* id : {"n0", "n1", "n2", "n3", "n4"})
+    push.send(zmq::buffer(protocol::EncodeAudio(id, 16000, 0, pcm)), zmq::send_flags::none);
+  const std::string counted = "3 more network streams found no free recogniser";
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::duration<double>(20.0 * test::TimeScale());
+  while (test::ReadText(d.log).find(counted) == std::string::npos &&
+         std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  EXPECT_EQ(d.Status().streams.size(), 5u);
+  const std::string log = test::ReadText(d.log);
+  std::size_t named = 0;
+  for (std::size_t at = log.find("no free recogniser (recognizer.max_streams = 1)"); at != std::string::npos;
+       at = log.find("no free recogniser (recognizer.max_streams = 1)", at + 1))
+    ++named;
+  EXPECT_EQ(named, 1u) << log;
+  EXPECT_NE(log.find("stream 'n1': no free recogniser"), std::string::npos) << log;
+  EXPECT_NE(log.find(counted), std::string::npos) << log;
+}
+
 // The recogniser's model is loaded at start for a model that uses labels: a missing one is an error
 // naming it, before anything is served. A c model needs no labels and loads none.
 TEST(Daemon, AMissingRecogniserModelIsNamedAtStartAndACModelNeedsNone) {
