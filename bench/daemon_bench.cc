@@ -12,8 +12,10 @@
 // and hops sent at most 20 ms late at p99 (a load generator that fell behind on the same cores offered less
 // than N streams). The baseline in the same run is N = 1.
 //
-// Usage: daemon_bench --model MODEL --audio WAV --labels LAB [--streams 1,50,100,200,300] [--seconds 10]
+// Usage: daemon_bench [--model MODEL --audio WAV --labels LAB] [--streams 1,50,100,200,300] [--seconds 10]
 //        [--threads N] [--admission | --capacity C] [--timeline] [--spare-streams S]
+// Without --model, --audio and --labels: the quick start's model and held-out sentence, from the working
+// directory (run from the repository after scripts/quickstart.sh).
 // With --admission or --capacity the daemon refuses what its capacity cannot serve: the row then says how
 // many streams were served and refused, and the latency is that of the served ones.
 #include <signal.h>
@@ -289,12 +291,16 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
 
 int main(int argc, char** argv) {
   CLI::App app{"speechmeshd latency and capacity benchmark"};
-  std::string model, audio_path, labels_path, daemon = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
+  // By default the quick start's model and its held-out sentence (scripts/quickstart.sh makes them).
+  const std::string demo = "demo-out/corpus/sentences/s040-espeak-en-us/";
+  std::string model = "demo-out/model.smm", audio_path = demo + "audio.wav",
+              labels_path = demo + "labels.lab";
+  std::string daemon = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
   std::vector<int> counts = {1, 50, 100, 200, 300};
   double seconds = 10;
   int rt = 0, threads = 0, capacity = -1, spares = -1;
   bool admission = false, timeline = false;
-  app.add_option("--model", model, "model file")->required();
+  app.add_option("--model", model, "model file (default: the quick start's)")->capture_default_str();
   app.add_option("--threads", threads, "the daemon's daemon.inference_threads (0: one per core)");
   app.add_flag("--admission", admission,
                "let the daemon refuse what its measured capacity cannot serve (daemon.capacity = 0); "
@@ -307,12 +313,23 @@ int main(int argc, char** argv) {
       "the daemon's daemon.spare_streams: streams built ahead (default: the daemon's, 64); the run "
       "starts once they are built");
   app.add_option("--realtime-priority", rt, "the daemon's stream.realtime_priority (0: normal scheduling)");
-  app.add_option("--audio", audio_path, "speech (16 kHz WAV)")->required();
-  app.add_option("--labels", labels_path, "its labels")->required();
+  app.add_option("--audio", audio_path, "speech (16 kHz WAV; default: the quick start's held-out sentence)")
+      ->capture_default_str();
+  app.add_option("--labels", labels_path, "its labels")->capture_default_str();
   app.add_option("--streams", counts, "stream counts")->delimiter(',');
   app.add_option("--seconds", seconds, "media seconds per run");
   app.add_option("--daemon", daemon, "speechmeshd binary");
   CLI11_PARSE(app, argc, argv);
+  for (const std::string& f : {model, audio_path, labels_path}) {
+    if (!std::filesystem::exists(f)) {
+      std::fprintf(stderr,
+                   "daemon_bench: '%s' does not exist (run scripts/quickstart.sh for the defaults, "
+                   "or pass --model, --audio and --labels)\n",
+                   f.c_str());
+      return 2;
+    }
+  }
+  std::printf("model %s, speech %s\n", model.c_str(), audio_path.c_str());
   const auto inv = LoadInventory("");
   const std::vector<float> audio = ReadAudioFile(audio_path).samples;
   const LabelSequence labels = ReadLabelFile(labels_path, inv);
