@@ -1,7 +1,5 @@
 #include "clients/clients.h"
 
-#include <time.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -21,7 +19,6 @@
 #include "platform/config_paths.h"
 
 namespace speechmesh::clients {
-namespace {}  // namespace
 
 void SecureSocket(zmq::socket_t& s, const Security& sec) {
   if (sec.server_key.empty()) return;

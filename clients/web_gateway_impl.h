@@ -3,8 +3,6 @@
 // compiled once).
 #pragma once
 
-#include <time.h>
-
 #include <algorithm>
 #include <boost/asio.hpp>
 #include <boost/beast/core.hpp>

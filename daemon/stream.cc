@@ -1,7 +1,5 @@
 #include "daemon/stream.h"
 
-#include <time.h>
-
 #include <algorithm>
 #include <bit>
 #include <cmath>

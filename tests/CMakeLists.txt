@@ -34,6 +34,18 @@ function(speechmesh_check_labels what)
   endforeach()
 endfunction()
 
+# The tests of program `name` that gtest `filter` matches, discovered when CTest runs, with `labels`. The
+# labels are set by a file of ours that CTest reads after the discovery's: gtest_discover_tests passes a
+# property's list value on as separate words in this mode. `k` numbers a program's discoveries.
+function(speechmesh_discover name k filter labels serial)
+  speechmesh_check_labels("${name} (${filter})" ${labels})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 DISCOVERY_MODE PRE_TEST TEST_FILTER "${filter}"
+                       TEST_LIST ${name}_${k}_TESTS PROPERTIES ${serial})
+  set(file "${CMAKE_CURRENT_BINARY_DIR}/${name}_${k}_labels.cmake")
+  file(WRITE "${file}" "if(${name}_${k}_TESTS)\n  set_tests_properties(\${${name}_${k}_TESTS} PROPERTIES LABELS \"${labels}\")\nendif()\n")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES "${file}")
+endfunction()
+
 # speechmesh_test(name source... LABELS label... [SERIAL] [PART filter=label,label ...])
 # One GoogleTest program; its tests carry LABELS. A PART gives the tests that match a gtest filter other
 # labels instead (the rest keep LABELS). SERIAL tests run alone (RUN_SERIAL).
@@ -53,42 +65,26 @@ function(speechmesh_test name)
   if(ARG_SERIAL)
     set(serial RUN_SERIAL TRUE)
   endif()
-  # Discovered when CTest runs, so that a build never runs its tests (sanitizer builds among them). The
-  # labels are set by a file of ours that CTest reads after the discovery's: gtest_discover_tests passes a
-  # property's list value on as separate words in this mode.
-  set(parts "")
+  # Discovered when CTest runs, so that a build never runs its tests (sanitizer builds among them).
+  set(k 0)
   set(rest "")
   foreach(part ${ARG_PART})
     string(FIND "${part}" "=" eq)
     string(SUBSTRING "${part}" 0 ${eq} filter)
     math(EXPR from "${eq} + 1")
     string(SUBSTRING "${part}" ${from} -1 labels)
-    string(REPLACE "," ";" label_list "${labels}")
-    speechmesh_check_labels("${name} (${filter})" ${label_list})
-    list(APPEND parts "${filter}|${labels}")
+    string(REPLACE "," ";" labels "${labels}")
+    speechmesh_discover(${name} ${k} "${filter}" "${labels}" "${serial}")
+    math(EXPR k "${k} + 1")
     string(APPEND rest ":${filter}")
   endforeach()
-  string(REPLACE ";" "," labels "${ARG_LABELS}")
   if(rest)
     string(SUBSTRING "${rest}" 1 -1 rest)
-    list(APPEND parts "-${rest}|${labels}")  # gtest: everything but the parts
+    set(rest "-${rest}")  # gtest: everything but the parts
   else()
-    list(APPEND parts "*|${labels}")
+    set(rest "*")
   endif()
-  set(k 0)
-  foreach(part ${parts})
-    string(FIND "${part}" "|" bar)
-    string(SUBSTRING "${part}" 0 ${bar} filter)
-    math(EXPR from "${bar} + 1")
-    string(SUBSTRING "${part}" ${from} -1 labels)
-    string(REPLACE "," ";" labels "${labels}")
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 DISCOVERY_MODE PRE_TEST TEST_FILTER "${filter}"
-                         TEST_LIST ${name}_${k}_TESTS PROPERTIES ${serial})
-    set(file "${CMAKE_CURRENT_BINARY_DIR}/${name}_${k}_labels.cmake")
-    file(WRITE "${file}" "if(${name}_${k}_TESTS)\n  set_tests_properties(\${${name}_${k}_TESTS} PROPERTIES LABELS \"${labels}\")\nendif()\n")
-    set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES "${file}")
-    math(EXPR k "${k} + 1")
-  endforeach()
+  speechmesh_discover(${name} ${k} "${rest}" "${ARG_LABELS}" "${serial}")
   foreach(l ${ARG_LABELS})
     set_property(GLOBAL APPEND PROPERTY SPEECHMESH_TESTS_${l} ${name})
   endforeach()
