@@ -13,11 +13,15 @@
 // than N streams). The baseline in the same run is N = 1.
 //
 // Usage: daemon_bench [--model MODEL --audio WAV --labels LAB] [--streams 1,50,100,200,300] [--seconds 10]
-//        [--threads N] [--admission | --capacity C] [--timeline] [--spare-streams S]
+//        [--threads N] [--admit-all | --capacity C] [--timeline] [--spare-streams S]
 // Without --model, --audio and --labels: the quick start's model and held-out sentence, from the working
 // directory (run from the repository after scripts/quickstart.sh).
-// With --admission or --capacity the daemon refuses what its capacity cannot serve: the row then says how
-// many streams were served and refused, and the latency is that of the served ones.
+// By default the daemon admits as it ships (admission by measured load, daemon.capacity = 0): it refuses
+// what its threads' measurements leave no room for and sheds its newest streams when they fall behind; a
+// refused producer here keeps sending, so the daemon tries it again once a second. The row then says how
+// many streams were served to the end, how many were ever refused and how many shed, and the latency is
+// that of the frames served. --capacity C sets a fixed capacity; --admit-all admits every stream (the
+// sweep that finds where they all fall behind).
 #include <signal.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -106,8 +110,9 @@ struct Row {
   int streams = 0;
   double fps = 0, p50 = 0, p99 = 0, max = 0, d50 = 0, d99 = 0;
   std::int64_t frames = 0, degraded = 0, gaps = 0, overruns = 0;
-  std::int64_t refused = 0, served = 0, capacity = 0;  // from the daemon's status; streams with frames
-  double daemon_cpu = 0, bench_cpu = 0;                // CPU us per frame fed, while feeding
+  std::int64_t refused = 0, served = 0, capacity = 0;   // from the daemon's status; streams with frames
+  std::int64_t served_end = 0, shed = 0, estimate = 0;  // streams with frames in the last second; shed
+  double daemon_cpu = 0, bench_cpu = 0;                 // CPU us per frame fed, while feeding
   std::string per_thread;  // the daemon's threads while feeding: CPU us, waits and preemptions per hop fed
   double fed = 0;          // frames received / audio hops sent
   double feed_late = 0;    // p99 of how late the load generator sent a hop, ms
@@ -120,8 +125,8 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   const std::string ing = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string ctl = "tcp://127.0.0.1:" + std::to_string(clients::FreeLoopbackPort());
   const std::string cfg = "/tmp/speechmesh-bench-" + std::to_string(getpid()) + ".toml";
-  // daemon.capacity: every stream admitted (the sweep finds where they fall behind; capacity < 0), the
-  // daemon's own measured capacity (0: --admission) or a given one (--capacity): the rest are refused.
+  // daemon.capacity: every stream admitted (the sweep finds where they fall behind; capacity < 0:
+  // --admit-all), admission by measured load (0, the default) or a given one (--capacity).
   std::ofstream(cfg) << "[daemon]\nmodel = \"" << model << "\"\nlog_level = \"warn\"\nmax_streams = " << n + 1
                      << "\ninference_threads = " << threads
                      << "\ncapacity = " << (capacity < 0 ? n + 1 : capacity)
@@ -164,6 +169,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   std::map<int, std::vector<double>> by_second;  // latency by second of media (--timeline)
   std::int64_t degraded = 0, gaps = 0, frames = 0;
   std::map<std::string, std::int64_t> next;
+  std::map<std::string, std::int64_t> last_seen;  // receive time of each stream's last frame
   std::thread receiver([&] {
     zmq::message_t topic, payload;
     while (!done.load()) {
@@ -174,8 +180,10 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
           protocol::DecodeFrame({static_cast<const std::uint8_t*>(payload.data()), payload.size()});
       ++frames;
       auto it = next.find(f.stream);
-      if (it != next.end() && f.seq != it->second) gaps += std::abs(f.seq - it->second);
+      // seq 0 again: a new incarnation (a stream admitted again after it was shed), not a gap.
+      if (it != next.end() && f.seq != it->second && f.seq != 0) gaps += std::abs(f.seq - it->second);
       next[f.stream] = f.seq + 1;
+      last_seen[f.stream] = now;
       degraded += f.degraded;
       // Latency after a 1 s warm-up: every stream joins in the same 20 ms here, which real talkers do not.
       if (f.t_media < 1.0) continue;
@@ -241,6 +249,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
     }
   }
   const double daemon_cpu = ProcessCpuUs(pid) - daemon_cpu0, bench_cpu = OwnCpuUs() - bench_cpu0;
+  const std::int64_t feed_end = MonotonicNs();
   std::string per_thread;
   for (const auto& [name, u] : ThreadsOf(pid)) {
     const auto was = threads0.find(name);
@@ -271,6 +280,9 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   r.refused = status.streams_refused;
   r.capacity = status.capacity;
   r.served = static_cast<std::int64_t>(next.size());
+  r.shed = status.streams_shed;
+  r.estimate = status.capacity_estimate;
+  for (const auto& [id, t] : last_seen) r.served_end += t > feed_end - 1000000000 ? 1 : 0;
   r.fps = static_cast<double>(frames) / seconds;
   r.p50 = Percentile(latency, 50);
   r.p99 = Percentile(latency, 99);
@@ -298,15 +310,16 @@ int main(int argc, char** argv) {
   std::string daemon = std::string(SPEECHMESH_BINARY_DIR) + "/speechmeshd";
   std::vector<int> counts = {1, 50, 100, 200, 300};
   double seconds = 10;
-  int rt = 0, threads = 0, capacity = -1, spares = -1;
-  bool admission = false, timeline = false;
+  int rt = 0, threads = 0, capacity = 0, spares = -1;
+  bool admit_all = false, timeline = false;
   app.add_option("--model", model, "model file (default: the quick start's)")->capture_default_str();
   app.add_option("--threads", threads, "the daemon's daemon.inference_threads (0: one per core)");
-  app.add_flag("--admission", admission,
-               "let the daemon refuse what its measured capacity cannot serve (daemon.capacity = 0); "
-               "otherwise every stream is admitted");
+  app.add_flag("--admit-all", admit_all,
+               "admit every stream (daemon.capacity above the offered load); otherwise the daemon admits by "
+               "its measured load, as it ships");
   app.add_option("--capacity", capacity,
-                 "the daemon's daemon.capacity: streams beyond it are refused (0: measured from the model)");
+                 "the daemon's daemon.capacity: streams beyond it are refused (0, the default: admission by "
+                 "measured load)");
   app.add_flag("--timeline", timeline, "also print the latency of each second of media");
   app.add_option(
       "--spare-streams", spares,
@@ -337,24 +350,29 @@ int main(int argc, char** argv) {
       "speechmeshd at real-time pace, %.0f s of media per run, one 50 fps stream per talker, "
       "inference thread %s\n",
       seconds, rt > 0 ? ("SCHED_FIFO " + std::to_string(rt)).c_str() : "at normal priority");
-  std::printf("%8s %10s %10s %10s %10s %10s %10s %9s %6s %9s %7s %8s %11s %10s %8s %11s\n", "streams",
+  std::printf("%8s %10s %10s %10s %10s %10s %10s %9s %6s %9s %7s %7s %8s %5s %11s %10s %8s %11s\n", "streams",
               "frames/s", "lat p50us", "lat p99us", "lat max us", "deliv p50", "deliv p99", "degraded",
-              "gaps", "overruns", "served", "refused", "daemon us/f", "bench us/f", "frames %",
-              "fed late ms");
+              "gaps", "overruns", "served", "at end", "refused", "shed", "daemon us/f", "bench us/f",
+              "frames %", "fed late ms");
   int best = 0;
   double base_p99 = 0;
   for (int n : counts) {
     const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads,
-                          admission ? 0 : capacity, timeline, spares);
+                          admit_all ? -1 : capacity, timeline, spares);
     std::printf(
-        "%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld %7lld %8lld %11.1f %10.1f %8.1f "
-        "%11.1f\n",
+        "%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld %7lld %7lld %8lld %5lld %11.1f "
+        "%10.1f %8.1f %11.1f\n",
         r.streams, r.fps, r.p50, r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
         static_cast<long long>(r.gaps), static_cast<long long>(r.overruns), static_cast<long long>(r.served),
-        static_cast<long long>(r.refused), r.daemon_cpu, r.bench_cpu, 100.0 * r.fed, r.feed_late);
+        static_cast<long long>(r.served_end), static_cast<long long>(r.refused),
+        static_cast<long long>(r.shed), r.daemon_cpu, r.bench_cpu, 100.0 * r.fed, r.feed_late);
     std::printf("         per hop fed, by daemon thread: %s\n", r.per_thread.c_str());
-    if (capacity >= 0 || admission)
-      std::printf("         the daemon's capacity: %lld streams\n", static_cast<long long>(r.capacity));
+    if (!admit_all) {
+      std::printf(
+          "         the daemon's capacity at the end: %lld streams (%s; its load-time estimate %lld)\n",
+          static_cast<long long>(r.capacity), capacity > 0 ? "daemon.capacity" : "measured load",
+          static_cast<long long>(r.estimate));
+    }
     std::fflush(stdout);
     if (n == counts.front()) base_p99 = r.p99;
     // Served in time, and really offered: a load generator that fell behind (on the same cores) did not.

@@ -243,12 +243,14 @@ ReplayResult Replay(const ReplayOptions& o) {
     zmq::pollitem_t item{static_cast<void*>(*notices), 0, ZMQ_POLLIN, 0};
     if (zmq::poll(&item, 1, std::chrono::milliseconds(wait_ms)) == 0) return;
     zmq::message_t topic, payload;
-    if (!notices->recv(topic, zmq::recv_flags::dontwait) || !topic.more() ||
-        !notices->recv(payload, zmq::recv_flags::dontwait))
-      return;
-    const protocol::RefusedMsg m =
-        protocol::DecodeRefused({static_cast<const std::uint8_t*>(payload.data()), payload.size()});
-    throw Error("replay: the daemon refused stream '" + m.stream + "': " + m.reason);
+    // The subscription is a prefix: refused.s1 hears refused.s13 too. Only this stream's counts.
+    while (notices->recv(topic, zmq::recv_flags::dontwait)) {
+      if (!topic.more() || !notices->recv(payload, zmq::recv_flags::dontwait)) continue;
+      const protocol::RefusedMsg m =
+          protocol::DecodeRefused({static_cast<const std::uint8_t*>(payload.data()), payload.size()});
+      if (m.stream == o.stream)
+        throw Error("replay: the daemon refused stream '" + m.stream + "': " + m.reason);
+    }
   };
   ReplayResult r;
   // The pace counts from the moment the daemon took the first chunk: a connection that is slow to come up

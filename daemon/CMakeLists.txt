@@ -8,6 +8,7 @@ add_library(speechmesh_daemon STATIC
   child_process.cc
   control_router.cc
   daemon.cc
+  admission.cc
   engine.cc
   engine_model.cc
   engine_service.cc

@@ -60,17 +60,32 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.Number(
         "daemon.capacity",
         "streams served at once; a new stream beyond it is refused and counted (streams_refused). 0 = "
-        "measured "
-        "at start from the model's cost per frame: max_load x threads x 20 ms / cost",
+        "admission by measured load: a first step from the load-time estimate (max_load x threads x 20 ms "
+        "/ the model's cost per frame), then once a second from what the inference threads measured (their "
+        "busy share, their frames, how many were late), and the newest streams shed when they fall behind "
+        "(docs/architecture.md, \"Admission\")",
         0, 4096, [](C & c) -> auto& { return c.capacity; });
     s.Number(
         "daemon.max_load",
-        "share of the inference threads' time the measured capacity may fill with the synthesis it "
-        "measures (on noise, whose forest paths are shorter than speech's). The rest is for what that "
-        "leaves out: ingest, publishing, ZeroMQ's threads, bursts, producers on the same cores. On a "
-        "2-core machine with its producers on it, a frame of speech at 1,000 streams costs the daemon about "
-        "2x the measured synthesis, and the machine about 3x",
+        "share of the inference threads' time the load-time estimate may fill with the synthesis it "
+        "measures at load (on noise, with warm caches: a frame among a thousand streams costs more)",
         0.05, 1.0, [](C & c) -> auto& { return c.max_load; });
+    s.Number(
+        "daemon.max_busy",
+        "with measured admission: the busy share of an inference thread, as it measures it, that admitted "
+        "streams may fill; a thread busier than this whose frames are late sheds its newest streams",
+        0.1, 1.0, [](C & c) -> auto& { return c.max_busy; });
+    s.Number(
+        "daemon.late_ms",
+        "with measured admission: a frame published more than this after its input arrived is late; a "
+        "thread with more than 1 % of its frames late in a second admits no new stream",
+        0.5, 1000.0, [](C & c) -> auto& { return c.late_ms; });
+    s.Number(
+        "daemon.cost_factor",
+        "a rehearsal knob: each frame's synthesis is made to take this many times as long (a busy wait), as "
+        "on a slower machine or beside a noisy neighbour, to see admission refuse and shed; applied on "
+        "reload too",
+        1.0, 10000.0, [](C & c) -> auto& { return c.cost_factor; });
     s.Number(
         "daemon.spare_streams",
         "streams kept built ahead (their buffers mapped and their synthesizer made, about 0.55 MiB each), "

@@ -105,9 +105,17 @@ Daemon::Daemon(ConfigRecipe recipe) : recipe_(std::move(recipe)), config_(recipe
     outboxes_ = std::make_unique<Outboxes>(static_cast<std::size_t>(threads), bytes, 65536);
     engine_ = std::make_unique<Engine>(config_, model, std::vector<zmq::socket_t*>{}, outboxes_.get());
   }
-  spdlog::info("{} inference thread{}; capacity {} streams ({}, one frame costs {:.1f} us)", threads,
-               threads == 1 ? "" : "s", engine_->capacity(),
-               config_.capacity > 0 ? "daemon.capacity" : "measured", model->frame_cost_us);
+  if (config_.capacity > 0) {
+    spdlog::info("{} inference thread{}; capacity {} streams (daemon.capacity; one frame costs {:.1f} us)",
+                 threads, threads == 1 ? "" : "s", engine_->capacity(), model->frame_cost_us);
+  } else {
+    spdlog::info(
+        "{} inference thread{}; admission by measured load: {} streams at first, estimated room {} (one "
+        "frame "
+        "costs {:.1f} us)",
+        threads, threads == 1 ? "" : "s", engine_->capacity(), engine_->capacity_estimate(),
+        model->frame_cost_us * config_.cost_factor);
+  }
   // Recognised labels: for a model that uses labels, on every source that brings none (or on all when
   // the mode or the model says so).
   const bool uses_labels = model->model.needs_labels();
@@ -227,8 +235,8 @@ std::string Daemon::Reload() {
     // A reload applies the model, the stream options it runs with, and the log level; every other key
     // (endpoints, sources, devices, queue sizes) is read at start only.
     static const char* const kLive[] = {
-        "daemon.model",           "daemon.inventory",         "daemon.log_level",     "stream.post",
-        "stream.smoother_frames", "stream.max_label_wait_ms", "stream.label_capacity"};
+        "daemon.model",           "daemon.inventory",         "daemon.log_level",      "stream.post",
+        "stream.smoother_frames", "stream.max_label_wait_ms", "stream.label_capacity", "daemon.cost_factor"};
     std::string later;
     for (const std::string& key : DaemonConfigSchema().Changed(config_, next)) {
       if (std::find(std::begin(kLive), std::end(kLive), key) == std::end(kLive))
@@ -243,6 +251,7 @@ std::string Daemon::Reload() {
       spdlog::warn("reload: the new model has D = {} (was {}): clients must fetch it again",
                    model->model.pca.dim(), current->model.pca.dim());
     }
+    engine_->SetCostFactor(next.cost_factor);
     engine_->SetModel(model);
     engine_->reloads.fetch_add(1);
     spdlog::set_level(spdlog::level::from_str(next.log_level));

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <cstdio>
 #include <thread>
 
 #include "core/base/error.h"
@@ -38,9 +39,15 @@ Engine::Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> mo
   }
   const Eigen::VectorXf& n = latest_->model.neutral;
   neutral_.assign(n.data(), n.data() + n.size());
-  capacity_.store(CapacityFor(*latest_));
+  late_ns_ = static_cast<std::int64_t>(config.late_ms * 1e6);
+  cost_factor_.store(std::max(1.0, config.cost_factor));
+  estimate_.store(CapacityFor(*latest_));
+  // Measured: a cold daemon admits its first step, then what its threads measure (UpdateAdmission()).
+  capacity_.store(measured_admission() ? std::min<std::int64_t>(estimate_.load(), AdmissionRule{}.step)
+                                       : estimate_.load());
   spare_model_ = latest_;
   start_ns_ = MonotonicNs();
+  next_decision_ns_ = start_ns_ + 1000000000;
 }
 
 Stream* Engine::AddStream(const std::string& id, const std::string& source, bool recognized,
@@ -57,13 +64,7 @@ Stream* Engine::AddStream(const std::string& id, const std::string& source, bool
     if (why != nullptr) *why = std::to_string(slots_.size()) + " streams exist (daemon.max_streams)";
     return nullptr;
   }
-  if (const std::int64_t cap = capacity_.load(std::memory_order_relaxed); admitted_.load() >= cap) {
-    if (why != nullptr) {
-      *why = "the daemon is at capacity: " + std::to_string(cap) + " streams admitted (daemon.capacity" +
-             (config_.capacity > 0 ? ")" : ", measured from the model's cost per frame)");
-    }
-    return nullptr;
-  }
+  if (!HasRoom(why)) return nullptr;
   admitted_.fetch_add(1);
   const std::shared_ptr<const LoadedModel> m = latest_;
   std::unique_ptr<Stream> s;
@@ -85,6 +86,90 @@ Stream* Engine::AddStream(const std::string& id, const std::string& source, bool
   slots_[n] = std::move(s);
   count_.store(n + 1, std::memory_order_release);
   return slots_[n].get();
+}
+
+std::string Engine::CapacityReason(std::int64_t cap) const {
+  std::string why = "the daemon is at capacity: " + std::to_string(cap) + " streams admitted (";
+  if (!measured_admission()) return why + "daemon.capacity)";
+  if (!last_measured_.load()) return why + "measured: the load-time estimate, or its first step)";
+  char figures[200];
+  std::snprintf(figures, sizeof figures,
+                "measured: a stream takes %.2f %% of an inference thread, the busiest is %.0f %% busy, "
+                "%.1f %% of frames late; daemon.max_busy %.0f %%)",
+                100.0 * last_cost_.load(), 100.0 * last_busy_.load(), 100.0 * last_late_.load(),
+                100.0 * config_.max_busy);
+  return why + figures;
+}
+
+bool Engine::HasRoom(std::string* why) const {
+  const std::int64_t cap = capacity_.load(std::memory_order_relaxed);
+  if (admitted_.load() < cap) return true;
+  if (why != nullptr) *why = CapacityReason(cap);
+  return false;
+}
+
+void Engine::CloseAdmissionWindow(Worker& w, std::int64_t now) {
+  const std::int64_t elapsed = std::max<std::int64_t>(1, now - w.win_start);
+  w.adm_busy.store(static_cast<double>(w.win_busy_ns) / static_cast<double>(elapsed),
+                   std::memory_order_relaxed);
+  w.adm_seconds.store(static_cast<double>(elapsed) / 1e9, std::memory_order_relaxed);
+  w.adm_frames.store(w.win_frames, std::memory_order_relaxed);
+  w.adm_late.store(w.win_late, std::memory_order_relaxed);
+  w.adm_end_ns.store(now, std::memory_order_relaxed);
+  w.adm_seq.fetch_add(1, std::memory_order_release);
+  w.win_start = now;
+  w.win_busy_ns = w.win_frames = w.win_late = 0;
+}
+
+bool Engine::UpdateAdmission(std::int64_t now, std::vector<Stream*>* shed, std::string* why) {
+  if (!measured_admission() || now < next_decision_ns_) return false;
+  next_decision_ns_ = now + 1000000000;
+  const std::size_t n = count_.load(std::memory_order_acquire);
+  std::vector<WorkerWindow> windows(workers_.size());
+  for (std::size_t k = 0; k < workers_.size(); ++k) {
+    Worker& w = *workers_[k];
+    WorkerWindow& win = windows[k];
+    const std::uint64_t seq = w.adm_seq.load(std::memory_order_acquire);
+    win.fresh = seq != w.adm_seen;
+    w.adm_seen = seq;
+    // A thread that has slept through its window (no input) closes none: idle, not its old figures.
+    if (now - w.adm_end_ns.load(std::memory_order_relaxed) <= 2000000000) {
+      win.seconds = w.adm_seconds.load(std::memory_order_relaxed);
+      win.busy = w.adm_busy.load(std::memory_order_relaxed);
+      win.frames = w.adm_frames.load(std::memory_order_relaxed);
+      win.late = w.adm_late.load(std::memory_order_relaxed);
+    }
+    for (std::size_t i = k; i < n; i += workers_.size())
+      win.streams += slots_[i]->counters().active.load(std::memory_order_relaxed) ? 1 : 0;
+  }
+  AdmissionRule rule;
+  rule.max_busy = config_.max_busy;
+  rule.fps = 1e6 / static_cast<double>(hop_us_);
+  const AdmissionDecision d = DecideAdmission(rule, windows, admitted_.load(), estimate_.load(),
+                                              config_.max_streams, &admission_state_);
+  last_cost_.store(d.cost);
+  last_busy_.store(d.busy);
+  last_late_.store(d.late_share);
+  last_measured_.store(d.measured);
+  capacity_.store(d.capacity);
+  for (std::size_t k = 0; k < d.shed.size(); ++k) {
+    std::int64_t left = d.shed[k];
+    // The thread's newest active streams: the highest slots it owns.
+    for (std::size_t i = n; i-- > 0 && left > 0;) {
+      if (i % workers_.size() != k || !slots_[i]->counters().active.load(std::memory_order_relaxed)) continue;
+      shed->push_back(slots_[i].get());
+      --left;
+    }
+  }
+  if (!shed->empty() && why != nullptr) {
+    char text[240];
+    std::snprintf(text, sizeof text,
+                  "shed: the inference threads fell behind (the busiest %.0f %% busy, %.1f %% of frames "
+                  "more than %.0f ms late; a stream takes %.2f %% of a thread): the newest streams go",
+                  100.0 * d.busy, 100.0 * d.late_share, config_.late_ms, 100.0 * d.cost);
+    *why = text;
+  }
+  return true;
 }
 
 std::unique_ptr<Stream> Engine::NewStream(const std::shared_ptr<const LoadedModel>& m,
@@ -203,6 +288,7 @@ void Engine::RunWorker(std::size_t k) {
   // The status messages of a status interval are spread over it, in stream order, rather than all sent
   // at its end: at a thousand streams, sending them at once would hold every frame due meanwhile.
   std::int64_t window_start = MonotonicNs(), busy_ns = 0;
+  w.win_start = window_start;
   std::size_t status_sent = 0;  // of this thread's streams, in this window
   for (;;) {
     const std::uint32_t seen = w.wake.count();
@@ -233,7 +319,11 @@ void Engine::RunWorker(std::size_t k) {
       }
     }
     const std::int64_t now = MonotonicNs();
-    if (did) busy_ns += now - t0;
+    if (did) {
+      busy_ns += now - t0;
+      w.win_busy_ns += now - t0;
+    }
+    if (now - w.win_start >= 1000000000) CloseAdmissionWindow(w, now);
     const std::size_t owned = n > k ? (n - k + stride - 1) / stride : 0;
     const std::int64_t elapsed = now - window_start;
     const auto due = elapsed >= interval_ns ? owned
@@ -277,7 +367,10 @@ protocol::DaemonStatus Engine::Status() const {
   d.streams_refused = streams_refused.load();
   d.spare_streams = static_cast<std::int64_t>(spares());
   d.capacity = capacity();
-  d.frame_cost_us = model()->frame_cost_us;
+  d.capacity_estimate = capacity_estimate();
+  d.admission = measured_admission() ? "measured" : "fixed";
+  d.streams_shed = streams_shed.load();
+  d.frame_cost_us = model()->frame_cost_us * cost_factor_.load();
   d.inference_load = Load();
   const std::size_t n = stream_count();
   for (std::size_t i = 0; i < n; ++i) d.streams.push_back(slots_[i]->Snapshot());

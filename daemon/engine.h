@@ -7,7 +7,8 @@
 // a peer (sends are non-blocking; a refused frame is counted as dropped), never locks on the frame path,
 // logs nothing itself, and allocates only when a stream's synthesizer is (re)built: a new stream or a
 // reloaded model. Each thread measures its load: the share of wall time it spent working, over the last
-// status interval.
+// status interval; and, for admission (daemon/admission.h), over the last second: that share, its frames
+// and how many of them were late (published more than daemon.late_ms after their input arrived).
 //
 // Threading: Run() runs the inference threads (it starts all but the first, which is the calling
 // thread, and returns when all have stopped). AddStream(), FindStream(), SetModel(), Wake(),
@@ -27,6 +28,7 @@
 
 #include "core/model/face_model.h"
 #include "core/model/stream_synth.h"
+#include "daemon/admission.h"
 #include "daemon/config.h"
 #include "daemon/stream.h"
 #include "platform/outbox.h"
@@ -101,8 +103,23 @@ class Engine {
   // Sets SCHED_FIFO at `priority` on a thread; 0 or the error number.
   static int SetRealtime(pthread_t thread, int priority);
   int threads() const { return static_cast<int>(workers_.size()); }
-  // Streams admitted at once: daemon.capacity, or max_load x threads x one hop / the model's frame cost.
+  // Streams admitted at once: daemon.capacity when set; else measured (daemon/admission.h): first the
+  // estimate below, then what UpdateAdmission() decides from the threads' last second.
   std::int64_t capacity() const { return capacity_.load(std::memory_order_relaxed); }
+  // The load-time estimate: max_load x threads x one hop / the model's frame cost (x daemon.cost_factor).
+  std::int64_t capacity_estimate() const { return estimate_.load(std::memory_order_relaxed); }
+  bool measured_admission() const { return config_.capacity <= 0; }
+  // Admission by measured load, run by the thread that admits (ingest) every few tens of milliseconds:
+  // once a second it decides the capacity from every inference thread's last window, and, when a thread
+  // has fallen behind, appends the streams to shed (each thread's newest active ones) to *shed, with
+  // *why saying why. True when it decided. Nothing with a fixed daemon.capacity. Allocates (the ingest
+  // thread may).
+  bool UpdateAdmission(std::int64_t now_ns, std::vector<Stream*>* shed, std::string* why);
+  // Whether one more stream may be admitted now (a shed one that asks again); `why` says why not.
+  bool HasRoom(std::string* why) const;
+  // The test knob of daemon.cost_factor: each frame's synthesis is made to take this many times as long
+  // (a busy wait), as on a slower machine. Takes effect at the next frame.
+  void SetCostFactor(double f) { cost_factor_.store(std::max(1.0, f), std::memory_order_relaxed); }
   std::int64_t admitted() const { return admitted_.load(std::memory_order_relaxed); }
   // Each thread's share of wall time spent working over the last status interval (0..1).
   std::vector<double> Load() const;
@@ -111,6 +128,7 @@ class Engine {
   std::atomic<std::int64_t> reloads{0}, reload_failures{0};
   std::atomic<std::int64_t> protocol_errors{0};  // messages that named no usable stream
   std::atomic<std::int64_t> streams_refused{0};  // distinct stream ids refused (max_streams, capacity)
+  std::atomic<std::int64_t> streams_shed{0};     // admitted streams ended because their thread fell behind
   // Tells the producer of a refused stream why, on refused.<id>: queued here and published by the first
   // inference thread (on its socket, so that the message reaches the frames' subscribers, behind a proxy
   // too). Called by one thread (ingest); false when the queue (64 notices) is full.
@@ -135,7 +153,15 @@ class Engine {
     std::unique_ptr<std::atomic<std::uint64_t>[]> ready;
     std::size_t ready_words = 0;
     std::atomic<double> load{0.0};
+    // The admission window (one second): counted by this thread, published at its end.
+    std::int64_t win_start = 0, win_busy_ns = 0, win_frames = 0, win_late = 0;
+    std::atomic<double> adm_busy{0.0}, adm_seconds{1.0};
+    std::atomic<std::int64_t> adm_frames{0}, adm_late{0}, adm_end_ns{0};
+    std::atomic<std::uint64_t> adm_seq{0};
+    std::uint64_t adm_seen = 0;  // read by UpdateAdmission()'s thread only
   };
+  void CloseAdmissionWindow(Worker& w, std::int64_t now);
+  std::string CapacityReason(std::int64_t cap) const;
   void RunWorker(std::size_t k);
   // Consumes up to a bounded amount of the stream's input; true if it did anything, *more if input is
   // left (then the stream is marked ready again).
@@ -163,7 +189,14 @@ class Engine {
   std::vector<std::unique_ptr<Worker>> workers_;
   std::vector<std::unique_ptr<Stream>> slots_;
   std::atomic<std::size_t> count_{0};
-  std::atomic<std::int64_t> capacity_{0}, admitted_{0};
+  std::atomic<std::int64_t> capacity_{0}, admitted_{0}, estimate_{0};
+  std::atomic<double> cost_factor_{1.0};
+  // UpdateAdmission()'s, on its thread; the last decision's figures are read by the status too.
+  AdmissionState admission_state_;
+  std::int64_t next_decision_ns_ = 0;
+  std::atomic<double> last_cost_{0.0}, last_busy_{0.0}, last_late_{0.0};
+  std::atomic<bool> last_measured_{false};
+  std::int64_t late_ns_ = 5000000;
   // The spare streams. AddStream() only tries this lock, so that the spare thread, which runs at the
   // lowest priority, never holds up a stream's admission.
   mutable std::mutex spares_mu_;

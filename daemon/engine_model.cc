@@ -111,7 +111,7 @@ std::int64_t Engine::CapacityFor(const LoadedModel& m) const {
   if (c <= 0) {
     const double budget_us =
         config_.max_load * static_cast<double>(workers_.size()) * static_cast<double>(hop_us_);
-    c = static_cast<std::int64_t>(budget_us / std::max(1e-3, m.frame_cost_us));
+    c = static_cast<std::int64_t>(budget_us / std::max(1e-3, m.frame_cost_us * cost_factor_.load()));
   }
   return std::clamp<std::int64_t>(c, 1, config_.max_streams);
 }
@@ -121,7 +121,9 @@ void Engine::SetModel(std::shared_ptr<const LoadedModel> model) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     latest_ = std::move(model);
-    capacity_.store(CapacityFor(*latest_));
+    estimate_.store(CapacityFor(*latest_));
+    // Measured admission goes on from its measurements (the next decision sees the new model's cost).
+    if (!measured_admission()) capacity_.store(estimate_.load());
     model_generation_.fetch_add(1, std::memory_order_release);
   }
   {

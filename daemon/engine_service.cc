@@ -46,6 +46,8 @@ void Engine::Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool d
       w.encoder.Encode(s.id(), seq, t_media, t_cap, t_pub, degraded, coeffs, closure, phone_name);
   if (!Send(w, e.frame_topic, payload)) c.dropped.fetch_add(1, std::memory_order_relaxed);
   e.latency.Add(t_pub - t_cap);
+  ++w.win_frames;
+  if (t_pub - t_cap > late_ns_) ++w.win_late;
   if (!neutral) {
     const std::int64_t pos = e.frame0_pos + (seq - e.segment_base) * hop_samples_;
     if (const std::int64_t arrived = ArrivalOf(e, pos); arrived > 0) e.e2e.Add(t_pub - arrived);
@@ -58,7 +60,17 @@ void Engine::Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool d
 void Engine::Drain(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
   SynthFrame f;
-  while (e.synth->Next(&f)) Publish(w, s, f.coeffs, f.degraded, false, f.closure, f.phone);
+  const double factor = cost_factor_.load(std::memory_order_relaxed);
+  for (;;) {
+    const std::int64_t t0 = factor > 1.0 ? MonotonicNs() : 0;
+    if (!e.synth->Next(&f)) break;
+    if (factor > 1.0) {  // daemon.cost_factor: as if the machine were that much slower
+      const auto until = t0 + static_cast<std::int64_t>(factor * static_cast<double>(MonotonicNs() - t0));
+      while (MonotonicNs() < until) {
+      }
+    }
+    Publish(w, s, f.coeffs, f.degraded, false, f.closure, f.phone);
+  }
 }
 
 void Engine::FinishSegment(Worker& w, Stream& s) {

@@ -33,52 +33,113 @@ void Ingest::Error(Stream* s, const std::string& what) {
   log_->Warn("ingest: " + what);
 }
 
+void Ingest::Refuse(const std::string& id, const std::string& why, std::int64_t now, bool count) {
+  // Counted once per id; the set is bounded. Its producer is told why on refused.<id> at once and at each
+  // try after (once a second while it keeps sending), so a producer that subscribes late still hears it.
+  if (refused_.size() >= 65536) refused_.clear();
+  const auto [r, fresh] = refused_.insert_or_assign(id, now);
+  if (fresh && count) engine_->streams_refused.fetch_add(1, std::memory_order_relaxed);
+  if (!engine_->PostRefusal(id, why)) {
+    log_->Warn("stream '" + id +
+               "': its refusal could not be queued for its producer (64 pending); it is sent at the next "
+               "try, a second on");
+  }
+}
+
 Ingest::Peer* Ingest::PeerFor(const std::string& id, std::string* why, bool* report) {
   *report = true;
+  const std::int64_t now = MonotonicNs();
+  // A refused id is tried again once a second, not at each of its messages: a producer that keeps
+  // sending to a full daemon costs it little, and is admitted within a second of room appearing.
+  const auto recently_refused = [&] {
+    const auto r = refused_.find(id);
+    return r != refused_.end() && now - r->second < 1000000000;
+  };
   auto it = peers_.find(id);
-  if (it != peers_.end()) return &it->second;
+  if (it != peers_.end()) {
+    Peer& p = it->second;
+    if (!p.shed) return &p;
+    if (recently_refused()) {
+      *report = false;
+      return nullptr;
+    }
+    if (!engine_->HasRoom(why)) {
+      Refuse(id, *why, now);
+      return nullptr;
+    }
+    // Room again: it comes back as a new incarnation (Restart(), re-admitted by the engine).
+    p.shed = false;
+    refused_.erase(id);
+    AttachRecognizer(id, p.stream);
+    spdlog::info("stream '{}': admitted again after it was shed", id);
+    return &p;
+  }
   if (id == reserved_) {
     *why = "it belongs to the local " + config_.source + " source";
     return nullptr;
   }
-  // A refused id is tried again once a second, not at each of its messages: a producer that keeps
-  // sending to a full daemon costs it little, and is admitted within a second of room appearing.
-  const std::int64_t now = MonotonicNs();
-  if (auto r = refused_.find(id); r != refused_.end() && now - r->second < 1000000000) {
+  if (recently_refused()) {
     *report = false;
     return nullptr;
   }
   Stream* s = engine_->AddStream(id, "network", recognizers_ != nullptr, why);
   if (s == nullptr) {
-    // Counted once per id; the set is bounded. Its producer is told why on refused.<id> at once and at
-    // each try after (once a second while it keeps sending), so a producer that subscribes late still
-    // hears it.
-    if (refused_.size() >= 65536) refused_.clear();
-    const auto [r, fresh] = refused_.insert_or_assign(id, now);
-    if (fresh) engine_->streams_refused.fetch_add(1, std::memory_order_relaxed);
-    if (!engine_->PostRefusal(id, *why)) {
-      log_->Warn("stream '" + id +
-                 "': its refusal could not be queued for its producer (64 pending); it is "
-                 "sent at the next try, a second on");
-    }
+    Refuse(id, *why, now);
     return nullptr;
   }
   refused_.erase(id);
   Peer& p = peers_[id];
   p.stream = s;
-  RecognizerFeed* feed = nullptr;
-  if (recognizers_ != nullptr) {
-    try {
-      feed = recognizers_->Attach(s);
-    } catch (const speechmesh::Error& e) {
-      log_->Warn("stream '" + id + "': no recogniser: " + e.what());
-    }
-    if (feed == nullptr) NoFreeRecognizer(id, MonotonicNs());
-    s->SetRecognizer(feed);
-  }
+  AttachRecognizer(id, s);
   spdlog::info("stream '{}': new network stream{}", id,
-               feed ? " (labels recognised until it sends phonemes)" : "");
+               s->recognizer_feed() ? " (labels recognised until it sends phonemes)" : "");
   return &p;
+}
+
+void Ingest::AttachRecognizer(const std::string& id, Stream* s) {
+  if (recognizers_ == nullptr) return;
+  RecognizerFeed* feed = nullptr;
+  try {
+    feed = recognizers_->Attach(s);
+  } catch (const speechmesh::Error& e) {
+    log_->Warn("stream '" + id + "': no recogniser: " + e.what());
+  }
+  if (feed == nullptr) NoFreeRecognizer(id, MonotonicNs());
+  s->SetRecognizer(feed);
+}
+
+void Ingest::Admit(std::int64_t now) {
+  std::vector<Stream*> shed;
+  std::string why;
+  if (!engine_->UpdateAdmission(now, &shed, &why) || shed.empty()) return;
+  std::string names;
+  int count = 0;
+  for (Stream* s : shed) {
+    const auto it = peers_.find(s->id());
+    if (it == peers_.end() || it->second.ended) continue;  // a local source's stream, or one that ended
+    Peer& p = it->second;
+    // Ended as its producer would end it: what it sent is consumed and its frames published, then it
+    // leaves the admitted streams; its later messages are refused until there is room.
+    if (RecognizerFeed* feed = s->recognizer_feed()) {
+      feed->Detach();
+      s->SetRecognizer(nullptr);
+    }
+    Command c;
+    c.kind = CommandKind::kEnd;
+    c.count = 1;
+    c.arrival_ns = now;
+    if (!WaitForRoom(s, 0, 1) || !s->PushCommand(c)) continue;  // its queue stays full: tried next time
+    p.ended = true;
+    p.shed = true;
+    Refuse(s->id(), why, now, false);  // counted as shed, not refused
+    engine_->streams_shed.fetch_add(1, std::memory_order_relaxed);
+    if (count < 3) names += (count ? ", '" : "'") + s->id() + "'";
+    ++count;
+  }
+  if (count > 0) {
+    spdlog::warn("{} stream{} shed ({}{}): {}", count, count == 1 ? "" : "s", names, count > 3 ? ", ..." : "",
+                 why);
+  }
 }
 
 void Ingest::NoFreeRecognizer(const std::string& id, std::int64_t now) {
@@ -262,6 +323,7 @@ void Ingest::Run(const std::atomic<bool>& stop) {
     zmq::pollitem_t items[] = {{static_cast<void*>(*pull_), 0, ZMQ_POLLIN, 0}};
     zmq::poll(items, 1, std::chrono::milliseconds(50));
     if (recognizers_ != nullptr) ReportUnrecognized(MonotonicNs());
+    Admit(MonotonicNs());
     if (!(items[0].revents & ZMQ_POLLIN)) continue;
     // Drain what is there, then poll again.
     while (!stop.load()) {
@@ -281,6 +343,7 @@ void Ingest::Run(const std::atomic<bool>& stop) {
       if (++since_wake >= 16) {
         engine_->WakeReady();
         since_wake = 0;
+        Admit(MonotonicNs());  // a long burst does not hold admission's second either
       }
     }
     if (since_wake > 0) engine_->WakeReady();

@@ -44,6 +44,7 @@ class Ingest {
     std::int64_t last_seq = -1;
     std::int64_t samples = 0;  // 16 kHz samples of this incarnation
     bool ended = false;
+    bool shed = false;  // ended by admission (its thread fell behind): refused until there is room again
     std::vector<float> in, out;
   };
   void Handle(std::span<const std::uint8_t> bytes);
@@ -57,6 +58,13 @@ class Ingest {
   // counted and reported together by ReportUnrecognized() once that second is over.
   void NoFreeRecognizer(const std::string& id, std::int64_t now);
   void ReportUnrecognized(std::int64_t now);
+  void AttachRecognizer(const std::string& id, Stream* s);
+  // Admission by measured load (Engine::UpdateAdmission): ends the streams it sheds, tells their producers
+  // why on refused.<id> and logs one line per shedding.
+  void Admit(std::int64_t now);
+  // A refused id's try: counted once in streams_refused (if `count`), its producer told why (the first
+  // time and once a second after).
+  void Refuse(const std::string& id, const std::string& why, std::int64_t now, bool count = true);
 
   DaemonConfig config_;
   Engine* engine_;

@@ -215,8 +215,12 @@ struct DaemonStatus {
   std::int64_t protocol_errors = 0;  // ingest and control, all streams
   std::int64_t reloads = 0, reload_failures = 0;
   std::int64_t streams_refused = 0;    // new streams turned away (daemon.max_streams, daemon.capacity)
-  std::int64_t capacity = 0;           // streams the daemon admits at once
-  double frame_cost_us = 0.0;          // one frame's synthesis with the serving model, measured at its load
+  std::int64_t capacity = 0;           // streams the daemon admits at once, now
+  std::int64_t capacity_estimate = 0;  // the load-time estimate of it (measured admission starts from it)
+  std::string admission = "fixed";     // "fixed" (daemon.capacity) or "measured" (by measured load)
+  std::int64_t streams_shed = 0;       // admitted streams ended because their inference thread fell behind
+  double frame_cost_us =
+      0.0;  // one frame's synthesis with the serving model, measured at its load (x cost_factor)
   std::int64_t spare_streams = 0;      // streams built ahead, ready to be named (daemon.spare_streams)
   std::vector<double> inference_load;  // per inference thread: share of wall time spent working (0..1)
   // A proxy's reply (speechmesh proxy): the daemons behind it and how many answered; 0 from a daemon.

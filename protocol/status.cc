@@ -39,6 +39,9 @@ constexpr auto kDaemonFields = std::make_tuple(
     // Absent from daemons before the capacity work.
     Value<&D::streams_refused>("streams_refused", true), Value<&D::capacity>("capacity", true),
     Value<&D::frame_cost_us>("frame_cost_us", true), Value<&D::spare_streams>("spare_streams", true),
+    // Absent from daemons before admission by measured load.
+    Value<&D::capacity_estimate>("capacity_estimate", true), Value<&D::admission>("admission", true),
+    Value<&D::streams_shed>("streams_shed", true),
     Optional(
         "inference_load", [](auto& p, const D& s) { p.pack(s.inference_load); },
         [](const Reader& r, const char* k, D& s) {

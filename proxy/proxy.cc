@@ -102,6 +102,13 @@ protocol::DaemonStatus MergeStatus(const std::vector<std::optional<protocol::Dae
     s.reload_failures += r->reload_failures;
     s.streams_refused += r->streams_refused;
     s.capacity += r->capacity;
+    s.capacity_estimate += r->capacity_estimate;
+    s.streams_shed += r->streams_shed;
+    if (s.daemons_up == 1) {
+      s.admission = r->admission;
+    } else if (r->admission != s.admission) {
+      s.admission = "mixed";
+    }
     s.spare_streams += r->spare_streams;
     s.frame_cost_us = std::max(s.frame_cost_us, r->frame_cost_us);
     s.inference_load.insert(s.inference_load.end(), r->inference_load.begin(), r->inference_load.end());

@@ -129,6 +129,8 @@ target_link_libraries(spsc_ring_test PRIVATE speechmesh_platform)
 
 speechmesh_test(latency_histogram_test unit/daemon/latency_histogram_test.cc LABELS unit)
 target_link_libraries(latency_histogram_test PRIVATE speechmesh_daemon)
+speechmesh_test(admission_test unit/daemon/admission_test.cc LABELS unit)
+target_link_libraries(admission_test PRIVATE speechmesh_daemon)
 speechmesh_test(daemon_config_test unit/daemon/daemon_config_test.cc LABELS unit)
 target_link_libraries(daemon_config_test PRIVATE speechmesh_daemon)
 speechmesh_test(capture_test unit/daemon/capture_test.cc LABELS unit threaded)
@@ -168,6 +170,11 @@ speechmesh_test(daemon_test system/daemon_test.cc LABELS daemon threaded
   PART "Daemon.AMissingRecogniserModel*:Daemon.ThePythonClient*=daemon,cli")
 target_link_libraries(daemon_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_recognizers)
 add_dependencies(daemon_test speechmeshd)
+
+# Admission by measured load: each daemon serves a dozen streams at real time for about 14 s.
+speechmesh_test(daemon_admission_test system/admission_test.cc LABELS daemon)
+target_link_libraries(daemon_admission_test PRIVATE speechmesh_clients speechmesh_demo)
+add_dependencies(daemon_admission_test speechmeshd)
 
 speechmesh_test(fault_test system/fault_test.cc LABELS daemon threaded
   PART "Fault.AKilledOrStarvedTraining*=daemon,cli")

@@ -357,19 +357,22 @@ TEST(Daemon, AStreamBeyondCapacityIsRefusedAndCountedWhileTheAdmittedOnesAreServ
   ExpectMatchesOffline(again, in, "after the others ended");
 }
 
-TEST(Daemon, TheMeasuredCapacityFollowsTheModelsCostPerFrame) {
+TEST(Daemon, TheMeasuredCapacityStartsFromTheModelsCostPerFrame) {
   PrivateDaemon d(test::SharedTrainedModel().model_path,
                   "inference_threads = 2\nmax_load = 0.25\nmax_streams = 4096\n");
   const protocol::DaemonStatus st = d.Status();
   ASSERT_GT(st.frame_cost_us, 0.0);
-  // max_load x threads x one 20 ms hop / the cost of one frame, at most max_streams.
+  EXPECT_EQ(st.admission, "measured");
+  // The estimate: max_load x threads x one 20 ms hop / the cost of one frame, at most max_streams.
   const auto expected =
       std::min<std::int64_t>(4096, static_cast<std::int64_t>(0.25 * 2 * 20000.0 / st.frame_cost_us));
   EXPECT_LT(expected, 4096) << "the bound, not the cost, decided";
-  EXPECT_NEAR(static_cast<double>(st.capacity), static_cast<double>(std::max<std::int64_t>(1, expected)),
-              1.0);
-  std::printf("measured: one frame %.1f us, capacity %lld streams on 2 threads at max_load 0.25\n",
-              st.frame_cost_us, static_cast<long long>(st.capacity));
+  EXPECT_NEAR(static_cast<double>(st.capacity_estimate),
+              static_cast<double>(std::max<std::int64_t>(1, expected)), 1.0);
+  // Admitted at first: its first step (64), or the estimate when smaller; measurements decide after.
+  EXPECT_EQ(st.capacity, std::min<std::int64_t>(64, st.capacity_estimate));
+  std::printf("measured: one frame %.1f us, estimate %lld streams on 2 threads at max_load 0.25\n",
+              st.frame_cost_us, static_cast<long long>(st.capacity_estimate));
 }
 
 TEST(Daemon, AudioPausingForHalfASecondResumesWithoutDrift) {

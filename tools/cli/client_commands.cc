@@ -167,9 +167,12 @@ Runner AddStatusCommand(CLI::App& app) {
                 s.version.c_str(), s.uptime_s, s.model_sha256.substr(0, 16).c_str(),
                 static_cast<long long>(s.protocol_errors), static_cast<long long>(s.reloads),
                 static_cast<long long>(s.reload_failures));
-    std::printf("capacity %lld streams, one frame %.1f us, %lld refused, %lld spare streams built\n",
-                static_cast<long long>(s.capacity), s.frame_cost_us,
-                static_cast<long long>(s.streams_refused), static_cast<long long>(s.spare_streams));
+    std::printf(
+        "capacity %lld streams (%s admission; load-time estimate %lld), one frame %.1f us, %lld refused, "
+        "%lld shed, %lld spare streams built\n",
+        static_cast<long long>(s.capacity), s.admission.c_str(), static_cast<long long>(s.capacity_estimate),
+        s.frame_cost_us, static_cast<long long>(s.streams_refused), static_cast<long long>(s.streams_shed),
+        static_cast<long long>(s.spare_streams));
     if (s.daemons > 0) {
       std::printf("a proxy: %lld of %lld daemons answered\n", static_cast<long long>(s.daemons_up),
                   static_cast<long long>(s.daemons));

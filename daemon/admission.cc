@@ -1,0 +1,58 @@
+#include "daemon/admission.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace speechmesh::daemon {
+namespace {
+
+// Whole streams in `x`, not one fewer where x is a whole number short by a rounding error.
+std::int64_t Streams(double x) { return static_cast<std::int64_t>(std::floor(x + 1e-9)); }
+
+}  // namespace
+
+AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const WorkerWindow> workers,
+                                  std::int64_t admitted, std::int64_t estimate, std::int64_t max_streams,
+                                  AdmissionState* state) {
+  const std::size_t n = workers.size();
+  state->late_windows.resize(n, 0);
+  state->cooldown.resize(n, 0);
+  AdmissionDecision d;
+  d.shed.assign(n, 0);
+  std::vector<double> cost(n, 0.0);
+  for (std::size_t k = 0; k < n; ++k) {
+    const WorkerWindow& w = workers[k];
+    d.busy = std::max(d.busy, w.busy);
+    // A stream's worth of frames at least (half a window's), or the cost is the wake-ups', not the frames'.
+    if (w.frames > 0 && static_cast<double>(w.frames) >= 0.5 * rule.fps * w.seconds) {
+      cost[k] = w.busy * rule.fps * w.seconds / static_cast<double>(w.frames);
+      d.cost = std::max(d.cost, cost[k]);
+    }
+    const double late_share =
+        w.frames > 0 ? static_cast<double>(w.late) / static_cast<double>(w.frames) : 0.0;
+    d.late_share = std::max(d.late_share, late_share);
+    const bool late = late_share > rule.max_late_share;
+    d.late = d.late || late;
+    if (!w.fresh) continue;  // the shed counters move once per window
+    if (state->cooldown[k] > 0) --state->cooldown[k];
+    state->late_windows[k] = late && w.busy > rule.max_busy ? state->late_windows[k] + 1 : 0;
+    if (state->late_windows[k] >= rule.shed_after && state->cooldown[k] == 0 && cost[k] > 0.0 &&
+        w.streams > 1) {
+      const auto keep = std::max<std::int64_t>(1, Streams(rule.max_busy / cost[k]));
+      d.shed[k] = std::clamp<std::int64_t>(w.streams - keep, 1, w.streams - 1);
+      state->late_windows[k] = 0;
+      state->cooldown[k] = rule.shed_after;
+    }
+  }
+  std::int64_t room = estimate;
+  if (d.cost > 0.0) {
+    d.measured = true;
+    room = Streams(static_cast<double>(n) * rule.max_busy / d.cost);
+  }
+  std::int64_t cap = std::min(room, 2 * admitted + rule.step);
+  if (d.late) cap = std::min(cap, admitted);
+  d.capacity = std::clamp<std::int64_t>(cap, 0, max_streams);
+  return d;
+}
+
+}  // namespace speechmesh::daemon

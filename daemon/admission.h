@@ -1,0 +1,63 @@
+// Admission by measured load: how many streams the inference threads can serve, decided from what they
+// measured over their last window (busy share, frames, late frames), and how many of a thread's newest
+// streams to shed when it falls behind. A pure rule: the engine feeds it each thread's window once a
+// second (Engine::UpdateAdmission) and acts on the decision.
+//
+// The rule, per decision:
+// - A thread's cost per stream is busy x fps x seconds / frames: the share of a core one stream at 50
+//   frames a second takes, as the thread measured it at its present load (cache misses included).
+// - The room is threads x max_busy / the largest such cost; before any thread has measured a stream's
+//   worth of frames, the load-time estimate stands in for it.
+// - Growth is bounded: at most 2 x admitted + step streams, so that a cold daemon (or one whose threads'
+//   measurements came from few streams) admits in steps that it then measures.
+// - A thread whose frames were late (more than max_late_share of them past daemon.late_ms) admits no new
+//   stream. One late and busier than max_busy for shed_after windows in a row sheds the streams above
+//   what its measured cost allows at max_busy (its newest, at least one, never its last), then waits
+//   shed_after windows before shedding again, while the backlog drains.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace speechmesh::daemon {
+
+// One inference thread's last window.
+struct WorkerWindow {
+  bool fresh = false;        // a window closed since the previous decision
+  double seconds = 1.0;      // its length
+  double busy = 0.0;         // share of it spent working, 0..1
+  std::int64_t frames = 0;   // frames published in it
+  std::int64_t late = 0;     // of them, published more than daemon.late_ms after their input arrived
+  std::int64_t streams = 0;  // the thread's streams admitted and active now
+};
+
+struct AdmissionRule {
+  double max_busy = 0.7;         // daemon.max_busy
+  double max_late_share = 0.01;  // late frames above this share: the window is late (p99 past late_ms)
+  std::int64_t step = 64;        // growth bound: 2 x admitted + step
+  int shed_after = 2;            // late and over max_busy this many windows in a row: shed
+  double fps = 50.0;             // frames a second of one stream
+};
+
+// Per-thread memory between decisions.
+struct AdmissionState {
+  std::vector<int> late_windows;  // consecutive late and busy windows
+  std::vector<int> cooldown;      // windows to wait before shedding again
+};
+
+struct AdmissionDecision {
+  std::int64_t capacity = 0;       // streams admitted at once from now on
+  std::vector<std::int64_t> shed;  // per thread: how many of its newest streams to shed now
+  bool late = false;               // some thread's last window was late (nothing new is admitted)
+  bool measured = false;           // the room came from the threads' measurements, not the estimate
+  double cost = 0.0;               // the largest measured cost per stream (share of a core), 0 if none
+  double busy = 0.0;               // the busiest thread's share
+  double late_share = 0.0;         // the latest thread's share of late frames
+};
+
+AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const WorkerWindow> workers,
+                                  std::int64_t admitted, std::int64_t estimate, std::int64_t max_streams,
+                                  AdmissionState* state);
+
+}  // namespace speechmesh::daemon

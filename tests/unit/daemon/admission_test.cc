@@ -1,0 +1,125 @@
+// The admission rule (daemon/admission.h) against hand-computed decisions: the default rule (max_busy
+// 0.7, 1 % late frames, step 64, shedding after 2 windows) at 50 frames a second, one-second windows.
+#include "daemon/admission.h"
+
+#include <gtest/gtest.h>
+
+namespace speechmesh::daemon {
+namespace {
+
+WorkerWindow Window(double busy, std::int64_t frames, std::int64_t late = 0, std::int64_t streams = 0) {
+  WorkerWindow w;
+  w.fresh = true;
+  w.busy = busy;
+  w.frames = frames;
+  w.late = late;
+  w.streams = streams;
+  return w;
+}
+
+AdmissionDecision Decide(const std::vector<WorkerWindow>& w, std::int64_t admitted, std::int64_t estimate,
+                         AdmissionState* state = nullptr, std::int64_t max_streams = 4096) {
+  AdmissionState local;
+  return DecideAdmission(AdmissionRule{}, w, admitted, estimate, max_streams, state ? state : &local);
+}
+
+TEST(Admission, AColdDaemonAdmitsTheFirstStepOfItsEstimate) {
+  const auto d = Decide({Window(0.0, 0), Window(0.0, 0)}, 0, 1000);
+  EXPECT_FALSE(d.measured);
+  EXPECT_EQ(d.capacity, 64);                                // min(1000, 2 x 0 + 64)
+  EXPECT_EQ(Decide({Window(0.0, 0)}, 0, 10).capacity, 10);  // the estimate, when smaller
+}
+
+TEST(Admission, TheRoomIsWhatTheMeasuredCostPerStreamLeavesAtMaxBusy) {
+  // 50 streams (2,500 frames) at 35 % busy: 0.007 of a thread each; 0.7 / 0.007 = 100 streams.
+  const auto one = Decide({Window(0.35, 2500)}, 50, 1000);
+  EXPECT_TRUE(one.measured);
+  EXPECT_NEAR(one.cost, 0.007, 1e-12);
+  EXPECT_EQ(one.capacity, 100);
+  // Two threads: the dearer one's cost (0.4 x 50 / 2,500 = 0.008) sets the room: 2 x 0.7 / 0.008 = 175,
+  // whatever the estimate said.
+  const auto two = Decide({Window(0.2, 2500), Window(0.4, 2500)}, 100, 3000);
+  EXPECT_NEAR(two.cost, 0.008, 1e-12);
+  EXPECT_EQ(two.capacity, 175);
+  EXPECT_DOUBLE_EQ(two.busy, 0.4);
+}
+
+TEST(Admission, GrowthIsBoundedByTwiceTheAdmittedPlusAStep) {
+  // Two streams measured cheap (0.005 each: room 140) admit at most 2 x 2 + 64 = 68 more.
+  EXPECT_EQ(Decide({Window(0.01, 100)}, 2, 1000).capacity, 68);
+}
+
+TEST(Admission, TooFewFramesToMeasureLeaveTheEstimate) {
+  // 24 frames (under half a stream's 50): wake-ups, not frames; the estimate (bounded by growth) stands.
+  const auto d = Decide({Window(0.05, 24)}, 1, 40);
+  EXPECT_FALSE(d.measured);
+  EXPECT_EQ(d.capacity, 40);
+}
+
+TEST(Admission, LateFramesAdmitNoNewStream) {
+  // 30 late of 2,500 is 1.2 %: the room (100) is cut to the admitted 50.
+  const auto late = Decide({Window(0.35, 2500, 30)}, 50, 1000);
+  EXPECT_TRUE(late.late);
+  EXPECT_EQ(late.capacity, 50);
+  EXPECT_NEAR(late.late_share, 0.012, 1e-12);
+  // 25 of 2,500 is 1 % exactly: not late.
+  const auto edge = Decide({Window(0.35, 2500, 25)}, 50, 1000);
+  EXPECT_FALSE(edge.late);
+  EXPECT_EQ(edge.capacity, 100);
+}
+
+TEST(Admission, AThreadLateAndBusyForTwoWindowsShedsWhatItsCostCannotCarry) {
+  // 500 streams that should make 25,000 frames a second; the thread, 100 % busy, made 15,000, half of
+  // them late. One stream costs 1.0 x 50 / 15,000 = 1/300 of it, so it keeps 0.7 x 300 = 210.
+  AdmissionState st;
+  const std::vector<WorkerWindow> over = {Window(1.0, 15000, 7500, 500)};
+  const auto first = Decide(over, 500, 1000, &st);
+  EXPECT_EQ(first.shed, std::vector<std::int64_t>{0});  // one window is not yet a trend
+  EXPECT_EQ(first.capacity, 210);                       // under the admitted 500: nothing new
+  const auto second = Decide(over, 500, 1000, &st);
+  EXPECT_EQ(second.shed, std::vector<std::int64_t>{290});
+  // Then it waits two windows while the backlog drains: the third sheds nothing, the fourth again.
+  EXPECT_EQ(Decide(over, 210, 1000, &st).shed, std::vector<std::int64_t>{0});
+  EXPECT_EQ(Decide(over, 210, 1000, &st).shed, std::vector<std::int64_t>{290});
+}
+
+TEST(Admission, OnlyFreshWindowsCountTowardsShedding) {
+  AdmissionState st;
+  WorkerWindow w = Window(1.0, 15000, 7500, 500);
+  Decide({w}, 500, 1000, &st);
+  w.fresh = false;  // the same window seen again (a decision before the thread closed its next)
+  EXPECT_EQ(Decide({w}, 500, 1000, &st).shed, std::vector<std::int64_t>{0});
+  w.fresh = true;
+  EXPECT_EQ(Decide({w}, 500, 1000, &st).shed, std::vector<std::int64_t>{290});
+}
+
+TEST(Admission, LateWithoutBeingBusyShedsNothing) {
+  // A producer's burst makes frames late on an idle thread: admission waits, nothing is shed.
+  AdmissionState st;
+  for (int i = 0; i < 4; ++i) {
+    const auto d = Decide({Window(0.3, 2500, 1000, 50)}, 50, 1000, &st);
+    EXPECT_EQ(d.shed, std::vector<std::int64_t>{0});
+    EXPECT_EQ(d.capacity, 50);
+  }
+}
+
+TEST(Admission, ShedsOnlyTheOverloadedThreadAndNeverItsLastStream) {
+  AdmissionState st;
+  // Thread 0 is fine; thread 1 has one stream so dear it cannot keep up alone.
+  const std::vector<WorkerWindow> w = {Window(0.2, 2500, 0, 50), Window(1.0, 30, 30, 1)};
+  Decide(w, 51, 1000, &st);
+  const auto d = Decide(w, 51, 1000, &st);
+  EXPECT_EQ(d.shed, (std::vector<std::int64_t>{0, 0}));
+  // With 3 streams there, at 1.0 x 50 / 90 each, it keeps max(1, floor(0.7 / 0.556)) = 1 and sheds 2.
+  AdmissionState st3;
+  const std::vector<WorkerWindow> w3 = {Window(0.2, 2500, 0, 50), Window(1.0, 90, 90, 3)};
+  Decide(w3, 53, 1000, &st3);
+  EXPECT_EQ(Decide(w3, 53, 1000, &st3).shed, (std::vector<std::int64_t>{0, 2}));
+}
+
+TEST(Admission, TheCapacityStaysWithinMaxStreams) {
+  EXPECT_EQ(Decide({Window(0.01, 2500)}, 1000, 5000, nullptr, 256).capacity, 256);
+}
+
+}  // namespace
+}  // namespace speechmesh::daemon
