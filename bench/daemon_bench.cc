@@ -261,6 +261,9 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
                   static_cast<double>(u.preempted - b.preempted) / hops);
     per_thread += part;
   }
+  // The capacity while every stream still talks (after, with no frames, it is the estimate again).
+  const auto during =
+      protocol::DecodeDaemonStatus(protocol::Bytes(clients::Request(ctl, protocol::EncodeStatusRequest())));
   std::this_thread::sleep_for(std::chrono::milliseconds(700));  // the look-ahead's frames
   const auto status =
       protocol::DecodeDaemonStatus(protocol::Bytes(clients::Request(ctl, protocol::EncodeStatusRequest())));
@@ -278,7 +281,7 @@ Row RunOnce(const std::string& daemon, const std::string& model, const std::vect
   r.frames = frames;
   for (const auto& st : status.streams) r.overruns += st.overruns;
   r.refused = status.streams_refused;
-  r.capacity = status.capacity;
+  r.capacity = during.capacity;
   r.served = static_cast<std::int64_t>(next.size());
   r.shed = status.streams_shed;
   r.estimate = status.capacity_estimate;
@@ -369,7 +372,8 @@ int main(int argc, char** argv) {
     std::printf("         per hop fed, by daemon thread: %s\n", r.per_thread.c_str());
     if (!admit_all) {
       std::printf(
-          "         the daemon's capacity at the end: %lld streams (%s; its load-time estimate %lld)\n",
+          "         the daemon's capacity as the feed ended: %lld streams (%s; its load-time estimate "
+          "%lld)\n",
           static_cast<long long>(r.capacity), capacity > 0 ? "daemon.capacity" : "measured load",
           static_cast<long long>(r.estimate));
     }

@@ -12,14 +12,22 @@ std::int64_t Streams(double x) { return static_cast<std::int64_t>(std::floor(x +
 }  // namespace
 
 AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const WorkerWindow> workers,
-                                  std::int64_t admitted, std::int64_t estimate, std::int64_t max_streams,
-                                  AdmissionState* state) {
+                                  const ProcessWindow& process, std::int64_t admitted, std::int64_t estimate,
+                                  std::int64_t max_streams, AdmissionState* state) {
   const std::size_t n = workers.size();
+  // The daemon's CPU per stream: its cores used over the streams its frames make (50 a second each).
+  double frames_per_s = 0.0;
+  for (const WorkerWindow& w : workers) frames_per_s += static_cast<double>(w.frames) / w.seconds;
   state->late_windows.resize(n, 0);
   state->cooldown.resize(n, 0);
   AdmissionDecision d;
   d.shed.assign(n, 0);
   std::vector<double> cost(n, 0.0);
+  d.process_share = process.cores > 0.0 ? process.cpu_cores / process.cores : 0.0;
+  if (process.cpu_cores > 0.0 && frames_per_s >= 0.5 * rule.fps)
+    d.process_cost = process.cpu_cores * rule.fps / frames_per_s;
+  // The streams a thread may keep: its own cost's, and its share of the daemon's.
+  const double process_room = d.process_cost > 0.0 ? process.cores * rule.max_busy / d.process_cost : 1e18;
   for (std::size_t k = 0; k < n; ++k) {
     const WorkerWindow& w = workers[k];
     d.busy = std::max(d.busy, w.busy);
@@ -35,10 +43,12 @@ AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const Wor
     d.late = d.late || late;
     if (!w.fresh) continue;  // the shed counters move once per window
     if (state->cooldown[k] > 0) --state->cooldown[k];
-    state->late_windows[k] = late && w.busy > rule.max_busy ? state->late_windows[k] + 1 : 0;
+    const bool saturated = w.busy > rule.max_busy || d.process_share > rule.max_busy;
+    state->late_windows[k] = late && saturated ? state->late_windows[k] + 1 : 0;
     if (state->late_windows[k] >= rule.shed_after && state->cooldown[k] == 0 && cost[k] > 0.0 &&
         w.streams > 1) {
-      const auto keep = std::max<std::int64_t>(1, Streams(rule.max_busy / cost[k]));
+      const auto keep = std::max<std::int64_t>(
+          1, Streams(std::min(rule.max_busy / cost[k], process_room / static_cast<double>(n))));
       d.shed[k] = std::clamp<std::int64_t>(w.streams - keep, 1, w.streams - 1);
       state->late_windows[k] = 0;
       state->cooldown[k] = rule.shed_after;
@@ -47,7 +57,7 @@ AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const Wor
   std::int64_t room = estimate;
   if (d.cost > 0.0) {
     d.measured = true;
-    room = Streams(static_cast<double>(n) * rule.max_busy / d.cost);
+    room = Streams(std::min(static_cast<double>(n) * rule.max_busy / d.cost, process_room));
   }
   std::int64_t cap = std::min(room, 2 * admitted + rule.step);
   if (d.late) cap = std::min(cap, admitted);

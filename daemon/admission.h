@@ -6,14 +6,17 @@
 // The rule, per decision:
 // - A thread's cost per stream is busy x fps x seconds / frames: the share of a core one stream at 50
 //   frames a second takes, as the thread measured it at its present load (cache misses included).
-// - The room is threads x max_busy / the largest such cost; before any thread has measured a stream's
-//   worth of frames, the load-time estimate stands in for it.
+// - The room is threads x max_busy / the largest such cost, and at most cores x max_busy / the whole
+//   daemon's CPU per stream (the process's CPU time over its streams' frames: ingest, ZeroMQ and the
+//   forwarder count too); before any thread has measured a stream's worth of frames, the load-time
+//   estimate stands in for it.
 // - Growth is bounded: at most 2 x admitted + step streams, so that a cold daemon (or one whose threads'
 //   measurements came from few streams) admits in steps that it then measures.
 // - A thread whose frames were late (more than max_late_share of them past daemon.late_ms) admits no new
-//   stream. One late and busier than max_busy for shed_after windows in a row sheds the streams above
-//   what its measured cost allows at max_busy (its newest, at least one, never its last), then waits
-//   shed_after windows before shedding again, while the backlog drains.
+//   stream. One late, and busier than max_busy (or in a daemon using more than max_busy of its cores),
+//   for shed_after windows in a row sheds the streams above what its measured costs allow at max_busy (its
+//   newest, at least one, never its last), then waits shed_after windows before shedding again, while the
+//   backlog drains.
 #pragma once
 
 #include <cstdint>
@@ -30,6 +33,13 @@ struct WorkerWindow {
   std::int64_t frames = 0;   // frames published in it
   std::int64_t late = 0;     // of them, published more than daemon.late_ms after their input arrived
   std::int64_t streams = 0;  // the thread's streams admitted and active now
+};
+
+// The whole daemon's last second: its CPU time counts what the inference threads' busy share leaves out
+// (ingest, ZeroMQ's threads, the forwarder), which on a small machine is as much again.
+struct ProcessWindow {
+  double cpu_cores = 0.0;  // CPU seconds the daemon used per wall second (all its threads)
+  double cores = 1.0;      // cores it may run on
 };
 
 struct AdmissionRule {
@@ -52,12 +62,14 @@ struct AdmissionDecision {
   bool late = false;               // some thread's last window was late (nothing new is admitted)
   bool measured = false;           // the room came from the threads' measurements, not the estimate
   double cost = 0.0;               // the largest measured cost per stream (share of a core), 0 if none
+  double process_cost = 0.0;       // the daemon's CPU per stream (cores), 0 if not measured
+  double process_share = 0.0;      // the daemon's CPU over the cores it may use, 0..1
   double busy = 0.0;               // the busiest thread's share
   double late_share = 0.0;         // the latest thread's share of late frames
 };
 
 AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const WorkerWindow> workers,
-                                  std::int64_t admitted, std::int64_t estimate, std::int64_t max_streams,
-                                  AdmissionState* state);
+                                  const ProcessWindow& process, std::int64_t admitted, std::int64_t estimate,
+                                  std::int64_t max_streams, AdmissionState* state);
 
 }  // namespace speechmesh::daemon

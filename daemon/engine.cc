@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <bit>
 #include <cstdio>
+#include <ctime>
 #include <thread>
 
 #include "core/base/error.h"
@@ -92,12 +93,12 @@ std::string Engine::CapacityReason(std::int64_t cap) const {
   std::string why = "the daemon is at capacity: " + std::to_string(cap) + " streams admitted (";
   if (!measured_admission()) return why + "daemon.capacity)";
   if (!last_measured_.load()) return why + "measured: the load-time estimate, or its first step)";
-  char figures[200];
+  char figures[260];
   std::snprintf(figures, sizeof figures,
                 "measured: a stream takes %.2f %% of an inference thread, the busiest is %.0f %% busy, "
-                "%.1f %% of frames late; daemon.max_busy %.0f %%)",
-                100.0 * last_cost_.load(), 100.0 * last_busy_.load(), 100.0 * last_late_.load(),
-                100.0 * config_.max_busy);
+                "the daemon uses %.0f %% of its cores, %.1f %% of frames late; daemon.max_busy %.0f %%)",
+                100.0 * last_cost_.load(), 100.0 * last_busy_.load(), 100.0 * last_process_.load(),
+                100.0 * last_late_.load(), 100.0 * config_.max_busy);
   return why + figures;
 }
 
@@ -145,9 +146,24 @@ bool Engine::UpdateAdmission(std::int64_t now, std::vector<Stream*>* shed, std::
   AdmissionRule rule;
   rule.max_busy = config_.max_busy;
   rule.fps = 1e6 / static_cast<double>(hop_us_);
-  const AdmissionDecision d = DecideAdmission(rule, windows, admitted_.load(), estimate_.load(),
+  ProcessWindow process;
+  {
+    timespec cpu{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu);
+    const std::int64_t cpu_ns = static_cast<std::int64_t>(cpu.tv_sec) * 1000000000 + cpu.tv_nsec;
+    if (last_cpu_ns_ > 0 && now > last_decision_ns_)
+      process.cpu_cores =
+          static_cast<double>(cpu_ns - last_cpu_ns_) / static_cast<double>(now - last_decision_ns_);
+    last_cpu_ns_ = cpu_ns;
+    last_decision_ns_ = now;
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    process.cores = sched_getaffinity(0, sizeof set, &set) == 0 ? CPU_COUNT(&set) : 1;
+  }
+  const AdmissionDecision d = DecideAdmission(rule, windows, process, admitted_.load(), estimate_.load(),
                                               config_.max_streams, &admission_state_);
   last_cost_.store(d.cost);
+  last_process_.store(d.process_share);
   last_busy_.store(d.busy);
   last_late_.store(d.late_share);
   last_measured_.store(d.measured);
@@ -162,11 +178,13 @@ bool Engine::UpdateAdmission(std::int64_t now, std::vector<Stream*>* shed, std::
     }
   }
   if (!shed->empty() && why != nullptr) {
-    char text[240];
+    char text[320];
     std::snprintf(text, sizeof text,
-                  "shed: the inference threads fell behind (the busiest %.0f %% busy, %.1f %% of frames "
-                  "more than %.0f ms late; a stream takes %.2f %% of a thread): the newest streams go",
-                  100.0 * d.busy, 100.0 * d.late_share, config_.late_ms, 100.0 * d.cost);
+                  "shed: the inference threads fell behind (the busiest %.0f %% busy, the daemon using %.0f "
+                  "%% of its cores, %.1f %% of frames more than %.0f ms late; a stream takes %.2f %% of a "
+                  "thread): the newest streams go",
+                  100.0 * d.busy, 100.0 * d.process_share, 100.0 * d.late_share, config_.late_ms,
+                  100.0 * d.cost);
     *why = text;
   }
   return true;

@@ -194,7 +194,8 @@ class Engine {
   // UpdateAdmission()'s, on its thread; the last decision's figures are read by the status too.
   AdmissionState admission_state_;
   std::int64_t next_decision_ns_ = 0;
-  std::atomic<double> last_cost_{0.0}, last_busy_{0.0}, last_late_{0.0};
+  std::int64_t last_decision_ns_ = 0, last_cpu_ns_ = 0;  // the process's CPU time at the last decision
+  std::atomic<double> last_cost_{0.0}, last_busy_{0.0}, last_late_{0.0}, last_process_{0.0};
   std::atomic<bool> last_measured_{false};
   std::int64_t late_ns_ = 5000000;
   // The spare streams. AddStream() only tries this lock, so that the spare thread, which runs at the

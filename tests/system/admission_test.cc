@@ -135,30 +135,51 @@ TEST(MeasuredAdmission, StreamsBeyondTheMeasuredRoomAreRefusedWhileTheAdmittedAr
   EXPECT_LE(at_start.capacity_estimate, 20);
   const Offered run = Feed(d, 14, std::chrono::milliseconds(263));
   const protocol::DaemonStatus st = d.Status();
-  const auto served = static_cast<std::int64_t>(run.frames.size());
-  EXPECT_GE(served, 3);
-  EXPECT_EQ(served + static_cast<std::int64_t>(run.refusals.size()), 14);
-  EXPECT_EQ(st.streams_refused, static_cast<std::int64_t>(run.refusals.size()));
-  EXPECT_EQ(st.streams_shed, 0);
-  ASSERT_FALSE(run.refusals.empty()) << test::ReadText(d.log);
-  // Each refusal gives the capacity and the cost per stream the threads measured; the capacity is what
-  // that cost leaves at max_busy 0.7, and no more streams were served than the cheapest measurement allowed.
+  // Every stream is one of three: served whole; refused at its start (no frame) with the capacity the
+  // threads measured; or, admitted on the estimate before a measurement said otherwise, shed (its frames
+  // in order up to there).
+  std::int64_t whole = 0, refused = 0, shed = 0, measured_refusals = 0;
   double cheapest = 1.0;
-  for (const auto& [id, why] : run.refusals) {
-    EXPECT_FALSE(run.frames.count(id)) << id;
+  for (int i = 0; i < 14; ++i) {
+    const std::string id = "s" + std::to_string(i);
+    const auto why = run.refusals.find(id);
+    const auto frames = run.frames.find(id);
+    if (why == run.refusals.end()) {
+      ++whole;
+      ASSERT_NE(frames, run.frames.end()) << id;
+      ExpectMatchesOffline(frames->second, LongSentence(), id);
+      continue;
+    }
+    if (why->second.find("shed: the inference threads fell behind") != std::string::npos) {
+      ++shed;
+      ASSERT_NE(frames, run.frames.end()) << id << " was admitted before";
+      for (std::size_t k = 0; k < frames->second.frames.size(); ++k)
+        ASSERT_EQ(frames->second.frames[k].seq, static_cast<std::int64_t>(k)) << id;
+      continue;
+    }
+    ++refused;
+    EXPECT_EQ(frames, run.frames.end()) << id;
+    ASSERT_NE(why->second.find("the daemon is at capacity: "), std::string::npos) << why->second;
+    const auto takes = why->second.find("measured: a stream takes ");
+    if (takes == std::string::npos) continue;  // refused on the estimate, before a measurement
+    ++measured_refusals;
     long long cap = 0;
     double cost_pct = 0;
-    const auto at = why.find("at capacity: ");
-    const auto takes = why.find("measured: a stream takes ");
-    ASSERT_NE(at, std::string::npos) << why;
-    ASSERT_NE(takes, std::string::npos) << why;
-    ASSERT_EQ(std::sscanf(why.c_str() + at, "at capacity: %lld streams", &cap), 1) << why;
-    ASSERT_EQ(std::sscanf(why.c_str() + takes, "measured: a stream takes %lf %%", &cost_pct), 1) << why;
-    EXPECT_LE(static_cast<double>(cap), 70.0 / (cost_pct - 0.005)) << why;  // the reason rounds to 0.01 %
+    ASSERT_EQ(std::sscanf(why->second.c_str() + why->second.find("at capacity: "),
+                          "at capacity: %lld streams", &cap),
+              1)
+        << why->second;
+    ASSERT_EQ(std::sscanf(why->second.c_str() + takes, "measured: a stream takes %lf %%", &cost_pct), 1)
+        << why->second;
+    // The capacity is no more than what that cost leaves at max_busy 0.7 (the reason rounds to 0.01 %).
+    EXPECT_LE(static_cast<double>(cap), 70.0 / (cost_pct - 0.005)) << why->second;
     cheapest = std::min(cheapest, cost_pct / 100.0);
   }
-  EXPECT_LE(static_cast<double>(served), 0.7 / cheapest + 1.0);
-  for (const auto& [id, r] : run.frames) ExpectMatchesOffline(r, LongSentence(), id);
+  EXPECT_GE(whole, 3);
+  EXPECT_GE(measured_refusals, 1) << "the threads' measurements refused some: " << test::ReadText(d.log);
+  EXPECT_LE(static_cast<double>(whole), 0.7 / cheapest + 1.0);
+  EXPECT_EQ(st.streams_refused, refused);
+  EXPECT_EQ(st.streams_shed, shed);
 }
 
 TEST(MeasuredAdmission, WhenTheLoadRisesTheNewestStreamsAreShedAndTheOthersServedWhole) {

@@ -18,9 +18,18 @@ WorkerWindow Window(double busy, std::int64_t frames, std::int64_t late = 0, std
 }
 
 AdmissionDecision Decide(const std::vector<WorkerWindow>& w, std::int64_t admitted, std::int64_t estimate,
-                         AdmissionState* state = nullptr, std::int64_t max_streams = 4096) {
+                         AdmissionState* state = nullptr, std::int64_t max_streams = 4096,
+                         ProcessWindow process = {}) {
   AdmissionState local;
-  return DecideAdmission(AdmissionRule{}, w, admitted, estimate, max_streams, state ? state : &local);
+  return DecideAdmission(AdmissionRule{}, w, process, admitted, estimate, max_streams,
+                         state ? state : &local);
+}
+
+ProcessWindow Process(double cpu_cores, double cores) {
+  ProcessWindow p;
+  p.cpu_cores = cpu_cores;
+  p.cores = cores;
+  return p;
 }
 
 TEST(Admission, AColdDaemonAdmitsTheFirstStepOfItsEstimate) {
@@ -115,6 +124,31 @@ TEST(Admission, ShedsOnlyTheOverloadedThreadAndNeverItsLastStream) {
   const std::vector<WorkerWindow> w3 = {Window(0.2, 2500, 0, 50), Window(1.0, 90, 90, 3)};
   Decide(w3, 53, 1000, &st3);
   EXPECT_EQ(Decide(w3, 53, 1000, &st3).shed, (std::vector<std::int64_t>{0, 2}));
+}
+
+TEST(Admission, TheDaemonsWholeCpuBoundsTheRoomToo) {
+  // Two threads at 20 % with 500 streams each (0.2 x 50 / 25,000 = 0.0004 each: room 2 x 0.7 / 0.0004 =
+  // 3,500), but the daemon used 1.0 core of 2 for 1,000 streams: 0.001 a stream, room 2 x 0.7 / 0.001 =
+  // 1,400.
+  const auto d =
+      Decide({Window(0.2, 25000), Window(0.2, 25000)}, 1000, 5000, nullptr, 4096, Process(1.0, 2.0));
+  EXPECT_NEAR(d.process_cost, 0.001, 1e-12);
+  EXPECT_NEAR(d.process_share, 0.5, 1e-12);
+  EXPECT_EQ(d.capacity, 1400);
+}
+
+TEST(Admission, ADaemonLateOnSaturatedCoresShedsThoughItsThreadsAreNotBusy) {
+  // Its threads 40 % busy, but the daemon uses 1.9 of 2 cores (ingest, ZeroMQ) and frames are late: it
+  // room for 2 x 0.7 / (1.9 x 50 / 30,000) = 442 streams, so each thread keeps 221 and sheds 279 of 500.
+  AdmissionState st;
+  const std::vector<WorkerWindow> w = {Window(0.4, 15000, 3000, 500), Window(0.4, 15000, 3000, 500)};
+  Decide(w, 1000, 5000, &st, 4096, Process(1.9, 2.0));
+  const auto d = Decide(w, 1000, 5000, &st, 4096, Process(1.9, 2.0));
+  EXPECT_EQ(d.shed, (std::vector<std::int64_t>{279, 279}));
+  // The same lateness with the daemon at half its cores is a producer's burst, not a load: nothing goes.
+  AdmissionState calm;
+  Decide(w, 1000, 5000, &calm, 4096, Process(1.0, 2.0));
+  EXPECT_EQ(Decide(w, 1000, 5000, &calm, 4096, Process(1.0, 2.0)).shed, (std::vector<std::int64_t>{0, 0}));
 }
 
 TEST(Admission, TheCapacityStaysWithinMaxStreams) {
