@@ -4,6 +4,7 @@
 // (median, p99) and batch throughput. With --export DIR it also writes the matrices as .npy for
 // bench/sklearn_forest.py; bench/forest_vs_sklearn.sh runs both and prints the ratios. In the same run it
 // trains once by the exact split search (forest.max_bins 0, the reference: --exact-repeats 0 skips it).
+// --min-leaf N and --max-depth D set those forest options (forest size against error, docs/performance.md).
 // --memory-rows N measures the training's memory on N rows drawn from the corpus's (each value jittered,
 // so that they are distinct): the peak resident growth of one tree on one thread and of two trees on two
 // threads, each in a child process, for the histogram and the exact search.
@@ -103,6 +104,7 @@ void MeasureMemory(const FeatureMatrix& xtr, const FeatureMatrix& ytr, Eigen::In
 int main(int argc, char** argv) {
   std::string corpus_dir = "demo-out/corpus", export_dir, model_path;
   int test_sentences = 4, repeats = 3, trees = 100, exact_repeats = 1, max_bins = ForestOptions{}.max_bins;
+  int min_leaf = ForestOptions{}.min_samples_leaf, max_depth = ForestOptions{}.max_depth;
   long memory_rows = 0;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
@@ -114,7 +116,9 @@ int main(int argc, char** argv) {
     if (a == "--model") model_path = argv[i + 1];  // predict with this model's forest: no training
     if (a == "--exact-repeats") exact_repeats = std::stoi(argv[i + 1]);
     if (a == "--memory-rows") memory_rows = std::stol(argv[i + 1]);
-    if (a == "--max-bins") max_bins = std::stoi(argv[i + 1]);  // the histogram search's bins a feature
+    if (a == "--max-bins") max_bins = std::stoi(argv[i + 1]);    // the histogram search's bins a feature
+    if (a == "--min-leaf") min_leaf = std::stoi(argv[i + 1]);    // forest.min_samples_leaf (train --min-leaf)
+    if (a == "--max-depth") max_depth = std::stoi(argv[i + 1]);  // forest.max_depth (0: unlimited)
   }
   const std::string cfg = SPEECHMESH_CONFIG_DIR;
   const PhonemeInventory inv = PhonemeInventory::Load(cfg + "/phonemes.toml", cfg + "/phone-maps");
@@ -151,6 +155,8 @@ int main(int argc, char** argv) {
   ForestOptions o;
   o.n_trees = trees;
   o.max_bins = max_bins;
+  o.min_samples_leaf = min_leaf;
+  o.max_depth = max_depth;
   std::vector<double> times;
   RandomForest forest = RandomForest::Train(xtr.topRows(10), ytr.topRows(10), ForestOptions{.n_trees = 1});
   // Each repeat its own seed (1, 2, ...): the held-out MSE is the mean over those forests, so that one

@@ -12,8 +12,8 @@ std::int64_t Streams(double x) { return static_cast<std::int64_t>(std::floor(x +
 }  // namespace
 
 AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const WorkerWindow> workers,
-                                  const ProcessWindow& process, std::int64_t admitted, std::int64_t estimate,
-                                  std::int64_t max_streams, AdmissionState* state) {
+                                  const ProcessWindow& process, std::int64_t admitted, std::int64_t spares,
+                                  std::int64_t estimate, std::int64_t max_streams, AdmissionState* state) {
   const std::size_t n = workers.size();
   // The daemon's CPU per stream: its cores used over the streams its frames make (50 a second each).
   double frames_per_s = 0.0;
@@ -59,8 +59,9 @@ AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const Wor
     d.measured = true;
     room = Streams(std::min(static_cast<double>(n) * rule.max_busy / d.cost, process_room));
   }
-  std::int64_t cap = std::min(room, 2 * admitted + rule.step);
+  std::int64_t cap = std::min({room, 2 * admitted + rule.step, admitted + spares + rule.build_step});
   if (d.late) cap = std::min(cap, admitted);
+  d.room = std::clamp<std::int64_t>(room, 0, max_streams);
   d.capacity = std::clamp<std::int64_t>(cap, 0, max_streams);
   return d;
 }

@@ -11,7 +11,9 @@
 //   forwarder count too); before any thread has measured a stream's worth of frames, the load-time
 //   estimate stands in for it.
 // - Growth is bounded: at most 2 x admitted + step streams, so that a cold daemon (or one whose threads'
-//   measurements came from few streams) admits in steps that it then measures.
+//   measurements came from few streams) admits in steps that it then measures; and at most the spare
+//   streams ready plus build_step, so that a step's streams are mostly only named: a stream built on the
+//   ingest thread costs page faults that make every served stream's frames late.
 // - A thread whose frames were late (more than max_late_share of them past daemon.late_ms) admits no new
 //   stream. One late, and busier than max_busy (or in a daemon using more than max_busy of its cores),
 //   for shed_after windows in a row sheds the streams above what its measured costs allow at max_busy (its
@@ -46,6 +48,7 @@ struct AdmissionRule {
   double max_busy = 0.7;         // daemon.max_busy
   double max_late_share = 0.01;  // late frames above this share: the window is late (p99 past late_ms)
   std::int64_t step = 64;        // growth bound: 2 x admitted + step
+  std::int64_t build_step = 32;  // and at most admitted + the spare streams ready + build_step
   int shed_after = 2;            // late and over max_busy this many windows in a row: shed
   double fps = 50.0;             // frames a second of one stream
 };
@@ -58,6 +61,7 @@ struct AdmissionState {
 
 struct AdmissionDecision {
   std::int64_t capacity = 0;       // streams admitted at once from now on
+  std::int64_t room = 0;           // what the measurements (or the estimate) allow, before the growth bounds
   std::vector<std::int64_t> shed;  // per thread: how many of its newest streams to shed now
   bool late = false;               // some thread's last window was late (nothing new is admitted)
   bool measured = false;           // the room came from the threads' measurements, not the estimate
@@ -69,7 +73,7 @@ struct AdmissionDecision {
 };
 
 AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const WorkerWindow> workers,
-                                  const ProcessWindow& process, std::int64_t admitted, std::int64_t estimate,
-                                  std::int64_t max_streams, AdmissionState* state);
+                                  const ProcessWindow& process, std::int64_t admitted, std::int64_t spares,
+                                  std::int64_t estimate, std::int64_t max_streams, AdmissionState* state);
 
 }  // namespace speechmesh::daemon

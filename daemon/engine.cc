@@ -43,6 +43,7 @@ Engine::Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> mo
   late_ns_ = static_cast<std::int64_t>(config.late_ms * 1e6);
   cost_factor_.store(std::max(1.0, config.cost_factor));
   estimate_.store(CapacityFor(*latest_));
+  room_.store(estimate_.load());
   // Measured: a cold daemon admits its first step, then what its threads measure (UpdateAdmission()).
   capacity_.store(measured_admission() ? std::min<std::int64_t>(estimate_.load(), AdmissionRule{}.step)
                                        : estimate_.load());
@@ -160,14 +161,17 @@ bool Engine::UpdateAdmission(std::int64_t now, std::vector<Stream*>* shed, std::
     CPU_ZERO(&set);
     process.cores = sched_getaffinity(0, sizeof set, &set) == 0 ? CPU_COUNT(&set) : 1;
   }
-  const AdmissionDecision d = DecideAdmission(rule, windows, process, admitted_.load(), estimate_.load(),
-                                              config_.max_streams, &admission_state_);
+  const AdmissionDecision d =
+      DecideAdmission(rule, windows, process, admitted_.load(), static_cast<std::int64_t>(spares()),
+                      estimate_.load(), config_.max_streams, &admission_state_);
   last_cost_.store(d.cost);
   last_process_.store(d.process_share);
   last_busy_.store(d.busy);
   last_late_.store(d.late_share);
   last_measured_.store(d.measured);
   capacity_.store(d.capacity);
+  room_.store(d.room);
+  spares_cv_.notify_one();  // the spare streams follow the room
   for (std::size_t k = 0; k < d.shed.size(); ++k) {
     std::int64_t left = d.shed[k];
     // The thread's newest active streams: the highest slots it owns.
@@ -207,7 +211,11 @@ void Engine::RunSpares(bool recognized) {
   while (!spares_stop_) {
     // No more than could be admitted: under daemon.max_streams and under the capacity.
     const std::size_t room = slots_.size() - std::min(slots_.size(), count_.load(std::memory_order_acquire));
-    const std::int64_t admissible = capacity_.load(std::memory_order_relaxed) - admitted_.load();
+    // With measured admission, for the room measured (the capacity only steps towards it, and the
+    // steps come from these spares).
+    const std::int64_t admissible = (measured_admission() ? room_.load(std::memory_order_relaxed)
+                                                          : capacity_.load(std::memory_order_relaxed)) -
+                                    admitted_.load();
     const std::size_t want = std::min({static_cast<std::size_t>(config_.spare_streams), room,
                                        static_cast<std::size_t>(std::max<std::int64_t>(0, admissible))});
     if (spares_.size() >= want) {

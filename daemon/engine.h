@@ -190,6 +190,9 @@ class Engine {
   std::vector<std::unique_ptr<Stream>> slots_;
   std::atomic<std::size_t> count_{0};
   std::atomic<std::int64_t> capacity_{0}, admitted_{0}, estimate_{0};
+  // Measured admission: the room its last decision measured (the capacity grows towards it in steps, and
+  // the spare streams are built for it).
+  std::atomic<std::int64_t> room_{0};
   std::atomic<double> cost_factor_{1.0};
   // UpdateAdmission()'s, on its thread; the last decision's figures are read by the status too.
   AdmissionState admission_state_;

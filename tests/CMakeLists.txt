@@ -171,8 +171,9 @@ speechmesh_test(daemon_test system/daemon_test.cc LABELS daemon threaded
 target_link_libraries(daemon_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_recognizers)
 add_dependencies(daemon_test speechmeshd)
 
-# Admission by measured load: each daemon serves a dozen streams at real time for about 14 s.
-speechmesh_test(daemon_admission_test system/admission_test.cc LABELS daemon)
+# Admission by measured load: each daemon serves a dozen streams at real time for about 14 s, and the
+# decisions follow what this machine can do beside them: alone, in the release step.
+speechmesh_test(daemon_admission_test system/admission_test.cc LABELS daemon timing SERIAL)
 target_link_libraries(daemon_admission_test PRIVATE speechmesh_clients speechmesh_demo)
 add_dependencies(daemon_admission_test speechmeshd)
 

@@ -19,9 +19,10 @@ WorkerWindow Window(double busy, std::int64_t frames, std::int64_t late = 0, std
 
 AdmissionDecision Decide(const std::vector<WorkerWindow>& w, std::int64_t admitted, std::int64_t estimate,
                          AdmissionState* state = nullptr, std::int64_t max_streams = 4096,
-                         ProcessWindow process = {}) {
+                         ProcessWindow process = {}, std::int64_t spares = 1 << 20) {
+  // (Spares without bound unless a test is about them.)
   AdmissionState local;
-  return DecideAdmission(AdmissionRule{}, w, process, admitted, estimate, max_streams,
+  return DecideAdmission(AdmissionRule{}, w, process, admitted, spares, estimate, max_streams,
                          state ? state : &local);
 }
 
@@ -56,6 +57,15 @@ TEST(Admission, TheRoomIsWhatTheMeasuredCostPerStreamLeavesAtMaxBusy) {
 TEST(Admission, GrowthIsBoundedByTwiceTheAdmittedPlusAStep) {
   // Two streams measured cheap (0.005 each: room 140) admit at most 2 x 2 + 64 = 68 more.
   EXPECT_EQ(Decide({Window(0.01, 100)}, 2, 1000).capacity, 68);
+}
+
+TEST(Admission, GrowthIsBoundedByTheSpareStreamsReadyPlusABuildStep) {
+  // Room for 100 (see above) and 2 x 50 + 64 = 164 by doubling, but 10 spares ready: 50 + 10 + 32 = 92.
+  const auto d = Decide({Window(0.35, 2500)}, 50, 1000, nullptr, 4096, {}, 10);
+  EXPECT_EQ(d.capacity, 92);
+  EXPECT_EQ(d.room, 100);  // what the spare streams are built for
+  // A cold daemon with none built yet admits the build step.
+  EXPECT_EQ(Decide({Window(0.0, 0)}, 0, 1000, nullptr, 4096, {}, 0).capacity, 32);
 }
 
 TEST(Admission, TooFewFramesToMeasureLeaveTheEstimate) {
