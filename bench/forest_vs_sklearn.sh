@@ -14,7 +14,8 @@ corpus=demo-out/bench-corpus
 [ -f $corpus/corpus.toml ] || ./build/speechmesh corpus synth --out $corpus > /dev/null
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
-ours=$(./build/bench/forest_bench --corpus $corpus --export "$dir" --repeats "$repeats")
+# min_samples_leaf 1 on both sides (scikit-learn's default; speechmesh's is 5 since 2026-12-24).
+ours=$(./build/bench/forest_bench --corpus $corpus --export "$dir" --repeats "$repeats" --min-leaf 1)
 echo "$ours" | grep -v RESULT
 theirs=$(/usr/bin/python3 bench/sklearn_forest.py "$dir" "$repeats")
 echo "$theirs" | grep -v RESULT

@@ -40,7 +40,9 @@ class Regressor {
 struct ForestOptions {
   int n_trees = 100;
   int max_depth = 0;  // 0: unlimited
-  int min_samples_leaf = 1;
+  // 5, not 1: on the quick start's corpus, the held-out error of 100 trees is within 0.1 % of 1's, with a
+  // quarter of the nodes and half the memory (docs/performance.md, "Forest size against error").
+  int min_samples_leaf = 5;
   double max_features = 1.0 / 3.0;  // share of the features tried at each split (<= 1), or a count (> 1)
   bool bootstrap = true;
   std::uint64_t seed = 1;

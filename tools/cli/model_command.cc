@@ -41,7 +41,8 @@ class TrainProgressPrinter {
 struct TrainCliOptions {
   std::string corpus, out, features = "x", config, regressor = "forest";
   int components = PcaOptions{}.components;
-  int trees = 100, threads = 0, min_leaf = 1, max_depth = 0, max_bins = ForestOptions{}.max_bins;
+  int trees = 100, threads = 0, min_leaf = ForestOptions{}.min_samples_leaf, max_depth = 0,
+      max_bins = ForestOptions{}.max_bins;
   double max_features = 1.0 / 3.0;
   std::uint64_t seed = 1;
   std::vector<std::string> exclude, settings;

@@ -329,6 +329,7 @@ TEST(Forest, MoreOutputsThanTheBinnedSearchHoldsGrowByTheExactSearch) {
   o.bootstrap = false;
   o.max_features = 1.0;
   o.max_bins = 64;
+  o.min_samples_leaf = 1;  // grown until each leaf is one row: it reproduces the training targets
   const RandomForest full = RandomForest::Train(x, y, o);
   std::vector<float> out(static_cast<std::size_t>(y.cols()));
   for (int r = 0; r < x.rows(); ++r) {
@@ -486,6 +487,7 @@ TEST(PackedForest, EqualLeafValuesAreStoredOnce) {
   RandomData(300, 6, 4, 41, &x, &y);
   ForestOptions o;
   o.n_trees = 40;
+  o.min_samples_leaf = 1;  // fully grown
   const RandomForest f = RandomForest::Train(x, y, o);
   ASSERT_NE(f.packed(), nullptr);
   const std::vector<double> step = ExpectedSteps(f);
