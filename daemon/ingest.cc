@@ -46,7 +46,7 @@ void Ingest::Refuse(const std::string& id, const std::string& why, std::int64_t 
   }
 }
 
-Ingest::Peer* Ingest::PeerFor(const std::string& id, std::string* why, bool* report) {
+Ingest::Peer* Ingest::PeerFor(const std::string& id, bool audio, std::string* why, bool* report) {
   *report = true;
   const std::int64_t now = MonotonicNs();
   // A refused id is tried again once a second, not at each of its messages: a producer that keeps
@@ -70,7 +70,9 @@ Ingest::Peer* Ingest::PeerFor(const std::string& id, std::string* why, bool* rep
     // Room again: it comes back as a new incarnation (Restart(), re-admitted by the engine).
     p.shed = false;
     refused_.erase(id);
-    AttachRecognizer(id, p.stream);
+    if (WantsRecognizer(audio) &&
+        p.stream->counters().labels.load(std::memory_order_relaxed) != LabelSource::kNetwork)
+      AttachRecognizer(id, p.stream);
     spdlog::info("stream '{}': admitted again after it was shed", id);
     return &p;
   }
@@ -90,7 +92,7 @@ Ingest::Peer* Ingest::PeerFor(const std::string& id, std::string* why, bool* rep
   refused_.erase(id);
   Peer& p = peers_[id];
   p.stream = s;
-  AttachRecognizer(id, s);
+  if (WantsRecognizer(audio)) AttachRecognizer(id, s);
   spdlog::info("stream '{}': new network stream{}", id,
                s->recognizer_feed() ? " (labels recognised until it sends phonemes)" : "");
   return &p;
@@ -206,7 +208,7 @@ void Ingest::Handle(std::span<const std::uint8_t> bytes) {
   const std::string& id = std::visit([](const auto& m) -> const std::string& { return m.stream; }, msg);
   std::string why;
   bool report = true;
-  Peer* p = PeerFor(id, &why, &report);
+  Peer* p = PeerFor(id, std::holds_alternative<protocol::AudioMsg>(msg), &why, &report);
   if (p == nullptr) {
     if (report) {
       Error(nullptr, "stream '" + id + "' refused: " + why);

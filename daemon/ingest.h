@@ -29,8 +29,10 @@ std::optional<PhoneId> MapPhoneme(const PhonemeInventory& inventory, std::string
 class Ingest {
  public:
   // `reserved` is the stream id of the local source (mic, file, tts), which the network may not feed.
-  // `recognizers` (may be null): a new stream gets a recogniser until its first phoneme message (for
-  // ever with `recognize_all`, when its phoneme messages are ignored).
+  // `recognizers` (may be null): a new stream whose first message is audio gets a recogniser until its
+  // first phoneme message; one that opens with phonemes (or its end) brings its own labels and takes none.
+  // With `recognize_all` (a model trained on recognised labels, whose phoneme messages are ignored) every
+  // stream gets one, for ever.
   Ingest(const DaemonConfig& config, Engine* engine, zmq::socket_t* pull, std::string reserved,
          RateLimitedLog* log, RecognizerPool* recognizers = nullptr, bool recognize_all = false);
   void Run(const std::atomic<bool>& stop);
@@ -50,7 +52,9 @@ class Ingest {
   void Handle(std::span<const std::uint8_t> bytes);
   // The stream of `id`, created on its first message; nullptr when refused (`why` says why; `report`
   // false when it was refused less than a second ago and not tried again).
-  Peer* PeerFor(const std::string& id, std::string* why, bool* report);
+  // `audio`: the message is audio (a stream that opens with it needs recognised labels).
+  Peer* PeerFor(const std::string& id, bool audio, std::string* why, bool* report);
+  bool WantsRecognizer(bool audio) const { return recognizers_ != nullptr && (audio || recognize_all_); }
   void Error(Stream* s, const std::string& what);
   bool WaitForRoom(Stream* s, std::size_t samples, std::size_t commands);
   void Restart(Peer& p);

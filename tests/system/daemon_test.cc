@@ -740,6 +740,36 @@ TEST(Daemon, StreamsWithoutAFreeRecogniserAreCountedInOneLineASecond) {
   EXPECT_NE(log.find(counted), std::string::npos) << log;
 }
 
+// A stream that opens with its phonemes brings its own labels: it takes no recogniser, so the one there is
+// stays free for a stream of audio alone, and nothing is logged about recognisers.
+TEST(Daemon, AStreamThatOpensWithItsPhonemesTakesNoRecogniser) {
+  const auto& t = test::SharedTrainedModel();
+  PrivateDaemon d(t.model_path, "[recognizer]\nmax_streams = 1\n");
+  zmq::context_t ctx(1);
+  zmq::socket_t push(ctx, zmq::socket_type::push);
+  push.set(zmq::sockopt::linger, 2000);
+  push.connect(d.ingest);
+  const std::vector<std::int16_t> pcm(320, 100);
+  for (const char* id : {"p0", "p1", "p2", "p3"}) {
+    protocol::PhonemesMsg pm{id, {{"sil", 0.0, 0.5}}, 0.5};
+    push.send(zmq::buffer(protocol::EncodePhonemes(pm)), zmq::send_flags::none);
+    push.send(zmq::buffer(protocol::EncodeAudio(id, 16000, 0, pcm)), zmq::send_flags::none);
+  }
+  push.send(zmq::buffer(protocol::EncodeAudio("alone", 16000, 0, pcm)), zmq::send_flags::none);
+  std::map<std::string, std::string> labels;
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::duration<double>(20.0 * test::TimeScale());
+  while (labels.size() < 5 && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    for (const auto& st : d.Status().streams)
+      if (st.labels != "none") labels[st.stream] = st.labels;
+  }
+  for (const char* id : {"p0", "p1", "p2", "p3"}) EXPECT_EQ(labels[id], "network") << id;
+  EXPECT_EQ(labels["alone"], "recognized");
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the asynchronous log
+  EXPECT_EQ(test::ReadText(d.log).find("no free recogniser"), std::string::npos) << test::ReadText(d.log);
+}
+
 // The recogniser's model is loaded at start for a model that uses labels: a missing one is an error
 // naming it, before anything is served. A c model needs no labels and loads none.
 TEST(Daemon, AMissingRecogniserModelIsNamedAtStartAndACModelNeedsNone) {
