@@ -711,15 +711,20 @@ TEST(Daemon, ANonLoopbackBindIsRefusedAtStart) {
       << test::ReadText(dir / "out.txt");
 }
 
-// Network streams beyond recognizer.max_streams get no recogniser: the first is named in the log, the
-// others of that second are counted in one line after it, not one line each.
-TEST(Daemon, StreamsWithoutAFreeRecogniserAreCountedInOneLineASecond) {
-  const auto& t = test::SharedTrainedModel();
-  PrivateDaemon d(t.model_path, "[recognizer]\nmax_streams = 1\n");
-  zmq::context_t ctx(1);
+// A PUSH socket on the daemon's ingest endpoint that delivers what it holds before it closes.
+zmq::socket_t IngestPush(zmq::context_t& ctx, const PrivateDaemon& d) {
   zmq::socket_t push(ctx, zmq::socket_type::push);
   push.set(zmq::sockopt::linger, 2000);
   push.connect(d.ingest);
+  return push;
+}
+
+// Network streams beyond recognizer.max_streams get no recogniser: the first is named in the log, the
+// others of that second are counted in one line after it, not one line each.
+TEST(Daemon, StreamsWithoutAFreeRecogniserAreCountedInOneLineASecond) {
+  PrivateDaemon d(test::SharedTrainedModel().model_path, "[recognizer]\nmax_streams = 1\n");
+  zmq::context_t ctx(1);
+  zmq::socket_t push = IngestPush(ctx, d);
   const std::vector<std::int16_t> pcm(320, 100);
   for (const char* id : {"n0", "n1", "n2", "n3", "n4"})
     push.send(zmq::buffer(protocol::EncodeAudio(id, 16000, 0, pcm)), zmq::send_flags::none);
@@ -743,12 +748,9 @@ TEST(Daemon, StreamsWithoutAFreeRecogniserAreCountedInOneLineASecond) {
 // A stream that opens with its phonemes brings its own labels: it takes no recogniser, so the one there is
 // stays free for a stream of audio alone, and nothing is logged about recognisers.
 TEST(Daemon, AStreamThatOpensWithItsPhonemesTakesNoRecogniser) {
-  const auto& t = test::SharedTrainedModel();
-  PrivateDaemon d(t.model_path, "[recognizer]\nmax_streams = 1\n");
+  PrivateDaemon d(test::SharedTrainedModel().model_path, "[recognizer]\nmax_streams = 1\n");
   zmq::context_t ctx(1);
-  zmq::socket_t push(ctx, zmq::socket_type::push);
-  push.set(zmq::sockopt::linger, 2000);
-  push.connect(d.ingest);
+  zmq::socket_t push = IngestPush(ctx, d);
   const std::vector<std::int16_t> pcm(320, 100);
   for (const char* id : {"p0", "p1", "p2", "p3"}) {
     protocol::PhonemesMsg pm{id, {{"sil", 0.0, 0.5}}, 0.5};
