@@ -22,7 +22,6 @@ AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const Wor
   state->cooldown.resize(n, 0);
   AdmissionDecision d;
   d.shed.assign(n, 0);
-  std::vector<double> cost(n, 0.0);
   d.process_share = process.cores > 0.0 ? process.cpu_cores / process.cores : 0.0;
   if (process.cpu_cores > 0.0 && frames_per_s >= 0.5 * rule.fps)
     d.process_cost = process.cpu_cores * rule.fps / frames_per_s;
@@ -32,9 +31,10 @@ AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const Wor
     const WorkerWindow& w = workers[k];
     d.busy = std::max(d.busy, w.busy);
     // A stream's worth of frames at least (half a window's), or the cost is the wake-ups', not the frames'.
+    double cost = 0.0;
     if (w.frames > 0 && static_cast<double>(w.frames) >= 0.5 * rule.fps * w.seconds) {
-      cost[k] = w.busy * rule.fps * w.seconds / static_cast<double>(w.frames);
-      d.cost = std::max(d.cost, cost[k]);
+      cost = w.busy * rule.fps * w.seconds / static_cast<double>(w.frames);
+      d.cost = std::max(d.cost, cost);
     }
     const double late_share =
         w.frames > 0 ? static_cast<double>(w.late) / static_cast<double>(w.frames) : 0.0;
@@ -45,10 +45,9 @@ AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const Wor
     if (state->cooldown[k] > 0) --state->cooldown[k];
     const bool saturated = w.busy > rule.max_busy || d.process_share > rule.max_busy;
     state->late_windows[k] = late && saturated ? state->late_windows[k] + 1 : 0;
-    if (state->late_windows[k] >= rule.shed_after && state->cooldown[k] == 0 && cost[k] > 0.0 &&
-        w.streams > 1) {
+    if (state->late_windows[k] >= rule.shed_after && state->cooldown[k] == 0 && cost > 0.0 && w.streams > 1) {
       const auto keep = std::max<std::int64_t>(
-          1, Streams(std::min(rule.max_busy / cost[k], process_room / static_cast<double>(n))));
+          1, Streams(std::min(rule.max_busy / cost, process_room / static_cast<double>(n))));
       d.shed[k] = std::clamp<std::int64_t>(w.streams - keep, 1, w.streams - 1);
       state->late_windows[k] = 0;
       state->cooldown[k] = rule.shed_after;
