@@ -10,10 +10,11 @@
 // hops fed that came back as frames (the rest: the look-ahead still held at the end), and how late the load
 // generator sent its hops (p99). The capacity is the largest N with p99 <= 5 ms, no degraded frame, no gap,
 // and hops sent at most 20 ms late at p99 (a load generator that fell behind on the same cores offered less
-// than N streams). The baseline in the same run is N = 1.
+// than N streams). The unloaded reference in the same run is the first count (N = 1).
 //
 // Usage: daemon_bench [--model MODEL --audio WAV --labels LAB] [--streams 1,50,100,200,300] [--seconds 10]
 //        [--threads N] [--admit-all | --capacity C] [--timeline] [--spare-streams S]
+//        [--baseline [--baseline-model OLD]]
 // Without --model, --audio and --labels: the quick start's model and held-out sentence, from the working
 // directory (run from the repository after scripts/quickstart.sh).
 // By default the daemon admits as it ships (admission by measured load, daemon.capacity = 0): it refuses
@@ -21,7 +22,8 @@
 // refused producer here keeps sending, so the daemon tries it again once a second. The row then says how
 // many streams were served to the end, how many were ever refused and how many shed, and the latency is
 // that of the frames served. --capacity C sets a fixed capacity; --admit-all admits every stream (the
-// sweep that finds where they all fall behind).
+// sweep that finds where they all fall behind). --baseline runs each count a second time, right after,
+// with every stream admitted and --baseline-model's model: the daemon as it was, in the same run.
 #include <signal.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -314,12 +316,19 @@ int main(int argc, char** argv) {
   std::vector<int> counts = {1, 50, 100, 200, 300};
   double seconds = 10;
   int rt = 0, threads = 0, capacity = 0, spares = -1;
-  bool admit_all = false, timeline = false;
+  bool admit_all = false, timeline = false, baseline = false;
+  std::string baseline_model;
   app.add_option("--model", model, "model file (default: the quick start's)")->capture_default_str();
   app.add_option("--threads", threads, "the daemon's daemon.inference_threads (0: one per core)");
   app.add_flag("--admit-all", admit_all,
                "admit every stream (daemon.capacity above the offered load); otherwise the daemon admits by "
                "its measured load, as it ships");
+  app.add_flag("--baseline", baseline,
+               "after each count, run it again as the daemon ran before admission by measured load: every "
+               "stream admitted, with --baseline-model; prints both rows and their ratios");
+  app.add_option("--baseline-model", baseline_model,
+                 "the baseline's model (default: --model); e.g. one trained with train --min-leaf 1, the "
+                 "forest before min_samples_leaf 5");
   app.add_option("--capacity", capacity,
                  "the daemon's daemon.capacity: streams beyond it are refused (0, the default: admission by "
                  "measured load)");
@@ -336,7 +345,8 @@ int main(int argc, char** argv) {
   app.add_option("--seconds", seconds, "media seconds per run");
   app.add_option("--daemon", daemon, "speechmeshd binary");
   CLI11_PARSE(app, argc, argv);
-  for (const std::string& f : {model, audio_path, labels_path}) {
+  if (baseline_model.empty()) baseline_model = model;
+  for (const std::string& f : {model, audio_path, labels_path, baseline_model}) {
     if (!std::filesystem::exists(f)) {
       std::fprintf(stderr,
                    "daemon_bench: '%s' does not exist (run scripts/quickstart.sh for the defaults, "
@@ -353,24 +363,24 @@ int main(int argc, char** argv) {
       "speechmeshd at real-time pace, %.0f s of media per run, one 50 fps stream per talker, "
       "inference thread %s\n",
       seconds, rt > 0 ? ("SCHED_FIFO " + std::to_string(rt)).c_str() : "at normal priority");
-  std::printf("%8s %10s %10s %10s %10s %10s %10s %9s %6s %9s %7s %7s %8s %5s %11s %10s %8s %11s\n", "streams",
-              "frames/s", "lat p50us", "lat p99us", "lat max us", "deliv p50", "deliv p99", "degraded",
-              "gaps", "overruns", "served", "at end", "refused", "shed", "daemon us/f", "bench us/f",
-              "frames %", "fed late ms");
-  int best = 0;
-  double base_p99 = 0;
-  for (int n : counts) {
-    const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads,
-                          admit_all ? -1 : capacity, timeline, spares);
+  std::printf("%8s %-9s %10s %10s %10s %10s %10s %10s %9s %6s %9s %7s %7s %8s %5s %11s %10s %8s %11s\n",
+              "streams", "run", "frames/s", "lat p50us", "lat p99us", "lat max us", "deliv p50", "deliv p99",
+              "degraded", "gaps", "overruns", "served", "at end", "refused", "shed", "daemon us/f",
+              "bench us/f", "frames %", "fed late ms");
+  // Served in time, and really offered: a load generator that fell behind (on the same cores) did not.
+  const auto in_time = [](const Row& r) {
+    return r.p99 <= 5000 && r.degraded == 0 && r.gaps == 0 && r.overruns == 0 && r.feed_late <= 20.0;
+  };
+  const auto print = [&](const Row& r, const char* run, bool admitting) {
     std::printf(
-        "%8d %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld %7lld %7lld %8lld %5lld %11.1f "
+        "%8d %-9s %10.0f %10.0f %10.0f %10.0f %10.0f %10.0f %9lld %6lld %9lld %7lld %7lld %8lld %5lld %11.1f "
         "%10.1f %8.1f %11.1f\n",
-        r.streams, r.fps, r.p50, r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
+        r.streams, run, r.fps, r.p50, r.p99, r.max, r.d50, r.d99, static_cast<long long>(r.degraded),
         static_cast<long long>(r.gaps), static_cast<long long>(r.overruns), static_cast<long long>(r.served),
         static_cast<long long>(r.served_end), static_cast<long long>(r.refused),
         static_cast<long long>(r.shed), r.daemon_cpu, r.bench_cpu, 100.0 * r.fed, r.feed_late);
     std::printf("         per hop fed, by daemon thread: %s\n", r.per_thread.c_str());
-    if (!admit_all) {
+    if (admitting) {
       std::printf(
           "         the daemon's capacity as the feed ended: %lld streams (%s; its load-time estimate "
           "%lld)\n",
@@ -378,15 +388,40 @@ int main(int argc, char** argv) {
           static_cast<long long>(r.estimate));
     }
     std::fflush(stdout);
+  };
+  int best = 0, best_baseline = 0;
+  double base_p99 = 0;
+  std::vector<std::string> ratios;
+  for (int n : counts) {
+    const Row r = RunOnce(daemon, model, audio, labels, inv, n, seconds, rt, threads,
+                          admit_all ? -1 : capacity, timeline, spares);
+    print(r, admit_all ? "admit-all" : "shipped", !admit_all);
     if (n == counts.front()) base_p99 = r.p99;
-    // Served in time, and really offered: a load generator that fell behind (on the same cores) did not.
-    if (r.p99 <= 5000 && r.degraded == 0 && r.gaps == 0 && r.overruns == 0 && r.feed_late <= 20.0)
-      best = std::max(best, n);
+    if (in_time(r)) best = std::max(best, n);
+    if (!baseline) continue;
+    // The same count, right after, as the daemon ran before admission by measured load: every stream
+    // admitted, with the baseline model.
+    const Row b =
+        RunOnce(daemon, baseline_model, audio, labels, inv, n, seconds, rt, threads, -1, timeline, spares);
+    print(b, "baseline", false);
+    if (in_time(b)) best_baseline = std::max(best_baseline, n);
+    char ratio[160];
+    std::snprintf(ratio, sizeof ratio, "%d streams: p99 %.2fx, served %lld of %lld", n,
+                  r.p99 > 0 ? b.p99 / r.p99 : 0.0, static_cast<long long>(r.served_end),
+                  static_cast<long long>(b.served_end));
+    ratios.emplace_back(ratio);
   }
   std::printf(
       "largest offered load served in time (p99 <= 5 ms of the served streams, no degraded frame, no gap, "
       "the hops fed at most 20 ms late at p99): %d streams; p99 at %d streams %.0f us "
-      "(baseline)\n",
+      "(the unloaded reference)\n",
       best, counts.front(), base_p99);
+  if (baseline) {
+    std::printf("the baseline (every stream admitted, %s): served in time up to %d streams\n",
+                baseline_model.c_str(), best_baseline);
+    std::printf("baseline against shipped, in the same run:");
+    for (const std::string& s : ratios) std::printf(" %s;", s.c_str());
+    std::printf("\n");
+  }
   return 0;
 }

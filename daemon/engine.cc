@@ -16,6 +16,25 @@
 #include "platform/thread_name.h"
 
 namespace speechmesh::daemon {
+namespace {
+
+// The machine's CPU ticks since boot, all cores (the first line of /proc/stat): busy (all but idle and
+// iowait) and total (user to steal). False when /proc/stat cannot be read.
+bool MachineCpuTicks(std::int64_t* busy, std::int64_t* total) {
+  std::FILE* f = std::fopen("/proc/stat", "r");
+  if (f == nullptr) return false;
+  long long v[8] = {};
+  const int got = std::fscanf(f, "cpu %lld %lld %lld %lld %lld %lld %lld %lld", &v[0], &v[1], &v[2], &v[3],
+                              &v[4], &v[5], &v[6], &v[7]);
+  std::fclose(f);
+  if (got < 4) return false;
+  *total = 0;
+  for (const long long x : v) *total += x;
+  *busy = *total - v[3] - v[4];
+  return true;
+}
+
+}  // namespace
 
 Engine::Engine(const DaemonConfig& config, std::shared_ptr<const LoadedModel> model,
                std::vector<zmq::socket_t*> pubs, Outboxes* outboxes)
@@ -97,9 +116,10 @@ std::string Engine::CapacityReason(std::int64_t cap) const {
   char figures[260];
   std::snprintf(figures, sizeof figures,
                 "measured: a stream takes %.2f %% of an inference thread, the busiest is %.0f %% busy, "
-                "the daemon uses %.0f %% of its cores, %.1f %% of frames late; daemon.max_busy %.0f %%)",
+                "the daemon uses %.0f %% of its cores, the machine's are %.0f %% busy, %.1f %% of frames "
+                "late; daemon.max_busy %.0f %%)",
                 100.0 * last_cost_.load(), 100.0 * last_busy_.load(), 100.0 * last_process_.load(),
-                100.0 * last_late_.load(), 100.0 * config_.max_busy);
+                100.0 * last_machine_.load(), 100.0 * last_late_.load(), 100.0 * config_.max_busy);
   return why + figures;
 }
 
@@ -123,9 +143,11 @@ void Engine::CloseAdmissionWindow(Worker& w, std::int64_t now) {
   w.win_busy_ns = w.win_frames = w.win_late = 0;
 }
 
-bool Engine::UpdateAdmission(std::int64_t now, std::vector<Stream*>* shed, std::string* why) {
-  if (!measured_admission() || now < next_decision_ns_) return false;
+bool Engine::UpdateAdmission(std::int64_t now, std::int64_t waiting, std::vector<Stream*>* shed,
+                             std::string* why) {
+  if (!AdmissionDue(now)) return false;
   next_decision_ns_ = now + 1000000000;
+  waiting_.store(waiting, std::memory_order_relaxed);
   const std::size_t n = count_.load(std::memory_order_acquire);
   std::vector<WorkerWindow> windows(workers_.size());
   for (std::size_t k = 0; k < workers_.size(); ++k) {
@@ -160,12 +182,20 @@ bool Engine::UpdateAdmission(std::int64_t now, std::vector<Stream*>* shed, std::
     cpu_set_t set;
     CPU_ZERO(&set);
     process.cores = sched_getaffinity(0, sizeof set, &set) == 0 ? CPU_COUNT(&set) : 1;
+    // The machine's: what is not idle of every core since the last decision (0 where /proc is not).
+    std::int64_t busy = 0, total = 0;
+    if (MachineCpuTicks(&busy, &total) && last_machine_total_ > 0 && total > last_machine_total_)
+      process.machine_share =
+          static_cast<double>(busy - last_machine_busy_) / static_cast<double>(total - last_machine_total_);
+    last_machine_busy_ = busy;
+    last_machine_total_ = total;
   }
   const AdmissionDecision d =
       DecideAdmission(rule, windows, process, admitted_.load(), static_cast<std::int64_t>(spares()),
                       estimate_.load(), config_.max_streams, &admission_state_);
   last_cost_.store(d.cost);
   last_process_.store(d.process_share);
+  last_machine_.store(d.machine_share);
   last_busy_.store(d.busy);
   last_late_.store(d.late_share);
   last_measured_.store(d.measured);
@@ -185,10 +215,10 @@ bool Engine::UpdateAdmission(std::int64_t now, std::vector<Stream*>* shed, std::
     char text[320];
     std::snprintf(text, sizeof text,
                   "shed: the inference threads fell behind (the busiest %.0f %% busy, the daemon using %.0f "
-                  "%% of its cores, %.1f %% of frames more than %.0f ms late; a stream takes %.2f %% of a "
-                  "thread): the newest streams go",
-                  100.0 * d.busy, 100.0 * d.process_share, 100.0 * d.late_share, config_.late_ms,
-                  100.0 * d.cost);
+                  "%% of its cores, the machine's %.0f %% busy, %.1f %% of frames more than %.0f ms late; a "
+                  "stream takes %.2f %% of a thread): the newest streams go",
+                  100.0 * d.busy, 100.0 * d.process_share, 100.0 * d.machine_share, 100.0 * d.late_share,
+                  config_.late_ms, 100.0 * d.cost);
     *why = text;
   }
   return true;
@@ -216,8 +246,11 @@ void Engine::RunSpares(bool recognized) {
     const std::int64_t admissible = (measured_admission() ? room_.load(std::memory_order_relaxed)
                                                           : capacity_.load(std::memory_order_relaxed)) -
                                     admitted_.load();
-    const std::size_t want = std::min({static_cast<std::size_t>(config_.spare_streams), room,
-                                       static_cast<std::size_t>(std::max<std::int64_t>(0, admissible))});
+    // As many as daemon.spare_streams, or as the producers waiting for room, whichever is more.
+    const std::size_t ahead = static_cast<std::size_t>(
+        std::max<std::int64_t>(config_.spare_streams, waiting_.load(std::memory_order_relaxed)));
+    const std::size_t want =
+        std::min({ahead, room, static_cast<std::size_t>(std::max<std::int64_t>(0, admissible))});
     if (spares_.size() >= want) {
       // Woken when a spare is taken, the model changes or the daemon stops; the timeout catches streams
       // added without a spare (room changes).

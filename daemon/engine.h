@@ -113,8 +113,13 @@ class Engine {
   // once a second it decides the capacity from every inference thread's last window, and, when a thread
   // has fallen behind, appends the streams to shed (each thread's newest active ones) to *shed, with
   // *why saying why. True when it decided. Nothing with a fixed daemon.capacity. Allocates (the ingest
-  // thread may).
-  bool UpdateAdmission(std::int64_t now_ns, std::vector<Stream*>* shed, std::string* why);
+  // thread may). `waiting`: the producers refused lately that keep asking; the spare streams are built
+  // for them too (beyond daemon.spare_streams, up to the room), so that the steps towards the room are
+  // not held by the spares.
+  bool UpdateAdmission(std::int64_t now_ns, std::int64_t waiting, std::vector<Stream*>* shed,
+                       std::string* why);
+  // Whether UpdateAdmission() decides at now_ns (measured admission, once a second).
+  bool AdmissionDue(std::int64_t now_ns) const { return measured_admission() && now_ns >= next_decision_ns_; }
   // Whether one more stream may be admitted now (a shed one that asks again); `why` says why not.
   bool HasRoom(std::string* why) const;
   // The test knob of daemon.cost_factor: each frame's synthesis is made to take this many times as long
@@ -198,7 +203,10 @@ class Engine {
   AdmissionState admission_state_;
   std::int64_t next_decision_ns_ = 0;
   std::int64_t last_decision_ns_ = 0, last_cpu_ns_ = 0;  // the process's CPU time at the last decision
-  std::atomic<double> last_cost_{0.0}, last_busy_{0.0}, last_late_{0.0}, last_process_{0.0};
+  std::int64_t last_machine_busy_ = 0, last_machine_total_ = 0;  // /proc/stat's ticks at the last decision
+  std::atomic<std::int64_t> waiting_{0};                         // UpdateAdmission()'s `waiting`
+  std::atomic<double> last_cost_{0.0}, last_busy_{0.0}, last_late_{0.0}, last_process_{0.0},
+      last_machine_{0.0};
   std::atomic<bool> last_measured_{false};
   std::int64_t late_ns_ = 5000000;
   // The spare streams. AddStream() only tries this lock, so that the spare thread, which runs at the

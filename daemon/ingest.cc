@@ -111,9 +111,13 @@ void Ingest::AttachRecognizer(const std::string& id, Stream* s) {
 }
 
 void Ingest::Admit(std::int64_t now) {
+  if (!engine_->AdmissionDue(now)) return;
+  // The producers refused in the last two seconds: they ask again once a second.
+  std::int64_t waiting = 0;
+  for (const auto& [id, tried] : refused_) waiting += now - tried < 2000000000 ? 1 : 0;
   std::vector<Stream*> shed;
   std::string why;
-  if (!engine_->UpdateAdmission(now, &shed, &why) || shed.empty()) return;
+  if (!engine_->UpdateAdmission(now, waiting, &shed, &why) || shed.empty()) return;
   std::string names;
   int count = 0;
   for (Stream* s : shed) {

@@ -27,7 +27,7 @@ namespace {
 
 struct EvalCliOptions {
   std::string corpus, out;
-  int test = 10, trees = 100, threads = 0;
+  int test = 10, trees = 100, threads = 0, min_leaf = ForestOptions{}.min_samples_leaf;
   std::vector<std::string> setups = EvalOptions{}.setups;
   std::vector<std::string> recognizer_settings;
   std::vector<double> jitter = {0.0, 20.0, 40.0};
@@ -114,6 +114,7 @@ void RunRealFaceEval(const EvalCliOptions& c) {
     o.setups = {"loudness", "mean", "c", "c-ridge"};  // without labels, only what needs none
   }
   o.train.forest.n_trees = c.trees;
+  o.train.forest.min_samples_leaf = c.min_leaf;
   o.train.pca.components = c.components;
   if (!c.config.empty()) ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.train.features);
   for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.train.features);
@@ -192,6 +193,7 @@ void RunEval(const EvalCliOptions& c) {
   o.latency_ms = c.latency;
   o.seed = c.seed;
   o.train.forest.n_trees = c.trees;
+  o.train.forest.min_samples_leaf = c.min_leaf;
   o.test_gain_db = c.test_gain_db;
   if (c.test_noise_dbfs > -1000.0) o.test_noise_dbfs = c.test_noise_dbfs;
   if (!c.config.empty()) ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.train.features);
@@ -384,6 +386,8 @@ Runner AddEvalCommand(CLI::App& app) {
       ->delimiter(',')
       ->capture_default_str();
   cmd->add_option("--trees", o->trees, "Trees per forest")->capture_default_str();
+  cmd->add_option("--min-leaf", o->min_leaf, "Minimum samples per leaf of each forest (train --min-leaf)")
+      ->capture_default_str();
   cmd->add_option("--threads", o->threads, "Training threads (0: all cores)")->capture_default_str();
   cmd->add_option("--seed", o->seed, "Seed of the label jitter")->capture_default_str();
   cmd->add_option(

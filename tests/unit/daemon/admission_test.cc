@@ -1,5 +1,6 @@
 // The admission rule (daemon/admission.h) against hand-computed decisions: the default rule (max_busy
-// 0.7, 1 % late frames, step 64, shedding after 2 windows) at 50 frames a second, one-second windows.
+// 0.7, 1 % late frames, held at 0.5 %, step 64, shedding after 2 windows, growing back 2 % a window) at
+// 50 frames a second, one-second windows.
 #include "daemon/admission.h"
 
 #include <gtest/gtest.h>
@@ -26,10 +27,11 @@ AdmissionDecision Decide(const std::vector<WorkerWindow>& w, std::int64_t admitt
                          state ? state : &local);
 }
 
-ProcessWindow Process(double cpu_cores, double cores) {
+ProcessWindow Process(double cpu_cores, double cores, double machine_share = 0.0) {
   ProcessWindow p;
   p.cpu_cores = cpu_cores;
   p.cores = cores;
+  p.machine_share = machine_share;
   return p;
 }
 
@@ -81,8 +83,9 @@ TEST(Admission, LateFramesAdmitNoNewStream) {
   EXPECT_TRUE(late.late);
   EXPECT_EQ(late.capacity, 50);
   EXPECT_NEAR(late.late_share, 0.012, 1e-12);
-  // 25 of 2,500 is 1 % exactly: not late.
-  const auto edge = Decide({Window(0.35, 2500, 25)}, 50, 1000);
+  // The line is held at half that share: 13 of 2,500 (0.52 %) holds it, 12 (0.48 %) does not.
+  EXPECT_EQ(Decide({Window(0.35, 2500, 13)}, 50, 1000).capacity, 50);
+  const auto edge = Decide({Window(0.35, 2500, 12)}, 50, 1000);
   EXPECT_FALSE(edge.late);
   EXPECT_EQ(edge.capacity, 100);
 }
@@ -136,6 +139,15 @@ TEST(Admission, ShedsOnlyTheOverloadedThreadAndNeverItsLastStream) {
   EXPECT_EQ(Decide(w3, 53, 1000, &st3).shed, (std::vector<std::int64_t>{0, 2}));
 }
 
+TEST(Admission, LatenessItsCostsDoNotExplainShedsFivePercent) {
+  // 500 streams at 50 % busy (room 0.7 / (0.5 x 50 / 25,000) = 700), the daemon at 1.42 of 2 cores (71 %,
+  // saturated; room 1.4 / (1.42 x 50 / 25,000) = 492): the costs would shed 8, but at least 5 % go: 25.
+  AdmissionState st;
+  const std::vector<WorkerWindow> w = {Window(0.5, 25000, 1000, 500)};
+  Decide(w, 500, 1000, &st, 4096, Process(1.42, 2.0));
+  EXPECT_EQ(Decide(w, 500, 1000, &st, 4096, Process(1.42, 2.0)).shed, std::vector<std::int64_t>{25});
+}
+
 TEST(Admission, TheDaemonsWholeCpuBoundsTheRoomToo) {
   // Two threads at 20 % with 500 streams each (0.2 x 50 / 25,000 = 0.0004 each: room 2 x 0.7 / 0.0004 =
   // 3,500), but the daemon used 1.0 core of 2 for 1,000 streams: 0.001 a stream, room 2 x 0.7 / 0.001 =
@@ -159,6 +171,48 @@ TEST(Admission, ADaemonLateOnSaturatedCoresShedsThoughItsThreadsAreNotBusy) {
   AdmissionState calm;
   Decide(w, 1000, 5000, &calm, 4096, Process(1.0, 2.0));
   EXPECT_EQ(Decide(w, 1000, 5000, &calm, 4096, Process(1.0, 2.0)).shed, (std::vector<std::int64_t>{0, 0}));
+}
+
+TEST(Admission, ANoisyNeighbourShrinksTheRoomAndMakesLatenessShed) {
+  // The threads 40 % busy and the daemon at 1.0 of 2 cores, but the machine's cores are 95 % busy: 0.9
+  // cores are another process's. The daemon's 1,000 streams cost 1.0 x 50 / 30,000 = 1/600 of a core
+  // each, so the room is min(2 x 0.7, 2 x 0.9 - 0.9) x 600 = 540; late for two windows, each thread keeps
+  // 270.
+  AdmissionState st;
+  const std::vector<WorkerWindow> w = {Window(0.4, 15000, 3000, 500), Window(0.4, 15000, 3000, 500)};
+  const auto first = Decide(w, 1000, 5000, &st, 4096, Process(1.0, 2.0, 0.95));
+  EXPECT_EQ(first.room, 540);
+  EXPECT_NEAR(first.machine_share, 0.95, 1e-12);
+  const auto d = Decide(w, 1000, 5000, &st, 4096, Process(1.0, 2.0, 0.95));
+  EXPECT_EQ(d.shed, (std::vector<std::int64_t>{230, 230}));
+  // A smaller neighbour (the machine at 60 %, 0.2 cores another's) leaves min(1.4, 1.6) x 600 = 840 of
+  // room, and the same lateness sheds nothing: the machine is not saturated.
+  AdmissionState calm;
+  EXPECT_EQ(Decide(w, 1000, 5000, &calm, 4096, Process(1.0, 2.0, 0.6)).room, 840);
+  EXPECT_EQ(Decide(w, 1000, 5000, &calm, 4096, Process(1.0, 2.0, 0.6)).shed,
+            (std::vector<std::int64_t>{0, 0}));
+}
+
+TEST(Admission, AfterASheddingTheCapacityGrowsBackTwoPercentAWindow) {
+  AdmissionState st;
+  const std::vector<WorkerWindow> over = {Window(1.0, 15000, 7500, 500)};
+  Decide(over, 500, 1000, &st);
+  EXPECT_EQ(Decide(over, 500, 1000, &st).shed, std::vector<std::int64_t>{290});
+  EXPECT_EQ(st.ceiling, 210);
+  // Then calm windows whose room is 0.7 / (0.2 x 50 / 10,500) = 735: the ceiling, not the room or the
+  // growth bound (2 x 210 + 64), rises by ceil(2 % of it) a window: 210 + 5, then 215 + 5.
+  const std::vector<WorkerWindow> calm = {Window(0.2, 10500, 0, 210)};
+  const auto a = Decide(calm, 210, 1000, &st);
+  EXPECT_EQ(a.room, 735);
+  EXPECT_EQ(a.capacity, 215);
+  EXPECT_EQ(Decide(calm, 215, 1000, &st).capacity, 220);
+  // A window near late holds it where it is.
+  EXPECT_EQ(Decide({Window(0.2, 10500, 100, 210)}, 220, 1000, &st).capacity, 220);
+  EXPECT_EQ(st.ceiling, 220);
+  // Once it reaches the room it is gone, and growth is bounded as before.
+  st.ceiling = 730;
+  EXPECT_EQ(Decide(calm, 730, 1000, &st).capacity, 735);
+  EXPECT_EQ(st.ceiling, -1);
 }
 
 TEST(Admission, TheCapacityStaysWithinMaxStreams) {
