@@ -73,12 +73,14 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
     s.Number(
         "daemon.max_busy",
         "with measured admission: the busy share of an inference thread, as it measures it, that admitted "
-        "streams may fill; a thread busier than this whose frames are late sheds its newest streams",
+        "streams may fill, and the share of its cores the daemon may use; a thread whose frames are late "
+        "while it, the daemon or the machine is busier than this sheds its newest streams",
         0.1, 1.0, [](C & c) -> auto& { return c.max_busy; });
     s.Number(
         "daemon.late_ms",
-        "with measured admission: a frame published more than this after its input arrived is late; a "
-        "thread with more than 1 % of its frames late in a second admits no new stream",
+        "with measured admission: a frame published more than this after its input arrived is late; while "
+        "a thread has more than 0.5 % of its frames late in a second, no new stream is admitted (above 1 %, "
+        "and saturated, it sheds)",
         0.5, 1000.0, [](C & c) -> auto& { return c.late_ms; });
     s.Number(
         "daemon.cost_factor",
@@ -91,8 +93,9 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         "streams kept built ahead (their buffers mapped and their synthesizer made, about 0.55 MiB each), "
         "by a thread at the lowest priority, so that a new stream is only named: a new stream's buffers "
         "cost about 0.5 ms of page faults on a 2-core VM, which many talkers joining at once (a restart) "
-        "would put on the ingest thread ahead of every stream's audio. Set it to how many may join at once "
-        "(it builds no more than daemon.max_streams and the capacity leave room for)",
+        "would put on the ingest thread ahead of every stream's audio. Set it to how many may join at once. "
+        "With measured admission it also builds for the producers waiting for room, if they are more; it "
+        "builds no more than daemon.max_streams and the capacity leave room for",
         0, 4096, [](C & c) -> auto& { return c.spare_streams; });
     s.String(
         "source.type", "where speech comes from", {"mic", "file", "network", "tts"},

@@ -358,6 +358,7 @@ void Engine::RunWorker(std::size_t k) {
       w.model_generation = g;
     }
     const std::int64_t t0 = MonotonicNs();
+    w.pass_start = t0;
     bool did = false;
     const std::size_t n = count_.load(std::memory_order_acquire);
     if (k == 0) PublishNotices(w);
@@ -380,7 +381,7 @@ void Engine::RunWorker(std::size_t k) {
     const std::int64_t now = MonotonicNs();
     if (did) {
       busy_ns += now - t0;
-      w.win_busy_ns += now - t0;
+      w.win_busy_ns += now - w.pass_start;
     }
     if (now - w.win_start >= 1000000000) CloseAdmissionWindow(w, now);
     const std::size_t owned = n > k ? (n - k + stride - 1) / stride : 0;

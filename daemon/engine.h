@@ -160,6 +160,7 @@ class Engine {
     std::atomic<double> load{0.0};
     // The admission window (one second): counted by this thread, published at its end.
     std::int64_t win_start = 0, win_busy_ns = 0, win_frames = 0, win_late = 0;
+    std::int64_t pass_start = 0;  // when this pass over the ready streams began, or the window within it
     std::atomic<double> adm_busy{0.0}, adm_seconds{1.0};
     std::atomic<std::int64_t> adm_frames{0}, adm_late{0}, adm_end_ns{0};
     std::atomic<std::uint64_t> adm_seq{0};
