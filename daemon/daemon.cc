@@ -188,7 +188,8 @@ void Daemon::Start() {
     NameThisThread("sm-control");
     ControlLoop();
   });
-  if (config_.spare_streams > 0) {
+  // With measured admission the spares are built for the producers waiting for room too.
+  if (config_.spare_streams > 0 || engine_->measured_admission()) {
     spares_thread_ = std::thread([this] {
       NameThisThread("sm-spares");
       // The lowest priority (nice 19, still scheduled under load: it only ever holds the spares' lock,

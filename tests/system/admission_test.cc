@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -222,6 +223,42 @@ TEST(MeasuredAdmission, WhenTheLoadRisesTheNewestStreamsAreShedAndTheOthersServe
   EXPECT_EQ(st.streams_shed, static_cast<std::int64_t>(shed.size()));
   EXPECT_EQ(st.streams_refused, 0);
   EXPECT_NE(test::ReadText(d.log).find("shed ('s7'"), std::string::npos) << test::ReadText(d.log);
+}
+
+TEST(MeasuredAdmission, TheSpareStreamsAreBuiltForTheProducersWaitingForRoom) {
+  // daemon.spare_streams 0: the spare thread builds only for the producers refused lately. 100 join at
+  // once against a first step of at most 64 (the rule's), so some are refused; Feed()'s producers stop
+  // when refused, so the spares built for them stay.
+  PrivateDaemon d(test::SharedTrainedModel().model_path,
+                  "capacity = 0\nmax_streams = 128\nspare_streams = 0\n");
+  std::atomic<bool> done{false};
+  std::int64_t most_spares = 0, most_refused = 0;
+  std::thread poll([&] {
+    while (!done.load()) {
+      const protocol::DaemonStatus st = d.Status();
+      most_spares = std::max(most_spares, st.spare_streams);
+      most_refused = std::max(most_refused, st.streams_refused);
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+  const Offered run = Feed(d, 100, std::chrono::milliseconds(0));
+  done.store(true);
+  poll.join();
+  ASSERT_GT(run.refusals.size(), 0u) << "a first step of 64 refuses some of 100";
+  const protocol::DaemonStatus end = d.Status();
+  EXPECT_GT(most_spares, 0) << "spares for the " << most_refused << " refused; capacity " << end.capacity
+                            << " estimate " << end.capacity_estimate << " admitted " << 100 - run.refusals.size()
+                            << "\n"
+                            << test::ReadText(d.log);
+  EXPECT_LE(most_spares, static_cast<std::int64_t>(run.refusals.size()));
+  // The admitted ones are served whole.
+  for (int i = 0; i < 100; ++i) {
+    std::string id = "s";  // (not "s" + ...: GCC 12's -Wrestrict misfires on it here)
+    id += std::to_string(i);
+    if (run.refusals.count(id) != 0) continue;
+    ASSERT_TRUE(run.frames.count(id)) << id;
+    EXPECT_EQ(static_cast<std::int64_t>(run.frames.at(id).frames.size()), LongSentence().frames) << id;
+  }
 }
 
 }  // namespace
