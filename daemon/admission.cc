@@ -78,7 +78,15 @@ AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const Wor
         1, static_cast<std::int64_t>(std::ceil(rule.recover_share * static_cast<double>(state->ceiling))));
     if (state->ceiling >= room) state->ceiling = -1;
   }
-  std::int64_t cap = std::min({room, 2 * admitted + rule.step, admitted + spares + rule.build_step});
+  // Doubling while no thread sees late frames; near the edge (a few late), a tenth a window, so that the
+  // feedback stops the growth before a step overshoots a room the costs overestimate.
+  const std::int64_t grow =
+      d.late_share > rule.slow_late_share
+          ? admitted + std::max<std::int64_t>(
+                           rule.slow_step, static_cast<std::int64_t>(
+                                               std::ceil(rule.slow_growth * static_cast<double>(admitted))))
+          : 2 * admitted + rule.step;
+  std::int64_t cap = std::min({room, grow, admitted + spares + rule.build_step});
   if (d.late) cap = std::min(cap, std::max<std::int64_t>(0, admitted - shed));
   if (state->ceiling >= 0) cap = std::min(cap, state->ceiling);
   d.ceiling = state->ceiling;

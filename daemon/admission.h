@@ -11,9 +11,11 @@
 //   process's CPU time over its streams' frames: ingest, ZeroMQ and the forwarder count too); before any
 //   thread has measured a stream's worth of frames, the load-time estimate stands in for it.
 // - Growth is bounded: at most 2 x admitted + step streams, so that a cold daemon (or one whose threads'
-//   measurements came from few streams) admits in steps that it then measures; and at most the spare
-//   streams ready plus build_step, so that a step's streams are mostly only named: a stream built on the
-//   ingest thread costs page faults that make every served stream's frames late.
+//   measurements came from few streams) admits in steps that it then measures, and at most a tenth more
+//   (slow_growth; slow_step at least) once a thread has a few late frames (slow_late_share): latency
+//   worsens before the cores are full, so near the edge the costs overestimate the room; and at most the
+//   spare streams ready plus build_step, so that a step's streams are mostly only named: a stream built
+//   on the ingest thread costs page faults that make every served stream's frames late.
 // - While any thread's frames are near late (more than hold_late_share of them past daemon.late_ms, half
 //   the share that is late), no new stream is admitted: the line is held with a margin under the p99.
 // - A thread late (more than max_late_share past daemon.late_ms) and saturated (busier than max_busy, or
@@ -52,11 +54,14 @@ struct ProcessWindow {
 
 struct AdmissionRule {
   double max_busy = 0.7;           // daemon.max_busy
-  double max_machine_busy = 0.9;   // the machine's cores, the daemon's and its neighbours' together
+  double max_machine_busy = 0.75;  // daemon.max_machine_busy: the machine's cores, with its neighbours
   double max_late_share = 0.01;    // late frames above this share: the window is late (p99 past late_ms)
   double hold_late_share = 0.005;  // above this share: no new stream (the margin under max_late_share)
   double recover_share = 0.02;     // after a shedding, the ceiling rises this share of itself a window
   std::int64_t step = 64;          // growth bound: 2 x admitted + step
+  double slow_late_share = 0.001;  // above this share of late frames, growth is slow:
+  double slow_growth = 0.1;        // at most this share of the admitted a window,
+  std::int64_t slow_step = 8;      // or this many streams if more
   std::int64_t build_step = 32;    // and at most admitted + the spare streams ready + build_step
   int shed_after = 2;              // late and over max_busy this many windows in a row: shed
   double shed_share = 0.05;        // a shedding thread sheds at least this share of its streams

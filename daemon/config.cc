@@ -77,6 +77,12 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         "while it, the daemon or the machine is busier than this sheds its newest streams",
         0.1, 1.0, [](C & c) -> auto& { return c.max_busy; });
     s.Number(
+        "daemon.max_machine_busy",
+        "with measured admission: the share of the machine's cores (the daemon's use and every other "
+        "process's, from /proc/stat) that the admitted streams may bring it to: latency worsens before the "
+        "cores are full, and a neighbour's use comes off the room",
+        0.1, 1.0, [](C & c) -> auto& { return c.max_machine_busy; });
+    s.Number(
         "daemon.late_ms",
         "with measured admission: a frame published more than this after its input arrived is late; while "
         "a thread has more than 0.5 % of its frames late in a second, no new stream is admitted (above 1 %, "

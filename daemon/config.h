@@ -18,13 +18,14 @@ struct DaemonConfig {
   std::string log_level = "info";
   double status_interval_ms = 1000.0;
   int max_streams = 256;
-  int inference_threads = 0;  // 0 = one per core
-  int capacity = 0;           // streams admitted at once; 0 = by measured load (daemon/admission.h)
-  double max_load = 0.25;     // share of the inference threads' time the load-time estimate may fill
-  double max_busy = 0.7;      // measured admission: the busy share admitted streams may fill
-  double late_ms = 5.0;       // measured admission: a frame later than this after its input is late
-  double cost_factor = 1.0;   // rehearsal: each frame's synthesis takes this many times as long
-  int spare_streams = 64;     // streams kept built ahead (Engine::RunSpares)
+  int inference_threads = 0;       // 0 = one per core
+  int capacity = 0;                // streams admitted at once; 0 = by measured load (daemon/admission.h)
+  double max_load = 0.25;          // share of the inference threads' time the load-time estimate may fill
+  double max_busy = 0.7;           // measured admission: the busy share admitted streams may fill
+  double max_machine_busy = 0.75;  // measured admission: the machine's cores' share, with its neighbours
+  double late_ms = 5.0;            // measured admission: a frame later than this after its input is late
+  double cost_factor = 1.0;        // rehearsal: each frame's synthesis takes this many times as long
+  int spare_streams = 64;          // streams kept built ahead (Engine::RunSpares)
   // [source]
   std::string source = "network";  // mic | file | network | tts
   std::string stream = "default";  // the stream id of the mic, file and tts sources

@@ -168,6 +168,7 @@ bool Engine::UpdateAdmission(std::int64_t now, std::int64_t waiting, std::vector
   }
   AdmissionRule rule;
   rule.max_busy = config_.max_busy;
+  rule.max_machine_busy = config_.max_machine_busy;
   rule.fps = 1e6 / static_cast<double>(hop_us_);
   ProcessWindow process;
   {

@@ -87,7 +87,15 @@ TEST(Admission, LateFramesAdmitNoNewStream) {
   EXPECT_EQ(Decide({Window(0.35, 2500, 13)}, 50, 1000).capacity, 50);
   const auto edge = Decide({Window(0.35, 2500, 12)}, 50, 1000);
   EXPECT_FALSE(edge.late);
-  EXPECT_EQ(edge.capacity, 100);
+  EXPECT_EQ(edge.capacity, 58);  // it grows, slowly: 50 + max(8, 10 % of 50)
+}
+
+TEST(Admission, AFewLateFramesSlowTheGrowthToATenthAWindow) {
+  // 500 streams at 35 % (room 0.7 / (0.35 x 50 / 25,000) = 1,000): with no late frame it may double (to
+  // 1,000, the room); with 25 of 25,000 late (0.1 %, not above) too; with 26 (0.104 %), 500 + 50.
+  EXPECT_EQ(Decide({Window(0.35, 25000, 0)}, 500, 5000).capacity, 1000);
+  EXPECT_EQ(Decide({Window(0.35, 25000, 25)}, 500, 5000).capacity, 1000);
+  EXPECT_EQ(Decide({Window(0.35, 25000, 26)}, 500, 5000).capacity, 550);
 }
 
 TEST(Admission, AThreadLateAndBusyForTwoWindowsShedsWhatItsCostCannotCarry) {
@@ -176,19 +184,19 @@ TEST(Admission, ADaemonLateOnSaturatedCoresShedsThoughItsThreadsAreNotBusy) {
 TEST(Admission, ANoisyNeighbourShrinksTheRoomAndMakesLatenessShed) {
   // The threads 40 % busy and the daemon at 1.0 of 2 cores, but the machine's cores are 95 % busy: 0.9
   // cores are another process's. The daemon's 1,000 streams cost 1.0 x 50 / 30,000 = 1/600 of a core
-  // each, so the room is min(2 x 0.7, 2 x 0.9 - 0.9) x 600 = 540; late for two windows, each thread keeps
-  // 270.
+  // each, so the room is min(2 x 0.7, 2 x 0.75 - 0.9) x 600 = 360; late for two windows, each thread
+  // keeps 180.
   AdmissionState st;
   const std::vector<WorkerWindow> w = {Window(0.4, 15000, 3000, 500), Window(0.4, 15000, 3000, 500)};
   const auto first = Decide(w, 1000, 5000, &st, 4096, Process(1.0, 2.0, 0.95));
-  EXPECT_EQ(first.room, 540);
+  EXPECT_EQ(first.room, 360);
   EXPECT_NEAR(first.machine_share, 0.95, 1e-12);
   const auto d = Decide(w, 1000, 5000, &st, 4096, Process(1.0, 2.0, 0.95));
-  EXPECT_EQ(d.shed, (std::vector<std::int64_t>{230, 230}));
-  // A smaller neighbour (the machine at 60 %, 0.2 cores another's) leaves min(1.4, 1.6) x 600 = 840 of
+  EXPECT_EQ(d.shed, (std::vector<std::int64_t>{320, 320}));
+  // A smaller neighbour (the machine at 60 %, 0.2 cores another's) leaves min(1.4, 1.3) x 600 = 780 of
   // room, and the same lateness sheds nothing: the machine is not saturated.
   AdmissionState calm;
-  EXPECT_EQ(Decide(w, 1000, 5000, &calm, 4096, Process(1.0, 2.0, 0.6)).room, 840);
+  EXPECT_EQ(Decide(w, 1000, 5000, &calm, 4096, Process(1.0, 2.0, 0.6)).room, 780);
   EXPECT_EQ(Decide(w, 1000, 5000, &calm, 4096, Process(1.0, 2.0, 0.6)).shed,
             (std::vector<std::int64_t>{0, 0}));
 }
