@@ -247,8 +247,8 @@ TEST(MeasuredAdmission, TheSpareStreamsAreBuiltForTheProducersWaitingForRoom) {
   ASSERT_GT(run.refusals.size(), 0u) << "a first step of 64 refuses some of 100";
   const protocol::DaemonStatus end = d.Status();
   EXPECT_GT(most_spares, 0) << "spares for the " << most_refused << " refused; capacity " << end.capacity
-                            << " estimate " << end.capacity_estimate << " admitted " << 100 - run.refusals.size()
-                            << "\n"
+                            << " estimate " << end.capacity_estimate << " admitted "
+                            << 100 - run.refusals.size() << "\n"
                             << test::ReadText(d.log);
   EXPECT_LE(most_spares, static_cast<std::int64_t>(run.refusals.size()));
   // The admitted ones are served whole.
