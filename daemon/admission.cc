@@ -26,9 +26,8 @@ AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const Wor
   d.machine_share = process.machine_share;
   if (process.cpu_cores > 0.0 && frames_per_s >= 0.5 * rule.fps)
     d.process_cost = process.cpu_cores * rule.fps / frames_per_s;
-  // The streams a thread may keep: its own cost's, and its share of the daemon's.
-  // What the rest of the machine uses is not the daemon's to take: the daemon may use max_busy of its
-  // cores, and the machine as a whole max_machine_busy of them.
+  // The streams the daemon's CPU allows: it may use max_busy of its cores, and the machine as a whole
+  // (what the rest of the machine uses is not the daemon's to take) max_machine_busy of them.
   const double others = std::max(0.0, process.machine_share * process.cores - process.cpu_cores);
   const double process_cores =
       std::max(0.0, std::min(process.cores * rule.max_busy, process.cores * rule.max_machine_busy - others));

@@ -143,6 +143,12 @@ void Engine::CloseAdmissionWindow(Worker& w, std::int64_t now) {
   w.win_busy_ns = w.win_frames = w.win_late = 0;
 }
 
+void Engine::TickAdmissionWindow(Worker& w, std::int64_t now, bool busy) {
+  if (busy) w.win_busy_ns += now - w.pass_start;
+  w.pass_start = now;
+  if (now - w.win_start >= 1000000000) CloseAdmissionWindow(w, now);
+}
+
 bool Engine::UpdateAdmission(std::int64_t now, std::int64_t waiting, std::vector<Stream*>* shed,
                              std::string* why) {
   if (!AdmissionDue(now)) return false;
@@ -380,11 +386,8 @@ void Engine::RunWorker(std::size_t k) {
       }
     }
     const std::int64_t now = MonotonicNs();
-    if (did) {
-      busy_ns += now - t0;
-      w.win_busy_ns += now - w.pass_start;
-    }
-    if (now - w.win_start >= 1000000000) CloseAdmissionWindow(w, now);
+    if (did) busy_ns += now - t0;
+    TickAdmissionWindow(w, now, did);
     const std::size_t owned = n > k ? (n - k + stride - 1) / stride : 0;
     const std::int64_t elapsed = now - window_start;
     const auto due = elapsed >= interval_ns ? owned

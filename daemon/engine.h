@@ -160,13 +160,17 @@ class Engine {
     std::atomic<double> load{0.0};
     // The admission window (one second): counted by this thread, published at its end.
     std::int64_t win_start = 0, win_busy_ns = 0, win_frames = 0, win_late = 0;
-    std::int64_t pass_start = 0;  // when this pass over the ready streams began, or the window within it
+    std::int64_t pass_start = 0;  // since when its time is not counted: the pass's start or its last frame
     std::atomic<double> adm_busy{0.0}, adm_seconds{1.0};
     std::atomic<std::int64_t> adm_frames{0}, adm_late{0}, adm_end_ns{0};
     std::atomic<std::uint64_t> adm_seq{0};
     std::uint64_t adm_seen = 0;  // read by UpdateAdmission()'s thread only
   };
   void CloseAdmissionWindow(Worker& w, std::int64_t now);
+  // Counts the time since w.pass_start as busy (if `busy`) and closes the window once it is a second
+  // long: at the end of each pass, and at each frame published, since one pass of a thread far behind
+  // may take seconds and admission must see that thread most of all.
+  void TickAdmissionWindow(Worker& w, std::int64_t now, bool busy);
   std::string CapacityReason(std::int64_t cap) const;
   void RunWorker(std::size_t k);
   // Consumes up to a bounded amount of the stream's input; true if it did anything, *more if input is

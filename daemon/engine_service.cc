@@ -48,13 +48,7 @@ void Engine::Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool d
   e.latency.Add(t_pub - t_cap);
   ++w.win_frames;
   if (t_pub - t_cap > late_ns_) ++w.win_late;
-  // A window closes within a long pass too (a thread far behind may take seconds over one), its busy
-  // share counting the pass so far: admission must see the thread that is most behind.
-  if (t_pub - w.win_start >= 1000000000) {
-    w.win_busy_ns += t_pub - w.pass_start;
-    w.pass_start = t_pub;
-    CloseAdmissionWindow(w, t_pub);
-  }
+  TickAdmissionWindow(w, t_pub, true);
   if (!neutral) {
     const std::int64_t pos = e.frame0_pos + (seq - e.segment_base) * hop_samples_;
     if (const std::int64_t arrived = ArrivalOf(e, pos); arrived > 0) e.e2e.Add(t_pub - arrived);
