@@ -86,9 +86,8 @@ AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const Wor
                                                std::ceil(rule.slow_growth * static_cast<double>(admitted))))
           : 2 * admitted + rule.step;
   std::int64_t cap = std::min({room, grow, admitted + spares + rule.build_step});
-  if (d.late) cap = std::min(cap, std::max<std::int64_t>(0, admitted - shed));
+  if (d.late) cap = std::min(cap, admitted);  // (after a shedding the ceiling is lower still)
   if (state->ceiling >= 0) cap = std::min(cap, state->ceiling);
-  d.ceiling = state->ceiling;
   d.room = std::clamp<std::int64_t>(room, 0, max_streams);
   d.capacity = std::clamp<std::int64_t>(cap, 0, max_streams);
   return d;

@@ -87,7 +87,6 @@ struct AdmissionDecision {
   double busy = 0.0;               // the busiest thread's share
   double late_share = 0.0;         // the latest thread's share of late frames
   double machine_share = 0.0;      // the machine's cores busy, 0..1 (0 if not measured)
-  std::int64_t ceiling = -1;       // the ceiling after a shedding, -1 if none
 };
 
 AdmissionDecision DecideAdmission(const AdmissionRule& rule, std::span<const WorkerWindow> workers,
