@@ -15,6 +15,7 @@
 #include "daemon/control_router.h"
 #include "daemon/vmc_output.h"
 #include "platform/thread_name.h"
+#include "recognizers/live_synthesis.h"
 
 namespace speechmesh::daemon {
 
@@ -123,8 +124,17 @@ Daemon::Daemon(ConfigRecipe recipe) : recipe_(std::move(recipe)), config_(recipe
                              (config_.recognizer_mode == "auto" && model->model.label_source == "recognized");
   if (config_.recognizer_mode != "off" && uses_labels) {  // a c model needs no labels: no decoder loaded
     Engine* engine = engine_.get();
-    recognizers_ =
-        std::make_unique<RecognizerPool>(config_.recognizer, model->inventory, [engine] { engine->Wake(); });
+    // A live-budget model brings the recogniser settings it was made for.
+    RecognizerConfig rc = config_.recognizer;
+    ApplyLiveTiming(model->model, &rc);
+    if (model->model.live.enabled()) {
+      spdlog::info(
+          "live-budget model: recognizer stability {:.0f} ms, block {:.0f} ms (the model's); a frame waits "
+          "for its labels until the recogniser has heard {:.0f} ms past them; mouth to face at most {:.0f} "
+          "ms",
+          rc.stability_ms, rc.block_ms, model->model.live.label_wait_ms, model->live_latency_ms);
+    }
+    recognizers_ = std::make_unique<RecognizerPool>(rc, model->inventory, [engine] { engine->Wake(); });
   }
   std::string reserved;
   if (config_.source != "network") {

@@ -435,6 +435,7 @@ protocol::DaemonStatus Engine::Status() const {
   d.admission = measured_admission() ? "measured" : "fixed";
   d.streams_shed = streams_shed.load();
   d.frame_cost_us = model()->frame_cost_us * cost_factor_.load();
+  d.live_latency_ms = model()->live_latency_ms;
   d.inference_load = Load();
   const std::size_t n = stream_count();
   for (std::size_t i = 0; i < n; ++i) d.streams.push_back(slots_[i]->Snapshot());

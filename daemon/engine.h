@@ -49,7 +49,8 @@ struct LoadedModel {
   StreamOptions options;
   StreamOptions recognized_options;  // for streams with recognised labels: their longer label wait
   double lookahead_ms = 0.0;
-  double frame_cost_us = 0.0;  // one frame's synthesis on this machine, measured at load
+  double live_latency_ms = 0.0;  // a live-budget model's mouth-to-face bound (LiveLatencyMs); 0: none
+  double frame_cost_us = 0.0;    // one frame's synthesis on this machine, measured at load
   // Fresh synthesizers of this model, with `options` and with `recognized_options`: a stream's own is a
   // copy of one (FrameSynthesizer's copy shares the MFCC tables instead of computing them again).
   std::unique_ptr<const FrameSynthesizer> fresh, fresh_recognized;

@@ -12,6 +12,7 @@
 #include "daemon/engine.h"
 #include "platform/config_paths.h"
 #include "platform/thread_name.h"
+#include "recognizers/live_synthesis.h"
 
 namespace speechmesh::daemon {
 
@@ -27,8 +28,9 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
   m->options.max_label_wait_ms = config.max_label_wait_ms;
   m->options.label_capacity = static_cast<std::size_t>(config.label_capacity);
   m->options.Validate();
-  m->recognized_options = m->options;
-  m->recognized_options.max_label_wait_ms = config.recognizer_label_wait_ms;
+  // A recognised stream waits longer for its labels; a live-budget model's waits on its recogniser's
+  // heard time as well (recognizers/live_synthesis.h).
+  m->recognized_options = RecognizedStreamOptions(m->model, m->options, config.recognizer_label_wait_ms);
   if (m->model.features.mfcc.sample_rate != 16000) {
     throw Error("model '" + config.model + "': the daemon runs 16 kHz models, this one is " +
                 std::to_string(m->model.features.mfcc.sample_rate) + " Hz");
@@ -37,6 +39,7 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
   m->fresh_recognized = std::make_unique<FrameSynthesizer>(m->model, m->inventory, m->recognized_options);
   // The look-ahead follows from the model and the options: ask a synthesizer.
   m->lookahead_ms = static_cast<double>(m->fresh->lookahead_us()) / 1000.0;
+  m->live_latency_ms = LiveLatencyMs(m->model, m->options);
   {
     // What one frame costs here (features, regressor, post-processing), as it does among many streams:
     // 16 probe synthesizers take turns hop by hop over 1.5 s of noise each, without labels, so that each
@@ -100,6 +103,7 @@ std::shared_ptr<const LoadedModel> LoadServingModel(const DaemonConfig& config) 
   info.sha256 = m->sha256;
   info.feature_set = m->model.feature_set;
   info.lookahead_ms = m->lookahead_ms;
+  info.live_latency_ms = m->live_latency_ms;
   info.neutral.assign(m->model.neutral.data(), m->model.neutral.data() + m->model.neutral.size());
   info.channels = m->model.channels;
   m->model_reply = protocol::EncodeModelReply(info);

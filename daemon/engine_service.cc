@@ -195,6 +195,8 @@ bool Engine::DrainRecognized(Worker& w, Stream& s) {
     // Not before its audio, and not between segments: a label that comes before its segment has started
     // waits for it (the start of a stream).
     if (c.a > consumed_us || e.ended) break;
+    // A decision is taken once the audio it was made on is in, so that a frame it forces has its audio.
+    if (c.kind == CommandKind::kWatermark && c.b > consumed_us) break;
     s.recognized_ring().Pop(&c);
     did = true;
     if (e.producer_labels) continue;
@@ -204,10 +206,17 @@ bool Engine::DrainRecognized(Worker& w, Stream& s) {
       PushLabel(s, {std::max<Micros>(0, c.a - origin_us), c.b - origin_us, static_cast<PhoneId>(c.phone)},
                 true);
     } else if (c.kind == CommandKind::kWatermark) {
-      const std::int64_t w = c.a - origin_us;
-      if (w <= 0) continue;
-      e.watermark_us = w;
-      e.synth->SetLabelWatermark(std::max<Micros>(0, w - e.label_shift_us));
+      const std::int64_t mark = c.a - origin_us;
+      const std::int64_t heard = c.b - origin_us;
+      if (mark > 0) {
+        e.watermark_us = mark;
+        e.synth->SetLabelWatermark(std::max<Micros>(0, mark - e.label_shift_us));
+      }
+      if (heard > 0) {
+        e.synth->SetLabelHeard(std::max<Micros>(0, heard - e.label_shift_us));
+        // The frames this decision forces, before the next decision's labels (live_synthesis.h).
+        Drain(w, s);
+      }
     }
   }
   if (did) Drain(w, s);

@@ -91,10 +91,14 @@ bool RecognizerFeed::Serve() {
       c.phone = id;
       if (!stream_->recognized_ring().Push(c)) stream_->counters().labels_rejected.fetch_add(1);
     }
-    if (!phones_.empty()) {
+    // The watermark and the heard time (b) after every decision, so that a frame waiting on the heard
+    // time (a live-budget model) is forced at the block the offline path forces it (live_synthesis.h).
+    if (!phones_.empty() || rec_->decided_until() != last_decided_) {
+      last_decided_ = rec_->decided_until();
       Command w;
       w.kind = CommandKind::kWatermark;
       w.a = base + rec_->watermark();
+      w.b = base + last_decided_;
       if (!stream_->recognized_ring().Push(w)) stream_->counters().labels_rejected.fetch_add(1);
     }
     stream_->MarkReady();
@@ -105,6 +109,7 @@ bool RecognizerFeed::Serve() {
     emit();
     cpu_before_ += rec_->cpu_seconds();
     rec_->Reset();
+    last_decided_ = 0;
     origin_ = -1;
   };
   if (!rec_ && !detached_.load(std::memory_order_relaxed)) {
@@ -134,11 +139,20 @@ bool RecognizerFeed::Serve() {
     samples_.Pop(in);
     if (origin_ >= 0 && c.pos != next_pos_) restart();  // samples were dropped: start again after the gap
     if (origin_ < 0) origin_ = c.pos;
-    rec_->AcceptWaveform(in);
+    // A block at a time, each decision sent on before the next block's: the labels a frame is forced
+    // with do not depend on how the source cut its audio.
+    const auto block = std::max<std::int64_t>(1, std::llround(rec_->block_ms() * 16.0));
+    for (std::size_t at = 0; at < in.size();) {
+      const auto accepted = rec_->audio_time() * 16 / 1000;
+      const auto n =
+          std::min<std::size_t>(in.size() - at, static_cast<std::size_t>(block - accepted % block));
+      rec_->AcceptWaveform(in.subspan(at, n));
+      at += n;
+      emit();
+    }
     next_pos_ = c.pos + c.count;
     decoded_.fetch_add(c.count, std::memory_order_relaxed);
     audio_s_ += static_cast<double>(c.count) / 16000.0;
-    emit();
     // How far the final labels are behind the audio received, over the last few seconds.
     lags_[lag_head_] = PosToUs(next_pos_) - (PosToUs(origin_) + rec_->watermark());
     lag_head_ = (lag_head_ + 1) % lags_.size();

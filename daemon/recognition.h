@@ -78,6 +78,7 @@ class RecognizerFeed {
   std::int64_t origin_ = -1;  // stream position of the recogniser's sample 0
   std::int64_t next_pos_ = 0;
   std::int64_t received_ = 0;  // stream position of the last sample decoded
+  Micros last_decided_ = 0;    // the recogniser's decided_until() last sent on
   std::vector<float> scratch_;
   std::vector<RecognizedPhone> phones_;
   std::vector<std::int64_t> lags_;

@@ -82,6 +82,10 @@ constexpr auto kModelFields = std::make_tuple(
     Value<&ModelInfo::sha256>("sha256"), Value<&ModelInfo::feature_set>("feature_set"),
     Value<&ModelInfo::lookahead_ms>("lookahead_ms"),
     When(
+        "live_latency_ms", [](const ModelInfo& m) { return m.live_latency_ms > 0.0; },
+        [](auto& p, const ModelInfo& m) { p.pack(m.live_latency_ms); },
+        [](const Reader& r, const char* k, ModelInfo& m) { m.live_latency_ms = r.Num(k); }),
+    When(
         "neutral", [](const ModelInfo& m) { return !m.neutral.empty(); },
         [](auto& p, const ModelInfo& m) { Bin(p, m.neutral.data(), m.neutral.size()); },
         [](const Reader& r, const char* k, ModelInfo& m) {

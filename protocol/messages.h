@@ -108,6 +108,9 @@ struct ModelInfo {
   std::string sha256;
   std::string feature_set;
   double lookahead_ms = 0.0;
+  // A live-budget model's bound on mouth-to-face latency, its recogniser included (0: not a live model;
+  // absent then, and from older daemons).
+  double live_latency_ms = 0.0;
   // A blendshape model's weight names (point k's x is weight k); empty for a mesh model and older daemons.
   std::vector<std::string> channels;
   std::vector<float>
@@ -223,6 +226,7 @@ struct DaemonStatus {
       0.0;  // one frame's synthesis with the serving model, measured at its load (x cost_factor)
   std::int64_t spare_streams = 0;      // streams built ahead, ready to be named (daemon.spare_streams)
   std::vector<double> inference_load;  // per inference thread: share of wall time spent working (0..1)
+  double live_latency_ms = 0.0;        // the serving model's live bound (ModelInfo::live_latency_ms); 0: none
   // A proxy's reply (speechmesh proxy): the daemons behind it and how many answered; 0 from a daemon.
   std::int64_t daemons = 0, daemons_up = 0;
   std::vector<StreamStatus> streams;

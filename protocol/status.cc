@@ -58,6 +58,10 @@ constexpr auto kDaemonFields = std::make_tuple(
             s.inference_load.push_back(v);
           }
         }),
+    When(
+        "live_latency_ms", [](const D& s) { return s.live_latency_ms > 0.0; },
+        [](auto& p, const D& s) { p.pack(s.live_latency_ms); },
+        [](const Reader& r, const char* k, D& s) { s.live_latency_ms = r.Num(k); }),
     // A proxy's: the daemons behind it.
     When(
         "daemons", [](const D& s) { return s.daemons > 0; }, [](auto& p, const D& s) { p.pack(s.daemons); },

@@ -101,6 +101,11 @@ class PhoneRecognizer {
   virtual Micros watermark() const = 0;
   // Audio accepted so far.
   virtual Micros audio_time() const = 0;
+  // The audio on which what is final has been decided (a block boundary; all of it once finished): the
+  // segments it has not made final before this are undecided, not absent.
+  virtual Micros decided_until() const = 0;
+  // The decoding block (RecognizerConfig::block_ms, as the engine rounds it).
+  virtual double block_ms() const = 0;
   // Thread CPU time spent decoding, seconds.
   virtual double cpu_seconds() const = 0;
   // Back to the state after construction (the acoustic model stays loaded).

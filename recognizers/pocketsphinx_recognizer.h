@@ -30,6 +30,10 @@ class PocketSphinxRecognizer final : public PhoneRecognizer {
   std::size_t TakeFinal(std::vector<RecognizedPhone>* out) override;
   Micros watermark() const override { return SamplesToMicros(final_until_); }
   Micros audio_time() const override { return SamplesToMicros(total_samples_); }
+  Micros decided_until() const override {
+    return SamplesToMicros(finished_ ? total_samples_ : decoded_samples_);
+  }
+  double block_ms() const override { return static_cast<double>(block_samples_) / 16.0; }
   double cpu_seconds() const override { return cpu_seconds_; }
   void Reset() override;
   std::string symbol_set() const override { return "arpabet"; }

@@ -141,6 +141,9 @@ target_link_libraries(capture_test PRIVATE speechmesh_daemon)
 speechmesh_test(recognizer_test unit/recognizers/recognizer_test.cc LABELS unit
   PART "Recognizer.PhonesMatch*:Recognizer.SegmentsDoNotDepend*:Recognizer.UtteranceRestarts*=unit,decoder")
 target_link_libraries(recognizer_test PRIVATE speechmesh_recognizers speechmesh_exporters)
+# The recognised-stream path offline: PocketSphinx decodes a sentence per test.
+speechmesh_test(live_synthesis_test unit/recognizers/live_synthesis_test.cc LABELS unit decoder)
+target_link_libraries(live_synthesis_test PRIVATE speechmesh_recognizers speechmesh_demo)
 
 speechmesh_test(voices_test unit/voices/voices_test.cc LABELS unit)
 target_link_libraries(voices_test PRIVATE speechmesh_demo speechmesh_voices)

@@ -139,6 +139,9 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
     model_setups += IsModelSetup(s) ? 1 : 0;
   }
   need_rec = need_rec || !o.fixed_models.empty();
+  const auto live = [&o](const FaceModel& m) {
+    return m.live.enabled() && m.needs_labels() && static_cast<bool>(o.synthesize_live);
+  };
   if (need_rec && !o.recognize) throw Error("eval: the xrec setups need a phone recogniser");
   if (o.folds.empty()) throw Error("eval: no held-out sentences");
   RealFaceResult res;
@@ -215,8 +218,10 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
                                                    [&](const auto& f) { return f.first == setup; });
                    fixed != o.fixed_models.end()) {
           const FaceModel& model = *fixed->second;
-          const Tracks y = Synthesize(model, s.audio.samples, model.needs_labels() ? &recognized : nullptr,
-                                      inventory, SynthOptions{});
+          const Tracks y =
+              live(model) ? o.synthesize_live(model, s.audio.samples)
+                          : Synthesize(model, s.audio.samples, model.needs_labels() ? &recognized : nullptr,
+                                       inventory, SynthOptions{});
           const std::span<const float> neutral(model.neutral.data(),
                                                static_cast<std::size_t>(model.neutral.size()));
           const double width = (model.pca.Vertex(neutral, model.landmarks.mouth_left) -
@@ -229,7 +234,9 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
         } else {
           const FaceModel& model = models.at(setup);
           const LabelSequence* labels = model.feature_set == "c" ? nullptr : &recognized;
-          const Tracks y = Synthesize(model, s.audio.samples, labels, inventory, SynthOptions{});
+          const Tracks y = live(model)
+                               ? o.synthesize_live(model, s.audio.samples)
+                               : Synthesize(model, s.audio.samples, labels, inventory, SynthOptions{});
           const FeatureMatrix pts = model.pca.Reconstruct(y);
           pred50 = judge.Opening(pts);
           double e = 0.0;

@@ -45,6 +45,10 @@ struct RealFaceOptions {
   // Labels recognised from a sentence's audio (its index, its audio at the features' rate): for xrec's
   // test labels and xrec-matched's training labels. The caller may cache.
   std::function<LabelSequence(std::size_t sentence, std::span<const float> audio)> recognize;
+  // How a live-budget model (FaceModel::live, a fixed one or one trained with train.live) hears its test
+  // audio: as the daemon's recogniser gives the labels, block by block (the caller's: core does not
+  // recognise; recognizers/live_synthesis.h). Unset: such models hear the whole recognised labels too.
+  std::function<Tracks(const FaceModel& model, std::span<const float> audio)> synthesize_live;
 };
 
 struct RealFaceSentence {

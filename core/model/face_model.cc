@@ -297,6 +297,7 @@ FaceModel TrainFaceModel(const Corpus& corpus, const PhonemeInventory& inventory
   m.lowpass = LowPassBank::Learn(tracks, o.visual_fps, o.lowpass_share);
   m.smoother_frames = o.smoother_frames;
   m.label_source = o.feature_labels ? "recognized" : "reference";
+  m.live = o.live;
 
   const FeatureMatrix pred = m.regressor->PredictBatch(x);
   m.summary.corpus_name = corpus.manifest().name;
@@ -358,6 +359,35 @@ void ApplyLatencyBudget(double total_ms, TrainOptions* o) {
   o->features.context.future_ms = audio * hop;
   o->features.spv.future_ms = audio * hop;
   o->bilabial.spread_frames = std::min(o->bilabial.spread_frames, audio + half);
+}
+
+void LiveTiming::Validate() const {
+  if (!std::isfinite(label_wait_ms) || label_wait_ms > 2000.0)
+    throw Error("live label_wait_ms = " + std::to_string(label_wait_ms) + ": must be below 2000");
+  if (!(stability_ms >= 0.0 && stability_ms <= 2000.0))
+    throw Error("live stability_ms = " + std::to_string(stability_ms) + ": must be within 0..2000");
+  if (!(block_ms >= 10.0 && block_ms <= 1000.0))
+    throw Error("live block_ms = " + std::to_string(block_ms) + ": must be within 10..1000");
+}
+
+void ApplyLiveBudget(const LiveBudget& b, TrainOptions* o) {
+  const double hop = o->features.mfcc.hop_ms;
+  const int audio = static_cast<int>(std::floor(b.audio_ms / hop + 1e-9));
+  if (audio < 1 || audio > 8)
+    throw Error("live budget: audio look-ahead " + std::to_string(b.audio_ms) + " ms: 1..8 frames of " +
+                std::to_string(hop) + " ms");
+  if (!(b.labels_ms >= 0.0 && b.labels_ms <= audio * hop))
+    throw Error("live budget: label look-ahead " + std::to_string(b.labels_ms) + " ms: 0..the audio's " +
+                std::to_string(audio * hop) + " ms");
+  if (b.smoother_frames < 0 || b.smoother_frames > 3)
+    throw Error("live budget: smoother_frames " + std::to_string(b.smoother_frames) + ": 0..3");
+  if (!b.timing.enabled()) throw Error("live budget: label_wait_ms must be at least 0");
+  b.timing.Validate();
+  o->smoother_frames = b.smoother_frames;
+  o->features.context.future_ms = audio * hop;
+  o->features.spv.future_ms = b.labels_ms;
+  o->bilabial.spread_frames = std::min(o->bilabial.spread_frames, audio + b.smoother_frames);
+  o->live = b.timing;
 }
 
 double LatencyBudgetMs(const std::string& s) {

@@ -27,6 +27,18 @@
 
 namespace speechmesh {
 
+// The live budget (`train --latency live`): the phone recogniser's settings a model is made for, and how
+// long a frame waits for its labels, counted on the recogniser's own progress (its heard time) rather than
+// on the audio's, so that the live output is a function of the input alone (the daemon equals `synth
+// --recognize`). The daemon runs its recognisers with these settings for the model.
+struct LiveTiming {
+  double label_wait_ms = -1.0;  // < 0: not a live model; else the wait past a frame's label need
+  double stability_ms = 0.0;    // recognizer.stability_ms
+  double block_ms = 50.0;       // recognizer.block_ms
+  bool enabled() const { return label_wait_ms >= 0.0; }
+  void Validate() const;  // throws speechmesh::Error naming the field
+};
+
 struct TrainOptions {
   FeatureConfig features;  // features.set chooses x, p or c
   PcaOptions pca;
@@ -45,6 +57,7 @@ struct TrainOptions {
   // labels like those it will get live (the model's label_source becomes "recognized"). The visual
   // preparation (closure, silence) keeps the corpus's labels: they describe the captured face.
   std::function<LabelSequence(std::size_t sentence, std::span<const float> audio)> feature_labels;
+  LiveTiming live;  // stored in the model (ApplyLiveBudget)
 };
 
 // A latency budget for live synthesis: the total look-ahead, max(audio, labels) + (L + 1) frames, that
@@ -57,6 +70,19 @@ struct TrainOptions {
 void ApplyLatencyBudget(double total_ms, TrainOptions* options);
 // Named budgets: paper (240 ms), medium (120 ms), low (60 ms); a number is taken as milliseconds.
 double LatencyBudgetMs(const std::string& name_or_ms);
+
+// The live budget: everything between the voice and the face, the recogniser's lag included. The audio
+// context's future is `audio_ms`, the labels' `labels_ms` (the SPV cut there), L = `smoother_frames`, the
+// closure ramps at most audio + L frames, and a frame waits for its labels until the recogniser has heard
+// `timing.label_wait_ms` past its label need. Its mouth-to-face bound is LiveLatencyMs().
+struct LiveBudget {
+  double audio_ms = 80.0;
+  double labels_ms = 20.0;
+  int smoother_frames = 1;
+  LiveTiming timing{100.0, 0.0, 50.0};
+};
+// Throws Error when a field is out of range (audio below one hop, labels above audio, ...).
+void ApplyLiveBudget(const LiveBudget& budget, TrainOptions* options);
 
 struct TrainingSummary {
   std::string corpus_name;
@@ -91,6 +117,7 @@ struct FaceModel {
   // The labels it was trained on and so expects: "reference" (the corpus's) or "recognized" (a phone
   // recogniser's, `train --recognized-labels`); the daemon recognises every stream for the latter.
   std::string label_source = "reference";
+  LiveTiming live;  // set for a live-budget model
   // A blendshape model (trained on a channels corpus, core/face/corpus.h): the weight names; the PCA
   // back-projects to one point per channel, its x the weight (ChannelWeights). Empty for a mesh model.
   std::vector<std::string> channels;

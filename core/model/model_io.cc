@@ -26,7 +26,8 @@ std::string PackPayload(const FaceModel& m) {
   msgpack::sbuffer buf;
   Packer p(buf);
   const bool prior = !m.features.norm.prior_mean.empty();
-  p.pack_map((prior ? 18 : 17) + (m.is_channels() ? 1 : 0) + (m.mouth_scale_learned ? 1 : 0));
+  p.pack_map((prior ? 18 : 17) + (m.is_channels() ? 1 : 0) + (m.mouth_scale_learned ? 1 : 0) +
+             (m.live.enabled() ? 1 : 0));
   Key(p, "kind");
   p.pack(m.regressor->kind());
   Key(p, "feature_set");
@@ -107,6 +108,10 @@ std::string PackPayload(const FaceModel& m) {
   p.pack(m.smoother_frames);
   Key(p, "label_source");
   p.pack(m.label_source);
+  if (m.live.enabled()) {
+    Key(p, "live");  // [label_wait_ms, recognizer stability_ms, recognizer block_ms]
+    p.pack(std::vector<double>{m.live.label_wait_ms, m.live.stability_ms, m.live.block_ms});
+  }
   if (prior) {
     // The normalisation's prior (learned speech statistics); its settings are in features_toml.
     Key(p, "norm_prior");
@@ -266,6 +271,17 @@ FaceModel UnpackPayload(std::string_view payload, const std::string& name) {
     if (m.label_source != "reference" && m.label_source != "recognized") {
       r.Fail("'label_source' must be \"reference\" or \"recognized\", not '" + m.label_source.substr(0, 32) +
              "'");
+    }
+  }
+  if (r.Has("live")) {  // absent: not a live-budget model
+    const auto v = r.Convert<std::vector<double>>("live");
+    if (v.size() != 3) r.Fail("'live' must hold three values");
+    m.live = {v[0], v[1], v[2]};
+    if (!m.live.enabled()) r.Fail("'live': the label wait must be at least 0");
+    try {
+      m.live.Validate();
+    } catch (const Error& e) {
+      r.Fail(e.what());
     }
   }
   if (r.Has("mouth_scale")) {  // absent: the demo face's defaults

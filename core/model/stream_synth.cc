@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 
 #include "core/base/error.h"
 
@@ -11,6 +12,10 @@ void StreamOptions::Validate() const {
   if (smoother_frames < -1 || smoother_frames > 50) {
     throw Error("stream option smoother_frames = " + std::to_string(smoother_frames) +
                 ": must be within 0..50 (-1: the model's)");
+  }
+  if (!std::isfinite(heard_label_wait_ms) || heard_label_wait_ms > 60000.0) {
+    throw Error("stream option heard_label_wait_ms = " + std::to_string(heard_label_wait_ms) +
+                ": must be below 60000 (negative: off)");
   }
   if (!std::isfinite(max_label_wait_ms) || max_label_wait_ms > 60000.0) {
     throw Error("stream option max_label_wait_ms = " + std::to_string(max_label_wait_ms) +
@@ -46,6 +51,9 @@ FrameSynthesizer::FrameSynthesizer(const FaceModel& model, const PhonemeInventor
           options.max_label_wait_ms < 0.0
               ? -1
               : static_cast<std::int64_t>(std::ceil(options.max_label_wait_ms / model.features.mfcc.hop_ms))),
+      heard_wait_us_(options.heard_label_wait_ms < 0.0 ? -1
+                                                       : FeatureLookahead(model.features).labels_us +
+                                                             MillisToMicros(options.heard_label_wait_ms)),
       hop_us_(MillisToMicros(model.features.mfcc.hop_ms)),
       features_(model.features, inventory.size(), inventory.silence(), options.mfcc_retain_frames,
                 options.label_capacity),
@@ -77,6 +85,7 @@ void FrameSynthesizer::Reset() {
   std::fill(degraded_.begin(), degraded_.end(), 0);
   pending_head_ = pending_count_ = 0;
   next_feature_ = next_filtered_ = next_out_ = 0;
+  heard_us_ = -1;
   audio_done_ = labels_done_ = false;
   counters_ = {};
 }
@@ -118,6 +127,8 @@ void FrameSynthesizer::SetLabelWatermark(Micros t) {
   if (uses_labels_) features_.SetLabelWatermark(t);
 }
 
+void FrameSynthesizer::SetLabelHeard(Micros t) { heard_us_ = std::max(heard_us_, t); }
+
 void FrameSynthesizer::InputFinished() {
   audio_done_ = true;
   features_.InputFinished();
@@ -147,6 +158,21 @@ Micros StreamLookahead(const FaceModel& model, const StreamOptions& options) {
          post_frames * MillisToMicros(model.features.mfcc.hop_ms);
 }
 
+double LiveLatencyMs(const FaceModel& model, const StreamOptions& options) {
+  if (!model.live.enabled() || !model.needs_labels()) return 0.0;
+  const Lookahead la = FeatureLookahead(model.features);
+  const double hop = model.features.mfcc.hop_ms;
+  const int half = options.smoother_frames >= 0 ? options.smoother_frames : model.smoother_frames;
+  const int post_frames = options.post ? half + 1 : 0;
+  const double need = std::max(static_cast<double>(la.audio_us) / 1000.0,
+                               static_cast<double>(la.labels_us) / 1000.0 + model.live.label_wait_ms);
+  // The recogniser decides at block boundaries, the frames' deadlines fall on the hop's grid: a deadline
+  // waits at most a block less their common step for the next decision.
+  const auto block_us = static_cast<std::int64_t>(std::llround(model.live.block_ms * 1000.0));
+  const std::int64_t step_us = std::gcd(block_us, MillisToMicros(hop));
+  return need + post_frames * hop + static_cast<double>(block_us - step_us) / 1000.0;
+}
+
 bool FrameSynthesizer::Done() const {
   const std::int64_t total = features_.total_frames();
   return total >= 0 && next_out_ >= total;
@@ -160,7 +186,8 @@ bool FrameSynthesizer::ComputeNext() {
   FeatureStream::FrameStatus st = features_.ComputeFrame(k, x_);
   if (st == FeatureStream::FrameStatus::kNotReady && uses_labels_ && !labels_done_) {
     const bool waited = wait_frames_ >= 0 && features_.audio_end_frame() > k + wait_frames_;
-    if (waited || audio_done_) {
+    const bool heard = heard_wait_us_ >= 0 && heard_us_ >= k * hop_us_ + heard_wait_us_;
+    if (waited || heard || audio_done_) {
       st = features_.ComputeFrame(k, x_, /*force=*/true);
       degraded = st != FeatureStream::FrameStatus::kNotReady;
     }

@@ -11,7 +11,10 @@
 //
 // Labels may lag the audio: once the audio runs `max_label_wait_ms` (media time) past what a frame
 // needs, the frame is computed from the labels known and flagged degraded; the output never stalls on
-// labels. A "c" model ignores labels.
+// labels. A "c" model ignores labels. For labels from a phone recogniser the wait can also be counted on
+// the recogniser's progress (`heard_label_wait_ms`, SetLabelHeard()): frame k is then computed from the
+// labels known once the recogniser has heard t_k + the label look-ahead + that wait, a rule that depends on
+// the input alone, not on when the recogniser's thread ran (a live-budget model's, FaceModel::live).
 //
 // `speechmesh synth --causal` runs this very object over a whole file, and so does the daemon on live
 // input, so the two agree. Not thread-safe. After construction, AcceptWaveform(), PushLabel(),
@@ -29,7 +32,8 @@ namespace speechmesh {
 struct StreamOptions {
   bool post = true;          // FIR low-pass and bilabial constraint
   int smoother_frames = -1;  // L, the FIR's half-length (0..50); -1: the model's (FaceModel::smoother_frames)
-  double max_label_wait_ms = 200;  // media time the audio may run ahead of the labels; < 0: wait forever
+  double max_label_wait_ms = 200;   // media time the audio may run ahead of the labels; < 0: wait forever
+  double heard_label_wait_ms = -1;  // the same on the label source's heard time (SetLabelHeard); < 0: off
   std::size_t label_capacity = 1024;
   std::size_t mfcc_retain_frames = 512;
   void Validate() const;  // throws speechmesh::Error naming the field
@@ -68,6 +72,9 @@ class FrameSynthesizer {
   void AcceptWaveform(std::span<const float> samples);
   LabelStream::Status PushLabel(const PhonemeEvent& event);
   void SetLabelWatermark(Micros t);
+  // The label source (a recogniser) has decided its labels on the audio up to `t`: what it has not sent
+  // for before t is still undecided there. Never moves backwards.
+  void SetLabelHeard(Micros t);
   void InputFinished();   // the audio has ended
   void LabelsFinished();  // every label is in
   // The next output frame, or false when none is ready yet (or all are out).
@@ -111,6 +118,8 @@ class FrameSynthesizer {
   std::int64_t raw_frames_;
   std::int64_t base_frames_;
   std::int64_t wait_frames_;
+  Micros heard_wait_us_;  // < 0: off; else label look-ahead + heard_label_wait_ms
+  Micros heard_us_ = -1;
   Micros hop_us_;
   FeatureStream features_;
   FirSmoother smoother_;
@@ -134,6 +143,12 @@ class FrameSynthesizer {
 // What FrameSynthesizer::lookahead_us() is for this model and these options: the features' look-ahead
 // (audio, and labels for a model that uses them) plus the post-processing's frames.
 Micros StreamLookahead(const FaceModel& model, const StreamOptions& options);
+
+// A live-budget model's bound on mouth-to-face latency, in ms: the audio's look-ahead, or the labels'
+// plus the model's label wait counted on the recogniser (FaceModel::live), whichever is later, plus the
+// post-processing's frames and the longest wait for the recogniser's next decision (it decides once a
+// block: a block less the greatest common step of block and hop). 0 for a model that is not live.
+double LiveLatencyMs(const FaceModel& model, const StreamOptions& options = {});
 
 // A whole utterance through one FrameSynthesizer, every label known (never degraded): what the daemon
 // publishes for the same input. `labels` may be null for a "c" model.

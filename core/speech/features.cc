@@ -177,7 +177,11 @@ std::int64_t FeatureStream::audio_end_frame() const {
 
 std::int64_t FeatureStream::end_frame() const {
   std::int64_t end = audio_end_frame();
-  if (config_.set == FeatureSet::kX || config_.set == FeatureSet::kS) {
+  if ((config_.set == FeatureSet::kX || config_.set == FeatureSet::kS) && labels_.spv_cut_us() >= 0) {
+    // A label look-ahead cut: frame k is ready when t_k + cut < known_until (LabelStream::SpvReady).
+    const std::int64_t num = labels_.known_until() - labels_.spv_cut_us();
+    end = std::min(end, num <= 0 ? 0 : CeilDiv(num, hop_us_));
+  } else if (config_.set == FeatureSet::kX || config_.set == FeatureSet::kS) {
     // Frame k is ready when 2 t_k + J < 2 limit.
     const std::int64_t num = 2 * labels_.SpvLimit() - labels_.extra_us();
     end = std::min(end, num <= 0 ? 0 : CeilDiv(num, 2 * hop_us_));

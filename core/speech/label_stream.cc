@@ -28,6 +28,9 @@ LabelStream::LabelStream(const SpvConfig& config, int num_phones, PhoneId silenc
       silence_(silence),
       extra_us_(MillisToMicros(config.extra_ms)),
       half_extra_us_((MillisToMicros(config.extra_ms) + 1) / 2),
+      cut_us_(config.future_ms >= 0.0 && MillisToMicros(config.future_ms) < half_extra_us_
+                  ? MillisToMicros(config.future_ms)
+                  : -1),
       ring_(std::max<std::size_t>(capacity, 2)) {
   config_.Validate();
   if (num_phones <= 0) throw Error("label stream: the inventory is empty");
@@ -97,6 +100,9 @@ Micros LabelStream::SpvLimit() const {
 }
 
 bool LabelStream::SpvReady(Micros t) const {
+  // A cut shorter than J/2: what starts past t + cut is ignored and an open event that runs past it (it
+  // runs at least to the watermark) is cut there, so only the labels up to t + cut count.
+  if (cut_us_ >= 0) return t + cut_us_ < known_until();
   // Occurrences that can still arrive start at or after the watermark; one starting at b influences t iff
   // b - J/2 <= t. The open occurrence's window is not known until it ends.
   const double reach = static_cast<double>(t) + static_cast<double>(extra_us_) / 2.0;
@@ -111,13 +117,16 @@ void LabelStream::Spv(Micros t, std::span<float> out) const {
   for (std::size_t i = 0; i < count_; ++i) {
     const Occurrence& o = At(i);
     if (static_cast<double>(o.start) - half > static_cast<double>(t)) break;  // sorted by start
-    if (o.end == kUnknownEnd) break;
     Micros end = o.end;
     if (config_.future_ms >= 0.0) {
       const Micros horizon = t + MillisToMicros(config_.future_ms);
       if (o.start > horizon) break;
+      // An open event runs at least to the watermark: past the horizon, its cut end is known.
+      if (end == kUnknownEnd && watermark_ > horizon) end = horizon;
+      if (end == kUnknownEnd) break;
       end = std::min(end, horizon);
     }
+    if (end == kUnknownEnd) break;
     const auto w = static_cast<float>(SpvWeight(o.start, end, t, extra_us_, config_.sigma));
     float& slot = out[static_cast<std::size_t>(o.phone)];
     slot = std::max(slot, w);

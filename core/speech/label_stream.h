@@ -77,7 +77,11 @@ class LabelStream {
   // Whether S(t) is final: every occurrence with b - J/2 <= t is known with its end.
   bool SpvReady(Micros t) const;
   // S(t) is final exactly when t + J/2 < SpvLimit(): the watermark, or the start of an open event.
+  // With a label look-ahead cut shorter than J/2 (SpvConfig::future_ms, see spv_cut_us()), exactly when
+  // t + the cut < known_until(): what starts later is ignored, and an open event is cut there.
   Micros SpvLimit() const;
+  // The cut in microseconds when it is shorter than J/2, else -1 (the whole windows count).
+  Micros spv_cut_us() const { return cut_us_; }
   // Whether the phoneme at t is final.
   bool PhoneReady(Micros t) const { return t < known_until(); }
   // S(t) into `out` (num_phones values). Call only when SpvReady(t), or the value may still change.
@@ -111,6 +115,7 @@ class LabelStream {
   PhoneId silence_;
   Micros extra_us_;
   Micros half_extra_us_;
+  Micros cut_us_;
   std::vector<Occurrence> ring_;
   std::size_t head_ = 0;
   std::size_t count_ = 0;

@@ -17,6 +17,7 @@
 #include "core/model/stream_synth.h"
 #include "core/speech/audio.h"
 #include "core/speech/labels.h"
+#include "recognizers/live_synthesis.h"
 #include "recognizers/phone_recognizer.h"
 #include "tests/support/daemon_util.h"
 #include "tests/support/offline_reference.h"
@@ -514,6 +515,81 @@ TEST(Daemon, RecordedStreamLatencyWithRecognisedLabelsAtRealTime) {
       s.recognizer_lag_p50_ms, s.recognizer_lag_p99_ms, s.recognizer_rtf);
   EXPECT_GE(s.e2e_p50_ms, lookahead - 20.0);
   EXPECT_LE(s.e2e_p50_ms, lookahead + 20.0 + 600.0) << "beyond the look-ahead and the label wait";
+}
+
+// A live-budget model (train --latency live) on real speech without labels, replayed at real-time pace
+// over the network: the daemon recognises it with the model's own recogniser settings, every published
+// frame is the offline live path's (`synth --recognize`, recognizers/live_synthesis.h), and each frame
+// goes out once the audio sent reaches the point where the offline path released it (never before; the
+// median within one block of it), which is never past the bound the model reports.
+TEST(Daemon, ALiveBudgetStreamIsSynthRecognizeAndLeavesWithinItsBound) {
+  SPEECHMESH_REQUIRE_DATA(
+      test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0870.wav"));
+  const auto& t = test::SharedTrainedModel();
+  test::TempDir dir;
+  const std::string path = dir / "live.smm";
+  {
+    TrainOptions o;
+    o.forest.n_trees = 20;
+    o.exclude = {"s008"};
+    ApplyLiveBudget({}, &o);
+    SaveModel(path,
+              TrainFaceModel(Corpus::Open(t.corpus), test::DefaultInventory(), o, {}, ThreadPoolFor(2)));
+  }
+  const FaceModel m = LoadModel(path);
+  Input in;
+  in.audio = test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0870.wav");
+  in.samples = ReadAudioFile(in.audio).samples;
+  in.frames = 1 + static_cast<std::int64_t>(in.samples.size()) / 320;
+  RecognizerConfig rc;
+  ApplyLiveTiming(m, &rc);
+  auto rec = MakePhoneRecognizer(rc);
+  const LiveSynthesis offline = SynthesizeRecognized(m, in.samples, *rec, test::DefaultInventory(),
+                                                     RecognizedStreamOptions(m, {}, -1.0), in.audio);
+  PrivateDaemon d(path);
+  const protocol::ModelInfo info = protocol::DecodeModelReply(
+      protocol::Bytes(clients::Request(d.control, protocol::EncodeModelRequest())));
+  EXPECT_DOUBLE_EQ(info.live_latency_ms, LiveLatencyMs(m));
+  auto opt = ReplayOf(d, in, "live");
+  opt.labels.clear();
+  opt.speed = 1.0;
+  clients::ReplayResult replay;
+  const auto r = Record(d, "live", in.frames, [&] { replay = clients::Replay(opt); });
+  ASSERT_EQ(static_cast<std::int64_t>(r.frames.size()), in.frames);
+  EXPECT_EQ(r.gaps, 0);
+  const auto st = d.Status();
+  EXPECT_DOUBLE_EQ(st.live_latency_ms, LiveLatencyMs(m));
+  ASSERT_EQ(st.streams.size(), 1u);
+  EXPECT_EQ(st.streams[0].labels, "recognized");
+  if (st.streams[0].recognizer_rtf > test::kRecognizerHeadroomRtf)
+    GTEST_SKIP() << test::SlowRecognizer(st.streams[0].recognizer_rtf);
+  double worst = 0.0;
+  std::vector<double> excess_ms;
+  const double end_ms = static_cast<double>(in.samples.size()) / 16.0;
+  for (std::size_t i = 0; i < r.frames.size(); ++i) {
+    const auto& f = r.frames[i];
+    for (int k = 0; k < offline.y.cols(); ++k) {
+      worst = std::max(worst, std::abs(static_cast<double>(f.coeffs[static_cast<std::size_t>(k)]) -
+                                       offline.y(static_cast<Eigen::Index>(i), k)));
+    }
+    const Micros released = offline.released_at[i];
+    const std::int64_t sent = (f.t_publish_ns - replay.start_ns) / 20000000 + 1;
+    const double sent_until_ms = std::min<double>(static_cast<double>(sent) * 20.0, end_ms);
+    if (released < 0 || sent_until_ms >= end_ms) continue;  // the end: frames follow the last chunk
+    EXPECT_GE(sent_until_ms, static_cast<double>(released) / 1000.0) << "frame " << i << " before its labels";
+    EXPECT_LE(static_cast<double>(released) / 1000.0 - f.t_media * 1000.0, LiveLatencyMs(m) + 1e-6) << i;
+    excess_ms.push_back(sent_until_ms - static_cast<double>(released) / 1000.0);
+  }
+  EXPECT_LE(worst, 1e-4) << "the live frames are synth --recognize's";
+  ASSERT_GT(excess_ms.size(), 100u);
+  std::sort(excess_ms.begin(), excess_ms.end());
+  const double median = excess_ms[excess_ms.size() / 2];
+  std::printf(
+      "live budget at real time: bound %.0f ms; published past the offline release by median %.0f ms, "
+      "max %.0f ms over %zu frames; e2e p50 %.0f ms p99 %.0f ms\n",
+      LiveLatencyMs(m), median, excess_ms.back(), excess_ms.size(), st.streams[0].e2e_p50_ms,
+      st.streams[0].e2e_p99_ms);
+  EXPECT_LE(median, m.live.block_ms + 5.0 * test::TimeScale()) << "more than one block past the release";
 }
 
 TEST(Daemon, BadMessagesAreCountedDroppedAndEveryStreamGoesOn) {

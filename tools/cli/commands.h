@@ -8,6 +8,7 @@
 #include "core/speech/audio.h"
 #include "core/speech/labels.h"
 #include "core/speech/mfcc.h"
+#include "recognizers/live_synthesis.h"
 
 namespace speechmesh::cli {
 
@@ -32,6 +33,16 @@ LabelProvider MakeRecognizedLabelProvider(const std::vector<std::string>& settin
 // One recording's recognised labels, with the recogniser these settings configure.
 LabelSequence RecognizeRecording(const std::vector<std::string>& settings, std::span<const float> audio_16k,
                                  const PhonemeInventory& inv, const std::string& source);
+
+// A live-budget model on one recording as speechmeshd runs it on a stream without labels
+// (recognizers/live_synthesis.h): the recogniser with the model's settings, then `settings` over them.
+LiveSynthesis SynthesizeLive(const std::vector<std::string>& settings, const FaceModel& model,
+                             std::span<const float> audio_16k, const PhonemeInventory& inv,
+                             const StreamOptions& base, const std::string& source);
+
+// `train --live` / `eval --live` key=value settings over the live budget's defaults. Throws Error naming
+// the setting.
+LiveBudget ParseLiveBudget(const std::vector<std::string>& settings);
 
 Runner AddFeaturesCommand(CLI::App& app);
 Runner AddDemoCommand(CLI::App& app);

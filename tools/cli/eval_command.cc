@@ -39,6 +39,8 @@ struct EvalCliOptions {
   double test_gain_db = 0.0, test_noise_dbfs = -1000.0;
   bool real_faces = false;
   std::vector<std::string> baseline_models;
+  bool live_budget = false;
+  std::vector<std::string> live;  // key=value over the live budget's defaults
   double test_split = 0.0;
   int components = PcaOptions{}.components;
 };
@@ -116,6 +118,12 @@ void RunRealFaceEval(const EvalCliOptions& c) {
   o.train.forest.n_trees = c.trees;
   o.train.forest.min_samples_leaf = c.min_leaf;
   o.train.pca.components = c.components;
+  // The live budget: its setups trained for it, and every live-budget model (a baseline one too) hears
+  // its test audio as the daemon's recogniser gives the labels.
+  if (c.live_budget || !c.live.empty()) ApplyLiveBudget(ParseLiveBudget(c.live), &o.train);
+  o.synthesize_live = [&c, &inv](const FaceModel& m, std::span<const float> audio) {
+    return SynthesizeLive(c.recognizer_settings, m, audio, inv, {}, "eval").y;
+  };
   if (!c.config.empty()) ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.train.features);
   for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.train.features);
   o.train.features.Validate();
@@ -123,9 +131,16 @@ void RunRealFaceEval(const EvalCliOptions& c) {
   const bool hears_labels = !c.baseline_models.empty() ||
                             std::any_of(o.setups.begin(), o.setups.end(),
                                         [](const std::string& setup) { return setup.rfind("xrec", 0) == 0; });
-  if (hears_labels)
-    o.recognize =
-        MakeRecognizedLabelProvider(c.recognizer_settings, inv, o.train.features.mfcc.sample_rate, "eval");
+  if (hears_labels) {
+    // xrec-matched's training labels come from the recogniser the model will run with.
+    std::vector<std::string> rs;
+    if (o.train.live.enabled()) {
+      rs = {"recognizer.stability_ms=" + std::to_string(o.train.live.stability_ms),
+            "recognizer.block_ms=" + std::to_string(o.train.live.block_ms)};
+    }
+    rs.insert(rs.end(), c.recognizer_settings.begin(), c.recognizer_settings.end());
+    o.recognize = MakeRecognizedLabelProvider(rs, inv, o.train.features.mfcc.sample_rate, "eval");
+  }
   std::vector<FaceModel> baselines;
   baselines.reserve(c.baseline_models.size());
   for (const auto& path : c.baseline_models) {
@@ -250,15 +265,24 @@ void RunCheckSync(const CheckSyncOptions& c) {
   // With --recognize the model hears labels recognised from the audio; the metrics keep the reference's.
   LabelSequence heard;
   PhoneComparison phones;
+  // A live-budget model hears them as the daemon's recogniser gives them (synth --recognize does the same).
+  const bool live = c.recognize && m.live.enabled() && m.needs_labels();
+  Tracks live_y;
   if (c.recognize) {
     if (m.features.mfcc.sample_rate != 16000) throw Error("check-sync: --recognize needs a 16 kHz model");
-    heard = RecognizeRecording(c.recognizer_settings, audio.samples, inv, c.audio);
+    if (live) {
+      LiveSynthesis l = SynthesizeLive(c.recognizer_settings, m, audio.samples, inv, {}, c.audio);
+      heard = std::move(l.labels);
+      live_y = std::move(l.y);
+    } else {
+      heard = RecognizeRecording(c.recognizer_settings, audio.samples, inv, c.audio);
+    }
     phones = ComparePhones(heard, labels, inv);
   }
   SynthOptions so;
   so.smoother = c.smoother;
   so.closure = ParseClosureRule(c.closure);
-  const Tracks y = Synthesize(m, audio.samples, c.recognize ? &heard : &labels, inv, so);
+  const Tracks y = live ? live_y : Synthesize(m, audio.samples, c.recognize ? &heard : &labels, inv, so);
   const std::vector<double> opening = MouthOpening(m.pca, m.lips(), y);
   const double threshold = ClosedThreshold(m);
   const ClosureMetrics cm = MeasureClosure(opening, labels, inv, threshold, m.visual_fps, m.bilabial);
@@ -413,6 +437,10 @@ Runner AddEvalCommand(CLI::App& app) {
   cmd->add_option("--baseline-model", o->baseline_models,
                   "With --real-faces: a model trained elsewhere (e.g. the quick start's) judged beside them, "
                   "audio only (recognised labels); a setup named after the file");
+  cmd->add_flag("--live-budget", o->live_budget,
+                "With --real-faces: train the setups for the live budget (train --latency live); live-budget "
+                "models hear the test audio's labels as the daemon's recogniser gives them, block by block");
+  cmd->add_option("--live", o->live, "With --live-budget: one key=value over its defaults (train --live)");
   cmd->add_option("--test-sentences", o->test_sentences,
                   "With --real-faces: hold out these sentences (one fold), train on the rest")
       ->delimiter(',');

@@ -1,8 +1,11 @@
+#include <charconv>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 #include "core/base/error.h"
@@ -47,6 +50,7 @@ struct TrainCliOptions {
   std::uint64_t seed = 1;
   std::vector<std::string> exclude, settings;
   std::string latency;
+  std::vector<std::string> live;  // key=value over LiveBudget's defaults
   bool recognized_labels = false;
   std::vector<std::string> recognizer_settings;
 };
@@ -57,7 +61,13 @@ void RunTrain(const TrainCliOptions& c) {
     ApplyFeatureToml(ReadFileBytes(c.config, "config"), c.config, &o.features);
   }
   // The budget sets the context's and the SPV's future extents and L; --set keys still override.
-  if (!c.latency.empty()) ApplyLatencyBudget(LatencyBudgetMs(c.latency), &o);
+  if (!c.live.empty() && !c.latency.empty() && c.latency != "live")
+    throw Error("train: --live sets the live budget; it does not go with --latency " + c.latency);
+  if (c.latency == "live" || !c.live.empty()) {
+    ApplyLiveBudget(ParseLiveBudget(c.live), &o);
+  } else if (!c.latency.empty()) {
+    ApplyLatencyBudget(LatencyBudgetMs(c.latency), &o);
+  }
   for (const auto& s : c.settings) ApplyFeatureSetting(s, &o.features);
   o.features.set = ParseFeatureSet(c.features);
   o.regressor = c.regressor;
@@ -79,12 +89,14 @@ void RunTrain(const TrainCliOptions& c) {
   FaceModel m = TrainFaceModel(corpus, inv, o, std::ref(progress), ThreadPoolFor(c.threads));
   for (const auto& w : m.summary.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   SaveModel(c.out, m);
+  const double live_ms = LiveLatencyMs(m);
   std::printf(
       "train: wrote %s: %s model on '%s', %d sentences, %d frames x %d features -> %d parameters; training "
-      "MSE %.4g; live latency %lld ms; %.1f s\n",
+      "MSE %.4g; live latency %lld ms%s; %.1f s\n",
       c.out.c_str(), c.features.c_str(), corpus.manifest().name.c_str(), m.summary.sentences,
       m.summary.frames, m.summary.features, m.pca.dim(), m.summary.train_mse,
-      static_cast<long long>(StreamLookahead(m, {}) / 1000), m.summary.seconds);
+      static_cast<long long>(live_ms > 0.0 ? std::llround(live_ms) : StreamLookahead(m, {}) / 1000),
+      live_ms > 0.0 ? " (mouth to face, the recogniser included)" : "", m.summary.seconds);
 }
 
 struct SynthCliOptions {
@@ -102,9 +114,23 @@ void RunSynth(const SynthCliOptions& c) {
   LabelSequence labels;
   if (c.recognize && !c.labels.empty()) throw Error("synth: --recognize or --labels, not both");
   if (!c.labels.empty()) labels = ReadLabelFile(c.labels, inv);
+  // A live-budget model hears its labels as the daemon's recogniser gives them, block by block: the
+  // frames are the daemon's for the same audio.
+  const bool live = c.recognize && m.live.enabled() && m.needs_labels();
+  std::optional<LiveSynthesis> heard;
   if (c.recognize) {
     if (m.features.mfcc.sample_rate != 16000) throw Error("synth: --recognize needs a 16 kHz model");
-    labels = RecognizeRecording(c.recognizer_settings, audio.samples, inv, c.audio);
+    if (live) {
+      if (c.smoother != "fir")
+        throw Error("synth: a live-budget model with --recognize runs the FIR low-pass");
+      StreamOptions base;
+      base.post = !c.no_post;
+      base.smoother_frames = c.smoother_frames;
+      heard = SynthesizeLive(c.recognizer_settings, m, audio.samples, inv, base, c.audio);
+      labels = heard->labels;
+    } else {
+      labels = RecognizeRecording(c.recognizer_settings, audio.samples, inv, c.audio);
+    }
   }
   const bool have_labels = !c.labels.empty() || c.recognize;
   SynthOptions so;
@@ -113,7 +139,13 @@ void RunSynth(const SynthCliOptions& c) {
   so.smoother_frames = c.smoother_frames;
   so.smoother = c.smoother;
   so.closure = ParseClosureRule(c.closure);
-  const Tracks y = Synthesize(m, audio.samples, have_labels ? &labels : nullptr, inv, so);
+  const Tracks y = live ? heard->y : Synthesize(m, audio.samples, have_labels ? &labels : nullptr, inv, so);
+  if (live) {
+    std::int64_t degraded = 0;
+    for (const char d : heard->degraded) degraded += d;
+    std::printf("synth: live budget: %lld of %lld frames computed before their labels were final\n",
+                static_cast<long long>(degraded), static_cast<long long>(heard->degraded.size()));
+  }
   try {
     // The phoneme at each frame, for Meta's visemes (none without labels).
     const std::vector<std::string> phones =
@@ -188,6 +220,12 @@ void RunInfo(const std::string& path) {
         static_cast<long long>(la.audio_us / 1000), static_cast<long long>(la.labels_us / 1000), post_frames,
         m.smoother_frames, m.needs_labels() ? ", closure 1" : "",
         static_cast<long long>(StreamLookahead(m, live) / 1000));
+  }
+  if (m.live.enabled() && m.needs_labels()) {
+    std::printf(
+        "  live budget: recogniser stability %.0f ms, block %.0f ms; a frame waits for its labels until the "
+        "recogniser has heard %.0f ms past them; mouth to face at most %.0f ms\n",
+        m.live.stability_ms, m.live.block_ms, m.live.label_wait_ms, LiveLatencyMs(m));
   }
   std::printf("  inventory: %s (%zu phonemes)\n", m.inventory_name.c_str(), m.inventory.size());
   if (m.needs_labels()) {
@@ -273,7 +311,12 @@ Runner AddModelCommands(CLI::App& app) {
       ->delimiter(',');
   train->add_option("--latency", t->latency,
                     "Live latency budget: paper (240 ms), medium (120), low (60) or milliseconds; sets the "
-                    "context's and the labels' look-ahead and the low-pass's L (default: the paper's)");
+                    "context's and the labels' look-ahead and the low-pass's L (default: the paper's). live: "
+                    "the budget from the voice to the face, the phone recogniser included (--live)");
+  train->add_option("--live", t->live,
+                    "With --latency live: one key=value over its defaults: audio_ms=80 labels_ms=20 "
+                    "smoother_frames=1 wait_ms=100 stability_ms=0 block_ms=50 (the recogniser's settings "
+                    "and the label wait are stored in the model)");
   train->add_option("--config", t->config, "TOML feature configuration");
   train->add_option("--set", t->settings, "Override one feature configuration key");
   train->add_flag(

@@ -115,6 +115,22 @@ TEST(Model, BadFilesAreClearErrorsNeverCrashes) {
   EXPECT_NE(test::ErrorOf([] { LoadModel("/nonexistent.smm"); }).find("no such file"), std::string::npos);
 }
 
+TEST(Model, ALiveBudgetModelKeepsItsRecogniserTimingAndABadOneIsNamed) {
+  Trained& t = Shared();
+  FaceModel m = DeserializeModel(SerializeModel(t.model), "copy.smm");
+  EXPECT_FALSE(m.live.enabled());
+  m.live = {100.0, 0.0, 20.0};
+  const FaceModel back = DeserializeModel(SerializeModel(m), "live.smm");
+  EXPECT_DOUBLE_EQ(back.live.label_wait_ms, 100.0);
+  EXPECT_DOUBLE_EQ(back.live.stability_ms, 0.0);
+  EXPECT_DOUBLE_EQ(back.live.block_ms, 20.0);
+  EXPECT_EQ(SerializeModel(back), SerializeModel(m));
+  m.live.block_ms = 5.0;
+  const std::string e = test::ErrorOf([&] { DeserializeModel(SerializeModel(m), "live.smm"); });
+  EXPECT_NE(e.find("model 'live.smm'"), std::string::npos) << e;
+  EXPECT_NE(e.find("block_ms"), std::string::npos) << e;
+}
+
 TEST(Model, SynthCommandWritesCsvNpyObjAndGlb) {
   Trained& t = Shared();
   const std::string s = t.corpus + "/sentences/s008/";

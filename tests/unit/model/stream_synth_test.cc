@@ -312,6 +312,94 @@ TEST(LatencyBudget, SplitsTheBudgetBetweenContextLowPassAndClosure) {
   EXPECT_THROW(LatencyBudgetMs("-5"), Error);
 }
 
+TEST(LiveBudget, SplitsTheBudgetAndBoundsMouthToFaceWithTheRecogniser) {
+  // The defaults: audio 80 ms, labels 20 ms, L = 1, wait 100 ms counted on the recogniser, blocks 50 ms.
+  TrainOptions o;
+  ApplyLiveBudget({}, &o);
+  EXPECT_DOUBLE_EQ(o.features.context.future_ms, 80.0);
+  EXPECT_DOUBLE_EQ(o.features.spv.future_ms, 20.0);
+  EXPECT_EQ(o.smoother_frames, 1);
+  EXPECT_EQ(o.bilabial.spread_frames, 3);
+  EXPECT_DOUBLE_EQ(o.live.label_wait_ms, 100.0);
+  FaceModel m;
+  m.feature_set = "x";
+  m.features = o.features;
+  m.smoother_frames = o.smoother_frames;
+  // Hand-computed: max(80, 20 + 100) + (L + 1) x 20 + the wait for the next decision (a 50 ms block on the
+  // 20 ms grid: up to 40 ms) = 200 ms; 20 ms blocks add nothing (160 ms); 100 ms blocks add 80 (240 ms).
+  EXPECT_DOUBLE_EQ(LiveLatencyMs(m), 0.0);  // not a live model
+  for (const auto& [block, total] : {std::pair{50.0, 200.0}, {20.0, 160.0}, {100.0, 240.0}}) {
+    m.live = {100.0, 0.0, block};
+    EXPECT_DOUBLE_EQ(LiveLatencyMs(m), total) << block;
+  }
+  // The audio side can be the later one: 160 ms of audio, labels 0 + 40 ms wait.
+  LiveBudget wide;
+  wide.audio_ms = 160.0;
+  wide.labels_ms = 0.0;
+  wide.timing = {40.0, 0.0, 20.0};
+  ApplyLiveBudget(wide, &o);
+  m.features = o.features;
+  m.smoother_frames = o.smoother_frames;
+  m.live = o.live;
+  EXPECT_DOUBLE_EQ(LiveLatencyMs(m), 160.0 + 40.0);
+  // A c model has no labels to wait for.
+  m.feature_set = "c";
+  EXPECT_DOUBLE_EQ(LiveLatencyMs(m), 0.0);
+  LiveBudget bad;
+  bad.audio_ms = 10.0;
+  EXPECT_THROW(ApplyLiveBudget(bad, &o), Error);
+  bad = {};
+  bad.labels_ms = 100.0;  // beyond the audio's 80
+  EXPECT_THROW(ApplyLiveBudget(bad, &o), Error);
+  bad = {};
+  bad.timing.label_wait_ms = -1.0;
+  EXPECT_THROW(ApplyLiveBudget(bad, &o), Error);
+  bad = {};
+  bad.timing.block_ms = 5.0;
+  EXPECT_THROW(ApplyLiveBudget(bad, &o), Error);
+}
+
+TEST(StreamSynth, AWaitOnTheHeardTimeForcesEachFrameAtItsDeadline) {
+  // The shared model needs labels 140 ms past t_k (uncut S) and holds frames L + 1 = 4 more. With a
+  // 60 ms wait on the heard time and none on the audio, frame k is computed once the heard time reaches
+  // t_k + 200 ms, whatever the audio did.
+  const FaceModel& m = test::SharedTrainedModel().model;
+  const Sentence& s = HeldOut();
+  StreamOptions o;
+  o.max_label_wait_ms = -1.0;
+  o.heard_label_wait_ms = 60.0;
+  FrameSynthesizer synth(m, DefaultInventory(), o);
+  synth.AcceptWaveform(s.audio);
+  SynthFrame f;
+  std::int64_t out = 0;
+  while (synth.Next(&f)) ++out;
+  EXPECT_EQ(out, 0) << "no labels and nothing heard: every frame waits";
+  // Heard 1,000 ms: frames 0..40 (20 k + 200 <= 1000) computed, 41 - 4 = 37 released.
+  synth.SetLabelHeard(1000000);
+  while (synth.Next(&f)) {
+    EXPECT_TRUE(f.degraded);
+    ++out;
+  }
+  EXPECT_EQ(out, 37);
+  synth.SetLabelHeard(1019999);
+  while (synth.Next(&f)) ++out;
+  EXPECT_EQ(out, 37) << "frame 41's deadline is 1,020 ms";
+  synth.SetLabelHeard(1020000);
+  while (synth.Next(&f)) ++out;
+  EXPECT_EQ(out, 38);
+  synth.SetLabelHeard(0);  // never backwards
+  synth.SetLabelHeard(1020000);
+  while (synth.Next(&f)) ++out;
+  EXPECT_EQ(out, 38);
+  EXPECT_THROW(
+      [] {
+        StreamOptions bad;
+        bad.heard_label_wait_ms = 1e9;
+        bad.Validate();
+      }(),
+      Error);
+}
+
 TEST(StreamSynth, LabelsThatNeverArriveDegradeFramesButNeverStallThem) {
   const FaceModel& m = test::SharedTrainedModel().model;
   const Sentence& s = HeldOut();

@@ -160,6 +160,42 @@ TEST(LabelStream, ReadinessNeedsLabelsHalfJBeyondTheFrame) {
   EXPECT_FALSE(ls.SpvReady(760000));
 }
 
+TEST(LabelStream, ACutShorterThanHalfJNeedsTheLabelsOnlyToTheCut) {
+  // A label look-ahead cut of 20 ms (a live budget's): S(t) counts only what starts by t + 20 ms, cut
+  // there, so it is final once the labels are known past t + 20 ms, not t + J/2 = 140 ms.
+  SpvConfig cut;
+  cut.future_ms = 20.0;
+  LabelStream ls(cut, DefaultInventory().size(), DefaultInventory().silence());
+  EXPECT_EQ(ls.spv_cut_us(), 20000);
+  ASSERT_EQ(ls.Push({0, 200000, Ph("aa")}), LabelStream::Status::kOk);
+  ls.SetWatermark(200000);
+  EXPECT_TRUE(ls.SpvReady(179999));
+  EXPECT_FALSE(ls.SpvReady(180000));  // an event may still start at 200 ms, inside t + 20 ms
+  // An open event runs at least to the watermark: past t + 20 ms its cut end is known.
+  ASSERT_EQ(ls.Push({200000, kUnknownEnd, Ph("m")}), LabelStream::Status::kOk);
+  ls.SetWatermark(300000);
+  EXPECT_TRUE(ls.SpvReady(279999));
+  EXPECT_FALSE(ls.SpvReady(280000));
+  // Its value at t = 250 ms: the "m" window of [200, 270] ms (cut at t + 20), by the definition.
+  std::vector<float> out(static_cast<std::size_t>(DefaultInventory().size()));
+  ls.Spv(250000, out);
+  const double c = 0.235, h = 0.5 * (0.070 + 0.28);
+  EXPECT_NEAR(out[static_cast<std::size_t>(Ph("m"))], std::exp(-0.5 * std::pow((0.25 - c) / (0.4 * h), 2)),
+              1e-6);
+  // With the whole labels the same frame gives the same value: the event ends later than the cut.
+  LabelStream whole(cut, DefaultInventory().size(), DefaultInventory().silence());
+  ASSERT_EQ(whole.Push({0, 200000, Ph("aa")}), LabelStream::Status::kOk);
+  ASSERT_EQ(whole.Push({200000, 500000, Ph("m")}), LabelStream::Status::kOk);
+  whole.Finish();
+  std::vector<float> ref(out.size());
+  whole.Spv(250000, ref);
+  for (std::size_t i = 0; i < out.size(); ++i) EXPECT_FLOAT_EQ(out[i], ref[i]) << i;
+  // A cut of J/2 or more changes nothing in the readiness: the whole windows count.
+  SpvConfig wide;
+  wide.future_ms = 160.0;
+  EXPECT_EQ(LabelStream(wide, DefaultInventory().size(), DefaultInventory().silence()).spv_cut_us(), -1);
+}
+
 TEST(LabelStream, RejectsBadEventsWithAStatus) {
   LabelStream ls({}, DefaultInventory().size(), DefaultInventory().silence(), 4);
   EXPECT_EQ(ls.Push({0, 100, 999}), LabelStream::Status::kUnknownPhone);
