@@ -10,10 +10,13 @@
 #   3. an animation of the held-out sentence s040 (espeak-ng's voice), synthesised from its audio and
 #      labels, as glTF (demo-out/s040.glb: the mean face, 17 morph targets, the weights animated at
 #      50 fps) and as CSV;
-#   4. the live demo: speechmeshd with the text-to-speech source, three sentences spoken through it,
+#   4. the same model for a microphone (demo-out/model-live.smm, `train --latency live`: at most 160 ms
+#      from the voice to the face, the phone recogniser included);
+#   5. the live demo: speechmeshd with the text-to-speech source, three sentences spoken through it,
 #      what it streamed recorded by `speechmesh sub` as demo-out/live.glb, and a short report
-#      (demo-out/live-report.txt: frames, latency p50/p99, look-ahead).
-# The corpus and the model are cached: delete demo-out/corpus or demo-out/model.smm to rebuild them.
+#      (demo-out/live-report.txt: frames, latency p50/p99, look-ahead; audio without labels, as from a
+#      microphone, through both models).
+# The corpus and the models are cached: delete demo-out/corpus or demo-out/model*.smm to rebuild them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
@@ -28,6 +31,12 @@ fi
 ./build/speechmesh corpus info demo-out/corpus | tail -n 1
 if [ ! -f demo-out/model.smm ] || [ demo-out/corpus/corpus.toml -nt demo-out/model.smm ]; then
   ./build/speechmesh train --corpus demo-out/corpus --exclude 's040-*' --set norm.mode=cmn --out demo-out/model.smm
+fi
+# The same for a microphone: the live budget, the phone recogniser's lag included (docs/evaluation.md, "Live
+# from a microphone").
+if [ ! -f demo-out/model-live.smm ] || [ demo-out/corpus/corpus.toml -nt demo-out/model-live.smm ]; then
+  ./build/speechmesh train --corpus demo-out/corpus --exclude 's040-*' --set norm.mode=cmn --latency live \
+    --out demo-out/model-live.smm
 fi
 s=demo-out/corpus/sentences/s040-espeak-en-us
 ./build/speechmesh synth --model demo-out/model.smm --audio $s/audio.wav --labels $s/labels.lab --out demo-out/s040.glb

@@ -34,7 +34,7 @@ namespace speechmesh {
 struct LiveTiming {
   double label_wait_ms = -1.0;  // < 0: not a live model; else the wait past a frame's label need
   double stability_ms = 0.0;    // recognizer.stability_ms
-  double block_ms = 50.0;       // recognizer.block_ms
+  double block_ms = 20.0;       // recognizer.block_ms
   bool enabled() const { return label_wait_ms >= 0.0; }
   void Validate() const;  // throws speechmesh::Error naming the field
 };
@@ -79,7 +79,7 @@ struct LiveBudget {
   double audio_ms = 80.0;
   double labels_ms = 20.0;
   int smoother_frames = 1;
-  LiveTiming timing{100.0, 0.0, 50.0};
+  LiveTiming timing{100.0, 0.0, 20.0};
 };
 // Throws Error when a field is out of range (audio below one hop, labels above audio, ...).
 void ApplyLiveBudget(const LiveBudget& budget, TrainOptions* options);

@@ -163,6 +163,11 @@ Runner AddStatusCommand(CLI::App& app) {
         protocol::DecodeModelReply(protocol::Bytes(ask(protocol::EncodeModelRequest())));
     std::printf("model: %s, D = %d, %d vertices, %.0f fps, look-ahead %.0f ms\n", m.feature_set.c_str(),
                 m.dim, m.vertices, m.fps, m.lookahead_ms);
+    if (s.live_latency_ms > 0.0) {
+      std::printf(
+          "live budget: mouth to face at most %.0f ms on recognised streams (the recogniser included)\n",
+          s.live_latency_ms);
+    }
     std::printf("speechmeshd %s, up %.1f s, model %s, protocol errors %lld, reloads %lld (%lld rejected)\n",
                 s.version.c_str(), s.uptime_s, s.model_sha256.substr(0, 16).c_str(),
                 static_cast<long long>(s.protocol_errors), static_cast<long long>(s.reloads),

@@ -315,7 +315,7 @@ Runner AddModelCommands(CLI::App& app) {
                     "the budget from the voice to the face, the phone recogniser included (--live)");
   train->add_option("--live", t->live,
                     "With --latency live: one key=value over its defaults: audio_ms=80 labels_ms=20 "
-                    "smoother_frames=1 wait_ms=100 stability_ms=0 block_ms=50 (the recogniser's settings "
+                    "smoother_frames=1 wait_ms=100 stability_ms=0 block_ms=20 (the recogniser's settings "
                     "and the label wait are stored in the model)");
   train->add_option("--config", t->config, "TOML feature configuration");
   train->add_option("--set", t->settings, "Override one feature configuration key");

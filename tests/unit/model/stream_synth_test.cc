@@ -313,7 +313,7 @@ TEST(LatencyBudget, SplitsTheBudgetBetweenContextLowPassAndClosure) {
 }
 
 TEST(LiveBudget, SplitsTheBudgetAndBoundsMouthToFaceWithTheRecogniser) {
-  // The defaults: audio 80 ms, labels 20 ms, L = 1, wait 100 ms counted on the recogniser, blocks 50 ms.
+  // The defaults: audio 80 ms, labels 20 ms, L = 1, wait 100 ms counted on the recogniser, blocks 20 ms.
   TrainOptions o;
   ApplyLiveBudget({}, &o);
   EXPECT_DOUBLE_EQ(o.features.context.future_ms, 80.0);
@@ -321,6 +321,8 @@ TEST(LiveBudget, SplitsTheBudgetAndBoundsMouthToFaceWithTheRecogniser) {
   EXPECT_EQ(o.smoother_frames, 1);
   EXPECT_EQ(o.bilabial.spread_frames, 3);
   EXPECT_DOUBLE_EQ(o.live.label_wait_ms, 100.0);
+  EXPECT_DOUBLE_EQ(o.live.stability_ms, 0.0);
+  EXPECT_DOUBLE_EQ(o.live.block_ms, 20.0);
   FaceModel m;
   m.feature_set = "x";
   m.features = o.features;
