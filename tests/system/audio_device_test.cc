@@ -12,8 +12,12 @@
 #include <sstream>
 
 #include "core/eval/evaluation.h"
+#include "core/face/corpus.h"
 #include "core/model/face_model.h"
+#include "core/model/model_io.h"
+#include "core/model/stream_synth.h"
 #include "core/speech/audio.h"
+#include "platform/thread_pool.h"
 #include "recognizers/phone_recognizer.h"
 #include "tests/support/daemon_util.h"
 #include "tests/support/trained_model.h"
@@ -221,6 +225,59 @@ TEST(AudioDevice, JackDummyServerIntoTheDaemonsPortAudioInput) {
       best_lag);
   ASSERT_GT(live_c.bilabials, 0);
   EXPECT_GE(live_c.closed_pct, 80.0);
+}
+
+// A live-budget model (train --latency live) on a microphone: JACK's dummy server plays a recording into
+// the daemon's PortAudio input, the daemon's recogniser labels it with the model's settings, and the
+// daemon's own measure of each frame (the audio at its time arrived -> the frame published) stays within
+// the model's reported bound plus one recogniser block: never earlier than the audio it needs.
+TEST(AudioDevice, JackDummyServerIntoALiveBudgetModelKeepsItsBound) {
+  if (!Have("jackd") || !Have("jack-play") || !Have("jack_lsp"))
+    GTEST_SKIP() << "jackd2 / jack-tools not installed";
+  const auto& t = test::SharedTrainedModel();
+  const std::string path = t.dir / "live.smm";
+  {
+    TrainOptions o;
+    o.forest.n_trees = 20;
+    o.exclude = {"s008"};
+    ApplyLiveBudget({}, &o);
+    SaveModel(path,
+              TrainFaceModel(Corpus::Open(t.corpus), test::DefaultInventory(), o, {}, ThreadPoolFor(2)));
+  }
+  const FaceModel m = LoadModel(path);
+  JackServer jack;
+  jack.Start();
+  PrivateDaemon d(path, kMic);
+  ASSERT_TRUE(jack.WaitPort("PortAudio:in_0", 10)) << test::ReadText(d.log);
+  const std::string dir = t.corpus + "/sentences/s008/";
+  std::vector<float> audio(16000, 0.0f);
+  const std::vector<float> speech = ReadAudioFile(dir + "audio.wav").samples;
+  audio.insert(audio.end(), speech.begin(), speech.end());
+  audio.resize(audio.size() + 16000, 0.0f);
+  const std::string wav = d.dir / "padded.wav";
+  WriteWavFile(wav, audio, 16000);
+  const double seconds = static_cast<double>(audio.size()) / 16000.0;
+  const auto r = test::Record(d, "default", static_cast<std::int64_t>(seconds * 50), [&] {
+    std::system(("JACK_PLAY_CONNECT_TO=PortAudio:in_0 jack-play " + wav + " > /dev/null 2>&1").c_str());
+  });
+  ASSERT_EQ(r.frames.size(), static_cast<std::size_t>(seconds * 50));
+  EXPECT_EQ(r.gaps, 0);
+  const auto st = d.Status();
+  EXPECT_DOUBLE_EQ(st.live_latency_ms, LiveLatencyMs(m));
+  const auto& s = st.streams.at(0);
+  EXPECT_EQ(s.labels, "recognized");
+  EXPECT_EQ(s.device_errors, 0);
+  if (s.recognizer_rtf > test::kRecognizerHeadroomRtf) GTEST_SKIP() << test::SlowRecognizer(s.recognizer_rtf);
+  std::printf(
+      "live budget through JACK: bound %.0f ms; audio to face p50 %.0f ms, p99 %.0f ms, max %.0f ms\n",
+      st.live_latency_ms, s.e2e_p50_ms, s.e2e_p99_ms, s.e2e_max_ms);
+  // The audio context and the post-processing come first: no frame before them.
+  const double floor_ms =
+      static_cast<double>(FeatureLookahead(m.features).audio_us) / 1000.0 + (m.smoother_frames + 1) * 20.0;
+  EXPECT_GE(s.e2e_p50_ms, floor_ms - 20.0);
+  EXPECT_LE(s.e2e_p50_ms, st.live_latency_ms + m.live.block_ms + 5.0 * test::TimeScale());
+  const std::vector<double> open = LipDistances(r.frames, m);
+  EXPECT_GT(BestLagCorrelation(open, LogEnergy(audio)), 0.3) << "the mouth follows the audio";
 }
 
 // The tts voice on a real output: the daemon's playback helper plays into JACK's dummy server, which
