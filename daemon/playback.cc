@@ -46,6 +46,10 @@ constexpr std::size_t kPieceFloats = PIPE_BUF / sizeof(float);
 
 }  // namespace
 
+double VoiceDelayMs(double face_delay_ms, double block_ms, double output_latency_ms) {
+  return std::max(0.0, face_delay_ms - std::max(0.0, block_ms) - std::max(0.0, output_latency_ms));
+}
+
 VoiceQueue::VoiceQueue(std::size_t capacity, std::size_t delay_samples)
     : ring_(capacity + delay_samples), delay_(delay_samples) {}
 
@@ -96,6 +100,11 @@ int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
   const int block = std::max(16, static_cast<int>(std::lround(o.block_frames * ratio)));
   PaStream* pa = OpenHelperStream(false, device, name + " at " + std::to_string(rate) + " Hz", rate, block,
                                   Callback, &shared, out_fd);
+  // The device's block and its output latency are part of the voice's way to the air: off the delay.
+  const PaStreamInfo* info = Pa_GetStreamInfo(pa);
+  const double delay_ms =
+      VoiceDelayMs(o.delay_ms, 1000.0 * block / rate, info ? 1000.0 * info->outputLatency : 0.0);
+  shared.queue.SetDelay(static_cast<std::size_t>(delay_ms * static_cast<double>(rate) / 1000.0));
   std::vector<std::byte> bytes(64 * 1024);
   std::vector<float> samples(bytes.size() / sizeof(float));
   std::vector<float> converted(static_cast<std::size_t>(static_cast<double>(samples.size()) * ratio) + 256);

@@ -11,6 +11,7 @@
 
 #include <sys/types.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cstdint>
 #include <span>
@@ -44,6 +45,8 @@ class VoiceQueue {
   std::size_t Pull(std::span<float> out);
   // Consumer: whether anything is queued.
   bool empty() const { return ring_.size() == 0; }
+  // Producer, before the first Push: a shorter delay than the one constructed with (VoiceDelayMs).
+  void SetDelay(std::size_t delay_samples) { delay_ = std::min(delay_, delay_samples); }
 
  private:
   bool WillDelay() const;
@@ -52,12 +55,18 @@ class VoiceQueue {
   std::atomic<bool> dry_{true};
 };
 
+// The queue's delay that puts an utterance's first sample on the air `face_delay_ms` after it went into the
+// analysis, when its first frame is published: a device that plays blocks of `block_ms` takes the queued
+// samples at its next block (a block later at most) and plays them `output_latency_ms` after that (what
+// PortAudio reports for the stream), so both come off the face's delay (never below 0).
+double VoiceDelayMs(double face_delay_ms, double block_ms, double output_latency_ms);
+
 struct PlaybackOptions {
   std::string device;  // a name or part of one; "" or "default" = the default output
   int sample_rate = 16000;
   int block_frames = 320;
   double stall_ms = 500.0;
-  double delay_ms = 0.0;  // VoiceQueue's delay
+  double delay_ms = 0.0;  // from the voice's analysis to its frames' publication (the face's delay)
 };
 
 // The helper's main: opens the device, plays what `in_fd` delivers until it closes (then what is queued,

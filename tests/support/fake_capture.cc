@@ -93,7 +93,9 @@ int Playback(int argc, char** argv) {
   long long offset = std::ftell(out) / static_cast<long>(sizeof(float));
   // The real helper's queue (with its delay after a pause), played by a "sound card" at 320 samples per
   // 20 ms; whatever stdin holds is taken at each block.
-  speechmesh::daemon::VoiceQueue queue(32000, static_cast<std::size_t>(delay_ms * 16.0));
+  // Its delay as the real helper sets it: the face's less one 20 ms block (no output latency here).
+  const double queue_delay_ms = speechmesh::daemon::VoiceDelayMs(delay_ms, 20.0, 0.0);
+  speechmesh::daemon::VoiceQueue queue(32000, static_cast<std::size_t>(queue_delay_ms * 16.0));
   std::vector<char> bytes(64 * 1024);
   std::vector<float> samples(bytes.size() / sizeof(float));
   std::size_t have = 0;  // bytes of an incomplete sample

@@ -531,7 +531,8 @@ TEST(AudioDevice, VoiceOutputAbsentHangingCrashingReportedTheFaceGoesOnAndTheVoi
   const double lookahead_ms =
       protocol::DecodeModelReply(protocol::Bytes(clients::Request(d.control, protocol::EncodeModelRequest())))
           .lookahead_ms;
-  const auto delay = static_cast<std::size_t>(lookahead_ms * 16.0);
+  // The queue's delay: the look-ahead less the device's 20 ms block (daemon/playback.h, VoiceDelayMs).
+  const auto delay = static_cast<std::size_t>((lookahead_ms - 20.0) * 16.0);
   ASSERT_GT(voice.size(), delay + 16000) << "the sentence is about 2 s";
   for (std::size_t i = 0; i < delay; ++i) ASSERT_EQ(voice[i], 0.0f) << "sample " << i;
   std::size_t moving = 0;
@@ -539,7 +540,7 @@ TEST(AudioDevice, VoiceOutputAbsentHangingCrashingReportedTheFaceGoesOnAndTheVoi
   const double voice_s = static_cast<double>(voice.size() - delay) / 16000.0;
   EXPECT_NEAR(voice_s, static_cast<double>(moving) * 0.02, 0.1) << "voice and animated frames";
   // In sync: the device starts playing the utterance's first sample when the utterance's first frame
-  // is published (both the look-ahead after its audio went in), within a block or two.
+  // is published (both the look-ahead after its audio went in).
   // The device plays 20 ms blocks; the utterance's first sample plays inside the block that holds it, at
   // the block's start plus its offset in the block (16 samples per ms).
   std::int64_t first_sample_ns = 0;
@@ -558,7 +559,8 @@ TEST(AudioDevice, VoiceOutputAbsentHangingCrashingReportedTheFaceGoesOnAndTheVoi
   const double offset_ms = static_cast<double>(first_sample_ns - first_frame_ns) / 1e6;
   std::printf("voice - face at the utterance's start: %.1f ms (look-ahead %.0f ms)\n", offset_ms,
               lookahead_ms);
-  EXPECT_LT(std::abs(offset_ms), 60.0 * test::TimeScale());
+  // Voice and face leave together: within 20 ms of each other.
+  EXPECT_LE(std::abs(offset_ms), 20.0 * test::TimeScale());
   // Every helper but the playing one is gone, and that one goes with the daemon.
   const std::vector<long> pids = Launches(state);
   for (std::size_t i = 0; i + 1 < pids.size(); ++i)
