@@ -331,7 +331,9 @@ Runner AddModelCommands(CLI::App& app) {
   synth->add_option("--model", s->model, "Model file")->required();
   synth->add_option("--audio", s->audio, "Audio file")->required();
   synth->add_option("--labels", s->labels, "Phoneme labels (x and p models need them, or --recognize)");
-  synth->add_flag("--recognize", s->recognize, "Labels from the audio, by the phone recogniser (as live)");
+  synth->add_flag("--recognize", s->recognize,
+                  "Labels from the audio, by the phone recogniser (as live; a live-budget model hears them "
+                  "block by block, as the daemon runs it)");
   synth->add_option("--recognizer-set", s->recognizer_settings,
                     "With --recognize: one recogniser key, e.g. recognizer.stability_ms=200");
   synth->add_flag("--no-post", s->no_post, "Skip the low-pass and the bilabial constraint");
