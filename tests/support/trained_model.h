@@ -83,4 +83,16 @@ inline TrainedModel& SharedTrainedModel() {
   return t;
 }
 
+// A live-budget model (`train --latency live` at its defaults) of the shared corpus, 20 trees, s008 held
+// out: saved at `path` and returned as read back from it.
+inline FaceModel TrainLiveBudgetModel(const std::string& path) {
+  TrainOptions o;
+  o.forest.n_trees = 20;
+  o.exclude = {"s008"};
+  ApplyLiveBudget({}, &o);
+  SaveModel(path, TrainFaceModel(Corpus::Open(SharedTrainedModel().corpus), DefaultInventory(), o, {},
+                                 ThreadPoolFor(2)));
+  return LoadModel(path);
+}
+
 }  // namespace speechmesh::test

@@ -131,6 +131,26 @@ double BestLagCorrelation(const std::vector<double>& open, const std::vector<dou
   return best;
 }
 
+// The held-out sentence with a second of silence before and after it, cut to whole 20 ms frames.
+std::vector<float> HeldOutPadded() {
+  std::vector<float> audio(16000, 0.0f);
+  const std::vector<float> speech =
+      ReadAudioFile(test::SharedTrainedModel().corpus + "/sentences/s008/audio.wav").samples;
+  audio.insert(audio.end(), speech.begin(), speech.end());
+  audio.resize((audio.size() + 16000) / 320 * 320, 0.0f);
+  return audio;
+}
+
+// `audio` written to `wav` and played by jack-play into the daemon's PortAudio input: the frames it
+// published meanwhile, one per 20 ms of the audio.
+clients::SubscribeResult PlayIntoTheDaemon(const PrivateDaemon& d, const std::vector<float>& audio,
+                                           const std::string& wav) {
+  WriteWavFile(wav, audio, 16000);
+  return test::Record(d, "default", static_cast<std::int64_t>(audio.size() / 320), [&] {
+    std::system(("JACK_PLAY_CONNECT_TO=PortAudio:in_0 jack-play " + wav + " > /dev/null 2>&1").c_str());
+  });
+}
+
 TEST(AudioDevice, JackDummyServerIntoTheDaemonsPortAudioInput) {
   if (!Have("jackd") || !Have("jack-play") || !Have("jack_lsp"))
     GTEST_SKIP() << "jackd2 / jack-tools not installed";
@@ -139,19 +159,10 @@ TEST(AudioDevice, JackDummyServerIntoTheDaemonsPortAudioInput) {
   jack.Start();
   PrivateDaemon d(t.model_path, kMic);
   ASSERT_TRUE(jack.WaitPort("PortAudio:in_0", 10)) << test::ReadText(d.log);
-  // A sentence with a second of silence before and after it, played into the daemon's input.
-  const std::string dir = t.corpus + "/sentences/s008/";
-  std::vector<float> audio(16000, 0.0f);
-  const std::vector<float> speech = ReadAudioFile(dir + "audio.wav").samples;
-  audio.insert(audio.end(), speech.begin(), speech.end());
-  audio.resize(audio.size() + 16000, 0.0f);
+  const std::vector<float> audio = HeldOutPadded();
   const std::string wav = d.dir / "padded.wav";
-  WriteWavFile(wav, audio, 16000);
-  const double seconds = static_cast<double>(audio.size()) / 16000.0;
-  const auto r = test::Record(d, "default", static_cast<std::int64_t>(seconds * 50), [&] {
-    std::system(("JACK_PLAY_CONNECT_TO=PortAudio:in_0 jack-play " + wav + " > /dev/null 2>&1").c_str());
-  });
-  ASSERT_EQ(r.frames.size(), static_cast<std::size_t>(seconds * 50));
+  const auto r = PlayIntoTheDaemon(d, audio, wav);
+  ASSERT_EQ(r.frames.size(), audio.size() / 320);
   EXPECT_EQ(r.gaps, 0);
   // The mouth follows the audio (the daemon's clock and the player's start are not aligned).
   const double best = BestLagCorrelation(LipDistances(r.frames, t.model), LogEnergy(audio));
@@ -236,31 +247,14 @@ TEST(AudioDevice, JackDummyServerIntoALiveBudgetModelKeepsItsBound) {
     GTEST_SKIP() << "jackd2 / jack-tools not installed";
   const auto& t = test::SharedTrainedModel();
   const std::string path = t.dir / "live.smm";
-  {
-    TrainOptions o;
-    o.forest.n_trees = 20;
-    o.exclude = {"s008"};
-    ApplyLiveBudget({}, &o);
-    SaveModel(path,
-              TrainFaceModel(Corpus::Open(t.corpus), test::DefaultInventory(), o, {}, ThreadPoolFor(2)));
-  }
-  const FaceModel m = LoadModel(path);
+  const FaceModel m = test::TrainLiveBudgetModel(path);
   JackServer jack;
   jack.Start();
   PrivateDaemon d(path, kMic);
   ASSERT_TRUE(jack.WaitPort("PortAudio:in_0", 10)) << test::ReadText(d.log);
-  const std::string dir = t.corpus + "/sentences/s008/";
-  std::vector<float> audio(16000, 0.0f);
-  const std::vector<float> speech = ReadAudioFile(dir + "audio.wav").samples;
-  audio.insert(audio.end(), speech.begin(), speech.end());
-  audio.resize(audio.size() + 16000, 0.0f);
-  const std::string wav = d.dir / "padded.wav";
-  WriteWavFile(wav, audio, 16000);
-  const double seconds = static_cast<double>(audio.size()) / 16000.0;
-  const auto r = test::Record(d, "default", static_cast<std::int64_t>(seconds * 50), [&] {
-    std::system(("JACK_PLAY_CONNECT_TO=PortAudio:in_0 jack-play " + wav + " > /dev/null 2>&1").c_str());
-  });
-  ASSERT_EQ(r.frames.size(), static_cast<std::size_t>(seconds * 50));
+  const std::vector<float> audio = HeldOutPadded();
+  const auto r = PlayIntoTheDaemon(d, audio, d.dir / "padded.wav");
+  ASSERT_EQ(r.frames.size(), audio.size() / 320);
   EXPECT_EQ(r.gaps, 0);
   const auto st = d.Status();
   EXPECT_DOUBLE_EQ(st.live_latency_ms, LiveLatencyMs(m));

@@ -525,18 +525,9 @@ TEST(Daemon, RecordedStreamLatencyWithRecognisedLabelsAtRealTime) {
 TEST(Daemon, ALiveBudgetStreamIsSynthRecognizeAndLeavesWithinItsBound) {
   SPEECHMESH_REQUIRE_DATA(
       test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0870.wav"));
-  const auto& t = test::SharedTrainedModel();
   test::TempDir dir;
   const std::string path = dir / "live.smm";
-  {
-    TrainOptions o;
-    o.forest.n_trees = 20;
-    o.exclude = {"s008"};
-    ApplyLiveBudget({}, &o);
-    SaveModel(path,
-              TrainFaceModel(Corpus::Open(t.corpus), test::DefaultInventory(), o, {}, ThreadPoolFor(2)));
-  }
-  const FaceModel m = LoadModel(path);
+  const FaceModel m = test::TrainLiveBudgetModel(path);
   Input in;
   in.audio = test::SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0870.wav");
   in.samples = ReadAudioFile(in.audio).samples;
