@@ -65,11 +65,7 @@ std::vector<Recording> NineRecordings(const std::string& d) {
 
 Row Measure(const Point& p, const std::vector<Recording>& recs, const PhonemeInventory& inv) {
   const FaceModel m = LoadModel(p.model);
-  RecognizerConfig config;
-  ApplyLiveTiming(m, &config);
-  for (const auto& s : p.settings) RecognizerConfigSchema().ApplySetting(s, &config);
-  config.Validate();
-  std::unique_ptr<PhoneRecognizer> rec = MakePhoneRecognizer(config);
+  std::unique_ptr<PhoneRecognizer> rec = MakePhoneRecognizer(RecognizerConfigFor(m, p.settings));
   // The daemon's options for a recognised stream of this model (daemon/engine_model.cc), at the defaults.
   const StreamOptions o = RecognizedStreamOptions(m, {}, 600.0);
   const Micros hop = MillisToMicros(m.features.mfcc.hop_ms);

@@ -19,6 +19,14 @@ void ApplyLiveTiming(const FaceModel& model, RecognizerConfig* config) {
   config->block_ms = model.live.block_ms;
 }
 
+RecognizerConfig RecognizerConfigFor(const FaceModel& model, const std::vector<std::string>& settings) {
+  RecognizerConfig config;
+  ApplyLiveTiming(model, &config);
+  for (const auto& s : settings) RecognizerConfigSchema().ApplySetting(s, &config);
+  config.Validate();
+  return config;
+}
+
 LiveSynthesis SynthesizeRecognized(const FaceModel& model, std::span<const float> audio,
                                    PhoneRecognizer& recognizer, const PhonemeInventory& inventory,
                                    const StreamOptions& options, const std::string& source) {

@@ -13,6 +13,7 @@
 #pragma once
 
 #include <span>
+#include <string>
 #include <vector>
 
 #include "core/model/stream_synth.h"
@@ -41,5 +42,8 @@ StreamOptions RecognizedStreamOptions(const FaceModel& model, StreamOptions base
 
 // The recogniser settings a live-budget model was made for, over `config` (unchanged for other models).
 void ApplyLiveTiming(const FaceModel& model, RecognizerConfig* config);
+// The recogniser to run `model` with: the defaults, the model's live timing over them, then `settings`
+// ("recognizer.key=value") over that. Throws speechmesh::Error naming a bad setting.
+RecognizerConfig RecognizerConfigFor(const FaceModel& model, const std::vector<std::string>& settings);
 
 }  // namespace speechmesh

@@ -276,6 +276,36 @@ void RunInfo(const std::string& path) {
 
 }  // namespace
 
+LiveBudget ParseLiveBudget(const std::vector<std::string>& settings) {
+  LiveBudget b;
+  for (const std::string& kv : settings) {
+    const auto eq = kv.find('=');
+    const std::string key = kv.substr(0, eq);
+    double v = 0.0;
+    const char* first = eq == std::string::npos ? nullptr : kv.data() + eq + 1;
+    const char* last = kv.data() + kv.size();
+    const bool number = first != nullptr && std::from_chars(first, last, v).ptr == last && first != last;
+    if (!number) throw Error("--live '" + kv + "': use key=number");
+    if (key == "audio_ms") {
+      b.audio_ms = v;
+    } else if (key == "labels_ms") {
+      b.labels_ms = v;
+    } else if (key == "smoother_frames") {
+      b.smoother_frames = static_cast<int>(v);
+    } else if (key == "wait_ms") {
+      b.timing.label_wait_ms = v;
+    } else if (key == "stability_ms") {
+      b.timing.stability_ms = v;
+    } else if (key == "block_ms") {
+      b.timing.block_ms = v;
+    } else {
+      throw Error("--live '" + kv +
+                  "': keys are audio_ms, labels_ms, smoother_frames, wait_ms, stability_ms, block_ms");
+    }
+  }
+  return b;
+}
+
 Runner AddModelCommands(CLI::App& app) {
   auto t = std::make_shared<TrainCliOptions>();
   CLI::App* train = app.add_subcommand("train", "Train a model (PCA face model + regressor) on a corpus");

@@ -1,7 +1,6 @@
 // speechmesh recognize: phoneme labels from audio alone, by the streaming phone recogniser the daemon runs,
 // fed the recording in chunks as a microphone would; optionally scored against reference labels.
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -132,44 +131,10 @@ LabelSequence RecognizeRecording(const std::vector<std::string>& settings, std::
   return l;
 }
 
-LiveBudget ParseLiveBudget(const std::vector<std::string>& settings) {
-  LiveBudget b;
-  for (const std::string& kv : settings) {
-    const auto eq = kv.find('=');
-    const std::string key = kv.substr(0, eq);
-    double v = 0.0;
-    const char* first = eq == std::string::npos ? nullptr : kv.data() + eq + 1;
-    const char* last = kv.data() + kv.size();
-    const bool number = first != nullptr && std::from_chars(first, last, v).ptr == last && first != last;
-    if (!number) throw Error("--live '" + kv + "': use key=number");
-    if (key == "audio_ms") {
-      b.audio_ms = v;
-    } else if (key == "labels_ms") {
-      b.labels_ms = v;
-    } else if (key == "smoother_frames") {
-      b.smoother_frames = static_cast<int>(v);
-    } else if (key == "wait_ms") {
-      b.timing.label_wait_ms = v;
-    } else if (key == "stability_ms") {
-      b.timing.stability_ms = v;
-    } else if (key == "block_ms") {
-      b.timing.block_ms = v;
-    } else {
-      throw Error("--live '" + kv +
-                  "': keys are audio_ms, labels_ms, smoother_frames, wait_ms, stability_ms, block_ms");
-    }
-  }
-  return b;
-}
-
 LiveSynthesis SynthesizeLive(const std::vector<std::string>& settings, const FaceModel& model,
                              std::span<const float> audio_16k, const PhonemeInventory& inv,
                              const StreamOptions& base, const std::string& source) {
-  RecognizerConfig config;
-  ApplyLiveTiming(model, &config);
-  for (const auto& s : settings) RecognizerConfigSchema().ApplySetting(s, &config);
-  config.Validate();
-  std::unique_ptr<PhoneRecognizer> rec = MakePhoneRecognizer(config);
+  std::unique_ptr<PhoneRecognizer> rec = MakePhoneRecognizer(RecognizerConfigFor(model, settings));
   // The daemon's audio-time wait (recognizer.label_wait_ms) comes after the heard time's on a recogniser
   // that keeps up: only the latter is simulated.
   const StreamOptions o = RecognizedStreamOptions(model, base, -1.0);
