@@ -28,13 +28,21 @@ struct Shared {
   Shared(std::size_t capacity, std::size_t delay) : queue(capacity, delay) {}
   VoiceQueue queue;
   std::atomic<std::int64_t> last_callback_ns{0};
+  // What the callbacks see of the way to the air: outputBufferDacTime - currentTime, seconds (0 until
+  // a callback has said). On JACK it holds the server's playback latency, which the stream's info leaves
+  // out.
+  std::atomic<double> dac_lead_s{0.0};
 };
 
 // The real-time callback: plays what is queued, silence for the rest. No allocation, lock, log or Pa_*
 // call.
-int Callback(const void*, void* output, unsigned long frames, const PaStreamCallbackTimeInfo*,
+int Callback(const void*, void* output, unsigned long frames, const PaStreamCallbackTimeInfo* time,
              PaStreamCallbackFlags, void* user) {
   auto* sh = static_cast<Shared*>(user);
+  if (time != nullptr && time->outputBufferDacTime > 0.0) {
+    const double lead = time->outputBufferDacTime - time->currentTime;
+    if (lead > 0.0 && lead < 2.0) sh->dac_lead_s.store(lead, std::memory_order_relaxed);
+  }
   sh->queue.Pull(std::span<float>(static_cast<float*>(output), frames));
   sh->last_callback_ns.store(MonotonicNs(), std::memory_order_release);
   return paContinue;
@@ -51,7 +59,7 @@ double VoiceDelayMs(double face_delay_ms, double block_ms, double output_latency
 }
 
 VoiceQueue::VoiceQueue(std::size_t capacity, std::size_t delay_samples)
-    : ring_(capacity + delay_samples), delay_(delay_samples) {}
+    : ring_(capacity + delay_samples), max_delay_(delay_samples), delay_(delay_samples) {}
 
 bool VoiceQueue::WillDelay() const {
   return delay_ > 0 && dry_.load(std::memory_order_acquire) && ring_.size() == 0;
@@ -100,11 +108,17 @@ int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
   const int block = std::max(16, static_cast<int>(std::lround(o.block_frames * ratio)));
   PaStream* pa = OpenHelperStream(false, device, name + " at " + std::to_string(rate) + " Hz", rate, block,
                                   Callback, &shared, out_fd);
-  // The device's block and its output latency are part of the voice's way to the air: off the delay.
+  // The device's block and its output latency are part of the voice's way to the air: off the delay. The
+  // latency is the larger of what the stream's info reports and what its callbacks last saw (set again
+  // before every push, so each utterance that starts on a dry queue gets the latest).
   const PaStreamInfo* info = Pa_GetStreamInfo(pa);
-  const double delay_ms =
-      VoiceDelayMs(o.delay_ms, 1000.0 * block / rate, info ? 1000.0 * info->outputLatency : 0.0);
-  shared.queue.SetDelay(static_cast<std::size_t>(delay_ms * static_cast<double>(rate) / 1000.0));
+  const double info_latency_s = info != nullptr ? info->outputLatency : 0.0;
+  const auto set_delay = [&] {
+    const double latency_s = std::max(info_latency_s, shared.dac_lead_s.load(std::memory_order_relaxed));
+    const double delay_ms = VoiceDelayMs(o.delay_ms, 1000.0 * block / rate, 1000.0 * latency_s);
+    shared.queue.SetDelay(static_cast<std::size_t>(delay_ms * static_cast<double>(rate) / 1000.0));
+  };
+  set_delay();
   std::vector<std::byte> bytes(64 * 1024);
   std::vector<float> samples(bytes.size() / sizeof(float));
   std::vector<float> converted(static_cast<std::size_t>(static_cast<double>(samples.size()) * ratio) + 256);
@@ -133,6 +147,7 @@ int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
           std::memcpy(samples.data(), bytes.data(), whole * sizeof(float));
           std::span<const float> in(samples.data(), whole);
           if (resampler) in = ResampleChunk(*resampler, in, converted);
+          set_delay();
           shared.queue.Push(in);
           carry = have - whole * sizeof(float);
           std::memmove(bytes.data(), bytes.data() + whole * sizeof(float), carry);

@@ -45,12 +45,14 @@ class VoiceQueue {
   std::size_t Pull(std::span<float> out);
   // Consumer: whether anything is queued.
   bool empty() const { return ring_.size() == 0; }
-  // Producer, before the first Push: a shorter delay than the one constructed with (VoiceDelayMs).
-  void SetDelay(std::size_t delay_samples) { delay_ = std::min(delay_, delay_samples); }
+  // Producer: the delay of the next utterance that starts on a dry queue, at most the one constructed
+  // with (VoiceDelayMs).
+  void SetDelay(std::size_t delay_samples) { delay_ = std::min(max_delay_, delay_samples); }
 
  private:
   bool WillDelay() const;
   SpscRing<float> ring_;
+  std::size_t max_delay_;
   std::size_t delay_;
   std::atomic<bool> dry_{true};
 };
@@ -58,7 +60,8 @@ class VoiceQueue {
 // The queue's delay that puts an utterance's first sample on the air `face_delay_ms` after it went into the
 // analysis, when its first frame is published: a device that plays blocks of `block_ms` takes the queued
 // samples at its next block (a block later at most) and plays them `output_latency_ms` after that (what
-// PortAudio reports for the stream), so both come off the face's delay (never below 0).
+// PortAudio reports for the stream, or its callbacks' outputBufferDacTime - currentTime when that is
+// larger, as on JACK), so both come off the face's delay (never below 0).
 double VoiceDelayMs(double face_delay_ms, double block_ms, double output_latency_ms);
 
 struct PlaybackOptions {

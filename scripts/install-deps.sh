@@ -16,7 +16,7 @@ packages=(
   libespeak-ng-dev espeak-ng-data flite1-dev libarchive-dev
   libpocketsphinx-dev libsphinxbase-dev pocketsphinx-en-us
   libmsgpack-cxx-dev libtinygltf-dev libssl-dev libboost-dev liblo-dev
-  portaudio19-dev libzmq3-dev cppzmq-dev jackd2 jack-tools
+  portaudio19-dev libzmq3-dev cppzmq-dev jackd2 jack-tools libjack-jackd2-dev
   libavformat-dev libavcodec-dev libavutil-dev libswscale-dev libswresample-dev ffmpeg
   libdlib-dev libdlib-data
   python3 python3-zmq python3-msgpack python3-numpy

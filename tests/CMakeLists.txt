@@ -198,8 +198,10 @@ add_dependencies(proxy_test speechmeshd)
 add_executable(fake_capture support/fake_capture.cc)
 target_link_libraries(fake_capture PRIVATE speechmesh_daemon)
 speechmesh_test(audio_device_test system/audio_device_test.cc LABELS daemon device SERIAL)
+# libjack: an in-process JACK client times the voice where it leaves the daemon's output port.
+pkg_check_modules(JACK REQUIRED IMPORTED_TARGET jack)
 target_link_libraries(audio_device_test PRIVATE speechmesh_clients speechmesh_demo speechmesh_voices
-                      speechmesh_recognizers)
+                      speechmesh_recognizers PkgConfig::JACK)
 target_compile_definitions(audio_device_test PRIVATE SPEECHMESH_FAKE_CAPTURE="$<TARGET_FILE:fake_capture>")
 add_dependencies(audio_device_test speechmeshd fake_capture)
 

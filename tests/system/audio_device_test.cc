@@ -4,8 +4,10 @@
 // neutral frames, and picks the device up when it appears; a device that vanishes mid-stream is
 // reported and recovered from the same way.
 #include <gtest/gtest.h>
+#include <jack/jack.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -17,6 +19,7 @@
 #include "core/model/model_io.h"
 #include "core/model/stream_synth.h"
 #include "core/speech/audio.h"
+#include "platform/clock.h"
 #include "platform/thread_pool.h"
 #include "recognizers/phone_recognizer.h"
 #include "tests/support/daemon_util.h"
@@ -80,6 +83,87 @@ class JackServer {
   long pid_ = -1;
   std::string log_ = "/tmp/speechmesh-jackd-" + std::to_string(getpid()) + ".log";
   std::string pidfile_ = "/tmp/speechmesh-jackd-" + std::to_string(getpid()) + ".pid";
+};
+
+// An in-process JACK client recording one port of the server (the daemon's voice) and when each of its
+// samples reaches the air: the start of the cycle that carried it, plus the sample's offset in the
+// period and the playback latency the server reports for its first physical playback port (JACK's
+// latency counts from the cycle in which data is written); on MonotonicNs()'s clock, the frames'
+// t_publish_ns.
+class JackProbe {
+ public:
+  JackProbe(const std::string& port, double seconds) {
+    client_ = jack_client_open("speechmesh-probe", JackNoStartServer, nullptr);
+    if (client_ == nullptr) return;
+    rate_ = static_cast<int>(jack_get_sample_rate(client_));
+    samples_.resize(static_cast<std::size_t>(seconds * rate_));
+    cycles_.resize(samples_.size() / 16 + 16);
+    in_ = jack_port_register(client_, "in", JACK_DEFAULT_AUDIO_TYPE, JackPortIsInput, 0);
+    jack_set_process_callback(client_, &JackProbe::Process, this);
+    if (in_ == nullptr || jack_activate(client_) != 0) {
+      Close();
+      return;
+    }
+    if (jack_port_t* play = jack_port_by_name(client_, "system:playback_1")) {
+      jack_latency_range_t range{};
+      jack_port_get_latency_range(play, JackPlaybackLatency, &range);
+      latency_frames_ = range.max;
+    }
+    connected_ = jack_connect(client_, port.c_str(), jack_port_name(in_)) == 0;
+  }
+  ~JackProbe() { Close(); }
+  JackProbe(const JackProbe&) = delete;
+  JackProbe& operator=(const JackProbe&) = delete;
+  bool connected() const { return connected_; }
+  int rate() const { return rate_; }
+  double latency_ms() const { return 1000.0 * latency_frames_ / rate_; }
+  // Leaves the server: what was recorded stays readable.
+  void Close() {
+    if (client_ != nullptr) jack_client_close(client_);
+    client_ = nullptr;
+  }
+  std::size_t size() const { return recorded_.load(std::memory_order_acquire); }
+  std::vector<float> samples() const {
+    return {samples_.begin(), samples_.begin() + static_cast<long>(size())};
+  }
+  // When recorded sample i leaves (i < size()), MonotonicNs() time.
+  std::int64_t LeaveNs(std::size_t i) const {
+    const std::size_t n = cycles_done_.load(std::memory_order_acquire);
+    std::size_t c = 0;
+    while (c + 1 < n && cycles_[c + 1].first <= i) ++c;
+    return cycles_[c].second +
+           static_cast<std::int64_t>((i - cycles_[c].first) + latency_frames_) * 1000000000 / rate_;
+  }
+
+ private:
+  static int Process(jack_nframes_t n, void* arg) {
+    auto* p = static_cast<JackProbe*>(arg);
+    const std::int64_t mono_ns = MonotonicNs();
+    const jack_time_t now_us = jack_get_time();
+    jack_nframes_t frames = 0;
+    jack_time_t current_us = 0, next_us = 0;
+    float period_us = 0;
+    if (jack_get_cycle_times(p->client_, &frames, &current_us, &next_us, &period_us) != 0) return 0;
+    const std::size_t at = p->recorded_.load(std::memory_order_relaxed);
+    const std::size_t c = p->cycles_done_.load(std::memory_order_relaxed);
+    if (at + n > p->samples_.size() || c >= p->cycles_.size()) return 0;
+    const auto* in = static_cast<const float*>(jack_port_get_buffer(p->in_, n));
+    std::copy(in, in + n, p->samples_.begin() + static_cast<long>(at));
+    p->cycles_[c] = {
+        at, mono_ns + (static_cast<std::int64_t>(current_us) - static_cast<std::int64_t>(now_us)) * 1000};
+    p->cycles_done_.store(c + 1, std::memory_order_release);
+    p->recorded_.store(at + n, std::memory_order_release);
+    return 0;
+  }
+
+  jack_client_t* client_ = nullptr;
+  jack_port_t* in_ = nullptr;
+  int rate_ = 1;
+  jack_nframes_t latency_frames_ = 0;
+  bool connected_ = false;
+  std::vector<float> samples_;
+  std::vector<std::pair<std::size_t, std::int64_t>> cycles_;  // first sample, its cycle's start (ns)
+  std::atomic<std::size_t> recorded_{0}, cycles_done_{0};
 };
 
 const std::string kMic = "[source]\ntype = \"mic\"\n[mic]\nretry_initial_ms = 100.0\nretry_max_ms = 400.0\n";
@@ -275,13 +359,12 @@ TEST(AudioDevice, JackDummyServerIntoALiveBudgetModelKeepsItsBound) {
 }
 
 // The tts voice on a real output: the daemon's playback helper plays into JACK's dummy server, which
-// runs at 48 kHz as JACK usually does (the helper resamples the 16 kHz voice), and jack-record records it
-// from the helper's port. The recording is the sentence (as long as its animated frames, and
-// the mouth follows its loudness); with the server killed the face goes on and the failure is reported;
-// when the server is back, so is the voice.
-TEST(AudioDevice, JackDummyServerPlaysTheVoiceAndTheVoiceComesBackWithTheServer) {
-  if (!Have("jackd") || !Have("jack-record") || !Have("jack_lsp"))
-    GTEST_SKIP() << "jackd2 / jack-tools not installed";
+// runs at 48 kHz as JACK usually does (the helper resamples the 16 kHz voice), and an in-process JACK
+// client (JackProbe) records it from the helper's port. The recording is the sentence (as long as its
+// animated frames, and the mouth follows its loudness), and it leaves within 20 ms of its face; with the
+// server killed the face goes on and the failure is reported; when the server is back, so is the voice.
+TEST(AudioDevice, JackDummyServerPlaysTheVoiceWithItsFaceAndTheVoiceComesBackWithTheServer) {
+  if (!Have("jackd") || !Have("jack_lsp")) GTEST_SKIP() << "jackd2 not installed";
   const auto& t = test::SharedTrainedModel();
   JackServer jack(48000);
   jack.Start();
@@ -289,43 +372,70 @@ TEST(AudioDevice, JackDummyServerPlaysTheVoiceAndTheVoiceComesBackWithTheServer)
                   "[source]\ntype = \"tts\"\n[tts]\noutput_device = \"default\"\n"
                   "output_retry_initial_ms = 100.0\noutput_retry_max_ms = 400.0\n");
   ASSERT_TRUE(jack.WaitPort("PortAudio:out_0", 10)) << test::ReadText(d.log);
-  const std::string wav = d.dir / "voice.wav";
-  const auto r = test::Record(d, "default", 250, [&] {
-    std::system(("jack-record -p PortAudio:out_0 -n 1 -t 5 " + wav + " > /dev/null 2>&1 &").c_str());
-    std::this_thread::sleep_for(std::chrono::milliseconds(300));
-    const auto reply =
-        clients::Request(d.control, protocol::EncodeSay("Glue the sheet to the dark blue background."));
-    EXPECT_EQ(protocol::DecodeReplyHeader(protocol::Bytes(reply)).type, "ok");
-  });
-  ASSERT_EQ(r.frames.size(), 250u);
-  EXPECT_EQ(r.gaps, 0);
-  for (int i = 0; i < 50 && test::ReadText(wav).size() < 48000 * 4 * 4; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));  // jack-record stops after 5 s
-  std::this_thread::sleep_for(std::chrono::milliseconds(200));
-  const std::vector<float> voice = ReadAudioFile(wav).samples;
-  const std::vector<double> loud = LogEnergy(voice);
-  std::size_t first = loud.size(), last = 0, moving = 0;
-  for (std::size_t k = 0; k < loud.size(); ++k)
-    if (loud[k] > std::log(320 * 1e-6)) first = std::min(first, k), last = k;  // RMS above 1e-3
-  for (const auto& f : r.frames) moving += !IsNeutral(f, t.model);
-  ASSERT_LT(first, last) << "nothing was played";
-  const double voiced_s = static_cast<double>(last + 1 - first) * 0.02;
-  std::printf("voice through JACK: %.2f s above -60 dB; %zu animated frames (%.2f s)\n", voiced_s, moving,
-              static_cast<double>(moving) * 0.02);
-  EXPECT_LT(voiced_s, static_cast<double>(moving) * 0.02 + 0.05);
-  EXPECT_GT(voiced_s, static_cast<double>(moving) * 0.02 - 0.5);  // espeak's quiet lead-in and tail
-  // It is the sentence: its loudness follows that of the same text synthesised here (espeak-ng carries
-  // state between utterances, so the two are alike rather than equal), at the best lag.
-  EspeakTts tts("en-us");
-  TtsVoice v;
-  v.name = "en-us";
-  const TtsResult ref = tts.Synthesize("Glue the sheet to the dark blue background.", v);
-  const std::vector<double> ref_loud = LogEnergy(Resample(ref.samples, ref.sample_rate, 16000));
-  const std::vector<double> played(loud.begin() + static_cast<long>(first),
-                                   loud.begin() + static_cast<long>(last) + 1);
-  const double match = BestLagCorrelation(played, ref_loud, played.size() * 3 / 4);
-  std::printf("the played voice's loudness vs the sentence's: best r = %.2f\n", match);
-  EXPECT_GT(match, 0.8);
+  const char* sentence = "Glue the sheet to the dark blue background.";
+  std::vector<float> played48;
+  std::int64_t first_sample_ns = 0;
+  double port_latency_ms = 0;
+  {
+    JackProbe probe("PortAudio:out_0", 8.0);
+    ASSERT_TRUE(probe.connected()) << "the probe could not connect to PortAudio:out_0";
+    ASSERT_EQ(probe.rate(), 48000);
+    const auto r = test::Record(d, "default", 250, [&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      const auto reply = clients::Request(d.control, protocol::EncodeSay(sentence));
+      EXPECT_EQ(protocol::DecodeReplyHeader(protocol::Bytes(reply)).type, "ok");
+    });
+    ASSERT_EQ(r.frames.size(), 250u);
+    EXPECT_EQ(r.gaps, 0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the voice's tail, played after its face
+    probe.Close();
+    played48 = probe.samples();
+    port_latency_ms = probe.latency_ms();
+    // The utterance's first sample: the first the probe heard (the queue before it is exact zeros),
+    // less espeak-ng's own quiet lead-in, measured on the same sentence synthesised here.
+    EspeakTts lead_tts("en-us");
+    TtsVoice lead_voice;
+    lead_voice.name = "en-us";
+    const TtsResult lead = lead_tts.Synthesize(sentence, lead_voice);
+    std::size_t lead_n = 0, heard = 0;
+    while (lead_n < lead.samples.size() && std::abs(lead.samples[lead_n]) < 1e-3f) ++lead_n;
+    while (heard < played48.size() && std::abs(played48[heard]) < 1e-3f) ++heard;
+    ASSERT_LT(heard, played48.size()) << "nothing was played";
+    first_sample_ns =
+        probe.LeaveNs(heard) - static_cast<std::int64_t>(lead_n) * 1000000000 / lead.sample_rate;
+    std::int64_t first_frame_ns = 0;
+    std::size_t moving = 0;
+    for (const auto& f : r.frames) {
+      moving += !IsNeutral(f, t.model);
+      if (first_frame_ns == 0 && !IsNeutral(f, t.model)) first_frame_ns = f.t_publish_ns;
+    }
+    ASSERT_GT(first_frame_ns, 0);
+    const double offset_ms = static_cast<double>(first_sample_ns - first_frame_ns) / 1e6;
+    std::printf(
+        "voice - face at the utterance's start through JACK: %.1f ms (playback port latency %.1f ms)\n",
+        offset_ms, port_latency_ms);
+    // Voice and face leave together: within 20 ms of each other.
+    EXPECT_LE(std::abs(offset_ms), 20.0 * test::TimeScale());
+    const std::vector<float> voice = Resample(played48, 48000, 16000);
+    const std::vector<double> loud = LogEnergy(voice);
+    std::size_t first = loud.size(), last = 0;
+    for (std::size_t k = 0; k < loud.size(); ++k)
+      if (loud[k] > std::log(320 * 1e-6)) first = std::min(first, k), last = k;  // RMS above 1e-3
+    ASSERT_LT(first, last) << "nothing was played";
+    const double voiced_s = static_cast<double>(last + 1 - first) * 0.02;
+    std::printf("voice through JACK: %.2f s above -60 dB; %zu animated frames (%.2f s)\n", voiced_s, moving,
+                static_cast<double>(moving) * 0.02);
+    EXPECT_LT(voiced_s, static_cast<double>(moving) * 0.02 + 0.05);
+    EXPECT_GT(voiced_s, static_cast<double>(moving) * 0.02 - 0.5);  // espeak's quiet lead-in and tail
+    // It is the sentence: its loudness follows that of the same text synthesised here (espeak-ng carries
+    // state between utterances, so the two are alike rather than equal), at the best lag.
+    const std::vector<double> ref_loud = LogEnergy(Resample(lead.samples, lead.sample_rate, 16000));
+    const std::vector<double> played(loud.begin() + static_cast<long>(first),
+                                     loud.begin() + static_cast<long>(last) + 1);
+    const double match = BestLagCorrelation(played, ref_loud, played.size() * 3 / 4);
+    std::printf("the played voice's loudness vs the sentence's: best r = %.2f\n", match);
+    EXPECT_GT(match, 0.8);
+  }
   EXPECT_EQ(d.Status().streams.at(0).device_errors, 0);
   // The server is killed: the face goes on, the voice output's failure is counted.
   jack.Stop(SIGKILL);

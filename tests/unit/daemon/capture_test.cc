@@ -164,6 +164,43 @@ TEST(VoiceQueue, PushTakesAtMostItsRoomAndRoomAlwaysLeavesTheDelay) {
   EXPECT_EQ(three, Ramp(7, 3));
 }
 
+// The helper sets the delay again before each push (the device's latency, as its callbacks see it): an
+// utterance that starts on a dry queue gets the delay set last, never more than the one constructed with;
+// one that follows without a pause gets none.
+TEST(VoiceQueue, EachUtteranceGetsTheDelaySetLastAtMostTheConstructedOne) {
+  VoiceQueue q(1000, 40);
+  auto zeros_before = [&](std::size_t n) {
+    std::vector<float> b(200, -1.0f);
+    q.Pull(b);
+    std::size_t z = 0;
+    while (z < b.size() && b[z] == 0.0f) ++z;
+    EXPECT_EQ(b[z], 1.0f);
+    std::vector<float> rest(200);
+    while (q.Pull(rest) > 0) {
+    }
+    return z == n;
+  };
+  q.SetDelay(25);
+  EXPECT_EQ(q.Push(Ramp(1, 10)), 10u);
+  EXPECT_TRUE(zeros_before(25));
+  q.SetDelay(500);  // more than constructed: the constructed 40
+  EXPECT_EQ(q.Push(Ramp(1, 10)), 10u);
+  EXPECT_TRUE(zeros_before(40));
+  q.SetDelay(0);
+  EXPECT_EQ(q.Push(Ramp(1, 10)), 10u);
+  EXPECT_TRUE(zeros_before(0));
+  // Set while an utterance plays: the samples that follow it without a pause are not delayed.
+  q.SetDelay(30);
+  EXPECT_EQ(q.Push(Ramp(1, 10)), 10u);
+  q.SetDelay(5);
+  EXPECT_EQ(q.Push(Ramp(11, 10)), 10u);
+  std::vector<float> b(40, -1.0f);
+  EXPECT_EQ(q.Pull(b), 40u);
+  std::vector<float> want(30, 0.0f);
+  for (float v : Ramp(1, 10)) want.push_back(v);
+  EXPECT_EQ(b, want);
+}
+
 // A producer thread and a consumer thread (the helper's reader and its audio callback): every sample
 // pushed is played once, in order, and only delays (zeros) come between them.
 TEST(VoiceQueue, AProducerAndAConsumerThreadLoseNothing) {
