@@ -30,11 +30,14 @@ struct RecognizerConfig {
   // PocketSphinx: the acoustic model directory and the phone language model (Debian's pocketsphinx-en-us).
   std::string hmm = "/usr/share/pocketsphinx/model/en-us/en-us";
   std::string phone_lm = "/usr/share/pocketsphinx/model/en-us/en-us-phone.lm.bin";
-  double beam = 1e-10;             // the HMM beam
-  double pbeam = 1e-10;            // the phone-transition beam
-  double language_weight = 2.0;    // -lw; the default (6.5 for words) collapses phone decoding
-  double stability_ms = 100.0;     // a segment is final once the decoder is this far past its end
-  double block_ms = 50.0;          // decoding granularity: finality is decided every block
+  double beam = 1e-10;           // the HMM beam
+  double pbeam = 1e-10;          // the phone-transition beam
+  double language_weight = 2.0;  // -lw; the default (6.5 for words) collapses phone decoding
+  double stability_ms = 100.0;   // a segment is final once the decoder is this far past its end
+  double block_ms = 50.0;        // decoding granularity: finality is decided every block
+  // A change of phone is final only once the new phone has lasted this long in the best path (its start
+  // this far before the decoded audio); a continuation of the last final phone is final at once (0: off).
+  double hold_change_ms = 0.0;
   double max_utterance_ms = 6000;  // the decoder restarts at the last final boundary after this long
   int threads = 1;                 // the daemon's recogniser threads (streams are shared among them)
   int max_streams = 8;             // the most streams the daemon recognises at once (one decoder each)
@@ -66,6 +69,11 @@ void AddRecognizerKeys(ConfigSchema<C>& s, Ref ref) {
       "recognizer.stability_ms",
       "a phone segment is final (sent on) once the decoder has decoded this far past its end", 0,
       2000, [ref](C & c) -> auto& { return ref(c).stability_ms; });
+  s.Number(
+      "recognizer.hold_change_ms",
+      "a change of phone is final only once the new phone has lasted this long in the best path (0: at "
+      "once, as stability_ms alone decides)",
+      0, 1000, [ref](C & c) -> auto& { return ref(c).hold_change_ms; });
   s.Number(
       "recognizer.block_ms", "decoding block: finality is decided once per block", 10,
       1000, [ref](C & c) -> auto& { return ref(c).block_ms; });

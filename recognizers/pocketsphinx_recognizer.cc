@@ -53,6 +53,7 @@ PocketSphinxRecognizer::PocketSphinxRecognizer(const RecognizerConfig& config) :
   }
   block_samples_ = std::max<std::int64_t>(160, std::llround(config_.block_ms * 16.0));
   stability_samples_ = std::llround(config_.stability_ms * 16.0);
+  hold_samples_ = std::llround(config_.hold_change_ms * 16.0);
   max_utterance_samples_ = std::llround(config_.max_utterance_ms * 16.0);
   const std::string beam = Num(config_.beam), pbeam = Num(config_.pbeam), lw = Num(config_.language_weight);
   std::lock_guard<std::mutex> lock(InitMutex());
@@ -91,6 +92,7 @@ void PocketSphinxRecognizer::Reset() {
   pending_.clear();
   utterance_.clear();
   final_.clear();
+  last_symbol_.clear();
   utterance_start_ = total_samples_ = decoded_samples_ = final_until_ = 0;
   cpu_seconds_ = 0.0;
   // As a new decoder: the prior mean, and no frames counted (cmn_live_set would count a full window).
@@ -156,23 +158,32 @@ void PocketSphinxRecognizer::Harvest(bool all) {
     int sf = 0, ef = 0;
     ps_seg_frames(seg, &sf, &ef);
     const std::int64_t end = utterance_start_ + static_cast<std::int64_t>(ef + 1) * 160;
+    const std::int64_t start = utterance_start_ + static_cast<std::int64_t>(sf) * 160;
+    const std::string word = ps_seg_word(seg);
+    const bool pause = word == "SIL" || (!word.empty() && word.front() == '+');
     if (end > final_limit) {
       // A pause in progress (silence or noise) is final up to the stability limit: sent on in pieces of at
       // least 100 ms, so that a long pause does not hold back every frame in it.
-      const std::string word = ps_seg_word(seg);
-      const bool pause = word == "SIL" || (!word.empty() && word.front() == '+');
-      const std::int64_t start = utterance_start_ + static_cast<std::int64_t>(sf) * 160;
       const std::int64_t upto = utterance_start_ + (final_limit - utterance_start_) / 160 * 160;
       if (pause && start <= final_until_ && upto - final_until_ >= 1600) {
         final_.push_back({SamplesToMicros(final_until_), SamplesToMicros(upto), "SIL"});
         final_until_ = upto;
+        last_symbol_ = "SIL";
       }
       ps_seg_free(seg);
       break;
     }
     if (end <= final_until_) continue;
-    final_.push_back({SamplesToMicros(final_until_), SamplesToMicros(end), ps_seg_word(seg)});
+    const std::string symbol = pause ? std::string("SIL") : word;
+    if (!all && hold_samples_ > 0 && symbol != last_symbol_ &&
+        decoded_samples_ - std::max(start, final_until_) < hold_samples_) {
+      // A new phone not yet held for long enough: later paths decide it (they may still relabel it).
+      ps_seg_free(seg);
+      break;
+    }
+    final_.push_back({SamplesToMicros(final_until_), SamplesToMicros(end), word});
     final_until_ = end;
+    last_symbol_ = symbol;
   }
 }
 

@@ -3,9 +3,11 @@
 // counted from the first sample, with live cepstral mean normalisation (-cmn live, the model's -cmninit as
 // its start). After each block the best partial path is traced back; a segment whose end lies at least
 // stability_ms before the decoded audio is final and is never revised: a later path that moves the
-// boundary is cut at it. After max_utterance_ms the decoder ends its utterance and starts a new one at the
-// last final boundary, decoding again the audio since (kept for that), so memory and the backtrace stay
-// bounded on a microphone that never stops.
+// boundary is cut at it. With hold_change_ms, a segment of another phone than the last final one is
+// final only once its start lies that far before the decoded audio (until then later paths may relabel
+// it); a continuation of the last final phone is final at once. After max_utterance_ms the decoder ends its
+// utterance and starts a new one at the last final boundary, decoding again the audio since (kept for that),
+// so memory and the backtrace stay bounded on a microphone that never stops.
 //
 // One decoder per object (PocketSphinx loads its acoustic model per decoder: an object is large). Not
 // thread-safe; objects in different threads are independent (PocketSphinx's log is silenced once per
@@ -49,6 +51,7 @@ class PocketSphinxRecognizer final : public PhoneRecognizer {
   ps_decoder_s* ps_ = nullptr;
   std::int64_t block_samples_ = 1600;
   std::int64_t stability_samples_ = 3200;
+  std::int64_t hold_samples_ = 0;  // RecognizerConfig::hold_change_ms
   std::int64_t max_utterance_samples_ = 96000;
   std::vector<std::int16_t> pending_;    // samples not yet a whole block
   std::vector<std::int16_t> utterance_;  // the current utterance's audio, for a restart
@@ -59,6 +62,7 @@ class PocketSphinxRecognizer final : public PhoneRecognizer {
   bool in_utterance_ = false;
   bool finished_ = false;
   std::vector<RecognizedPhone> final_;
+  std::string last_symbol_;  // of the last final segment (pauses as "SIL")
   double cpu_seconds_ = 0.0;
   std::vector<float> cmn_init_;  // mfcc_t is float in Debian's build (static_assert in the .cc)
 };

@@ -282,6 +282,46 @@ TEST(Recognizer, SegmentsDoNotDependOnTheChunking) {
   }
 }
 
+// recognizer.hold_change_ms: at stability 0 and 20 ms blocks (the live budget's recogniser) a change of
+// phone is final only once the decoder has heard the new phone for the hold, measured from where it
+// starts; the streaming contract holds, and the whole output is the same whatever the chunking.
+TEST(Recognizer, AHeldChangeIsFinalOnlyOnceTheNewPhoneHasLastedTheHold) {
+  SPEECHMESH_REQUIRE_MODEL();
+  const std::string path = SharedData("librivox-alignments/sense_and_sensibility_01_austen_64kb-0870.wav");
+  SPEECHMESH_REQUIRE_DATA(path);
+  const std::vector<float> audio = Read16k(path);
+  RecognizerConfig held;
+  held.stability_ms = 0;
+  held.block_ms = 20;
+  held.hold_change_ms = 100;
+  const auto rec = MakePhoneRecognizer(held);
+  std::vector<RecognizedPhone> phones;
+  std::string last;
+  int changes = 0, early = 0;
+  auto pause = [](const std::string& s) { return s == "SIL" || (!s.empty() && s.front() == '+'); };
+  for (std::size_t i = 0; i < audio.size(); i += 320) {
+    rec->AcceptWaveform(
+        std::span<const float>(audio).subspan(i, std::min<std::size_t>(320, audio.size() - i)));
+    const std::size_t before = phones.size();
+    rec->TakeFinal(&phones);
+    for (std::size_t k = before; k < phones.size(); ++k) {
+      const std::string symbol = pause(phones[k].symbol) ? "SIL" : phones[k].symbol;
+      if (symbol != last) {
+        ++changes;
+        early += rec->decided_until() - phones[k].start < 100000;
+      }
+      last = symbol;
+    }
+  }
+  EXPECT_GT(changes, 30) << "0870 has 76 reference phones";
+  EXPECT_EQ(early, 0) << "changes made final less than 100 ms after they start";
+  const auto whole = MakePhoneRecognizer(held), chunked = MakePhoneRecognizer(held);
+  const StreamResult a = Stream(*whole, audio, audio.size()), b = Stream(*chunked, audio, 37);
+  EXPECT_EQ(b.violations, 0) << b.first_violation;
+  EXPECT_TRUE(Tiles(b.phones, DurationOf(audio.size())));
+  EXPECT_TRUE(SameSegments(Segments(a.phones), Segments(b.phones)));
+}
+
 // Four recordings (17.4 s) one after the other, as from a microphone that never stops, and one reference:
 // each recording's labels shifted by its offset.
 struct Concatenation {
