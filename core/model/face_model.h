@@ -77,9 +77,9 @@ double LatencyBudgetMs(const std::string& name_or_ms);
 // `timing.label_wait_ms` past its label need. Its mouth-to-face bound is LiveLatencyMs().
 struct LiveBudget {
   double audio_ms = 80.0;
-  double labels_ms = 20.0;
+  double labels_ms = 40.0;
   int smoother_frames = 1;
-  LiveTiming timing{100.0, 0.0, 20.0};
+  LiveTiming timing{80.0, 0.0, 20.0};
 };
 // Throws Error when a field is out of range (audio below one hop, labels above audio, ...).
 void ApplyLiveBudget(const LiveBudget& budget, TrainOptions* options);

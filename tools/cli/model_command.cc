@@ -344,8 +344,8 @@ Runner AddModelCommands(CLI::App& app) {
                     "context's and the labels' look-ahead and the low-pass's L (default: the paper's). live: "
                     "the budget from the voice to the face, the phone recogniser included (--live)");
   train->add_option("--live", t->live,
-                    "With --latency live: one key=value over its defaults: audio_ms=80 labels_ms=20 "
-                    "smoother_frames=1 wait_ms=100 stability_ms=0 block_ms=20 (the recogniser's settings "
+                    "With --latency live: one key=value over its defaults: audio_ms=80 labels_ms=40 "
+                    "smoother_frames=1 wait_ms=80 stability_ms=0 block_ms=20 (the recogniser's settings "
                     "and the label wait are stored in the model)");
   train->add_option("--config", t->config, "TOML feature configuration");
   train->add_option("--set", t->settings, "Override one feature configuration key");

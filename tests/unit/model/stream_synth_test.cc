@@ -313,25 +313,25 @@ TEST(LatencyBudget, SplitsTheBudgetBetweenContextLowPassAndClosure) {
 }
 
 TEST(LiveBudget, SplitsTheBudgetAndBoundsMouthToFaceWithTheRecogniser) {
-  // The defaults: audio 80 ms, labels 20 ms, L = 1, wait 100 ms counted on the recogniser, blocks 20 ms.
+  // The defaults: audio 80 ms, labels 40 ms, L = 1, wait 80 ms counted on the recogniser, blocks 20 ms.
   TrainOptions o;
   ApplyLiveBudget({}, &o);
   EXPECT_DOUBLE_EQ(o.features.context.future_ms, 80.0);
-  EXPECT_DOUBLE_EQ(o.features.spv.future_ms, 20.0);
+  EXPECT_DOUBLE_EQ(o.features.spv.future_ms, 40.0);
   EXPECT_EQ(o.smoother_frames, 1);
   EXPECT_EQ(o.bilabial.spread_frames, 3);
-  EXPECT_DOUBLE_EQ(o.live.label_wait_ms, 100.0);
+  EXPECT_DOUBLE_EQ(o.live.label_wait_ms, 80.0);
   EXPECT_DOUBLE_EQ(o.live.stability_ms, 0.0);
   EXPECT_DOUBLE_EQ(o.live.block_ms, 20.0);
   FaceModel m;
   m.feature_set = "x";
   m.features = o.features;
   m.smoother_frames = o.smoother_frames;
-  // Hand-computed: max(80, 20 + 100) + (L + 1) x 20 + the wait for the next decision (a 50 ms block on the
+  // Hand-computed: max(80, 40 + 80) + (L + 1) x 20 + the wait for the next decision (a 50 ms block on the
   // 20 ms grid: up to 40 ms) = 200 ms; 20 ms blocks add nothing (160 ms); 100 ms blocks add 80 (240 ms).
   EXPECT_DOUBLE_EQ(LiveLatencyMs(m), 0.0);  // not a live model
   for (const auto& [block, total] : {std::pair{50.0, 200.0}, {20.0, 160.0}, {100.0, 240.0}}) {
-    m.live = {100.0, 0.0, block};
+    m.live = {80.0, 0.0, block};
     EXPECT_DOUBLE_EQ(LiveLatencyMs(m), total) << block;
   }
   // The audio side can be the later one: 160 ms of audio, labels 0 + 40 ms wait.
