@@ -110,7 +110,7 @@ int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
                                   Callback, &shared, out_fd);
   // The device's block and its output latency are part of the voice's way to the air: off the delay. The
   // latency is the larger of what the stream's info reports and what its callbacks last saw (set again
-  // before every push, so each utterance that starts on a dry queue gets the latest).
+  // before every read from the pipe, so each utterance that starts on a dry queue gets the latest).
   const PaStreamInfo* info = Pa_GetStreamInfo(pa);
   const double info_latency_s = info != nullptr ? info->outputLatency : 0.0;
   const auto set_delay = [&] {
@@ -127,6 +127,7 @@ int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
   const std::int64_t drain_ns = 2'000'000'000;
   std::int64_t over_at = 0;
   for (;;) {
+    set_delay();  // before the room is read: what is read below then fits whatever the delay
     // Takes from the pipe only what the queue has room for (in the voice's samples, with a margin for
     // the resampler): a full queue holds the daemon back, and the daemon drops (and counts) what the
     // pipe then refuses.
@@ -147,7 +148,6 @@ int RunPlaybackHelper(const PlaybackOptions& o, int in_fd, int out_fd) {
           std::memcpy(samples.data(), bytes.data(), whole * sizeof(float));
           std::span<const float> in(samples.data(), whole);
           if (resampler) in = ResampleChunk(*resampler, in, converted);
-          set_delay();
           shared.queue.Push(in);
           carry = have - whole * sizeof(float);
           std::memmove(bytes.data(), bytes.data() + whole * sizeof(float), carry);

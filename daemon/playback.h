@@ -36,7 +36,7 @@ class VoiceQueue {
   // Holds `capacity` samples beyond the delay.
   VoiceQueue(std::size_t capacity, std::size_t delay_samples);
   // Producer: how many samples Push takes now, whatever the consumer does meanwhile (room is always
-  // kept for a delay).
+  // kept for a delay), until SetDelay raises the delay.
   std::size_t room() const;
   // Producer: queues the first min(room(), size) samples, after the delay if the queue ran dry;
   // returns how many it took.
