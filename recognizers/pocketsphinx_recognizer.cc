@@ -158,6 +158,7 @@ void PocketSphinxRecognizer::Harvest(bool all) {
     int sf = 0, ef = 0;
     ps_seg_frames(seg, &sf, &ef);
     const std::int64_t end = utterance_start_ + static_cast<std::int64_t>(ef + 1) * 160;
+    if (end <= final_until_) continue;  // final already (final_until_ never passes final_limit)
     const std::int64_t start = utterance_start_ + static_cast<std::int64_t>(sf) * 160;
     const std::string word = ps_seg_word(seg);
     const bool pause = word == "SIL" || (!word.empty() && word.front() == '+');
@@ -173,7 +174,6 @@ void PocketSphinxRecognizer::Harvest(bool all) {
       ps_seg_free(seg);
       break;
     }
-    if (end <= final_until_) continue;
     const std::string symbol = pause ? std::string("SIL") : word;
     if (!all && hold_samples_ > 0 && symbol != last_symbol_ &&
         decoded_samples_ - std::max(start, final_until_) < hold_samples_) {
