@@ -174,6 +174,20 @@ bool IsNeutral(const protocol::FrameMsg& f, const FaceModel& m) {
   return true;
 }
 
+// How many of `frames` move off the neutral face, and when the first of them was published (0: none).
+struct Moving {
+  std::size_t frames = 0;
+  std::int64_t first_publish_ns = 0;
+};
+Moving MovingFrames(const std::vector<protocol::FrameMsg>& frames, const FaceModel& m) {
+  Moving out;
+  for (const auto& f : frames) {
+    if (IsNeutral(f, m)) continue;
+    if (out.frames++ == 0) out.first_publish_ns = f.t_publish_ns;
+  }
+  return out;
+}
+
 // Per 20 ms block, log energy.
 std::vector<double> LogEnergy(const std::vector<float>& audio) {
   std::vector<double> loud;
@@ -403,12 +417,9 @@ TEST(AudioDevice, JackDummyServerPlaysTheVoiceWithItsFaceAndTheVoiceComesBackWit
     ASSERT_LT(heard, played48.size()) << "nothing was played";
     first_sample_ns =
         probe.LeaveNs(heard) - static_cast<std::int64_t>(lead_n) * 1000000000 / lead.sample_rate;
-    std::int64_t first_frame_ns = 0;
-    std::size_t moving = 0;
-    for (const auto& f : r.frames) {
-      moving += !IsNeutral(f, t.model);
-      if (first_frame_ns == 0 && !IsNeutral(f, t.model)) first_frame_ns = f.t_publish_ns;
-    }
+    const Moving m = MovingFrames(r.frames, t.model);
+    const std::size_t moving = m.frames;
+    const std::int64_t first_frame_ns = m.first_publish_ns;
     ASSERT_GT(first_frame_ns, 0);
     const double offset_ms = static_cast<double>(first_sample_ns - first_frame_ns) / 1e6;
     std::printf(
@@ -537,9 +548,8 @@ TEST(AudioDevice, FakeBackendAbsentVanishingHangingCrashingGarbledEachReportedAn
   const auto running = test::Record(d, "default", 50, [] {});
   EXPECT_EQ(running.frames.size(), 50u);
   EXPECT_EQ(running.gaps, 0);
-  std::int64_t running_moving = 0;
-  for (const auto& f : running.frames) running_moving += !IsNeutral(f, t.model);
-  EXPECT_GT(running_moving, 25) << "the face should follow the tone once the device runs";
+  EXPECT_GT(MovingFrames(running.frames, t.model).frames, 25u)
+      << "the face should follow the tone once the device runs";
   EXPECT_EQ(gaps, 0);
   EXPECT_TRUE(finite);
   EXPECT_GT(neutral, 20);  // while no device delivered
@@ -639,8 +649,8 @@ TEST(AudioDevice, VoiceOutputAbsentHangingCrashingReportedTheFaceGoesOnAndTheVoi
   const auto delay = static_cast<std::size_t>((lookahead_ms - 20.0) * 16.0);
   ASSERT_GT(voice.size(), delay + 16000) << "the sentence is about 2 s";
   for (std::size_t i = 0; i < delay; ++i) ASSERT_EQ(voice[i], 0.0f) << "sample " << i;
-  std::size_t moving = 0;
-  for (const auto& f : second.frames) moving += !IsNeutral(f, t.model);
+  const Moving m = MovingFrames(second.frames, t.model);
+  const std::size_t moving = m.frames;
   const double voice_s = static_cast<double>(voice.size() - delay) / 16000.0;
   EXPECT_NEAR(voice_s, static_cast<double>(moving) * 0.02, 0.1) << "voice and animated frames";
   // In sync: the device starts playing the utterance's first sample when the utterance's first frame
@@ -655,9 +665,7 @@ TEST(AudioDevice, VoiceOutputAbsentHangingCrashingReportedTheFaceGoesOnAndTheVoi
     while (first_sample_ns == 0 && in >> ns >> at)
       if (at + 320 > target) first_sample_ns = ns + std::max(0LL, target - at) * 1000000 / 16;
   }
-  std::int64_t first_frame_ns = 0;
-  for (const auto& f : second.frames)
-    if (first_frame_ns == 0 && !IsNeutral(f, t.model)) first_frame_ns = f.t_publish_ns;
+  const std::int64_t first_frame_ns = m.first_publish_ns;
   ASSERT_GT(first_sample_ns, 0);
   ASSERT_GT(first_frame_ns, 0);
   const double offset_ms = static_cast<double>(first_sample_ns - first_frame_ns) / 1e6;
