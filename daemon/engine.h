@@ -123,8 +123,9 @@ class Engine {
   bool AdmissionDue(std::int64_t now_ns) const { return measured_admission() && now_ns >= next_decision_ns_; }
   // Whether one more stream may be admitted now (a shed one that asks again); `why` says why not.
   bool HasRoom(std::string* why) const;
-  // The test knob of daemon.cost_factor: each frame's synthesis is made to take this many times as long
-  // (a busy wait), as on a slower machine. Takes effect at the next frame.
+  // The test knob of daemon.cost_factor: each frame's synthesis is made to take this many times the frame
+  // cost measured at load (a busy wait of factor - 1 times it after each frame), as on a slower machine.
+  // Takes effect at the next frame.
   void SetCostFactor(double f) { cost_factor_.store(std::max(1.0, f), std::memory_order_relaxed); }
   std::int64_t admitted() const { return admitted_.load(std::memory_order_relaxed); }
   // Each thread's share of wall time spent working over the last status interval (0..1).

@@ -61,12 +61,16 @@ void Engine::Publish(Worker& w, Stream& s, std::span<const float> coeffs, bool d
 void Engine::Drain(Worker& w, Stream& s) {
   Stream::EngineState& e = s.engine();
   SynthFrame f;
+  // daemon.cost_factor: as if the machine were that much slower. Each frame costs (factor - 1) x the
+  // frame cost measured at load more (a busy wait): a fixed amount, so that the rehearsed cost does not
+  // move with how long this one frame happened to take.
   const double factor = cost_factor_.load(std::memory_order_relaxed);
+  const auto extra_ns =
+      factor > 1.0 ? static_cast<std::int64_t>((factor - 1.0) * w.current->frame_cost_us * 1e3) : 0;
   for (;;) {
-    const std::int64_t t0 = factor > 1.0 ? MonotonicNs() : 0;
     if (!e.synth->Next(&f)) break;
-    if (factor > 1.0) {  // daemon.cost_factor: as if the machine were that much slower
-      const auto until = t0 + static_cast<std::int64_t>(factor * static_cast<double>(MonotonicNs() - t0));
+    if (extra_ns > 0) {
+      const std::int64_t until = MonotonicNs() + extra_ns;
       while (MonotonicNs() < until) {
       }
     }

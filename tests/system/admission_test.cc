@@ -67,15 +67,24 @@ const Input& LongSentence() {
 }
 
 // Sets daemon.cost_factor so that one frame costs about `frame_us` here, by a reload, and waits for it.
+// A reload measures the model's frame cost again (status: that cost x the factor, which is what the busy
+// wait makes a frame cost), and one measurement may differ from the last on a busy machine: the factor is
+// set again from each until the cost is within 10 % of `frame_us`.
 void MakeFramesCost(PrivateDaemon& d, double frame_us) {
-  const protocol::DaemonStatus before = d.Status();
-  ASSERT_GT(before.frame_cost_us, 0.0);
-  const double factor = std::max(1.0, frame_us / before.frame_cost_us);
-  test::WriteText(d.config, test::ReadText(d.config) + "cost_factor = " + std::to_string(factor) + "\n");
-  d.Signal(SIGHUP);
-  for (int i = 0; i < 200 && d.Status().reloads < before.reloads + 1; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  ASSERT_EQ(d.Status().reloads, before.reloads + 1) << test::ReadText(d.log);
+  protocol::DaemonStatus st = d.Status();
+  ASSERT_GT(st.frame_cost_us, 0.0);
+  const std::string config = test::ReadText(d.config);
+  double factor = 1.0;
+  for (int attempt = 0; attempt < 4 && std::abs(st.frame_cost_us / frame_us - 1.0) > 0.1; ++attempt) {
+    factor = std::max(1.0, factor * frame_us / st.frame_cost_us);
+    test::WriteText(d.config, config + "cost_factor = " + std::to_string(factor) + "\n");
+    const std::int64_t reloads = st.reloads;
+    d.Signal(SIGHUP);
+    for (int i = 0; i < 200 && (st = d.Status()).reloads < reloads + 1; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    ASSERT_EQ(st.reloads, reloads + 1) << test::ReadText(d.log);
+  }
+  ASSERT_NEAR(st.frame_cost_us / frame_us, 1.0, 0.1) << "the frame cost after four reloads";
 }
 
 struct Offered {
