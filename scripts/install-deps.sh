@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package that speechmesh's build, tests, benchmarks and demo need, then the
 # browser viewer's npm packages (pinned in clients/viewer/package-lock.json: three.js, msgpack, and for the
-# tests puppeteer-core and the Khronos glTF validator) with `npm ci`. The browser tests use Debian's
+# tests puppeteer-core and the Khronos glTF validator) and the peers' lip-sync libraries that bench/peers
+# measures speechmesh beside (bench/peers/package-lock.json) with `npm ci`. The browser tests use Debian's
 # chromium; nothing downloads a browser. Idempotent: what is present is left alone. Runs as root, or
 # through sudo.
 set -euo pipefail
@@ -35,14 +36,17 @@ for p in "${packages[@]}"; do
 done
 
 npm_packages() {
-  # The viewer's packages, exactly as locked; again only when the lock file changed since.
-  local dir=clients/viewer
-  if cmp -s $dir/package-lock.json $dir/node_modules/.speechmesh-installed 2> /dev/null; then
-    echo "install-deps: the viewer's npm packages are installed"
-    return
-  fi
-  echo "install-deps: npm ci in $dir"
-  (cd $dir && npm ci --no-audit --no-fund --loglevel=error && cp package-lock.json node_modules/.speechmesh-installed)
+  # The viewer's packages and the peers' (bench/peers), exactly as locked; again only when a lock file
+  # changed since.
+  local dir
+  for dir in clients/viewer bench/peers; do
+    if cmp -s $dir/package-lock.json $dir/node_modules/.speechmesh-installed 2> /dev/null; then
+      echo "install-deps: the npm packages of $dir are installed"
+      continue
+    fi
+    echo "install-deps: npm ci in $dir"
+    (cd $dir && npm ci --no-audit --no-fund --loglevel=error && cp package-lock.json node_modules/.speechmesh-installed)
+  done
 }
 cd "$(dirname "$0")/.."
 

@@ -7,6 +7,8 @@
 #      (eval --real-faces --test-split 0.2);
 #   2. many: every clip (23 takes of 22 people), speakers held out in turn (eval --real-faces
 #      --test-voices: the ten given by REAL_FACE_TEST_VOICES, default the HDTF and video-retalking people);
+#      The lip-sync libraries a user would pick instead (bench/peers: wawa-lipsync and HeadAudio, in
+#      headless chromium at real-time pace, about as long as the ten takes) are judged in the same run;
 #   3. model.smm: the model trained on every take of many/ (the speaker-independent model: x on recognised
 #      labels, so that its closure rule closes the lips, with CMN).
 # Installs and builds as the quick start does. Corpora and the model are kept between runs (delete them to
@@ -47,7 +49,9 @@ if [ ! -f $out/many/.complete ]; then
 fi
 $sm corpus info $out/many | tail -n 2
 voices=${REAL_FACE_TEST_VOICES:-hdtf-RD_Radio2_000,hdtf-RD_Radio34_000,hdtf-WDA_AlexandriaOcasioCortez_000,hdtf-WDA_BobMenendez_000,hdtf-WDA_EdMarkey0_000,hdtf-WDA_KatieHill_000,retalking-1,retalking-2,retalking-4,retalking-5}
-$sm eval --real-faces --corpus $out/many --test-voices "$voices" "${common[@]}" --out $out/eval-many
+node bench/peers/run.mjs --corpus $out/many --takes "$voices" --out $out/peers
+$sm eval --real-faces --corpus $out/many --test-voices "$voices" "${common[@]}" --peer-tracks $out/peers \
+  --out $out/eval-many
 
 # 3. The speaker-independent model.
 if [ ! -f $out/model.smm ] || [ $out/many/corpus.toml -nt $out/model.smm ]; then

@@ -148,6 +148,12 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
   res.setups = o.setups;
   res.units = judge.channels ? "weight" : "IOD";
   for (const auto& [name, model] : o.fixed_models) res.setups.push_back(name);
+  if (!o.peers.empty() && !o.peer_track) throw Error("eval: peer setups without their tracks");
+  for (const auto& peer : o.peers) {
+    if (std::find(res.setups.begin(), res.setups.end(), peer) != res.setups.end())
+      throw Error("eval: the peer '" + peer + "' has the name of another setup");
+    res.setups.push_back(peer);
+  }
   const int total = static_cast<int>(o.folds.size()) * model_setups;
   // The still face of the "mean" setup: a landmark corpus's rest shape; a channels corpus's mean weights
   // over the fold's training frames (its models' PCA mean).
@@ -180,7 +186,7 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
       for (int f = 0; f < s.mesh.num_frames(); ++f)
         times[static_cast<std::size_t>(f)] =
             s.frame_times.empty() ? f / s.fps : s.frame_times[static_cast<std::size_t>(f)];
-      if (judge.channels) {
+      if (judge.channels && std::find(o.setups.begin(), o.setups.end(), "mean") != o.setups.end()) {
         if (models.empty())
           throw Error("eval: a channels corpus's 'mean' setup needs a model setup beside it");
         still.row(0) = models.begin()->second.pca.mean().transpose();
@@ -203,7 +209,37 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
         std::vector<double> pred(truth.size()), pred50;
         double err = std::nan("");
         int closures = 0, found = 0;
-        if (setup == "loudness") {
+        if (std::find(o.peers.begin(), o.peers.end(), setup) != o.peers.end()) {
+          const RealFaceOptions::PeerTrack track = o.peer_track(setup, s.name);
+          if (track.t.empty()) continue;
+          if (track.opening.size() != track.t.size() || track.closed.size() != track.t.size())
+            throw Error("eval: the peer '" + setup + "''s track of '" + s.name +
+                        "' has columns of unequal length");
+          std::vector<double> closed50(static_cast<std::size_t>(frames));
+          pred50.resize(static_cast<std::size_t>(frames));
+          std::size_t j = 0;  // track.t[j] <= t < track.t[j + 1], once t is inside the track
+          for (int k = 0; k < frames; ++k) {
+            const double t = k / vfps;
+            while (j + 1 < track.t.size() && track.t[j + 1] <= t) ++j;
+            const auto uk = static_cast<std::size_t>(k);
+            if (t <= track.t.front() || j + 1 == track.t.size()) {
+              const std::size_t e = t <= track.t.front() ? 0 : track.t.size() - 1;
+              pred50[uk] = track.opening[e];
+              closed50[uk] = track.closed[e] ? 0.0 : 1.0;
+              continue;
+            }
+            const double span = track.t[j + 1] - track.t[j];
+            const double w = span > 0.0 ? (t - track.t[j]) / span : 0.0;
+            pred50[uk] = track.opening[j] + w * (track.opening[j + 1] - track.opening[j]);
+            closed50[uk] = track.closed[w < 0.5 ? j : j + 1] ? 0.0 : 1.0;
+          }
+          std::vector<double> closed(truth.size());
+          for (std::size_t f = 0; f < truth.size(); ++f) {
+            pred[f] = pred50[static_cast<std::size_t>(at(f))];
+            closed[f] = closed50[static_cast<std::size_t>(at(f))];
+          }
+          CountClosures(truth, closed, times, o.closed_gap, o.closure_slack_ms / 1000.0, &closures, &found);
+        } else if (setup == "loudness") {
           pred50 = LoudnessDb(s.audio.samples, s.audio.sample_rate, vfps, frames);
           for (std::size_t f = 0; f < truth.size(); ++f) pred[f] = pred50[static_cast<std::size_t>(at(f))];
           closures = found = -1;

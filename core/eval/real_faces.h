@@ -9,7 +9,8 @@
 // and the lag), mean (the corpus's rest face, still: a baseline for the landmark error), c (C alone,
 // forest), c-ridge, xrec (an x forest trained on the corpus's labels, tested on labels recognised from the
 // test audio), xrec-matched (trained on recognised labels too) and xrec-ridge. Every model is synthesised
-// with its post-processing (the low-pass, and the closure rule where it has labels).
+// with its post-processing (the low-pass, and the closure rule where it has labels). Models trained
+// elsewhere and other tools' tracks (RealFaceOptions) are judged beside them.
 // Metrics per held-out sentence, each at its captured frames' own times:
 //   r          Pearson correlation of the predicted and the true opening (the inner-lip gap over the mouth
 //              width; a mesh model's lip-centre distance), lag 0;
@@ -49,6 +50,17 @@ struct RealFaceOptions {
   // audio: as the daemon's recogniser gives the labels, block by block (the caller's: core does not
   // recognise; recognizers/live_synthesis.h). Unset: such models hear the whole recognised labels too.
   std::function<Tracks(const FaceModel& model, std::span<const float> audio)> synthesize_live;
+  // Other lip-sync tools' output (bench/peers/run.mjs), each a setup of its own name after the models: for
+  // a held-out sentence, the tool's mouth opening at times t (seconds into the sentence's audio, rising;
+  // any scale, as r and the lag do not depend on it) and whether it shows a closed mouth there (a closure
+  // is found where it does). The opening at a frame is interpolated linearly, the closed mouth is the
+  // nearest sample's. An empty track: the tool has none for that sentence, which is left out of its means.
+  struct PeerTrack {
+    std::vector<double> t, opening;
+    std::vector<char> closed;
+  };
+  std::vector<std::string> peers;
+  std::function<PeerTrack(const std::string& peer, const std::string& sentence)> peer_track;
 };
 
 struct RealFaceSentence {

@@ -1,9 +1,14 @@
 // A face rig's take set as a channels corpus (importers/channel_take.h, `corpus import --channels`): the
 // real FACEGOOD takes from ../shared/data/facegood (116 named weights from a .npy, no labels), their
-// channel-name files in both formats, training without labels, and eval --real-faces on a held-out take.
+// channel-name files in both formats, training without labels, and eval --real-faces on a held-out take,
+// other tools' tracks (--peer-tracks) judged beside it.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "core/face/corpus.h"
 #include "core/face/mesh.h"
@@ -120,6 +125,69 @@ TEST(ChannelsCorpus, FacegoodTakesWithoutLabelsTrainACModelAndAreJudgedOnAHeldOu
   const auto at = md.find("| loudness | ");
   ASSERT_NE(at, std::string::npos);
   EXPECT_GT(std::stod(md.substr(at + 13, 5)), 0.4) << md;
+}
+
+// Other tools' tracks judged beside the setups (eval --peer-tracks): tracks made here from the held-out
+// take's own rig opening, |mouth_stretch_c - mouth_chew_c| at its 30 fps frames, follow it at r 1 (up to
+// the 50 fps grid the tracks are read on), negated at r -1, 200 ms late at a lag of 200 ms; the closures
+// counted are the rig's own runs at or below 0.04, computed here. A malformed track is an error naming it.
+TEST(ChannelsCorpus, PeerTracksAreJudgedBesideTheSetupsOnTheSameTruth) {
+  const std::string names = Facegood("shirley_1015_bs_name.npy");
+  SPEECHMESH_REQUIRE_DATA(names);
+  test::TempDir dir;
+  const std::string corpus = dir / "fg";
+  for (const char* take : {"3_15", "3_16"}) {  // the first only as the fold's training take
+    const auto r =
+        test::RunCommand(test::CliBinary() + " corpus import --corpus " + corpus + " --channels " + names +
+                         " --fps 30 --lip-open mouth_stretch_c --lip-close mouth_chew_c --frames " +
+                         Facegood(std::string("bs_value_1114_") + take + ".npy") + " --audio " +
+                         Facegood(std::string("1114_") + take + ".wav") + " --name " + take);
+    ASSERT_EQ(r.status, 0) << r.out;
+  }
+  const Corpus c = Corpus::Open(corpus);
+  const CorpusSentence s = c.Load(c.IndexOf("3_16"), test::DefaultInventory());
+  const int open = c.manifest().landmarks.upper_lip, close = c.manifest().landmarks.lower_lip;
+  std::vector<double> truth;
+  for (Eigen::Index f = 0; f < s.mesh.frames.rows(); ++f)
+    truth.push_back(std::abs(s.mesh.frames(f, 3 * open) - s.mesh.frames(f, 3 * close)));
+  int true_closures = 0;
+  for (std::size_t f = 0; f < truth.size(); ++f)
+    true_closures += truth[f] <= 0.04 && (f == 0 || truth[f - 1] > 0.04) ? 1 : 0;
+  ASSERT_GT(true_closures, 5);
+  const auto write = [&](const std::string& peer, double shift_s, double sign, bool closes) {
+    std::filesystem::create_directories(dir / ("peers/" + peer));
+    std::ostringstream o;
+    o << "t,opening,closed\n";
+    for (std::size_t f = 0; f < truth.size(); ++f)
+      o << f / 30.0 + shift_s << ',' << sign * truth[f] << ',' << (closes && truth[f] <= 0.04 ? 1 : 0)
+        << '\n';
+    test::WriteText(dir / ("peers/" + peer + "/3_16.csv"), o.str());
+  };
+  write("same", 0.0, 1.0, true);
+  write("negated", 0.0, -1.0, false);
+  write("late", 0.2, 1.0, true);
+  const auto e = test::RunCommand(test::CliBinary() + " eval --real-faces --corpus " + corpus +
+                                  " --test-sentences 3_16 --setups loudness --peer-tracks " +
+                                  (dir / "peers") + " --out " + (dir / "eval"));
+  ASSERT_EQ(e.status, 0) << e.out;
+  const auto j = nlohmann::json::parse(test::ReadText(dir / "eval/real-faces.json"));
+  const auto& sum = j.at("summary");
+  EXPECT_GT(sum.at("same").at("r").get<double>(), 0.98) << sum.dump();
+  EXPECT_NEAR(sum.at("same").at("lag_ms").get<double>(), 0.0, 20.0) << sum.dump();
+  EXPECT_EQ(sum.at("same").at("closures").get<int>(), true_closures);
+  EXPECT_EQ(sum.at("same").at("closures_found").get<int>(), true_closures);
+  EXPECT_LT(sum.at("negated").at("r").get<double>(), -0.98) << sum.dump();
+  EXPECT_EQ(sum.at("negated").at("closures_found").get<int>(), 0);
+  EXPECT_NEAR(sum.at("late").at("lag_ms").get<double>(), 200.0, 20.0) << sum.dump();
+  EXPECT_NE(test::ReadText(dir / "eval/real-faces.md").find("| same | "), std::string::npos);
+
+  test::WriteText(dir / "peers/late/3_16.csv", "t,opening,closed\n0.0,0.1,0\n0.02,x,0\n");
+  const auto bad = test::RunCommand(test::CliBinary() + " eval --real-faces --corpus " + corpus +
+                                    " --test-sentences 3_16 --setups loudness --peer-tracks " +
+                                    (dir / "peers") + " --out " + (dir / "eval2"));
+  EXPECT_NE(bad.status, 0);
+  EXPECT_NE(bad.out.find("peer track '" + (dir / "peers/late/3_16.csv") + "', line 3"), std::string::npos)
+      << bad.out;
 }
 
 // The real Live Link Face take, without labels, judged on its held-out last fifth: the split cuts a

@@ -39,6 +39,7 @@ struct EvalCliOptions {
   double test_gain_db = 0.0, test_noise_dbfs = -1000.0;
   bool real_faces = false;
   std::vector<std::string> baseline_models;
+  std::string peer_tracks;  // a folder of other tools' tracks: <peer>/<sentence>.csv
   bool live_budget = false;
   std::vector<std::string> live;  // key=value over the live budget's defaults
   double test_split = 0.0;
@@ -97,6 +98,41 @@ std::string SplitCorpus(const Corpus& c, double tail, const std::string& dir) {
   return dir;
 }
 
+// One peer's track of one sentence (bench/peers/run.mjs writes them): a header line, then "t,opening,closed"
+// rows, t rising. An absent file is an empty track. Throws Error naming the file and line.
+RealFaceOptions::PeerTrack ReadPeerTrack(const std::string& path) {
+  RealFaceOptions::PeerTrack track;
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) return track;
+  const std::string text = ReadFileBytes(path, "peer track");
+  std::size_t line = 0, at = 0;
+  while (at < text.size()) {
+    const std::size_t end = std::min(text.find('\n', at), text.size());
+    const std::string row = text.substr(at, end - at);
+    at = end + 1;
+    if (++line == 1) {
+      if (row.rfind("t,opening,closed", 0) != 0)
+        throw Error("peer track '" + path + "': the first line must be the header t,opening,closed");
+      continue;
+    }
+    if (row.empty()) continue;
+    double t = 0, opening = 0;
+    int closed = 0;
+    char rest = 0;
+    if (std::sscanf(row.c_str(), "%lf,%lf,%d%c", &t, &opening, &closed, &rest) != 3 || !std::isfinite(t) ||
+        !std::isfinite(opening) || (closed != 0 && closed != 1)) {
+      throw Error("peer track '" + path + "', line " + std::to_string(line) +
+                  ": not 't,opening,closed' (seconds, a number, 0 or 1)");
+    }
+    if (!track.t.empty() && t < track.t.back())
+      throw Error("peer track '" + path + "', line " + std::to_string(line) + ": its time goes back");
+    track.t.push_back(t);
+    track.opening.push_back(opening);
+    track.closed.push_back(static_cast<char>(closed));
+  }
+  return track;
+}
+
 void RunRealFaceEval(const EvalCliOptions& c) {
   namespace fs = std::filesystem;
   const PhonemeInventory inv = LoadInventory();
@@ -147,6 +183,19 @@ void RunRealFaceEval(const EvalCliOptions& c) {
     baselines.push_back(LoadModel(path));
     CheckInventory(baselines.back(), inv);
     o.fixed_models.emplace_back(fs::path(path).stem().string(), &baselines.back());
+  }
+  if (!c.peer_tracks.empty()) {
+    // Each folder of --peer-tracks is a peer, its tracks named after the corpus's sentences (whole takes).
+    if (c.test_split > 0.0) throw Error("eval: --peer-tracks needs whole held-out takes, not --test-split");
+    std::error_code dir_ec;
+    for (const auto& e : fs::directory_iterator(c.peer_tracks, dir_ec))
+      if (e.is_directory()) o.peers.push_back(e.path().filename().string());
+    if (dir_ec) throw Error("eval: cannot read --peer-tracks '" + c.peer_tracks + "': " + dir_ec.message());
+    if (o.peers.empty()) throw Error("eval: --peer-tracks '" + c.peer_tracks + "' holds no peer's folder");
+    std::sort(o.peers.begin(), o.peers.end());
+    o.peer_track = [dir = c.peer_tracks](const std::string& peer, const std::string& sentence) {
+      return ReadPeerTrack((fs::path(dir) / peer / (sentence + ".csv")).string());
+    };
   }
   std::string title;
   const auto& sentences = corpus.manifest().sentences;
@@ -437,6 +486,9 @@ Runner AddEvalCommand(CLI::App& app) {
   cmd->add_option("--baseline-model", o->baseline_models,
                   "With --real-faces: a model trained elsewhere (e.g. the quick start's) judged beside them, "
                   "audio only (recognised labels); a setup named after the file");
+  cmd->add_option("--peer-tracks", o->peer_tracks,
+                  "With --real-faces: other lip-sync tools' output (bench/peers/run.mjs writes it), a folder "
+                  "per tool of <sentence>.csv, each tool a setup judged beside the models");
   cmd->add_flag("--live-budget", o->live_budget,
                 "With --real-faces: train the setups for the live budget (train --latency live); live-budget "
                 "models hear the test audio's labels as the daemon's recogniser gives them, block by block");
