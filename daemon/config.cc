@@ -90,9 +90,9 @@ const ConfigSchema<DaemonConfig>& DaemonConfigSchema() {
         0.5, 1000.0, [](C & c) -> auto& { return c.late_ms; });
     s.Number(
         "daemon.cost_factor",
-        "a rehearsal knob: each frame's synthesis is made to take this many times as long (a busy wait), as "
-        "on a slower machine or beside a noisy neighbour, to see admission refuse and shed; applied on "
-        "reload too",
+        "a rehearsal knob: each frame is made to cost this many times the frame cost measured at load (a "
+        "busy wait), as on a slower machine or beside a noisy neighbour, to see admission refuse and shed; "
+        "applied on reload too",
         1.0, 10000.0, [](C & c) -> auto& { return c.cost_factor; });
     s.Number(
         "daemon.spare_streams",

@@ -24,7 +24,7 @@ struct DaemonConfig {
   double max_busy = 0.7;           // measured admission: the busy share admitted streams may fill
   double max_machine_busy = 0.75;  // measured admission: the machine's cores' share, with its neighbours
   double late_ms = 5.0;            // measured admission: a frame later than this after its input is late
-  double cost_factor = 1.0;        // rehearsal: each frame's synthesis takes this many times as long
+  double cost_factor = 1.0;        // rehearsal: each frame costs this many times its load-time cost
   int spare_streams = 64;          // streams kept built ahead (Engine::RunSpares)
   // [source]
   std::string source = "network";  // mic | file | network | tts
