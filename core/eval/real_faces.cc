@@ -213,7 +213,7 @@ RealFaceResult EvaluateRealFaces(const Corpus& corpus, const PhonemeInventory& i
           const RealFaceOptions::PeerTrack track = o.peer_track(setup, s.name);
           if (track.t.empty()) continue;
           if (track.opening.size() != track.t.size() || track.closed.size() != track.t.size())
-            throw Error("eval: the peer '" + setup + "''s track of '" + s.name +
+            throw Error("eval: the track of peer '" + setup + "' for '" + s.name +
                         "' has columns of unequal length");
           std::vector<double> closed50(static_cast<std::size_t>(frames));
           pred50.resize(static_cast<std::size_t>(frames));

@@ -166,6 +166,13 @@ TEST(ChannelsCorpus, PeerTracksAreJudgedBesideTheSetupsOnTheSameTruth) {
   write("same", 0.0, 1.0, true);
   write("negated", 0.0, -1.0, false);
   write("late", 0.2, 1.0, true);
+  {  // the same track written with CRLF line ends reads alike
+    std::string crlf;
+    for (const char ch : test::ReadText(dir / "peers/same/3_16.csv"))
+      crlf += ch == '\n' ? std::string("\r\n") : std::string(1, ch);
+    std::filesystem::create_directories(dir / "peers/same-crlf");
+    test::WriteText(dir / "peers/same-crlf/3_16.csv", crlf);
+  }
   const auto e = test::RunCommand(test::CliBinary() + " eval --real-faces --corpus " + corpus +
                                   " --test-sentences 3_16 --setups loudness --peer-tracks " +
                                   (dir / "peers") + " --out " + (dir / "eval"));
@@ -176,6 +183,7 @@ TEST(ChannelsCorpus, PeerTracksAreJudgedBesideTheSetupsOnTheSameTruth) {
   EXPECT_NEAR(sum.at("same").at("lag_ms").get<double>(), 0.0, 20.0) << sum.dump();
   EXPECT_EQ(sum.at("same").at("closures").get<int>(), true_closures);
   EXPECT_EQ(sum.at("same").at("closures_found").get<int>(), true_closures);
+  EXPECT_EQ(sum.at("same-crlf").at("r").get<double>(), sum.at("same").at("r").get<double>());
   EXPECT_LT(sum.at("negated").at("r").get<double>(), -0.98) << sum.dump();
   EXPECT_EQ(sum.at("negated").at("closures_found").get<int>(), 0);
   EXPECT_NEAR(sum.at("late").at("lag_ms").get<double>(), 200.0, 20.0) << sum.dump();

@@ -99,7 +99,8 @@ std::string SplitCorpus(const Corpus& c, double tail, const std::string& dir) {
 }
 
 // One peer's track of one sentence (bench/peers/run.mjs writes them): a header line, then "t,opening,closed"
-// rows, t rising. An absent file is an empty track. Throws Error naming the file and line.
+// rows, t rising (LF or CRLF line ends). An absent file is an empty track. Throws Error naming the file and
+// line.
 RealFaceOptions::PeerTrack ReadPeerTrack(const std::string& path) {
   RealFaceOptions::PeerTrack track;
   std::error_code ec;
@@ -108,7 +109,8 @@ RealFaceOptions::PeerTrack ReadPeerTrack(const std::string& path) {
   std::size_t line = 0, at = 0;
   while (at < text.size()) {
     const std::size_t end = std::min(text.find('\n', at), text.size());
-    const std::string row = text.substr(at, end - at);
+    std::string row = text.substr(at, end - at);
+    if (!row.empty() && row.back() == '\r') row.pop_back();  // a file written with CRLF line ends
     at = end + 1;
     if (++line == 1) {
       if (row.rfind("t,opening,closed", 0) != 0)
