@@ -8,6 +8,7 @@
 
 #include "core/base/atomic_file.h"
 #include "core/base/error.h"
+#include "core/base/text.h"
 #include "core/eval/evaluation.h"
 #include "core/eval/phone_metrics.h"
 #include "core/eval/real_faces.h"
@@ -105,33 +106,28 @@ RealFaceOptions::PeerTrack ReadPeerTrack(const std::string& path) {
   RealFaceOptions::PeerTrack track;
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) return track;
-  const std::string text = ReadFileBytes(path, "peer track");
-  std::size_t line = 0, at = 0;
-  while (at < text.size()) {
-    const std::size_t end = std::min(text.find('\n', at), text.size());
-    std::string row = text.substr(at, end - at);
-    if (!row.empty() && row.back() == '\r') row.pop_back();  // a file written with CRLF line ends
-    at = end + 1;
-    if (++line == 1) {
+  ForEachLine(ReadFileBytes(path, "peer track"), [&](std::string_view line, int n) {
+    const std::string row(line);
+    if (n == 1) {
       if (row.rfind("t,opening,closed", 0) != 0)
         throw Error("peer track '" + path + "': the first line must be the header t,opening,closed");
-      continue;
+      return;
     }
-    if (row.empty()) continue;
+    if (row.empty()) return;
     double t = 0, opening = 0;
     int closed = 0;
     char rest = 0;
     if (std::sscanf(row.c_str(), "%lf,%lf,%d%c", &t, &opening, &closed, &rest) != 3 || !std::isfinite(t) ||
         !std::isfinite(opening) || (closed != 0 && closed != 1)) {
-      throw Error("peer track '" + path + "', line " + std::to_string(line) +
+      throw Error("peer track '" + path + "', line " + std::to_string(n) +
                   ": not 't,opening,closed' (seconds, a number, 0 or 1)");
     }
     if (!track.t.empty() && t < track.t.back())
-      throw Error("peer track '" + path + "', line " + std::to_string(line) + ": its time goes back");
+      throw Error("peer track '" + path + "', line " + std::to_string(n) + ": its time goes back");
     track.t.push_back(t);
     track.opening.push_back(opening);
     track.closed.push_back(static_cast<char>(closed));
-  }
+  });
   return track;
 }
 
